@@ -1,0 +1,136 @@
+"""Configuration of the multi-target-tracking world (paper Table 1 defaults).
+
+Every field is validated by :meth:`TrackingConfig.validate` before any tensor
+is allocated; an invalid value raises ``ValueError`` naming the field and its
+valid range.  The same dataclass is the Hydra structured-config schema of the
+``env`` group (``conf/env/*.yaml``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+
+@dataclass
+class TrackingConfig:
+    """World parameters.  Defaults are the paper's training scenario (Table 1).
+
+    Choices the paper leaves open are marked *(choice)*; the README explains them.
+    """
+
+    #: n, number of UAVs (Table 1: 10).
+    n_uavs: int = 10
+    #: m, number of ground targets (Table 1: 10).
+    n_targets: int = 10
+    #: side of the square area in metres, x_max = y_max (Table 1: 2 km).
+    map_size: float = 2000.0
+    #: d_c, communication range in metres (Table 1: 500 m).
+    comm_range: float = 500.0
+    #: d_o, observation range in metres (Table 1: 200 m); also r_o of Eq. 6-8.
+    obs_range: float = 200.0
+    #: v_U, UAV speed in m/s (Table 1: 20 m/s).
+    uav_speed: float = 20.0
+    #: maximum UAV heading rate in deg/s (Table 1: 30 deg/s).
+    uav_max_turn_rate: float = 30.0
+    #: N_a, number of discrete heading-rate levels (Table 1: 7), Eq. 5.
+    n_actions: int = 7
+    #: v_T, target speed in m/s (Table 1: 5 m/s).
+    target_speed: float = 5.0
+    #: maximum target heading rate in deg/s (Table 1: 30 deg/s); the rate is
+    #: drawn uniformly in [-max, max] each step *(choice)*.
+    target_max_turn_rate: float = 30.0
+    #: Δt in seconds *(choice: 1 s)*.
+    dt: float = 1.0
+    #: episode length; episodes truncate after this many steps (Table 2: 200).
+    max_steps: int = 200
+    #: message dimension d (Table 2: 100); 0 means no message (No-Comm).
+    msg_dim: int = 100
+    #: K-1, cap on neighbours per UAV in the padded graph, nearest first *(choice)*.
+    max_neighbours: int = 16
+    #: K_T, cap on observed targets per UAV in the padded observation, nearest
+    #: first *(choice)*.  Rewards and metrics always count every target.
+    max_obs_targets: int = 8
+    #: UAV boundary handling: "clamp" (Eq. 4 literally: positions are clipped to
+    #: the area, heading kept) or "reflect" (heading mirrored) *(choice)*.
+    uav_boundary: str = "clamp"
+    #: target boundary handling: "reflect" or "clamp" *(choice: reflect)*.
+    target_boundary: str = "reflect"
+    #: o_B distances to the edges are divided by this range and clipped to 1;
+    #: None means comm_range *(choice)*.
+    boundary_obs_range: float | None = None
+    #: probability that a message on a neighbour link is lost (section 6.5).
+    msg_loss_prob: float = 0.0
+    #: probability that a message on a neighbour link arrives as noise (6.5);
+    #: needs ``materialize_received``.
+    msg_error_prob: float = 0.0
+    #: standard deviation of the noise that replaces an erroneous message.
+    msg_noise_std: float = 1.0
+    #: emit ("agents", "received_messages") [*B, n, K, d]; needed for message error.
+    materialize_received: bool = False
+    #: neighbour search: "auto", "dense" (all pairs, small swarms) or "grid"
+    #: (uniform cell grid, O(n) memory, large swarms).
+    neighbour_search: str = "auto"
+    #: check every action for range and shape at every step.
+    validate_actions: bool = True
+
+    def validate(self) -> TrackingConfig:
+        """Raise ``ValueError`` naming the first invalid field and its range."""
+        names = {f.name for f in fields(self)}
+        for f in fields(self):
+            if f.name not in names:  # pragma: no cover - defensive
+                raise ValueError(f"unknown field {f.name}")
+
+        def positive(name: str, integer: bool = False) -> None:
+            v = getattr(self, name)
+            if integer:
+                if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                    raise ValueError(f"env.{name} must be an integer >= 1, got {v!r}")
+            else:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                    raise ValueError(f"env.{name} must be a finite number > 0, got {v!r}")
+
+        for name in ("n_uavs", "n_targets", "max_steps", "max_neighbours", "max_obs_targets"):
+            positive(name, integer=True)
+        for name in ("map_size", "comm_range", "obs_range", "uav_speed", "dt", "msg_noise_std"):
+            positive(name)
+        if self.boundary_obs_range is not None:
+            positive("boundary_obs_range")
+        for name in ("uav_max_turn_rate", "target_max_turn_rate", "target_speed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"env.{name} must be a finite number >= 0, got {v!r}")
+        if isinstance(self.n_actions, bool) or not isinstance(self.n_actions, int) or self.n_actions < 2:
+            raise ValueError(f"env.n_actions must be an integer >= 2 (Eq. 5), got {self.n_actions!r}")
+        if isinstance(self.msg_dim, bool) or not isinstance(self.msg_dim, int) or self.msg_dim < 0:
+            raise ValueError(f"env.msg_dim must be an integer >= 0, got {self.msg_dim!r}")
+        for name in ("msg_loss_prob", "msg_error_prob"):
+            check_probability(name, getattr(self, name))
+        if self.msg_error_prob > 0 and not self.materialize_received:
+            raise ValueError(
+                "env.msg_error_prob > 0 needs env.materialize_received=True "
+                "(erroneous messages are delivered through ('agents', 'received_messages'))"
+            )
+        for name, allowed in (
+            ("uav_boundary", ("clamp", "reflect")),
+            ("target_boundary", ("clamp", "reflect")),
+            ("neighbour_search", ("auto", "dense", "grid")),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"env.{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        return self
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> TrackingConfig:
+        """Build from keyword arguments, rejecting unknown names."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise ValueError(f"unknown env config key(s) {unknown}; valid keys: {sorted(known)}")
+        return cls(**kwargs).validate()
+
+
+def check_probability(name: str, value: float) -> None:
+    """Raise ``ValueError`` unless ``0 <= value <= 1``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value <= 1.0):
+        raise ValueError(f"env.{name} must be a probability in [0, 1], got {value!r}")

@@ -1,0 +1,459 @@
+"""The multi-target-tracking world of section 4, as a batched TorchRL ``EnvBase``.
+
+One file holds the whole world (VMAS-style): kinematics (Eq. 4–5), target
+observation (4.1.2), reward (Eq. 6–9), the single-hop neighbour graph (4.2),
+the message channel (5.1, failures 6.5) and the metrics (Eq. 27–30).  A batch
+of ``B`` independent swarms is stepped as one tensor program: there is no
+Python loop over environments, agents or targets.
+
+Step order (one call to ``step``), all envs at once:
+
+1. heading rate from the action through Eq. 5;
+2. UAV position advanced with the *current* heading, then the heading with
+   the rate (Eq. 4), positions kept in ``[0, L]²`` (clamp, or reflect);
+3. targets turn by a uniform random rate in ``[-max, max]`` and advance,
+   reflecting at the edges;
+4. observation, reward and metrics are computed on the new state; the
+   messages sent with this action become the next observation's messages.
+
+The environment is stateful (the world lives on ``self``), like VMAS; the
+TensorDicts it returns carry the full state under ``"state"``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from uavcomm import keys as K
+from uavcomm.envs.channel import MessageChannel
+from uavcomm.envs.config import TrackingConfig
+from uavcomm.envs.geometry import (
+    Candidates,
+    CellGrid,
+    dense_candidates,
+    indicator,
+    pad_candidates,
+    select_within,
+)
+
+#: dense search is used below this many UAV–point pairs per env (``auto``).
+DENSE_PAIR_LIMIT = 4096
+
+
+def heading_rates(n_actions: int, max_rate: float) -> torch.Tensor:
+    """Eq. 5: the ``N_a`` heading-rate levels ``(2 n_a − N_a − 1)/(N_a − 1) · max``.
+
+    ``n_a = 1..N_a`` in the paper is the action index ``a = n_a − 1`` here.
+    """
+    a = torch.arange(n_actions, dtype=torch.float64)
+    return ((2 * (a + 1) - n_actions - 1) / (n_actions - 1) * max_rate).float()
+
+
+def wrap_angle(theta: torch.Tensor) -> torch.Tensor:
+    """Wrap to ``[-π, π)``."""
+    return torch.remainder(theta + math.pi, 2 * math.pi) - math.pi
+
+
+def tracking_reward(dist: torch.Tensor, r_o: float) -> torch.Tensor:
+    """Eq. 6 summed over targets: ``Σ_k 1 + (r_o − d)/r_o`` for ``d ≤ r_o``.
+
+    ``dist [..., C]`` (``FAR`` where padded) → ``[...]``.
+    """
+    return (indicator(r_o - dist) * (2.0 - dist / r_o)).sum(-1)
+
+
+def repeated_penalty(dist: torch.Tensor, r_o: float) -> torch.Tensor:
+    """Eq. 7 summed over other UAVs: ``Σ_j −0.5·exp((2r_o − d)/(2r_o))`` for ``d ≤ 2r_o``.
+
+    ``dist [..., C]`` to the *other* UAVs (``FAR`` for self and padding) → ``[...]``.
+    """
+    term = torch.exp((2 * r_o - dist.clamp(max=2 * r_o)) / (2 * r_o))
+    return (indicator(2 * r_o - dist) * term).sum(-1) * -0.5
+
+
+def boundary_penalty(x: torch.Tensor, y: torch.Tensor, map_size: float, r_o: float) -> torch.Tensor:
+    """Eq. 8: ``−0.5·(r_o − d_bound)/r_o`` when ``d_bound < d_o`` (r_o = d_o), else 0.
+
+    ``x, y [...]`` → ``[...]``; ``d_bound`` is the distance to the nearest edge.
+    """
+    d_bound = torch.minimum(torch.minimum(x, map_size - x), torch.minimum(y, map_size - y))
+    inside = 1.0 - indicator(d_bound - r_o)  # 1 where d_bound < r_o
+    return -0.5 * (r_o - d_bound) / r_o * inside
+
+
+def _keep_in_area(
+    pos: torch.Tensor, heading: torch.Tensor, size: float, mode: str
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Keep ``pos [Bf, 2, N]`` in ``[0, size]²``: clamp (heading kept) or reflect.
+
+    Reflecting mirrors the position about the crossed edge and the heading
+    about that edge's normal.
+    """
+    if mode == "clamp":
+        return pos.clamp(0.0, size), heading
+    over_lo, over_hi = pos < 0, pos > size
+    pos = torch.where(over_lo, -pos, pos)
+    pos = torch.where(over_hi, 2 * size - pos, pos).clamp(0.0, size)
+    flip = over_lo | over_hi  # [Bf, 2, N]
+    heading = torch.where(flip[:, 0], math.pi - heading, heading)
+    heading = torch.where(flip[:, 1], -heading, heading)
+    return pos, wrap_angle(heading)
+
+
+class MultiTargetTrackingEnv(EnvBase):
+    """n fixed-wing UAVs tracking m moving ground targets (paper section 4).
+
+    ``MultiTargetTrackingEnv()`` is the paper's training scenario (Table 1).
+
+    Args:
+        cfg: a :class:`TrackingConfig`; keyword ``overrides`` replace fields.
+        batch_size: the env batch ``*B`` (``()``, ``(B,)``, ``(B1, B2)``...).
+        device: torch device of every tensor.
+        seed: seed of the world and channel generators (``set_seed`` reseeds).
+
+    Keys and shapes are documented in :mod:`uavcomm.keys` and the README.
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        cfg: TrackingConfig | None = None,
+        *,
+        batch_size: tuple[int, ...] | torch.Size | int = (),
+        device: str | torch.device = "cpu",
+        seed: int | None = None,
+        **overrides,
+    ) -> None:
+        base = asdict(cfg) if cfg is not None else {}
+        base.update(overrides)
+        self.cfg = TrackingConfig.from_kwargs(**base)
+        if isinstance(batch_size, int):
+            batch_size = (batch_size,)
+        batch_size = torch.Size(batch_size)
+        if any(b < 1 for b in batch_size):
+            raise ValueError(f"batch_size entries must be >= 1, got {tuple(batch_size)}")
+        super().__init__(device=device, batch_size=batch_size)
+        c = self.cfg
+        self.n = c.n_uavs
+        self.m = c.n_targets
+        self.n_slots = 1 + min(c.max_neighbours, self.n - 1)  # K
+        self.n_obs = min(c.max_obs_targets, self.m)  # K_T
+        self._bf = max(1, batch_size.numel())
+        self._boundary_range = c.boundary_obs_range or c.comm_range
+        self._rates = heading_rates(c.n_actions, math.radians(c.uav_max_turn_rate)).to(self.device)
+        self._target_rate = math.radians(c.target_max_turn_rate)
+        grid = CellGrid(c.map_size, max(c.comm_range, 2 * c.obs_range))
+        pairs = self.n * max(self.n, self.m)
+        use_grid = c.neighbour_search == "grid" or (c.neighbour_search == "auto" and pairs > DENSE_PAIR_LIMIT)
+        if use_grid and not grid.usable:
+            if c.neighbour_search == "grid":
+                raise ValueError(
+                    f"env.neighbour_search='grid' needs map_size >= 3 * max(comm_range, 2 * obs_range) "
+                    f"= {3 * max(c.comm_range, 2 * c.obs_range)}, got map_size={c.map_size}"
+                )
+            use_grid = False
+        self._grid = grid if use_grid else None
+        self._rng = torch.Generator(device=self.device)
+        self._comm_rng = torch.Generator(device=self.device)
+        self.channel = MessageChannel(
+            c.msg_loss_prob, c.msg_error_prob, c.msg_noise_std, c.materialize_received, self._comm_rng
+        )
+        self._own = torch.arange(self.n, device=self.device).view(1, self.n, 1)
+        self._true = torch.ones(1, 1, 1, dtype=torch.bool, device=self.device)
+        self._make_specs()
+        if seed is None:
+            seed = int(torch.empty((), dtype=torch.int64).random_().item())
+        self.set_seed(seed)
+        self._state: dict[str, torch.Tensor] | None = None
+
+    # ------------------------------------------------------------------ specs
+    def _make_specs(self) -> None:
+        c, n, m, k, kt, d = self.cfg, self.n, self.m, self.n_slots, self.n_obs, self.cfg.msg_dim
+        dev = self.device
+        boolean = {"n": 2, "dtype": torch.bool, "device": dev}
+        info = Composite(
+            tracking_reward=Unbounded((n, 1), device=dev),
+            repeated_penalty=Unbounded((n, 1), device=dev),
+            boundary_penalty=Unbounded((n, 1), device=dev),
+            n_tracked=Unbounded((n, 1), device=dev),
+            shape=(n,),
+            device=dev,
+        )
+        agents = Composite(
+            observation=Composite(
+                boundary=Unbounded((n, 6), device=dev),
+                targets=Unbounded((n, kt, 4), device=dev),
+                targets_mask=Categorical(shape=(n, kt), **boolean),
+                shape=(n,),
+                device=dev,
+            ),
+            neighbours=Bounded(0, n - 1, shape=(n, k), dtype=torch.int64, device=dev),
+            neighbours_mask=Categorical(shape=(n, k), **boolean),
+            received_mask=Categorical(shape=(n, k), **boolean),
+            messages=Unbounded((n, d), device=dev),
+            info=info,
+            shape=(n,),
+            device=dev,
+        )
+        if c.materialize_received:
+            agents["received_messages"] = Unbounded((n, k, d), device=dev)
+        state = Composite(
+            uav_pos=Bounded(0.0, c.map_size, shape=(n, 2), device=dev),
+            uav_heading=Bounded(-math.pi, math.pi, shape=(n,), device=dev),
+            target_pos=Bounded(0.0, c.map_size, shape=(m, 2), device=dev),
+            target_heading=Bounded(-math.pi, math.pi, shape=(m,), device=dev),
+            step_count=Bounded(0, c.max_steps, shape=(1,), dtype=torch.int64, device=dev),
+            device=dev,
+        )
+        metrics = Composite(
+            avg_reward=Unbounded((), device=dev),
+            avg_target=Unbounded((), device=dev),
+            collective_target=Unbounded((), device=dev),
+            coverage=Bounded(0.0, 1.0, shape=(), device=dev),
+            device=dev,
+        )
+        self.full_observation_spec_unbatched = Composite(
+            agents=agents, state=state, metrics=metrics, device=dev
+        )
+        self.full_action_spec_unbatched = Composite(
+            agents=Composite(
+                action=Categorical(c.n_actions, shape=(n,), dtype=torch.int64, device=dev),
+                message=Unbounded((n, d), device=dev),
+                shape=(n,),
+                device=dev,
+            ),
+            device=dev,
+        )
+        self.full_reward_spec_unbatched = Composite(
+            agents=Composite(reward=Unbounded((n, 1), device=dev), shape=(n,), device=dev), device=dev
+        )
+        self.full_done_spec_unbatched = Composite(
+            done=Categorical(shape=(1,), **boolean),
+            terminated=Categorical(shape=(1,), **boolean),
+            truncated=Categorical(shape=(1,), **boolean),
+            device=dev,
+        )
+
+    # ------------------------------------------------------------------ seeding
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            seed = int(torch.empty((), dtype=torch.int64).random_().item())
+        self._rng.manual_seed(int(seed))
+        self._comm_rng.manual_seed(int(seed) ^ 0x5DEECE66D)
+
+    def set_comm_failure(self, loss_prob: float | None = None, error_prob: float | None = None) -> None:
+        """Change message loss / error probabilities without rebuilding the env (6.5)."""
+        self.channel.set_failure(loss_prob=loss_prob, error_prob=error_prob)
+
+    # ------------------------------------------------------------------ world
+    def _uniform(self, *shape: int, low: float = 0.0, high: float = 1.0) -> torch.Tensor:
+        u = torch.rand(shape, generator=self._rng, device=self.device)
+        return low + (high - low) * u
+
+    def _initial_state(self) -> dict[str, torch.Tensor]:
+        c, bf = self.cfg, self._bf
+        return {
+            "uav_pos": self._uniform(bf, 2, self.n, high=c.map_size),
+            "uav_heading": self._uniform(bf, self.n, low=-math.pi, high=math.pi),
+            "target_pos": self._uniform(bf, 2, self.m, high=c.map_size),
+            "target_heading": self._uniform(bf, self.m, low=-math.pi, high=math.pi),
+            "step_count": torch.zeros(bf, 1, dtype=torch.int64, device=self.device),
+            "messages": torch.zeros(bf, self.n, c.msg_dim, device=self.device),
+        }
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        fresh = self._initial_state()
+        mask = None
+        if tensordict is not None and self._state is not None:
+            mask = tensordict.get("_reset", None)
+        if mask is None or self._state is None:
+            self._state = fresh
+        else:
+            mask = mask.reshape(self._bf)
+            self._state = {
+                key: torch.where(mask.view(-1, *([1] * (val.dim() - 1))), fresh[key], val)
+                for key, val in self._state.items()
+            }
+        return self._observe(reward=False)
+
+    def _check_action(self, action: torch.Tensor, message: torch.Tensor | None) -> None:
+        n, c = self.n, self.cfg
+        want = (*self.batch_size, n)
+        if tuple(action.shape) != want:
+            raise ValueError(f"('agents', 'action') must have shape {want}, got {tuple(action.shape)}")
+        if action.dtype.is_floating_point or action.dtype == torch.bool:
+            raise ValueError(f"('agents', 'action') must be an integer tensor, got {action.dtype}")
+        lo, hi = torch.aminmax(action)
+        lo, hi = int(lo), int(hi)
+        if lo < 0 or hi >= c.n_actions:
+            raise ValueError(
+                f"('agents', 'action') values must be in [0, {c.n_actions - 1}] (n_actions={c.n_actions}), "
+                f"got values in [{lo}, {hi}]"
+            )
+        want_m = (*self.batch_size, n, c.msg_dim)
+        if c.msg_dim > 0 and message is None:
+            raise ValueError(f"('agents', 'message') of shape {want_m} is required (msg_dim={c.msg_dim})")
+        if message is not None and tuple(message.shape) != want_m:
+            raise ValueError(f"('agents', 'message') must have shape {want_m}, got {tuple(message.shape)}")
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        c, s, bf, dt = self.cfg, self._state, self._bf, self.cfg.dt
+        action = tensordict.get(K.ACTION)
+        message = tensordict.get(K.MESSAGE, None)
+        if c.validate_actions:
+            self._check_action(action, message)
+        rate = self._rates[action.reshape(bf, self.n)]
+
+        heading = s["uav_heading"]
+        step = torch.stack([torch.cos(heading), torch.sin(heading)], 1) * (c.uav_speed * dt)
+        uav_pos, uav_heading = _keep_in_area(
+            s["uav_pos"] + step, wrap_angle(heading + rate * dt), c.map_size, c.uav_boundary
+        )
+
+        t_heading = s["target_heading"]
+        t_step = torch.stack([torch.cos(t_heading), torch.sin(t_heading)], 1) * (c.target_speed * dt)
+        t_rate = self._uniform(bf, self.m, low=-self._target_rate, high=self._target_rate)
+        target_pos, target_heading = _keep_in_area(
+            s["target_pos"] + t_step, wrap_angle(t_heading + t_rate * dt), c.map_size, c.target_boundary
+        )
+        if message is None:
+            messages = s["messages"]
+        else:
+            messages = message.reshape(bf, self.n, c.msg_dim).to(torch.float32)
+        self._state = {
+            "uav_pos": uav_pos,
+            "uav_heading": uav_heading,
+            "target_pos": target_pos,
+            "target_heading": target_heading,
+            "step_count": s["step_count"] + 1,
+            "messages": messages,
+        }
+        return self._observe(reward=True)
+
+    # ------------------------------------------------------------------ observation
+    def _candidates(self, query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int) -> Candidates:
+        if self._grid is None:
+            cand = dense_candidates(query, points, exclude_self)
+        else:
+            cand = self._grid.candidates(query, points, exclude_self)
+        return pad_candidates(cand, k)
+
+    def _observe(self, reward: bool) -> TensorDictBase:
+        """Observation, reward terms and metrics of the current state."""
+        c, s, bf, n, m = self.cfg, self._state, self._bf, self.n, self.m
+        dev = self.device
+        r_o, v_u = c.obs_range, c.uav_speed
+        uav_pos, heading = s["uav_pos"], s["uav_heading"]  # [Bf, 2, n], [Bf, n]
+        t_pos, t_heading = s["target_pos"], s["target_heading"]
+        ch, sh = torch.cos(heading).unsqueeze(-1), torch.sin(heading).unsqueeze(-1)  # [Bf, n, 1]
+
+        # --- targets: Eq. 6, Eq. 28-30, observation 4.1.2 (every target counts, not only the K_T shown)
+        tc = self._candidates(uav_pos, t_pos, False, self.n_obs)
+        in_view = indicator(r_o - tc.dist)  # [Bf, n, C_T] float 0/1
+        n_tracked = in_view.sum(-1)  # [Bf, n]
+        r_tar = (in_view * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6 summed over k
+        if self._grid is None:
+            seen = in_view.amax(1).sum(-1)  # [Bf]
+        else:
+            env = torch.arange(bf, device=dev).view(bf, 1, 1)
+            hits = torch.zeros(bf * m, device=dev)
+            hits.index_add_(0, (tc.index + env * m).reshape(-1), in_view.reshape(-1))
+            seen = indicator(hits.view(bf, m) - 0.5).sum(-1)
+        sel = select_within(tc, in_view, self.n_obs)
+        tdx, tdy = sel.take(tc.dx), sel.take(tc.dy)  # [Bf, n, K_T]
+        tvx, tvy = torch.cos(t_heading) * c.target_speed, torch.sin(t_heading) * c.target_speed
+        if sel.slot is None and self._grid is None:  # every target, in index order
+            tvx, tvy = tvx.unsqueeze(1), tvy.unsqueeze(1)
+        else:
+            flat = (sel.take(tc.index) + torch.arange(bf, device=dev).view(bf, 1, 1) * m).reshape(-1)
+            tvx, tvy = tvx.reshape(-1)[flat].view_as(tdx), tvy.reshape(-1)[flat].view_as(tdx)
+        rvx, rvy = tvx - v_u * ch, tvy - v_u * sh  # target velocity relative to the UAV
+        w = sel.weight
+        targets = torch.stack(
+            [
+                (ch * tdx + sh * tdy) * (w / r_o),  # along the heading
+                (ch * tdy - sh * tdx) * (w / r_o),  # to the left
+                (ch * rvx + sh * rvy) * (w / v_u),
+                (ch * rvy - sh * rvx) * (w / v_u),
+            ],
+            -1,
+        )
+
+        # --- UAVs: Eq. 7 over every other UAV, neighbour graph 4.2 (nearest first over the cap)
+        uc = self._candidates(uav_pos, uav_pos, True, self.n_slots - 1)
+        r_rt = repeated_penalty(uc.dist, r_o)
+        nsel = select_within(uc, indicator(c.comm_range - uc.dist), self.n_slots - 1)
+        own = self._own.expand(bf, n, 1)
+        neighbours = torch.cat([own, torch.where(nsel.mask, nsel.take(uc.index), own)], -1)
+        neighbours_mask = torch.cat([self._true.expand(bf, n, 1), nsel.mask], -1)
+
+        # --- boundary: Eq. 8 and o_B
+        ux, uy = uav_pos[:, 0], uav_pos[:, 1]
+        L = c.map_size
+        r_bound = boundary_penalty(ux, uy, L, r_o)
+        boundary = torch.cat(
+            [
+                (torch.stack([ux, L - ux, uy, L - uy], -1) / self._boundary_range).clamp_(max=1.0),
+                ch,
+                sh,
+            ],
+            -1,
+        )
+
+        # --- channel 5.1 / 6.5
+        received_mask, received_messages = self.channel.deliver(s["messages"], neighbours, neighbours_mask)
+
+        r = r_tar + r_rt + r_bound  # Eq. 9, [Bf, n]
+        shape = self.batch_size
+        kk, kt = self.n_slots, self.n_obs
+        agents = {
+            "observation": {
+                "boundary": boundary.view(*shape, n, 6),
+                "targets": targets.view(*shape, n, kt, 4),
+                "targets_mask": sel.mask.reshape(*shape, n, kt),
+            },
+            "neighbours": neighbours.view(*shape, n, kk),
+            "neighbours_mask": neighbours_mask.view(*shape, n, kk),
+            "received_mask": received_mask.view(*shape, n, kk),
+            "messages": s["messages"].view(*shape, n, c.msg_dim),
+            "info": {
+                "tracking_reward": r_tar.view(*shape, n, 1),
+                "repeated_penalty": r_rt.view(*shape, n, 1),
+                "boundary_penalty": r_bound.view(*shape, n, 1),
+                "n_tracked": n_tracked.view(*shape, n, 1),
+            },
+        }
+        if received_messages is not None:
+            agents["received_messages"] = received_messages.view(*shape, n, kk, c.msg_dim)
+        if reward:
+            agents["reward"] = r.view(*shape, n, 1)
+        truncated = (s["step_count"] >= c.max_steps).view(*shape, 1)
+        out = {
+            "agents": TensorDict(agents, batch_size=(*shape, n), device=dev),
+            "state": {
+                "uav_pos": uav_pos.transpose(1, 2).reshape(*shape, n, 2),
+                "uav_heading": heading.view(*shape, n),
+                "target_pos": t_pos.transpose(1, 2).reshape(*shape, m, 2),
+                "target_heading": t_heading.view(*shape, m),
+                "step_count": s["step_count"].view(*shape, 1),
+            },
+            "metrics": {  # Eq. 27-30 for this step
+                "avg_reward": r.mean(-1).view(shape),
+                "avg_target": n_tracked.mean(-1).view(shape),
+                "collective_target": seen.view(shape),
+                "coverage": (seen / m).view(shape),
+            },
+            "done": truncated,
+            "terminated": torch.zeros_like(truncated),
+            "truncated": truncated,
+        }
+        return TensorDict(out, batch_size=shape, device=dev)
