@@ -50,12 +50,15 @@ class TrackingConfig:
     max_neighbours: int = 16
     #: K_T, cap on observed targets per UAV in the padded observation, nearest
     #: first *(choice)*.  Rewards and metrics always count every target.
-    max_obs_targets: int = 8
+    max_obs_targets: int = 10
     #: UAV boundary handling: "clamp" (Eq. 4 literally: positions are clipped to
     #: the area, heading kept) or "reflect" (heading mirrored) *(choice)*.
     uav_boundary: str = "clamp"
     #: target boundary handling: "reflect" or "clamp" *(choice: reflect)*.
     target_boundary: str = "reflect"
+    #: UAV start: "uniform" over the area, or "center" (uniform in a d_c × d_c
+    #: square at the centre, like a launch from a base) *(choice: uniform)*.
+    uav_start: str = "uniform"
     #: o_B distances to the edges are divided by this range and clipped to 1;
     #: None means comm_range *(choice)*.
     boundary_obs_range: float | None = None
@@ -115,6 +118,7 @@ class TrackingConfig:
             ("uav_boundary", ("clamp", "reflect")),
             ("target_boundary", ("clamp", "reflect")),
             ("neighbour_search", ("auto", "dense", "grid")),
+            ("uav_start", ("uniform", "center")),
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"env.{name} must be one of {allowed}, got {getattr(self, name)!r}")

@@ -259,8 +259,13 @@ class MultiTargetTrackingEnv(EnvBase):
 
     def _initial_state(self) -> dict[str, torch.Tensor]:
         c, bf = self.cfg, self._bf
+        if c.uav_start == "uniform":
+            uav_pos = self._uniform(bf, 2, self.n, high=c.map_size)
+        else:
+            half = min(c.comm_range, c.map_size) / 2
+            uav_pos = self._uniform(bf, 2, self.n, low=c.map_size / 2 - half, high=c.map_size / 2 + half)
         return {
-            "uav_pos": self._uniform(bf, 2, self.n, high=c.map_size),
+            "uav_pos": uav_pos,
             "uav_heading": self._uniform(bf, self.n, low=-math.pi, high=math.pi),
             "target_pos": self._uniform(bf, 2, self.m, high=c.map_size),
             "target_heading": self._uniform(bf, self.m, low=-math.pi, high=math.pi),
@@ -340,7 +345,7 @@ class MultiTargetTrackingEnv(EnvBase):
         return self._observe(reward=True)
 
     # ------------------------------------------------------------------ observation
-    def _candidates(self, query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int) -> Candidates:
+    def _candidates(self, query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int) -> Candidates:  # noqa: E501
         if self._grid is None:
             cand = dense_candidates(query, points, exclude_self)
         else:

@@ -1,0 +1,96 @@
+"""``python -m uavcomm.benchmark {env,policy,...} ...``: last line of output is one JSON object."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import torch
+
+
+def _env(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("env", help="environment steps through env.step_and_maybe_reset")
+    p.add_argument("--num-envs", type=int, default=1024)
+    p.add_argument("--n-uavs", type=int, default=10)
+    p.add_argument("--n-targets", type=int, default=10)
+    p.add_argument("--map-size", type=float, default=2000.0)
+    p.add_argument("--msg-dim", type=int, default=100)
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--warmup", type=int, default=5)
+    p.add_argument("--neighbour-search", default="auto", choices=["auto", "dense", "grid"])
+
+
+def _policy(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("policy", help="policy forward and training throughput")
+    p.add_argument("--algorithm", default="att_message")
+    p.add_argument("--num-agents", type=int, default=10240)
+    p.add_argument("--neighbours", type=int, default=10)
+    p.add_argument("--msg-dim", type=int, default=100)
+    p.add_argument("--iters", type=int, default=20)
+
+
+def _check_positive(args: argparse.Namespace, names: list[str], parser: argparse.ArgumentParser) -> None:
+    for name in names:
+        v = getattr(args, name, None)
+        if v is not None and v <= 0:
+            parser.error(f"--{name.replace('_', '-')} must be > 0, got {v}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m uavcomm.benchmark", description=__doc__)
+    parser.add_argument("--threads", type=int, default=2, help="torch.set_num_threads (default 2)")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--seed", type=int, default=0)
+    sub = parser.add_subparsers(dest="what", required=True)
+    _env(sub)
+    _policy(sub)
+    # allow --device/--threads after the sub-command too
+    for sp in sub.choices.values():
+        sp.add_argument("--device", dest="device_sub", default=None)
+        sp.add_argument("--threads", dest="threads_sub", type=int, default=None)
+    args = parser.parse_args(argv)
+    device = args.device_sub or args.device
+    threads = args.threads_sub or args.threads
+    _check_positive(
+        args,
+        ["num_envs", "n_uavs", "n_targets", "map_size", "steps", "num_agents", "neighbours", "iters"],
+        parser,
+    )
+    if getattr(args, "msg_dim", 0) < 0:
+        parser.error(f"--msg-dim must be >= 0, got {args.msg_dim}")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        parser.error(f"--device {device}: CUDA is not available on this machine")
+    torch.set_num_threads(threads)
+    if args.what == "env":
+        from uavcomm.benchmark.env import run_env_benchmark
+
+        result = run_env_benchmark(
+            num_envs=args.num_envs,
+            n_uavs=args.n_uavs,
+            n_targets=args.n_targets,
+            map_size=args.map_size,
+            msg_dim=args.msg_dim,
+            steps=args.steps,
+            device=device,
+            warmup=args.warmup,
+            seed=args.seed,
+            neighbour_search=args.neighbour_search,
+        )
+    else:
+        from uavcomm.benchmark.policy import run_policy_benchmark
+
+        result = run_policy_benchmark(
+            algorithm=args.algorithm,
+            num_agents=args.num_agents,
+            neighbours=args.neighbours,
+            msg_dim=args.msg_dim,
+            device=device,
+            iters=args.iters,
+        )
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,95 @@
+"""Environment throughput: steps the env through its public TorchRL interface.
+
+A user-level loop: ``env.reset()`` then ``env.step_and_maybe_reset(td)``
+(which is ``env.step`` + ``step_mdp`` + automatic reset at truncation), with
+random actions and random messages.  The random inputs are drawn up front
+into a small pool that is cycled, so that the figure measures the
+environment, not the random-number generator (drawing a fresh
+``[1024, 10, 100]`` message costs about as much as one env step).
+"""
+
+from __future__ import annotations
+
+import resource
+import time
+
+import torch
+
+from uavcomm import keys as K
+from uavcomm.envs import MultiTargetTrackingEnv
+
+POOL = 8
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process in MiB (Linux ru_maxrss is KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run_env_benchmark(
+    num_envs: int,
+    n_uavs: int,
+    n_targets: int,
+    map_size: float,
+    msg_dim: int,
+    steps: int,
+    device: str = "cpu",
+    warmup: int = 5,
+    seed: int = 0,
+    neighbour_search: str = "auto",
+) -> dict:
+    """Time ``steps`` calls of ``env.step_and_maybe_reset`` and return the figures."""
+    batch = () if num_envs == 1 else (num_envs,)
+    env = MultiTargetTrackingEnv(
+        batch_size=batch,
+        device=device,
+        seed=seed,
+        n_uavs=n_uavs,
+        n_targets=n_targets,
+        map_size=map_size,
+        msg_dim=msg_dim,
+        neighbour_search=neighbour_search,
+    )
+    shape = (*env.batch_size, n_uavs)
+    g = torch.Generator(device=device).manual_seed(seed)
+    actions = [torch.randint(0, env.cfg.n_actions, shape, generator=g, device=device) for _ in range(POOL)]
+    messages = [torch.rand((*shape, msg_dim), generator=g, device=device) * 2 - 1 for _ in range(POOL)]
+    td = env.reset()
+
+    def one(i: int):
+        nonlocal td
+        td.set(K.ACTION, actions[i % POOL])
+        td.set(K.MESSAGE, messages[i % POOL])
+        _, td = env.step_and_maybe_reset(td)
+
+    for i in range(warmup):
+        one(i)
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+        torch.cuda.reset_peak_memory_stats()
+    t0 = time.perf_counter()
+    for i in range(steps):
+        one(i)
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+    seconds = time.perf_counter() - t0
+    env_steps = num_envs * steps
+    out = {
+        "benchmark": "env",
+        "num_envs": num_envs,
+        "n_uavs": n_uavs,
+        "n_targets": n_targets,
+        "map_size": map_size,
+        "msg_dim": msg_dim,
+        "steps": steps,
+        "device": device,
+        "torch_threads": torch.get_num_threads(),
+        "neighbour_search": "grid" if env._grid is not None else "dense",
+        "seconds": round(seconds, 4),
+        "env_steps_per_s": round(env_steps / seconds, 1),
+        "agent_steps_per_s": round(env_steps * n_uavs / seconds, 1),
+        "peak_rss_mb": round(peak_rss_mb(), 1),
+    }
+    if device.startswith("cuda"):
+        out["peak_cuda_mb"] = round(torch.cuda.max_memory_allocated() / 2**20, 1)
+    return out
