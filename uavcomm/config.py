@@ -1,0 +1,142 @@
+"""Structured (Hydra) configuration of a training run.
+
+The schema lives in Hydra's ConfigStore, so ``uavcomm-train lr_actor=abc`` or a
+misspelt key fails at start with a message naming the field.  Every group has
+YAML twins under ``conf/``: ``env/`` (scenarios, schema
+:class:`uavcomm.envs.TrackingConfig`), ``algorithm/`` (the four algorithms,
+schema :class:`uavcomm.modules.AlgorithmConfig`), ``logger/`` and
+``experiment/`` (budgets such as ``quickstart``).
+
+Defaults are Table 2 of the paper: 2000 episodes of 200 steps, replay of
+5 × 10^5 agent transitions, batch 64, target interval 100, learning rates
+1e-4 (π_a) and 5e-5 (π_c), 100-dim messages, γ = 0.95.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from hydra.core.config_store import ConfigStore
+
+from uavcomm.envs.config import TrackingConfig
+from uavcomm.modules.config import AlgorithmConfig
+
+LOGGERS = ("csv", "tensorboard", "wandb", "none")
+
+
+@dataclass
+class LoggerConfig:
+    """Where scalars go (all through ``torchrl.record.loggers``)."""
+
+    #: "csv" (default, into the Hydra run directory), "tensorboard", "wandb" or "none".
+    kind: str = "csv"
+    #: wandb project name.
+    project: str = "uavcomm"
+    #: wandb mode: "offline" never needs an account or the network.
+    wandb_mode: str = "offline"
+    #: log every this many vectorised env steps (episode metrics are logged at every episode end).
+    log_every: int = 50
+
+
+@dataclass
+class TrainConfig:
+    """One training run of Algorithm 1 (or a baseline)."""
+
+    env: TrackingConfig = field(default_factory=TrackingConfig)
+    algorithm: AlgorithmConfig = field(default_factory=AlgorithmConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    #: seed of the networks, the env, the replay sampling and the action sampling.
+    seed: int = 0
+    #: torch device of env, networks and replay ("cpu", "cuda", "cuda:1").
+    device: str = "cpu"
+    #: torch intra-op threads on CPU.
+    threads: int = 2
+    #: B, swarms stepped in parallel.  Each vectorised step is B environment steps.
+    num_envs: int = 1
+    #: training episodes in total (Table 2: 2000); B episodes run side by side.
+    episodes: int = 2000
+    #: optional wall-clock budget in minutes; the run stops (and checkpoints) when it is spent.
+    max_minutes: float | None = None
+    #: gradient updates per environment step; the paper makes one (Algorithm 1, lines 13-19),
+    #: so with B parallel envs a vectorised step makes round(B * updates_per_env_step) updates.
+    updates_per_env_step: float = 1.0
+    #: agent transitions collected before the first update (the paper is silent).
+    warmup_agent_steps: int = 2000
+    #: agent experiences per update (Table 2: 64).
+    batch_size: int = 64
+    #: replay capacity in agent transitions (Table 2: 5 × 10^5).
+    buffer_size: int = 500_000
+    #: learning rates: pi_a (Table 2: 1e-4), pi_c (Table 2: 5e-5), Q (not given: 1e-3).
+    lr_actor: float = 1e-4
+    lr_comm: float = 5e-5
+    lr_critic: float = 1e-3
+    #: discount γ (Table 2: 0.95).
+    gamma: float = 0.95
+    #: soft target update every this many updates (Table 2: 100) ...
+    target_update_interval: int = 100
+    #: ... with rate lr⁻ (not given by the paper).
+    target_tau: float = 0.5
+    #: TD target: "sample" a' ~ π_a (Eq. 17) or "expected" Σ π_a(a') Q⁻(a').
+    td_target: str = "sample"
+    #: next action a_{t+1} in the communication loss: "stored" (D2 as in Algorithm 1) or "sample".
+    comm_next_action: str = "stored"
+    #: gradient-norm clip for every network (0 disables; the paper is silent).
+    grad_clip: float = 10.0
+    #: checkpoint every this many finished episodes, and at the end.
+    checkpoint_every: int = 50
+    #: also checkpoint the replay buffer, so that a resumed run continues exactly.
+    checkpoint_replay: bool = True
+    #: a run directory to continue from (kill -9 safe).
+    resume: str | None = None
+    #: deterministic evaluation episodes at the end (0 = none).
+    eval_episodes: int = 20
+    #: show a progress bar.
+    progress: bool = True
+
+    def validate(self) -> TrainConfig:
+        """Raise ``ValueError`` naming the first invalid field and its valid range."""
+        def integer(name: str, low: int) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+
+        for name in ("threads", "num_envs", "episodes", "batch_size", "buffer_size",
+                     "target_update_interval", "checkpoint_every"):
+            integer(name, 1)
+        integer("warmup_agent_steps", 0)
+        integer("eval_episodes", 0)
+        for name in ("lr_actor", "lr_comm", "lr_critic"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
+        if not 0.0 < self.target_tau <= 1.0:
+            raise ValueError(f"target_tau must be in (0, 1], got {self.target_tau!r}")
+        if not math.isfinite(self.updates_per_env_step) or self.updates_per_env_step < 0:
+            raise ValueError(f"updates_per_env_step must be a finite number >= 0, got {self.updates_per_env_step!r}")
+        if self.grad_clip < 0:
+            raise ValueError(f"grad_clip must be >= 0, got {self.grad_clip!r}")
+        if self.max_minutes is not None and not self.max_minutes > 0:
+            raise ValueError(f"max_minutes must be > 0 or null, got {self.max_minutes!r}")
+        if self.td_target not in ("sample", "expected"):
+            raise ValueError(f"td_target must be one of ('sample', 'expected'), got {self.td_target!r}")
+        if self.comm_next_action not in ("stored", "sample"):
+            raise ValueError(
+                f"comm_next_action must be one of ('stored', 'sample'), got {self.comm_next_action!r}"
+            )
+        if self.logger.kind not in LOGGERS:
+            raise ValueError(f"logger.kind must be one of {LOGGERS}, got {self.logger.kind!r}")
+        if self.logger.log_every < 1:
+            raise ValueError(f"logger.log_every must be >= 1, got {self.logger.log_every!r}")
+        if self.buffer_size < self.batch_size:
+            raise ValueError(f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})")
+        if not (self.device == "cpu" or self.device.startswith("cuda")):
+            raise ValueError(f"device must be 'cpu' or 'cuda[:i]', got {self.device!r}")
+        return self
+
+
+def register_configs() -> None:
+    """Put the schemas into Hydra's ConfigStore (idempotent)."""
+    ConfigStore.instance().store(name="train_schema", node=TrainConfig)

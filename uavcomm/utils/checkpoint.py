@@ -1,0 +1,107 @@
+"""Atomic checkpoints and the compatibility check on resume.
+
+A checkpoint is written to ``<path>.tmp`` and renamed over ``<path>``
+(``os.replace`` is atomic on POSIX), so a kill -9 at any moment leaves either
+the previous checkpoint or the new one, never a half-written file.  Loading
+uses ``torch.load(weights_only=True)``: only tensors and plain containers.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+
+#: config fields that may differ between a checkpoint and the run that resumes it.
+RESUME_MAY_DIFFER = (
+    "resume",
+    "episodes",
+    "max_minutes",
+    "progress",
+    "eval_episodes",
+    "checkpoint_every",
+    "threads",
+    "logger",
+)
+
+
+def atomic_save(obj: Any, path: str | os.PathLike) -> None:
+    """``torch.save`` to a temporary file, fsync, then rename over ``path``."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_replace_dir(src: str | os.PathLike, dst: str | os.PathLike) -> None:
+    """Move a fully written directory ``src`` over ``dst`` (old one removed after the swap)."""
+    dst = Path(dst)
+    old = dst.with_name(dst.name + ".old")
+    if old.exists():
+        shutil.rmtree(old)
+    if dst.exists():
+        os.replace(dst, old)
+    os.replace(src, dst)
+    if old.exists():
+        shutil.rmtree(old)
+
+
+def flatten(cfg: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"a": {"b": 1}} -> {"a.b": 1}``; lists become tuples."""
+    out: dict[str, Any] = {}
+    for k, v in cfg.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = tuple(v) if isinstance(v, (list, tuple)) else v
+    return out
+
+
+def config_differences(saved: Mapping[str, Any], current: Mapping[str, Any],
+                       ignore: Iterable[str] = RESUME_MAY_DIFFER) -> list[str]:
+    """Human-readable list of fields that differ, ignoring the prefixes in ``ignore``."""
+    a, b = flatten(saved), flatten(current)
+    ignore = tuple(ignore)
+
+    def ignored(key: str) -> bool:
+        return any(key == p or key.startswith(p + ".") for p in ignore)
+
+    diffs = []
+    for key in sorted(set(a) | set(b)):
+        if ignored(key):
+            continue
+        if a.get(key, "<missing>") != b.get(key, "<missing>"):
+            diffs.append(f"{key}: checkpoint has {a.get(key, '<missing>')!r}, this run has {b.get(key, '<missing>')!r}")
+    return diffs
+
+
+def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] | None = None) -> dict:
+    """Load a checkpoint safely; refuse one whose config is incompatible.
+
+    Raises:
+        FileNotFoundError: no checkpoint at ``path``.
+        ValueError: the file is not a uavcomm checkpoint, or its config differs
+            in a field that must match (the message names the field).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # corrupt or foreign file
+        raise ValueError(f"{path} is not a readable uavcomm checkpoint: {e}") from e
+    if not isinstance(ckpt, dict) or ckpt.get("format") != "uavcomm-checkpoint-v1" or "config" not in ckpt:
+        raise ValueError(f"{path} is not a uavcomm checkpoint (missing format/config entries)")
+    if current_config is not None:
+        diffs = config_differences(ckpt["config"], current_config)
+        if diffs:
+            raise ValueError(f"checkpoint {path} was made with an incompatible config:\n  " + "\n  ".join(diffs))
+    return ckpt

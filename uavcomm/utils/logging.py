@@ -1,0 +1,177 @@
+"""Training logs: episode statistics, torchrl loggers, resume truncation, curves.
+
+Every episode batch writes one row to ``<run>/metrics.csv`` (the file the
+curves and the experiments read) and the same scalars through a
+``torchrl.record.loggers`` logger (CSV by default, TensorBoard or offline
+wandb on request).  On resume both are cut back to the checkpointed episode,
+so a run killed with ``kill -9`` and resumed has every row exactly once.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+
+from uavcomm import keys as K
+
+METRICS_CSV = "metrics.csv"
+_TERMS = {
+    "tracking_reward": K.TRACKING_REWARD,
+    "repeated_penalty": K.REPEATED_PENALTY,
+    "boundary_penalty": K.BOUNDARY_PENALTY,
+}
+
+
+class EpisodeStats:
+    """Running means of the per-step metrics (Eq. 27–30), reward terms and losses."""
+
+    def __init__(self) -> None:
+        self._sums: dict[str, torch.Tensor] = {}
+        self._steps = 0
+        self._loss_sums: dict[str, float] = defaultdict(float)
+        self.n_updates = 0
+
+    def add_step(self, next_td: TensorDictBase) -> None:
+        """Accumulate one vectorised step (``next`` TensorDict of the env)."""
+        vals = {key[-1]: next_td.get(key).float().mean() for key in K.METRIC_KEYS}
+        vals.update({name: next_td.get(key).float().mean() for name, key in _TERMS.items()})
+        for k, v in vals.items():
+            self._sums[k] = self._sums[k] + v if k in self._sums else v
+        self._steps += 1
+
+    def add_losses(self, losses: dict[str, float]) -> None:
+        for k, v in losses.items():
+            self._loss_sums[k] += float(v)
+        self.n_updates += 1
+
+    def summary(self) -> dict[str, float]:
+        out = {k: float(v) / max(self._steps, 1) for k, v in self._sums.items()}
+        out.update({k: v / self.n_updates for k, v in self._loss_sums.items()} if self.n_updates else {})
+        return out
+
+
+class RunLogger:
+    """Writes ``metrics.csv`` and forwards every scalar to a torchrl logger."""
+
+    def __init__(self, run_dir: Path, backend: Any | None) -> None:
+        self.path = Path(run_dir) / METRICS_CSV
+        self.backend = backend
+        self._fields: list[str] | None = None
+        if self.path.is_file():
+            with open(self.path, newline="") as f:
+                header = next(csv.reader(f), None)
+            self._fields = header
+
+    def log(self, row: dict[str, Any], step: int) -> None:
+        if self._fields is None:
+            self._fields = list(row)
+            with open(self.path, "w", newline="") as f:
+                csv.writer(f).writerow(self._fields)
+        with open(self.path, "a", newline="") as f:
+            csv.writer(f).writerow([row.get(k, "") for k in self._fields])
+            f.flush()
+            os.fsync(f.fileno())
+        if self.backend is not None:
+            for k, v in row.items():
+                if isinstance(v, (int, float)):
+                    self.backend.log_scalar(k, float(v), step=step)
+
+    def close(self) -> None:
+        exp = getattr(self.backend, "experiment", None)
+        if exp is not None and hasattr(exp, "finish"):
+            exp.finish()
+
+
+def make_logger(cfg: Any, run_dir: Path) -> RunLogger:
+    """The torchrl logger chosen by ``cfg.logger.kind`` behind a :class:`RunLogger`."""
+    kind = cfg.logger.kind
+    backend = None
+    if kind == "csv":
+        from torchrl.record.loggers import CSVLogger
+
+        backend = CSVLogger(exp_name="torchrl", log_dir=str(run_dir))
+    elif kind == "tensorboard":
+        try:
+            from torchrl.record.loggers import TensorboardLogger
+
+            backend = TensorboardLogger(exp_name="tensorboard", log_dir=str(run_dir))
+        except ImportError as e:
+            raise ValueError("logger.kind=tensorboard needs `pip install tensorboard`") from e
+    elif kind == "wandb":
+        os.environ.setdefault("WANDB_MODE", cfg.logger.wandb_mode)
+        os.environ.setdefault("WANDB_SILENT", "true")
+        try:
+            import wandb  # noqa: F401
+        except ImportError as e:
+            raise ValueError("logger.kind=wandb needs `pip install 'uavcomm[wandb]'`") from e
+        from torchrl.record.loggers import WandbLogger
+
+        backend = WandbLogger(
+            exp_name=Path(run_dir).name,
+            save_dir=str(run_dir),
+            project=cfg.logger.project,
+            offline=cfg.logger.wandb_mode == "offline",
+        )
+    return RunLogger(run_dir, backend)
+
+
+def truncate_logs(run_dir: Path, episode: int) -> None:
+    """Drop every log row past ``episode`` (rows written after the last checkpoint)."""
+    path = Path(run_dir) / METRICS_CSV
+    if path.is_file():
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        if rows:
+            col = rows[0].index("episode")
+            keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[col])) <= episode]
+            tmp = path.with_name(path.name + ".tmp")
+            with open(tmp, "w", newline="") as f:
+                csv.writer(f).writerows(keep)
+            os.replace(tmp, path)
+    scalars = Path(run_dir) / "torchrl" / "scalars"
+    if scalars.is_dir():
+        for file in scalars.glob("*.csv"):
+            lines = [ln for ln in file.read_text().splitlines() if ln and int(float(ln.split(",")[0])) <= episode]
+            tmp = file.with_name(file.name + ".tmp")
+            tmp.write_text("".join(ln + "\n" for ln in lines))
+            os.replace(tmp, file)
+
+
+def read_metrics(run_dir: str | os.PathLike) -> dict[str, list[float]]:
+    """Columns of ``<run>/metrics.csv`` as float lists."""
+    with open(Path(run_dir) / METRICS_CSV, newline="") as f:
+        rows = list(csv.DictReader(f))
+    cols: dict[str, list[float]] = defaultdict(list)
+    for r in rows:
+        for k, v in r.items():
+            if v not in ("", None):
+                cols[k].append(float(v))
+    return dict(cols)
+
+
+def plot_curves(run_dir: Path, out: Path) -> Path | None:
+    """The four metrics over training episodes (Fig. 5 layout) as a PNG."""
+    if not (Path(run_dir) / METRICS_CSV).is_file():
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = read_metrics(run_dir)
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.5))
+    for ax, name in zip(axes, ("avg_reward", "avg_target", "collective_target", "coverage")):
+        ax.plot(cols.get("episode", []), cols.get(name, []))
+        ax.set_title(name)
+        ax.set_xlabel("episode")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return Path(out)
