@@ -76,7 +76,7 @@ class TrainConfig:
     #: soft target update every this many updates (Table 2: 100) ...
     target_update_interval: int = 100
     #: ... with rate lr⁻ (not given by the paper).
-    target_tau: float = 0.5
+    target_tau: float = 0.1
     #: TD target: "sample" a' ~ π_a (Eq. 17) or "expected" Σ π_a(a') Q⁻(a').
     td_target: str = "sample"
     #: next action a_{t+1} in the communication loss: "stored" (D2 as in Algorithm 1) or "sample".
@@ -96,13 +96,21 @@ class TrainConfig:
 
     def validate(self) -> TrainConfig:
         """Raise ``ValueError`` naming the first invalid field and its valid range."""
+
         def integer(name: str, low: int) -> None:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
 
-        for name in ("threads", "num_envs", "episodes", "batch_size", "buffer_size",
-                     "target_update_interval", "checkpoint_every"):
+        for name in (
+            "threads",
+            "num_envs",
+            "episodes",
+            "batch_size",
+            "buffer_size",
+            "target_update_interval",
+            "checkpoint_every",
+        ):
             integer(name, 1)
         integer("warmup_agent_steps", 0)
         integer("eval_episodes", 0)
@@ -115,7 +123,9 @@ class TrainConfig:
         if not 0.0 < self.target_tau <= 1.0:
             raise ValueError(f"target_tau must be in (0, 1], got {self.target_tau!r}")
         if not math.isfinite(self.updates_per_env_step) or self.updates_per_env_step < 0:
-            raise ValueError(f"updates_per_env_step must be a finite number >= 0, got {self.updates_per_env_step!r}")
+            raise ValueError(
+                f"updates_per_env_step must be a finite number >= 0, got {self.updates_per_env_step!r}"
+            )
         if self.grad_clip < 0:
             raise ValueError(f"grad_clip must be >= 0, got {self.grad_clip!r}")
         if self.max_minutes is not None and not self.max_minutes > 0:

@@ -27,7 +27,9 @@ def random_policy(env: MultiTargetTrackingEnv, generator: torch.Generator) -> Ca
 
     def act(td: TensorDictBase) -> TensorDictBase:
         td.set(K.ACTION, torch.randint(0, env.cfg.n_actions, shape, generator=generator, device=env.device))
-        td.set(K.MESSAGE, torch.rand((*shape, env.cfg.msg_dim), generator=generator, device=env.device) * 2 - 1)
+        td.set(
+            K.MESSAGE, torch.rand((*shape, env.cfg.msg_dim), generator=generator, device=env.device) * 2 - 1
+        )
         return td
 
     return act

@@ -316,7 +316,7 @@ class MultiTargetTrackingEnv(EnvBase):
         message = tensordict.get(K.MESSAGE, None)
         if c.validate_actions:
             self._check_action(action, message)
-        rate = self._rates[action.reshape(bf, self.n)]
+        rate = self._rates[action.reshape(bf, self.n).long()]
 
         heading = s["uav_heading"]
         step = torch.stack([torch.cos(heading), torch.sin(heading)], 1) * (c.uav_speed * dt)

@@ -65,8 +65,9 @@ def flatten(cfg: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def config_differences(saved: Mapping[str, Any], current: Mapping[str, Any],
-                       ignore: Iterable[str] = RESUME_MAY_DIFFER) -> list[str]:
+def config_differences(
+    saved: Mapping[str, Any], current: Mapping[str, Any], ignore: Iterable[str] = RESUME_MAY_DIFFER
+) -> list[str]:
     """Human-readable list of fields that differ, ignoring the prefixes in ``ignore``."""
     a, b = flatten(saved), flatten(current)
     ignore = tuple(ignore)
@@ -79,7 +80,9 @@ def config_differences(saved: Mapping[str, Any], current: Mapping[str, Any],
         if ignored(key):
             continue
         if a.get(key, "<missing>") != b.get(key, "<missing>"):
-            diffs.append(f"{key}: checkpoint has {a.get(key, '<missing>')!r}, this run has {b.get(key, '<missing>')!r}")
+            diffs.append(
+                f"{key}: checkpoint has {a.get(key, '<missing>')!r}, this run has {b.get(key, '<missing>')!r}"
+            )
     return diffs
 
 
@@ -103,5 +106,7 @@ def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] |
     if current_config is not None:
         diffs = config_differences(ckpt["config"], current_config)
         if diffs:
-            raise ValueError(f"checkpoint {path} was made with an incompatible config:\n  " + "\n  ".join(diffs))
+            raise ValueError(
+                f"checkpoint {path} was made with an incompatible config:\n  " + "\n  ".join(diffs)
+            )
     return ckpt

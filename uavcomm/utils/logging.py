@@ -129,7 +129,14 @@ def truncate_logs(run_dir: Path, episode: int) -> None:
             rows = list(csv.reader(f))
         if rows:
             col = rows[0].index("episode")
-            keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[col])) <= episode]
+
+            def kept(r: list[str]) -> bool:  # complete rows up to the checkpoint (a torn last row goes)
+                try:
+                    return len(r) == len(rows[0]) and int(float(r[col])) <= episode
+                except ValueError:
+                    return False
+
+            keep = [rows[0]] + [r for r in rows[1:] if kept(r)]
             tmp = path.with_name(path.name + ".tmp")
             with open(tmp, "w", newline="") as f:
                 csv.writer(f).writerows(keep)
@@ -137,10 +144,22 @@ def truncate_logs(run_dir: Path, episode: int) -> None:
     scalars = Path(run_dir) / "torchrl" / "scalars"
     if scalars.is_dir():
         for file in scalars.glob("*.csv"):
-            lines = [ln for ln in file.read_text().splitlines() if ln and int(float(ln.split(",")[0])) <= episode]
+            lines = [
+                ln for ln in file.read_text().splitlines() if ln and int(float(ln.split(",")[0])) <= episode
+            ]
             tmp = file.with_name(file.name + ".tmp")
             tmp.write_text("".join(ln + "\n" for ln in lines))
             os.replace(tmp, file)
+
+
+def _step_of(line: str) -> int | None:
+    """Step of a torchrl CSV scalar line ``step,value`` (None for a torn line)."""
+    parts = line.split(",")
+    try:
+        float(parts[1])
+        return int(float(parts[0]))
+    except (ValueError, IndexError):
+        return None
 
 
 def read_metrics(run_dir: str | os.PathLike) -> dict[str, list[float]]:
@@ -166,7 +185,7 @@ def plot_curves(run_dir: Path, out: Path) -> Path | None:
 
     cols = read_metrics(run_dir)
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.5))
-    for ax, name in zip(axes, ("avg_reward", "avg_target", "collective_target", "coverage")):
+    for ax, name in zip(axes, ("avg_reward", "avg_target", "collective_target", "coverage"), strict=True):
         ax.plot(cols.get("episode", []), cols.get(name, []))
         ax.set_title(name)
         ax.set_xlabel("episode")

@@ -1,0 +1,18 @@
+# Local-CommNet (paper 6.1, Eq. 24-25): the message is pi_a's last hidden layer h, mean-pooled.
+name: local_commnet
+msg_dim: null                     # null -> hidden_sizes[-1] = 100
+include_self: null                # null -> false: Eq. 25 averages over the neighbours only
+# Network hyperparameters (not given by the paper; ours). Schema: uavcomm.modules.config.AlgorithmConfig.
+hidden_sizes: [128, 100]          # trunk of pi_a; the last width is the published hidden layer h (= msg_dim)
+activation: relu
+encoder: deepset                  # masked Deep-Sets encoder of the observed targets (+ o_B)
+encoder_hidden_sizes: [64, 64]
+code_dim: 64
+gat_dim: 64                       # h, output of the GAT transform F (unused by mean / no_comm)
+scaled_attention: false           # false = plain inner product, Eq. 12
+message_bound: tanh               # squashing of the pi_c output (att_message only)
+message_layout: sender            # sender: ("agents","messages")+neighbours; received: ("agents","received_messages")
+aggregator: null                  # null = from name (mean)
+critic_hidden_sizes: [128, 128]
+critic_gat_dim: null              # null = gat_dim
+default_interaction: random       # actor samples outside a set_interaction_type block

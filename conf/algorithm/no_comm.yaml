@@ -1,0 +1,18 @@
+# No-Comm (paper 6.1, Eq. 23): no messages; pi_a sees only o.
+name: no_comm
+msg_dim: null                     # null -> 0: the env is built with msg_dim=0
+include_self: null
+# Network hyperparameters (not given by the paper; ours). Schema: uavcomm.modules.config.AlgorithmConfig.
+hidden_sizes: [128, 100]          # trunk of pi_a; the last width is the published hidden layer h
+activation: relu
+encoder: deepset                  # masked Deep-Sets encoder of the observed targets (+ o_B)
+encoder_hidden_sizes: [64, 64]
+code_dim: 64
+gat_dim: 64                       # h, output of the GAT transform F (unused by mean / no_comm)
+scaled_attention: false           # false = plain inner product, Eq. 12
+message_bound: tanh               # squashing of the pi_c output (att_message only)
+message_layout: sender            # sender: ("agents","messages")+neighbours; received: ("agents","received_messages")
+aggregator: null                  # null = from name (none)
+critic_hidden_sizes: [128, 128]
+critic_gat_dim: null              # null = gat_dim
+default_interaction: random       # actor samples outside a set_interaction_type block

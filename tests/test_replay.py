@@ -1,0 +1,219 @@
+"""Tests of uavcomm.data.replay: D1 / D2 on one swarm-transition storage (section 5.2.3)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from uavcomm import keys as K
+from uavcomm.data import (
+    AGENT_INDEX,
+    NEXT_ACTION,
+    NEXT_ACTION_VALID,
+    SENDER_MASK,
+    SwarmReplayBuffer,
+)
+from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.modules import gather_senders
+
+N, B, STEPS = 5, 3, 4  # agents, envs, episode length
+
+
+def random_policy(td: TensorDict, env: MultiTargetTrackingEnv, g: torch.Generator) -> TensorDict:
+    shape = (*env.batch_size, env.n)
+    td.set(K.ACTION, torch.randint(0, env.cfg.n_actions, shape, generator=g))
+    td.set(K.MESSAGE, torch.rand((*shape, env.cfg.msg_dim), generator=g) * 2 - 1)
+    return td
+
+
+def make_env(**kw) -> MultiTargetTrackingEnv:
+    base = dict(batch_size=(B,), seed=0, n_uavs=N, n_targets=4, max_steps=STEPS, msg_dim=6, msg_loss_prob=0.3)
+    base.update(kw)
+    return MultiTargetTrackingEnv(**base)
+
+
+def collect(
+    env: MultiTargetTrackingEnv, rb: SwarmReplayBuffer, calls: int, seed: int = 0
+) -> list[TensorDict]:
+    """Step-by-step rollout with auto-reset, writing every step; returns the steps as the env made them."""
+    g = torch.Generator().manual_seed(seed)
+    td = env.reset()
+    steps = []
+    for _ in range(calls):
+        step, td = env.step_and_maybe_reset(random_policy(td, env, g))
+        steps.append(step.clone())
+        rb.extend(step)
+    return steps
+
+
+def test_round_trip_next_messages_and_next_actions():
+    env = make_env()
+    rb = SwarmReplayBuffer(10_000, n_agents=N, batch_size=16, comm_batch_size=8, seed=0)
+    steps = collect(env, rb, calls=9)
+    assert rb.num_transitions == 8 * B and rb.has_pending  # the last step waits for its a_{t+1}
+    assert len(rb) == 8 * B * N
+    rec = torch.stack(steps[:8], 0).reshape(-1)  # write order: call-major, then env
+    nxt = torch.stack(steps[1:9], 0).reshape(-1)  # the step that followed each one (same env)
+    stored = rb.storage.get(torch.arange(rb.num_transitions))
+    # storage = the env data, next messages not stored
+    assert ("next", *K.MESSAGES) not in stored.keys(True)
+    assert torch.equal(stored[K.MESSAGE], rec[K.MESSAGE])
+    assert torch.equal(stored[K.MESSAGES], rec[K.MESSAGES])
+    assert torch.equal(stored[("next", *K.RECEIVED_MASK)], rec[("next", *K.RECEIVED_MASK)])
+    # the env's next messages are the action messages (what the replay rebuilds)
+    assert torch.equal(rec[("next", *K.MESSAGES)], rec[K.MESSAGE])
+    # a_{t+1}: the next action of the same env, unknown exactly where the episode ended
+    done = rec[("next", "done")]
+    assert done.any() and (~done).any()
+    assert torch.equal(stored[NEXT_ACTION_VALID], ~done)
+    keep = ~done.squeeze(-1)
+    assert torch.equal(stored[NEXT_ACTION][keep], nxt[K.ACTION][keep])
+    assert torch.equal(stored[NEXT_ACTION][~keep], torch.zeros_like(nxt[K.ACTION][~keep]))
+
+    # D1: per-agent rows, received sets gathered at sample time
+    d1 = rb.sample_action()
+    assert d1.batch_size == (16,) and d1[K.AGENTS].batch_size == (16, 1)
+    idx, agent = d1["index"], d1[AGENT_INDEX].squeeze(1)
+    src = rec[idx]
+    for t, key_prefix in ((src, ()), (src["next"], ("next",))):
+        nb = t[K.NEIGHBOURS][torch.arange(16), agent]  # [B, K]
+        mask = t[K.RECEIVED_MASK][torch.arange(16), agent]
+        sent = t[K.MESSAGES]  # env's own messages (at t+1: the true next messages)
+        want = gather_senders(sent, t[K.NEIGHBOURS])[torch.arange(16), agent] * mask.unsqueeze(-1)
+        got = d1[(*key_prefix, *K.RECEIVED_MESSAGES)].squeeze(1)
+        assert torch.equal(got, want)
+        assert torch.equal(d1[(*key_prefix, *K.RECEIVED_MASK)].squeeze(1), mask)
+        assert torch.equal(
+            d1[(*key_prefix, *K.OBS_TARGETS)].squeeze(1), t[K.OBS_TARGETS][torch.arange(16), agent]
+        )
+        del nb
+    assert torch.equal(d1[K.ACTION].squeeze(1), src[K.ACTION][torch.arange(16), agent])
+    assert torch.equal(d1[("next", *K.REWARD)].squeeze(1), src[("next", *K.REWARD)][torch.arange(16), agent])
+    assert torch.equal(d1[("next", "terminated")], src[("next", "terminated")])
+    assert K.NEIGHBOURS not in d1.keys(True) and K.MESSAGES not in d1.keys(True)
+
+    # D2: whole swarms with a known a_{t+1}, next messages rebuilt
+    d2 = rb.sample_comm()
+    assert d2.batch_size == (8,) and d2[K.AGENTS].batch_size == (8, N)
+    src = rec[d2["index"]]
+    assert torch.equal(d2[("next", *K.MESSAGES)], src[("next", *K.MESSAGES)])
+    assert d2[NEXT_ACTION_VALID].all()
+    assert torch.equal(d2[NEXT_ACTION], nxt[d2["index"]][K.ACTION])
+    assert torch.equal(d2[SENDER_MASK].sum(-1), torch.ones(8, dtype=torch.long))
+
+
+def test_flush_and_sequence_extend_match_stepwise():
+    g = torch.Generator().manual_seed(1)
+    env = make_env(seed=3)
+    roll = env.rollout(
+        7, lambda td: random_policy(td, env, g), break_when_any_done=False, auto_reset=True
+    )  # [B, T]
+    assert roll.batch_size == (B, 7)
+    a = SwarmReplayBuffer(1000, n_agents=N, seed=0)
+    assert a.extend(roll[:, :3], time_dim=-1) == 2 * B
+    a.extend(roll[:, 3:], time_dim=1)
+    assert a.num_transitions == 6 * B
+    assert a.flush() == B and not a.has_pending and a.num_transitions == 7 * B
+    b = SwarmReplayBuffer(1000, n_agents=N, seed=0)
+    for t in range(7):
+        b.extend(roll[:, t])
+    b.flush()
+    sa = a.storage.get(torch.arange(7 * B))
+    sb = b.storage.get(torch.arange(7 * B))
+    assert (sa == sb).all()
+    # time-major input gives the same data too
+    c = SwarmReplayBuffer(1000, n_agents=N, seed=0)
+    c.extend(roll.transpose(0, 1), time_dim=0)
+    c.flush()
+    assert (c.storage.get(torch.arange(7 * B)) == sa).all()
+    # the flushed steps have no next action; other episode ends neither
+    last = sa[-B:]
+    assert not last[NEXT_ACTION_VALID].any()
+    with pytest.raises(ValueError, match="same envs"):
+        a.extend(roll[:, 0])
+        a.extend(roll[:2, 1])
+
+
+def test_capacity_counts_agent_transitions_and_wraps():
+    env = make_env(batch_size=(1,))
+    rb = SwarmReplayBuffer(23, n_agents=N, batch_size=4, seed=0)  # 23 // 5 = 4 swarm transitions
+    assert rb.max_transitions == 4
+    steps = collect(env, rb, calls=11)
+    assert rb.num_transitions == 4 and len(rb) == 20
+    # the oldest were overwritten: the storage holds the last 4 written steps (calls 6..9), round robin
+    stored = rb.storage.get(torch.arange(4))
+    written = torch.cat(steps[6:10], 0)
+    pos = torch.arange(6, 10) % 4
+    assert torch.equal(stored[K.MESSAGE][pos], written[K.MESSAGE])
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(ValueError, match="capacity"):
+        SwarmReplayBuffer(0, n_agents=5)
+    with pytest.raises(ValueError, match="capacity.*>= n_agents=10"):
+        SwarmReplayBuffer(9, n_agents=10)
+    with pytest.raises(ValueError, match="n_agents"):
+        SwarmReplayBuffer(100, n_agents=0)
+    with pytest.raises(ValueError, match="batch_size"):
+        SwarmReplayBuffer(100, n_agents=5, batch_size=0)
+    with pytest.raises(ValueError, match="comm_sampling"):
+        SwarmReplayBuffer(100, n_agents=5, comm_sampling="all")
+    rb = SwarmReplayBuffer(100, n_agents=5)
+    with pytest.raises(RuntimeError, match="empty"):
+        rb.sample_action()
+    with pytest.raises(KeyError, match="action"):
+        rb.extend(TensorDict({"next": {"done": torch.zeros(1, dtype=torch.bool)}}, []))
+
+
+def test_d2_waits_for_next_action_and_swarm_sampling():
+    env = make_env(batch_size=(2,))
+    rb = SwarmReplayBuffer(1000, n_agents=N, comm_batch_size=7, comm_sampling="swarms", seed=0)
+    collect(env, rb, calls=1)
+    assert rb.num_transitions == 0
+    rb.flush()  # one transition, a_{t+1} unknown
+    with pytest.raises(RuntimeError, match="action_valid"):
+        rb.sample_comm()
+    any_rb = SwarmReplayBuffer(1000, n_agents=N, comm_require_next_action=False, seed=0)
+    collect(env, any_rb, calls=1)
+    any_rb.flush()
+    assert any_rb.sample_comm(3).batch_size == (3,)
+    collect(env, rb, calls=3)
+    d2 = rb.sample_comm()
+    assert d2.batch_size == (2,)  # ceil(7 / 5) swarm transitions ...
+    assert int(d2[SENDER_MASK].sum()) == 7  # ... with exactly B_2 = 7 senders
+    assert d2[NEXT_ACTION_VALID].all()
+
+
+def test_same_seed_same_samples_and_pairs_cover_agents():
+    env = make_env()
+    rbs = [SwarmReplayBuffer(1000, n_agents=N, batch_size=64, seed=s) for s in (5, 5, 6)]
+    for rb in rbs:
+        collect(env, rb, calls=3, seed=0)
+        env.set_seed(0)
+    a, b, c = (rb.sample_action() for rb in rbs)
+    assert (a == b).all() and not torch.equal(a["index"], c["index"])
+    assert torch.equal(rbs[0].sample_comm()["index"], rbs[1].sample_comm()["index"])
+    # (transition, agent) pairs: every agent index occurs; agent rows are not all agent 0
+    many = rbs[0].sample_action(2000)
+    counts = torch.bincount(many[AGENT_INDEX].view(-1), minlength=N)
+    assert (counts > 300).all()
+
+
+def test_paper_scenario_storage_fits_in_1GB():
+    """n = m = 10, d = 100, K = K_T = 10 at the Table 2 capacity of 5 x 10^5 agent transitions."""
+    env = MultiTargetTrackingEnv(seed=0)  # Table 1 / 2 defaults
+    assert (env.n, env.n_slots, env.n_obs, env.cfg.msg_dim) == (10, 10, 10, 100)
+    rb = SwarmReplayBuffer(500_000, n_agents=10, seed=0)
+    assert rb.max_transitions == 50_000
+    g = torch.Generator().manual_seed(0)
+    td = env.reset()
+    for _ in range(2):
+        step, td = env.step_and_maybe_reset(random_policy(td, env, g))
+        rb.extend(step)
+    nbytes = rb.storage_nbytes()  # the storage is allocated for the full capacity at the first write
+    one = rb.storage.get(0)
+    per_transition = sum(t.numel() * t.element_size() for t in one.values(True, True))
+    assert nbytes == per_transition * 50_000
+    assert nbytes <= 1_000_000_000, f"replay storage {nbytes / 1e6:.0f} MB > 1 GB"
+    assert per_transition == 13_884  # documented in uavcomm/data/replay.py

@@ -1,0 +1,467 @@
+r"""Experience replay of section 5.2.3: D1 (action experience) and D2 (communication experience).
+
+Storage layout
+--------------
+Both buffers read **one** ``torchrl.data.LazyTensorStorage`` holding each *swarm*
+transition once (all ``n`` agents inside, keys of :mod:`uavcomm.keys`), per item:
+
+* ``agents/observation/{boundary [n, 6], targets [n, K_T, 4], targets_mask [n, K_T]}``: o_t;
+* ``agents/neighbours [n, K]`` int64, ``agents/received_mask [n, K]``: graph and channel at t;
+* ``agents/messages [n, d]``: m_{t-1} in the sender layout (c_t^i = messages[neighbours[i]]);
+* ``agents/action [n]``, ``agents/message [n, d]``: a_t, m_t;
+* ``next/agents/observation/...``, ``next/agents/{neighbours, received_mask}``: o_{t+1}, its graph;
+* ``next/agents/reward [n, 1]`` (Eq. 9), ``next/{done, terminated, truncated} [1]``;
+* ``next/agents/action [n]``: a_{t+1} for D2 (0 where unknown), ``next/action_valid [1]``.
+
+``neighbours_mask``, ``info``, ``state``, ``metrics`` and the actor's logits / log-prob are
+not kept (``extra_keys`` adds keys).
+
+The next messages ``next/agents/messages`` are **not** stored: they equal the
+transition's own ``agents/message`` (the env delivers at t+1 what was sent at t), and are
+rebuilt at sample time.  Neighbours' messages are never copied into an agent's row: the
+received set c^i = messages[neighbours[i]] is gathered at sample time.  The materialised
+``agents/received_messages`` of a message-*error* env (section 6.5, a test-time
+perturbation) is dropped: its noise cannot be rebuilt, so training data is stored
+failure-free in the sender layout (message *loss* is kept: it is ``received_mask``).
+
+Capacity is counted in **agent** transitions (Table 2: 5 x 10^5): the storage holds
+``capacity // n_agents`` swarm transitions (5 x 10^4 for n = 10).  For the paper scenario
+(n = m = 10, d = 100, K = K_T = 10) one swarm transition is 13 884 bytes, so a full buffer
+is 694.2 MB (see :meth:`SwarmReplayBuffer.storage_nbytes`).
+
+Sampling
+--------
+* **D1** (:meth:`SwarmReplayBuffer.sample_action`): ``batch_size`` (Table 2: 64) i.i.d.
+  uniform *(transition, agent)* pairs (:class:`AgentTransitionSampler`); each pair is
+  gathered into one per-agent row in the **received layout**, ``[B]`` with agents
+  ``[B, 1]``: o^i, c^i = ``received_messages [B, 1, K, d]`` (unreceived slots zero) and
+  ``received_mask``, a^i, r^i, o^{i'}, c^{i'} (from the stored m_t).  That is
+  e_a^i of Algorithm 1 line 10.
+* **D2** (:meth:`SwarmReplayBuffer.sample_comm`): sender experiences need the whole
+  swarm at t and t+1 (all receivers of i, their received sets and a_{t+1}), so D2
+  returns swarm transitions ``[S]`` (sender layout, agents ``[S, n]``) plus
+  ``agents/sender_mask [S, n]`` marking the sampled senders; ``comm_batch_size`` counts
+  senders (B_2 = 64).  ``comm_sampling="pairs"`` (default) draws B_2 i.i.d. (transition,
+  sender) pairs, one swarm row each (S = B_2, one sender per row, like D1);
+  ``"swarms"`` draws S = ceil(B_2 / n) transitions and B_2 of their S n senders (n times
+  less compute per sender, but senders of one time step are correlated).  With
+  ``comm_require_next_action`` only transitions whose a_{t+1} is known are drawn.
+
+D2's next action
+----------------
+:meth:`SwarmReplayBuffer.extend` **holds back** each transition until the next call
+brings the step that follows it: then a_{t+1} is that step's action
+(``next/agents/action``) and ``next/action_valid`` is True.  A transition that ended its
+episode (``next/done``: truncation at ``max_steps`` or termination) is followed by a
+reset, so its a_{t+1} is unknown: it is written with ``action_valid`` False (D1 uses it;
+D2 skips it when the stored action is needed).  :meth:`flush` writes the held-back
+step the same way (e.g. at the end of training).  ``extend`` takes one step ``[*B]``
+(``env.step`` / ``step_and_maybe_reset`` output) or a sequence with its time dimension
+``time_dim`` (``-1`` for ``env.rollout`` or a ``Collector`` batch ``[*B, T]``); consecutive
+calls must continue the same envs.  Transitions are written in chronological order
+(time-major, then env), so the ring buffer overwrites the oldest first.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey, unravel_key
+from torchrl.data import LazyTensorStorage, RoundRobinWriter, TensorDictReplayBuffer
+from torchrl.data.replay_buffers.samplers import Sampler
+from torchrl.data.replay_buffers.storages import Storage
+
+from uavcomm import keys as K
+
+__all__ = [
+    "AGENT_INDEX",
+    "AgentTransitionSampler",
+    "NEXT_ACTION",
+    "NEXT_ACTION_VALID",
+    "SENDER_MASK",
+    "STORED_KEYS",
+    "SwarmReplayBuffer",
+]
+
+#: D1 rows: index of the agent inside its swarm, ``[B, 1]`` int64.
+AGENT_INDEX = (K.AGENTS, "agent_index")
+#: D2 rows: the sampled senders, ``[S, n]`` bool.
+SENDER_MASK = (K.AGENTS, "sender_mask")
+#: a_{t+1}, ``[.., n]`` int64 (0 where unknown).
+NEXT_ACTION = ("next", K.AGENTS, "action")
+#: whether a_{t+1} is known, ``[.., 1]`` bool.
+NEXT_ACTION_VALID = ("next", "action_valid")
+
+_OBS = (K.OBS_BOUNDARY, K.OBS_TARGETS, K.OBS_TARGETS_MASK)
+_GRAPH = (K.NEIGHBOURS, K.RECEIVED_MASK)
+#: what a swarm transition keeps (plus NEXT_ACTION / NEXT_ACTION_VALID added by the writer).
+STORED_KEYS: tuple[NestedKey, ...] = (
+    *_OBS,
+    *_GRAPH,
+    K.MESSAGES,
+    K.ACTION,
+    K.MESSAGE,
+    *(("next", *k) for k in _OBS + _GRAPH),
+    ("next", *K.REWARD),
+    ("next", "done"),
+    ("next", "terminated"),
+    ("next", "truncated"),
+)
+
+COMM_SAMPLING = ("pairs", "swarms")
+
+
+def _check_int(name: str, value: Any, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+# --------------------------------------------------------------------------- sampler
+class AgentTransitionSampler(Sampler):
+    """Uniform (transition, agent) pairs from a storage of swarm transitions.
+
+    ``sample`` returns the transition indices ``[B]`` and ``{"agent_index": [B]}``; every
+    agent transition in the storage has probability ``1 / (len(storage) * n)``.  With
+    ``valid_key`` only transitions whose ``valid_key`` entry is True are drawn.
+
+    Args:
+        n_agents: n, agents per swarm transition.
+        valid_key: optional bool entry ``[1]`` of each stored item restricting the draw.
+    """
+
+    requires_shared_state = False
+
+    def __init__(self, n_agents: int, valid_key: NestedKey | None = None) -> None:
+        self.n_agents = _check_int("n_agents", n_agents)
+        self.valid_key = valid_key
+
+    def _draw(self, storage: Storage, count: int, per_transition: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """``count`` uniform (transition, slot) pairs with ``per_transition`` slots per transition."""
+        length = len(storage)
+        if length == 0:
+            raise RuntimeError("cannot sample from an empty replay buffer")
+        device = getattr(storage, "device", None)
+        device = None if device == "auto" else device
+        if self.valid_key is None:
+            flat = torch.randint(0, length * per_transition, (count,), generator=self._rng, device=device)
+        else:
+            valid = storage.get(slice(0, length)).get(self.valid_key).reshape(length)
+            if not bool(valid.any()):
+                raise RuntimeError(
+                    f"no stored transition has {self.valid_key!r} True yet (D2 needs the next action "
+                    "a_{t+1}; it becomes known one step after a transition is written)"
+                )
+            w = valid.to(torch.float32).repeat_interleave(per_transition)
+            flat = torch.multinomial(w, count, replacement=True, generator=self._rng)
+        return flat // per_transition, flat % per_transition
+
+    def sample(self, storage: Storage, batch_size: int) -> tuple[torch.Tensor, dict]:
+        index, agent = self._draw(storage, batch_size, self.n_agents)
+        return index, {"agent_index": agent}
+
+    def _empty(self) -> None:
+        pass
+
+    def dumps(self, path) -> None:  # stateless
+        pass
+
+    def loads(self, path) -> None:  # stateless
+        pass
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        return
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(n_agents={self.n_agents}, valid_key={self.valid_key!r})"
+
+
+# --------------------------------------------------------------------------- gathering
+def _gather_received(messages: torch.Tensor, neighbours: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``messages [B, n, d]``, one receiver's ``neighbours [B, K]`` and ``mask [B, K]`` -> ``[B, K, d]``.
+
+    Unreceived slots are zero (as the env's materialised ``received_messages``).
+    """
+    b, n, d = messages.shape
+    flat = (neighbours + torch.arange(b, device=neighbours.device).unsqueeze(-1) * n).reshape(-1)
+    rec = messages.reshape(b * n, d).index_select(0, flat).view(*neighbours.shape, d)
+    return rec * mask.unsqueeze(-1).to(rec.dtype)
+
+
+def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
+    """D1 rows: ``swarm`` transitions ``[B]`` (agents ``[B, n]``) and ``agent [B]`` -> per-agent ``[B]``.
+
+    Output keys (agents ``[B, 1]``, received layout): observation, ``received_mask [B, 1, K]``,
+    ``received_messages [B, 1, K, d]``, ``action [B, 1]``, ``agent_index [B, 1]`` at the
+    root; the same observation / received keys and ``reward [B, 1, 1]`` under ``"next"``
+    (c^{i'} gathered from the stored m_t = ``agents/message``); ``next/{done, terminated,
+    truncated} [B, 1]``.
+    """
+    b = swarm.batch_size[0]
+    rows = torch.arange(b, device=agent.device)
+    out = TensorDict({}, batch_size=[b], device=swarm.device)
+
+    def per_agent(td: TensorDictBase, keys: Sequence[NestedKey]) -> TensorDict:
+        agents = td.get(K.AGENTS).select(*(k[1:] for k in keys), strict=False)
+        return agents[rows, agent].unsqueeze(1)  # [B, 1]
+
+    root = per_agent(swarm, (*_OBS, K.RECEIVED_MASK, K.ACTION))
+    nxt = swarm.get("next")
+    nxt_agents = per_agent(nxt, (*_OBS, K.RECEIVED_MASK, K.REWARD, (K.AGENTS, "action")))
+    nb = swarm.get(K.NEIGHBOURS)[rows, agent]  # [B, K]
+    mask = swarm.get(K.RECEIVED_MASK)[rows, agent]
+    nb_next = nxt.get(K.NEIGHBOURS)[rows, agent]
+    mask_next = nxt.get(K.RECEIVED_MASK)[rows, agent]
+    messages = swarm.get(K.MESSAGES, None)
+    if messages is not None:
+        root.set("received_messages", _gather_received(messages, nb, mask).unsqueeze(1))
+        sent = swarm.get(K.MESSAGE, None)
+        if sent is None:  # msg_dim = 0 envs may omit the action message
+            sent = messages.new_zeros(messages.shape)
+        nxt_agents.set("received_messages", _gather_received(sent, nb_next, mask_next).unsqueeze(1))
+    root.set("agent_index", agent.unsqueeze(1))
+    out.set(K.AGENTS, root)
+    out.set(("next", K.AGENTS), nxt_agents)
+    for key in ("done", "terminated", "truncated", "action_valid"):
+        value = nxt.get(key, None)
+        if value is not None:
+            out.set(("next", key), value)
+    for key in ("index",):
+        if key in swarm.keys():
+            out.set(key, swarm.get(key))
+    return out
+
+
+def with_next_messages(swarm: TensorDictBase) -> TensorDictBase:
+    """Rebuild ``next/agents/messages`` (= the transition's ``agents/message``) in place and return it."""
+    sent = swarm.get(K.MESSAGE, None)
+    if sent is None:
+        messages = swarm.get(K.MESSAGES, None)
+        if messages is None:
+            return swarm
+        sent = messages.new_zeros(messages.shape)
+    swarm.set(("next", *K.MESSAGES), sent)
+    return swarm
+
+
+# --------------------------------------------------------------------------- buffer
+class SwarmReplayBuffer:
+    """D1 and D2 of Algorithm 1 on one ``LazyTensorStorage`` of swarm transitions (two samplers).
+
+    Args:
+        capacity: size in **agent** transitions (Table 2: 5 x 10^5), ``>= n_agents``; the
+            storage keeps ``capacity // n_agents`` swarm transitions, oldest overwritten first.
+        n_agents: n, UAVs per swarm.
+
+    Keyword Args:
+        batch_size: D1 batch in agent experiences (Table 2: 64).
+        comm_batch_size: D2 batch in sender experiences (B_2, default 64).
+        comm_sampling: ``"pairs"`` or ``"swarms"`` (see the module docstring).
+        comm_require_next_action: D2 draws only transitions whose a_{t+1} is known (needed by
+            ``CommunicationLoss(next_action="stored")``; ``False`` for ``"sample"``).
+        device: device of the storage and of the samples.
+        seed: seeds the two samplers' generators (same seed -> same samples).
+        extra_keys: more keys to keep per swarm transition (e.g. ``("agents", "logits")``).
+
+    Attributes:
+        storage: the shared ``LazyTensorStorage``.
+        action_buffer: D1, a ``TensorDictReplayBuffer`` with an :class:`AgentTransitionSampler`.
+        comm_buffer: D2, a ``TensorDictReplayBuffer`` on the same storage whose sampler (with
+            ``comm_require_next_action``) only draws transitions with a known a_{t+1}.
+
+    ``len(buffer)`` is the number of stored agent transitions.
+    """
+
+    def __init__(
+        self,
+        capacity: int = 500_000,
+        *,
+        n_agents: int,
+        batch_size: int = 64,
+        comm_batch_size: int = 64,
+        comm_sampling: str = "pairs",
+        comm_require_next_action: bool = True,
+        device: torch.device | str = "cpu",
+        seed: int | None = None,
+        extra_keys: Sequence[NestedKey] = (),
+    ) -> None:
+        self.n_agents = _check_int("n_agents", n_agents)
+        self.capacity = _check_int("capacity", capacity)
+        if self.capacity < self.n_agents:
+            raise ValueError(
+                f"capacity (in agent transitions) must be >= n_agents={self.n_agents} to hold one swarm "
+                f"transition, got {capacity!r}"
+            )
+        self.batch_size = _check_int("batch_size", batch_size)
+        self.comm_batch_size = _check_int("comm_batch_size", comm_batch_size)
+        if comm_sampling not in COMM_SAMPLING:
+            raise ValueError(f"comm_sampling must be one of {COMM_SAMPLING}, got {comm_sampling!r}")
+        self.comm_sampling = comm_sampling
+        self.device = torch.device(device)
+        self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *extra_keys))
+        self.max_transitions = self.capacity // self.n_agents
+        self.storage = LazyTensorStorage(self.max_transitions, device=self.device)
+        if seed is None:
+            seed = int(torch.empty((), dtype=torch.int64).random_().item())
+        self.seed = int(seed)
+        self._gen_action = torch.Generator(device=self.device).manual_seed(self.seed)
+        self._gen_comm = torch.Generator(device=self.device).manual_seed(self.seed + 1)
+        self.action_buffer = TensorDictReplayBuffer(
+            storage=self.storage,
+            sampler=AgentTransitionSampler(self.n_agents),
+            writer=RoundRobinWriter(),  # (the TensorDict writer would also store an "index" entry)
+            generator=self._gen_action,
+        )
+        self.comm_buffer = TensorDictReplayBuffer(
+            storage=self.storage,
+            sampler=AgentTransitionSampler(
+                self.n_agents, valid_key=NEXT_ACTION_VALID if comm_require_next_action else None
+            ),
+            writer=RoundRobinWriter(),  # never used: every write goes through action_buffer
+            generator=self._gen_comm,
+        )
+        self._pending: TensorDictBase | None = None
+
+    # ------------------------------------------------------------------ sizes
+    def __len__(self) -> int:
+        """Stored agent transitions."""
+        return len(self.storage) * self.n_agents
+
+    @property
+    def num_transitions(self) -> int:
+        """Stored swarm transitions."""
+        return len(self.storage)
+
+    @property
+    def has_pending(self) -> bool:
+        """Whether a step is held back waiting for its a_{t+1}."""
+        return self._pending is not None
+
+    def storage_nbytes(self) -> int:
+        """Bytes allocated by the storage (the full capacity, allocated at the first write); 0 before."""
+        if not self.storage.initialized:
+            return 0
+        data = self.storage._storage  # the allocated [max_transitions] TensorDict
+        return int(sum(t.numel() * t.element_size() for t in data.values(True, True)))
+
+    # ------------------------------------------------------------------ writing
+    def _select(self, td: TensorDictBase) -> TensorDictBase:
+        out = td.select(*self.keys, strict=False)
+        missing = [k for k in (K.ACTION, ("next", *K.REWARD), ("next", "done")) if k not in out.keys(True)]
+        if missing:
+            raise KeyError(f"replay transitions need the keys {missing} (an env step with its 'next')")
+        return out
+
+    def _write(self, td: TensorDictBase) -> None:
+        """Write ``[*B, T]`` (time last) in chronological order: time-major, then env."""
+        nd = td.batch_dims
+        if nd > 1:
+            td = td.permute(nd - 1, *range(nd - 1)).contiguous()
+        flat = td.reshape(-1)
+        if flat.numel():
+            self.action_buffer.extend(flat.to(self.device))
+
+    def extend(self, td: TensorDictBase, *, time_dim: int | None = None) -> int:
+        """Add transitions; returns how many swarm transitions were written to the storage now.
+
+        Args:
+            td: one step ``[*B]`` with ``"next"`` (``time_dim=None``), or a sequence with the
+                time dimension ``time_dim`` (e.g. ``-1`` for ``env.rollout`` / collector batches).
+
+        Each step is held back until the following one arrives (its action is a_{t+1});
+        steps with ``next/done`` never get one (see the module docstring).
+        """
+        seq = self._select(td)
+        if time_dim is None:
+            seq = seq.unsqueeze(-1)
+        else:
+            if not -seq.batch_dims <= time_dim < seq.batch_dims:
+                raise ValueError(f"time_dim must be in [-{seq.batch_dims}, {seq.batch_dims}), got {time_dim}")
+            seq = seq.transpose(time_dim % seq.batch_dims, seq.batch_dims - 1) if seq.batch_dims > 1 else seq
+        if self._pending is not None:
+            if self._pending.batch_size != seq.batch_size[:-1]:
+                raise ValueError(
+                    f"extend() got env batch {tuple(seq.batch_size[:-1])} after "
+                    f"{tuple(self._pending.batch_size)}: consecutive calls must continue the same envs "
+                    "(call flush() first)"
+                )
+            seq = torch.cat([self._pending.unsqueeze(-1).to(seq.device), seq], dim=-1)
+        if seq.shape[-1] > 1:
+            head, follow = seq[..., :-1], seq[..., 1:]
+            valid = ~head.get(("next", "done")).bool()  # [*B, T-1, 1]
+            a_next = follow.get(K.ACTION)
+            head = head.clone(False)
+            head.set(NEXT_ACTION, torch.where(valid, a_next, torch.zeros_like(a_next)))
+            head.set(NEXT_ACTION_VALID, valid)
+            self._write(head)
+            written = head.numel()
+        else:
+            written = 0
+        self._pending = seq[..., -1]
+        return written
+
+    def flush(self) -> int:
+        """Write the held-back step with an unknown a_{t+1}; returns the swarm transitions written."""
+        if self._pending is None:
+            return 0
+        last = self._pending.clone(False)
+        self._pending = None
+        a = last.get(K.ACTION)
+        last.set(NEXT_ACTION, torch.zeros_like(a))
+        last.set(NEXT_ACTION_VALID, torch.zeros_like(last.get(("next", "done")), dtype=torch.bool))
+        self._write(last.unsqueeze(-1))
+        return last.numel()
+
+    def empty(self) -> None:
+        """Drop everything (storage and the held-back step)."""
+        self.action_buffer.empty()
+        self._pending = None
+
+    # ------------------------------------------------------------------ sampling
+    def sample_action(self, batch_size: int | None = None) -> TensorDict:
+        """D1: ``batch_size`` i.i.d. (transition, agent) experiences as rows ``[B]`` (agents ``[B, 1]``).
+
+        Received layout; see :func:`agent_rows` for the keys.
+        """
+        b = self.batch_size if batch_size is None else _check_int("batch_size", batch_size)
+        swarm, info = self.action_buffer.sample(b, return_info=True)
+        agent = torch.as_tensor(info["agent_index"], device=swarm.device)
+        return agent_rows(swarm, agent)
+
+    def sample_comm(self, batch_size: int | None = None) -> TensorDict:
+        """D2: swarm transitions ``[S]`` (agents ``[S, n]``, sender layout), ``batch_size`` senders marked.
+
+        Adds ``next/agents/messages`` (rebuilt from ``agents/message``) and
+        ``agents/sender_mask [S, n]``.  With ``comm_require_next_action`` only transitions
+        with a known a_{t+1} are drawn.
+        """
+        b = self.comm_batch_size if batch_size is None else _check_int("batch_size", batch_size)
+        n = self.n_agents
+        if self.comm_sampling == "pairs":
+            swarm, info = self.comm_buffer.sample(b, return_info=True)
+            sender = torch.as_tensor(info["agent_index"], device=swarm.device)
+            mask = torch.zeros(b, n, dtype=torch.bool, device=swarm.device)
+            mask[torch.arange(b, device=swarm.device), sender] = True
+        else:
+            s = math.ceil(b / n)
+            swarm = self.comm_buffer.sample(s)
+            order = torch.randperm(s * n, generator=self._gen_comm, device=self.device)[:b]
+            mask = torch.zeros(s * n, dtype=torch.bool, device=self.device)
+            mask[order] = True
+            mask = mask.view(s, n).to(swarm.device)
+        swarm.set(SENDER_MASK, mask)
+        return with_next_messages(swarm)
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(capacity={self.capacity} agent transitions = "
+            f"{self.max_transitions} swarm transitions of n={self.n_agents}, stored={len(self)}, "
+            f"device={self.device})"
+        )

@@ -1,0 +1,214 @@
+"""The learner of Algorithm 1: networks, losses, optimisers, replay, one update.
+
+One :meth:`Learner.update` is lines 13–19 of Algorithm 1:
+
+* sample B_1 agent experiences from D1 and minimise L_Q (Eq. 17, 18) with the
+  critic's optimiser, while the actor ascends δ·∇log π_a (Eq. 20) with its
+  own optimiser (δ is detached, so neither loss reaches the other network);
+* step the target updater (soft update every ``target_update_interval``
+  updates, line 15);
+* Att-Message only: sample B_2 sender experiences from D2 and ascend Eq. 22
+  with π_c's optimiser, π_a and Q frozen.
+
+The baselines use the same action loss; their messages (hidden layers) are
+stored inputs (section 6.1).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import InteractionType, set_interaction_type
+
+from uavcomm.config import TrainConfig
+from uavcomm.data import SwarmReplayBuffer
+from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.modules import AlgorithmModules, build_algorithm
+from uavcomm.objectives import ActionValueLoss, CommunicationLoss
+from uavcomm.utils.checkpoint import atomic_replace_dir
+
+REPLAY_DIR = "replay"
+
+
+class NonFiniteLossError(RuntimeError):
+    """A loss became NaN or infinite; training stops and keeps the last good checkpoint."""
+
+
+class Learner:
+    """Networks, losses, optimisers and replay of one training run.
+
+    Args:
+        cfg: the run's :class:`TrainConfig`.
+        env: the (batched) environment, for the sizes.
+    """
+
+    def __init__(self, cfg: TrainConfig, env: MultiTargetTrackingEnv) -> None:
+        self.cfg = cfg
+        device = torch.device(cfg.device)
+        self.modules: AlgorithmModules = build_algorithm(
+            cfg.algorithm,
+            n_actions=env.cfg.n_actions,
+            max_obs_targets=env.n_obs,
+            device=device,
+            seed=cfg.seed,
+        )
+        m = self.modules
+        self.action_loss = ActionValueLoss.from_modules(
+            m,
+            gamma=cfg.gamma,
+            target=cfg.td_target,
+            target_update_rate=cfg.target_tau,
+            target_update_interval=cfg.target_update_interval,
+        )
+        self.target_updater = self.action_loss.make_target_updater()
+        self.comm_loss = (
+            CommunicationLoss.from_modules(m, next_action=cfg.comm_next_action)
+            if m.comm_net is not None
+            else None
+        )
+        self.optim_critic = torch.optim.Adam(m.q_net.parameters(), lr=cfg.lr_critic)
+        self.optim_actor = torch.optim.Adam(m.action_net.parameters(), lr=cfg.lr_actor)
+        self.optim_comm = (
+            torch.optim.Adam(m.comm_net.parameters(), lr=cfg.lr_comm) if m.comm_net is not None else None
+        )
+        self.replay = SwarmReplayBuffer(
+            cfg.buffer_size,
+            n_agents=env.n,
+            batch_size=cfg.batch_size,
+            comm_batch_size=cfg.batch_size,
+            comm_require_next_action=self.comm_loss is not None and cfg.comm_next_action == "stored",
+            device=device,
+            seed=cfg.seed,
+        )
+        self.updates = 0
+
+    # ------------------------------------------------------------------ acting
+    @torch.no_grad()
+    def act(self, td: TensorDictBase) -> TensorDictBase:
+        """π_c then π_a with sampled actions (exploration), written into ``td``."""
+        with set_interaction_type(InteractionType.RANDOM):
+            return self.modules.policy(td)
+
+    def store(self, td: TensorDictBase) -> None:
+        """Push the swarm transitions of one vectorised step into D1/D2 (lines 10–11)."""
+        self.replay.extend(td)
+
+    # ------------------------------------------------------------------ learning
+    def _step(self, loss: torch.Tensor, name: str, optim: torch.optim.Optimizer) -> None:
+        params = [p for g in optim.param_groups for p in g["params"]]
+        if self.cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(params, self.cfg.grad_clip)
+        optim.step()
+
+    @staticmethod
+    def _check(losses: dict[str, torch.Tensor], update: int) -> None:
+        for name, value in losses.items():
+            if not math.isfinite(float(value.detach())):
+                raise NonFiniteLossError(
+                    f"{name} is {float(value.detach())} at update {update}: training stopped; the last good "
+                    "checkpoint is kept (lower the learning rates or enable grad_clip)"
+                )
+
+    def update(self) -> dict[str, float] | None:
+        """One gradient update of Algorithm 1 (lines 13–19); ``None`` during warm-up."""
+        if len(self.replay) < max(self.cfg.warmup_agent_steps, self.cfg.batch_size):
+            return None
+        batch = self.replay.sample_action()
+        out = self.action_loss(batch)
+        losses = {"loss_qvalue": out["loss_qvalue"], "loss_actor": out["loss_actor"]}
+        self._check(losses, self.updates)
+        self.optim_critic.zero_grad(set_to_none=True)
+        self.optim_actor.zero_grad(set_to_none=True)
+        (out["loss_qvalue"] + out["loss_actor"]).backward()  # disjoint parameters: δ is detached
+        self._step(out["loss_qvalue"], "critic", self.optim_critic)
+        self._step(out["loss_actor"], "actor", self.optim_actor)
+        self.target_updater.step()
+        result = {
+            "loss_qvalue": float(out["loss_qvalue"]),
+            "loss_actor": float(out["loss_actor"]),
+            "td_error_abs": float(out["td_error_abs"]),
+            "entropy": float(out["entropy"]),
+        }
+        if self.comm_loss is not None:
+            comm = self.comm_loss(self.replay.sample_comm())
+            self._check({"loss_communication": comm["loss_communication"]}, self.updates)
+            self.optim_comm.zero_grad(set_to_none=True)
+            comm["loss_communication"].backward()
+            self._step(comm["loss_communication"], "comm", self.optim_comm)
+            result["loss_communication"] = float(comm["loss_communication"])
+        self.updates += 1
+        return result
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict:
+        """Everything but the replay contents (see :meth:`save_replay`)."""
+        m = self.modules
+        return {
+            "action_net": m.action_net.state_dict(),
+            "comm_net": m.comm_net.state_dict() if m.comm_net is not None else {},
+            "q_net": m.q_net.state_dict(),
+            "action_loss": self.action_loss.state_dict(),
+            "target_updater": self.target_updater.state_dict(),
+            "optim_critic": self.optim_critic.state_dict(),
+            "optim_actor": self.optim_actor.state_dict(),
+            "optim_comm": self.optim_comm.state_dict() if self.optim_comm is not None else {},
+            "replay_rng": [self.replay._gen_action.get_state(), self.replay._gen_comm.get_state()],
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict, run_dir: str | Path | None = None) -> None:
+        m = self.modules
+        m.action_net.load_state_dict(state["action_net"])
+        if m.comm_net is not None:
+            m.comm_net.load_state_dict(state["comm_net"])
+        m.q_net.load_state_dict(state["q_net"])
+        self.action_loss.load_state_dict(state["action_loss"])
+        self.target_updater.load_state_dict(state["target_updater"])
+        self.optim_critic.load_state_dict(state["optim_critic"])
+        self.optim_actor.load_state_dict(state["optim_actor"])
+        if self.optim_comm is not None:
+            self.optim_comm.load_state_dict(state["optim_comm"])
+        self.replay._gen_action.set_state(state["replay_rng"][0])
+        self.replay._gen_comm.set_state(state["replay_rng"][1])
+        self.updates = int(state["updates"])
+        if run_dir is not None:
+            self.load_replay(run_dir)
+
+    def save_replay(self, run_dir: str | Path) -> None:
+        """Write the replay storage to ``<run>/replay`` atomically (when ``checkpoint_replay``)."""
+        if not self.cfg.checkpoint_replay or not self.replay.storage.initialized:
+            return
+        run_dir = Path(run_dir)
+        tmp = run_dir / (REPLAY_DIR + ".tmp")
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir()
+        length = len(self.replay.storage)
+        data = self.replay.storage.get(slice(0, length))
+        writer = self.replay.action_buffer._writer
+        torch.save(
+            {"data": data.to_dict(), "length": length, "cursor": int(writer._cursor)},
+            tmp / "storage.pt",
+        )
+        pending = self.replay._pending
+        if pending is not None:
+            torch.save(pending.to_dict(), tmp / "pending.pt")
+        atomic_replace_dir(tmp, run_dir / REPLAY_DIR)
+
+    def load_replay(self, run_dir: str | Path) -> None:
+        path = Path(run_dir) / REPLAY_DIR / "storage.pt"
+        if not self.cfg.checkpoint_replay or not path.is_file():
+            return
+        saved = torch.load(path, map_location=self.cfg.device, weights_only=True)
+        data = TensorDict(saved["data"], batch_size=[saved["length"]])
+        self.replay.empty()
+        self.replay.action_buffer.extend(data)
+        self.replay.action_buffer._writer._cursor = saved["cursor"]
+        pending = Path(run_dir) / REPLAY_DIR / "pending.pt"
+        if pending.is_file():
+            p = torch.load(pending, map_location=self.cfg.device, weights_only=True)
+            self.replay._pending = TensorDict(p, batch_size=[self.cfg.num_envs])

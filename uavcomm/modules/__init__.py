@@ -1,0 +1,78 @@
+"""Policy and value networks of uavcomm (paper section 5.1, 5.2.1 and the section-6.1 baselines).
+
+* :mod:`uavcomm.modules.gat`       GAT (Eq. 12-14) and mean (Eq. 25) aggregation, slot variants (Eq. 22).
+* :mod:`uavcomm.modules.encoders`  permutation-invariant observation encoder (registry).
+* :mod:`uavcomm.modules.networks`  ActionNet (Eq. 16/23), CommNet (Eq. 15), QNet (5.2.1).
+* :mod:`uavcomm.modules.config`    AlgorithmConfig: no_comm / local_commnet / att_hidden / att_message.
+* :mod:`uavcomm.modules.builder`   TensorDict wrappers and :func:`build_algorithm`.
+
+Nothing in this package imports :mod:`uavcomm.envs`; the only contract with the
+environment is the key layout of :mod:`uavcomm.keys`.
+"""
+
+from uavcomm.modules.builder import (
+    ACTION_LOG_PROB,
+    ACTION_LOGITS,
+    ACTION_VALUE,
+    CHOSEN_ACTION_VALUE,
+    AlgorithmModules,
+    ChosenActionValue,
+    ModuleKeys,
+    build_algorithm,
+    make_actor,
+    make_chosen_qvalue,
+    make_communicator,
+    make_qvalue,
+)
+from uavcomm.modules.config import ALGORITHMS, AlgorithmConfig, env_msg_dim, env_overrides
+from uavcomm.modules.encoders import ENCODERS, FlatEncoder, SetEncoder, make_encoder, register_encoder
+from uavcomm.modules.gat import (
+    GATAggregator,
+    MeanAggregator,
+    aggregate_slot_variants,
+    gather_senders,
+    masked_attention,
+    masked_mean,
+    mean_slot_variants,
+)
+from uavcomm.modules.layers import ACTIVATIONS, ConcatLinear, make_activation, mlp
+from uavcomm.modules.networks import ActionNet, AgentNet, CommNet, QNet
+
+__all__ = [
+    "ACTION_LOGITS",
+    "ACTION_LOG_PROB",
+    "ACTION_VALUE",
+    "ACTIVATIONS",
+    "ALGORITHMS",
+    "ActionNet",
+    "AgentNet",
+    "AlgorithmConfig",
+    "AlgorithmModules",
+    "CHOSEN_ACTION_VALUE",
+    "ChosenActionValue",
+    "CommNet",
+    "ConcatLinear",
+    "ENCODERS",
+    "FlatEncoder",
+    "GATAggregator",
+    "MeanAggregator",
+    "ModuleKeys",
+    "QNet",
+    "SetEncoder",
+    "aggregate_slot_variants",
+    "build_algorithm",
+    "env_msg_dim",
+    "env_overrides",
+    "gather_senders",
+    "make_activation",
+    "make_actor",
+    "make_chosen_qvalue",
+    "make_communicator",
+    "make_encoder",
+    "make_qvalue",
+    "masked_attention",
+    "masked_mean",
+    "mean_slot_variants",
+    "mlp",
+    "register_encoder",
+]

@@ -1,0 +1,307 @@
+"""TensorDict wrappers of the networks, and :func:`build_algorithm`, which assembles one algorithm.
+
+Every wrapper takes its keys from a :class:`ModuleKeys` (defaults: :mod:`uavcomm.keys`
+plus the module-only keys below), so the same networks run on another
+environment by passing other keys.  Nothing here imports :mod:`uavcomm.envs`.
+
+Keys written by the modules (not emitted by the environment):
+
+* :data:`ACTION_LOGITS`        ``("agents", "logits")``              ``[*B, n, N_a]``
+* :data:`ACTION_LOG_PROB`      ``("agents", "action_log_prob")``     ``[*B, n]``
+* :data:`ACTION_VALUE`         ``("agents", "action_value")``        ``[*B, n, N_a]``
+* :data:`CHOSEN_ACTION_VALUE`  ``("agents", "chosen_action_value")`` ``[*B, n, 1]``
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from contextlib import nullcontext
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
+from tensordict.utils import NestedKey
+from torch import nn
+from torchrl.modules import ProbabilisticActor
+
+from uavcomm import keys as K
+from uavcomm.modules.config import AlgorithmConfig
+from uavcomm.modules.encoders import make_encoder
+from uavcomm.modules.gat import GATAggregator, MeanAggregator
+from uavcomm.modules.networks import ActionNet, AgentNet, CommNet, QNet
+
+__all__ = [
+    "ACTION_LOGITS",
+    "ACTION_LOG_PROB",
+    "ACTION_VALUE",
+    "CHOSEN_ACTION_VALUE",
+    "AlgorithmModules",
+    "ChosenActionValue",
+    "ModuleKeys",
+    "build_algorithm",
+    "make_actor",
+    "make_chosen_qvalue",
+    "make_communicator",
+    "make_qvalue",
+]
+
+ACTION_LOGITS = (K.AGENTS, "logits")
+ACTION_LOG_PROB = (K.AGENTS, "action_log_prob")
+ACTION_VALUE = (K.AGENTS, "action_value")
+CHOSEN_ACTION_VALUE = (K.AGENTS, "chosen_action_value")
+
+
+@dataclass(frozen=True)
+class ModuleKeys:
+    """Every tensordict key the modules read or write."""
+
+    boundary: NestedKey = K.OBS_BOUNDARY
+    targets: NestedKey = K.OBS_TARGETS
+    targets_mask: NestedKey = K.OBS_TARGETS_MASK
+    messages: NestedKey = K.MESSAGES
+    neighbours: NestedKey = K.NEIGHBOURS
+    received_mask: NestedKey = K.RECEIVED_MASK
+    received_messages: NestedKey = K.RECEIVED_MESSAGES
+    action: NestedKey = K.ACTION
+    message: NestedKey = K.MESSAGE
+    logits: NestedKey = ACTION_LOGITS
+    log_prob: NestedKey = ACTION_LOG_PROB
+    action_value: NestedKey = ACTION_VALUE
+    chosen_action_value: NestedKey = CHOSEN_ACTION_VALUE
+
+    def observation_keys(self) -> list[NestedKey]:
+        """``[boundary, targets, targets_mask]``."""
+        return [self.boundary, self.targets, self.targets_mask]
+
+    def message_keys(self, layout: str) -> list[NestedKey]:
+        """Sender layout: ``[messages, received_mask, neighbours]``.
+
+        Received layout: ``[received_messages, received_mask]``.
+        """
+        if layout == "sender":
+            return [self.messages, self.received_mask, self.neighbours]
+        if layout == "received":
+            return [self.received_messages, self.received_mask]
+        raise ValueError(f"layout must be 'sender' or 'received', got {layout!r}")
+
+    def input_keys(self, net: AgentNet, layout: str) -> list[NestedKey]:
+        """The in_keys of ``net``: observation, plus messages when it has an aggregator."""
+        return self.observation_keys() + (self.message_keys(layout) if net.uses_messages else [])
+
+
+def make_actor(
+    net: ActionNet,
+    *,
+    layout: str = "sender",
+    keys: ModuleKeys | None = None,
+    default_interaction: str = "random",
+    spec: Any = None,
+) -> ProbabilisticActor:
+    """pi_a as a ``ProbabilisticActor`` over ``torch.distributions.Categorical``.
+
+    Reads the observation (and messages), writes ``keys.logits``, ``keys.action``
+    (int64 ``[*B, n]``) and ``keys.log_prob`` (``[*B, n]``); with
+    ``net.publish_hidden`` also ``keys.message`` (the hidden layer, Eq. 24/26).
+    Under ``set_interaction_type(InteractionType.DETERMINISTIC)`` the action is
+    the argmax of the logits (Categorical's mode).
+    """
+    keys = keys or ModuleKeys()
+    out_keys = [keys.logits] + ([keys.message] if net.publish_hidden else [])
+    module = TensorDictModule(net, in_keys=keys.input_keys(net, layout), out_keys=out_keys)
+    return ProbabilisticActor(
+        module,
+        in_keys=[keys.logits],
+        out_keys=[keys.action],
+        spec=spec,
+        distribution_class=torch.distributions.Categorical,
+        return_log_prob=True,
+        log_prob_key=keys.log_prob,
+        default_interaction_type=InteractionType(default_interaction),
+    )
+
+
+def make_communicator(
+    net: CommNet, *, layout: str = "sender", keys: ModuleKeys | None = None
+) -> TensorDictModule:
+    """pi_c (Eq. 15) as a ``TensorDictModule`` writing ``keys.message`` ``[*B, n, d]``."""
+    keys = keys or ModuleKeys()
+    return TensorDictModule(net, in_keys=keys.input_keys(net, layout), out_keys=[keys.message])
+
+
+def make_qvalue(net: QNet, *, layout: str = "sender", keys: ModuleKeys | None = None) -> TensorDictModule:
+    """Q(o, c, .) as a ``TensorDictModule`` writing ``keys.action_value`` ``[*B, n, N_a]``.
+
+    Needs no action; see :func:`make_chosen_qvalue` for Q(o, c, a).
+    """
+    keys = keys or ModuleKeys()
+    return TensorDictModule(net, in_keys=keys.input_keys(net, layout), out_keys=[keys.action_value])
+
+
+class ChosenActionValue(nn.Module):
+    """``Q [*B, n, N_a], a [*B, n] -> Q(o, c, a) [*B, n, 1]``."""
+
+    def forward(self, action_value: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return QNet.chosen(action_value, action)
+
+
+def make_chosen_qvalue(qvalue: TensorDictModule, *, keys: ModuleKeys | None = None) -> TensorDictSequential:
+    """``qvalue`` followed by the gather of the taken action: also writes ``keys.chosen_action_value``."""
+    keys = keys or ModuleKeys()
+    gather = TensorDictModule(
+        ChosenActionValue(), in_keys=[keys.action_value, keys.action], out_keys=[keys.chosen_action_value]
+    )
+    return TensorDictSequential(qvalue, gather)
+
+
+@dataclass
+class AlgorithmModules:
+    """Everything :func:`build_algorithm` makes; the tensordict modules wrap (share) the raw nets.
+
+    Attributes:
+        config: the validated :class:`AlgorithmConfig`.
+        keys: the keys used by all wrappers.
+        msg_dim: the message dimension the env must use (0 for no_comm).
+        actor: pi_a ``ProbabilisticActor`` (also writes the message for hidden-layer baselines).
+        communicator: pi_c ``TensorDictModule`` (att_message) or ``None``.
+        qvalue: Q ``TensorDictModule`` writing ``action_value``.
+        chosen_qvalue: ``qvalue`` + gather writing ``chosen_action_value`` (needs ``action``).
+        policy: ``TensorDictSequential`` for collection: communicator (if any) then actor;
+            writes ``action`` and, when ``msg_dim > 0``, ``message``.
+        action_net / comm_net / q_net: the raw networks (decomposed API for the losses).
+    """
+
+    config: AlgorithmConfig
+    keys: ModuleKeys
+    msg_dim: int
+    actor: ProbabilisticActor
+    communicator: TensorDictModule | None
+    qvalue: TensorDictModule
+    chosen_qvalue: TensorDictSequential
+    policy: TensorDictSequential
+    action_net: ActionNet
+    comm_net: CommNet | None
+    q_net: QNet
+
+    def nets(self) -> Iterator[nn.Module]:
+        yield self.action_net
+        if self.comm_net is not None:
+            yield self.comm_net
+        yield self.q_net
+
+    def to(self, device: torch.device | str) -> AlgorithmModules:
+        """Move every network (and so every wrapper) to ``device`` in place; returns ``self``."""
+        for net in self.nets():
+            net.to(device)
+        return self
+
+
+def _make_aggregator(kind: str, msg_dim: int, gat_dim: int, cfg: AlgorithmConfig) -> nn.Module | None:
+    if kind == "none":
+        return None
+    if kind == "mean":
+        return MeanAggregator(msg_dim, include_self=cfg.resolved_include_self())
+    scale = gat_dim**-0.5 if cfg.scaled_attention else 1.0
+    return GATAggregator(msg_dim, gat_dim, include_self=cfg.resolved_include_self(), scale=scale)
+
+
+def build_algorithm(
+    alg_cfg: AlgorithmConfig | Mapping[str, Any],
+    n_actions: int = 7,
+    *,
+    boundary_dim: int = 6,
+    target_dim: int = 4,
+    max_obs_targets: int | None = None,
+    device: torch.device | str | None = None,
+    keys: ModuleKeys | None = None,
+    seed: int | None = None,
+    action_spec: Any = None,
+) -> AlgorithmModules:
+    """Build pi_a, pi_c (att_message only) and Q for one of the four algorithms.
+
+    Args:
+        alg_cfg: an :class:`AlgorithmConfig`, a dict or a DictConfig (e.g. ``conf/algorithm/*.yaml``).
+        n_actions: N_a (``TrackingConfig.n_actions``).
+        boundary_dim / target_dim: widths of o_B and of one o_T entry.
+        max_obs_targets: K_T; only the ``"flat"`` encoder needs it.
+        device: where the parameters go (initialised on CPU first, so the numbers
+            do not depend on the device).
+        keys: tensordict keys (default: :mod:`uavcomm.keys`).
+        seed: if given, parameters are initialised under ``torch.manual_seed(seed)``
+            without touching the global RNG state.
+        action_spec: optional spec passed to the ``ProbabilisticActor``.
+
+    The environment must be built with ``msg_dim = result.msg_dim`` (see
+    :func:`uavcomm.modules.config.env_msg_dim`).
+    """
+    cfg = AlgorithmConfig.from_any(alg_cfg)
+    keys = keys or ModuleKeys()
+    msg_dim = cfg.resolved_msg_dim()
+    layout = cfg.message_layout
+    kind = cfg.aggregator_kind
+
+    def encoder() -> nn.Module:
+        return make_encoder(
+            cfg.encoder,
+            boundary_dim=boundary_dim,
+            target_dim=target_dim,
+            max_targets=max_obs_targets,
+            out_dim=cfg.code_dim,
+            hidden_sizes=cfg.encoder_hidden_sizes,
+            activation=cfg.activation,
+        )
+
+    rng = torch.random.fork_rng(devices=[]) if seed is not None else nullcontext()
+    with rng:
+        if seed is not None:
+            torch.manual_seed(seed)
+        action_net = ActionNet(
+            encoder(),
+            _make_aggregator(kind, msg_dim, cfg.gat_dim, cfg),
+            n_actions,
+            cfg.hidden_sizes,
+            cfg.activation,
+            publish_hidden=cfg.publishes_hidden,
+        )
+        comm_net = None
+        if cfg.has_communicator:
+            comm_net = CommNet(
+                encoder(),
+                _make_aggregator(kind, msg_dim, cfg.gat_dim, cfg),
+                msg_dim,
+                cfg.hidden_sizes,
+                cfg.activation,
+                bound=cfg.message_bound,
+            )
+        q_net = QNet(
+            encoder(),
+            _make_aggregator(kind, msg_dim, cfg.resolved_critic_gat_dim(), cfg),
+            n_actions,
+            cfg.critic_hidden_sizes,
+            cfg.activation,
+        )
+    if device is not None:
+        for net in (action_net, comm_net, q_net):
+            if net is not None:
+                net.to(device)
+
+    actor = make_actor(
+        action_net, layout=layout, keys=keys, default_interaction=cfg.default_interaction, spec=action_spec
+    )
+    communicator = make_communicator(comm_net, layout=layout, keys=keys) if comm_net is not None else None
+    qvalue = make_qvalue(q_net, layout=layout, keys=keys)
+    chosen_qvalue = make_chosen_qvalue(qvalue, keys=keys)
+    policy = TensorDictSequential(*([communicator] if communicator is not None else []), actor)
+    return AlgorithmModules(
+        config=cfg,
+        keys=keys,
+        msg_dim=msg_dim,
+        actor=actor,
+        communicator=communicator,
+        qvalue=qvalue,
+        chosen_qvalue=chosen_qvalue,
+        policy=policy,
+        action_net=action_net,
+        comm_net=comm_net,
+        q_net=q_net,
+    )

@@ -1,0 +1,246 @@
+"""The three per-UAV networks: action policy pi_a (Eq. 16), communication policy pi_c (Eq. 15), Q (5.2.1).
+
+All three have the same structure and the same decomposed API, which the
+losses (Eq. 17-22) use directly:
+
+* ``encode(boundary, targets, targets_mask) -> code [*B, n, e]`` (own encoder),
+* ``aggregator``: a :class:`~uavcomm.modules.gat.GATAggregator`,
+  :class:`~uavcomm.modules.gat.MeanAggregator` or ``None`` (No-Comm),
+* ``aggregate(messages, received_mask, neighbours=None) -> [*B, n, h] | None``
+  (sender layout with ``neighbours``, received layout without),
+* ``head(code, aggregated) -> output``: code and aggregate may have different
+  broadcastable leading shapes (``code[..., None, :]`` with ``[*B, n, K, h]``
+  slot variants gives ``[*B, n, K, ...]``; the code's share of the first
+  layer is computed once),
+* ``forward(boundary, targets, targets_mask, messages=None, received_mask=None,
+  neighbours=None)`` on the raw tensors (positional order = the
+  TensorDictModule in_keys built in :mod:`uavcomm.modules.builder`),
+* ``forward_slot_variants(boundary, targets, targets_mask, messages,
+  new_messages, received_mask, neighbours=None) -> [*B, n, K, ...]``: the output
+  of every receiver for every slot k when only slot k's message is replaced
+  by ``new_messages`` of its sender (the ``(c^{j/i}_{t+1}, m^i_t)`` inputs of
+  Eq. 21-22).
+
+The networks never read tensordicts and never import the environment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor, nn
+
+from uavcomm.modules.layers import ConcatLinear, make_activation, mlp
+
+__all__ = ["ActionNet", "AgentNet", "CommNet", "QNet", "MESSAGE_BOUNDS"]
+
+#: output squashing of pi_c; "tanh" bounds every component to (-1, 1).
+MESSAGE_BOUNDS = ("tanh", "none")
+
+
+class _Trunk(nn.Module):
+    """``ConcatLinear(code, aggregated) -> act -> (Linear -> act)*``: ``-> [..., hidden_sizes[-1]]``."""
+
+    def __init__(self, code_dim: int, agg_dim: int, hidden_sizes: Sequence[int], activation: str) -> None:
+        super().__init__()
+        if not hidden_sizes:
+            raise ValueError("hidden_sizes must have at least one layer")
+        self.has_agg = agg_dim > 0
+        self.first = ConcatLinear((code_dim, agg_dim) if self.has_agg else (code_dim,), hidden_sizes[0])
+        self.act = make_activation(activation, inplace=True)
+        self.rest = mlp(hidden_sizes[0], hidden_sizes[1:], None, activation)
+        self.out_dim = int(hidden_sizes[-1])
+
+    def forward(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
+        x = self.first(code, aggregated) if self.has_agg else self.first(code)
+        return self.rest(self.act(x))
+
+
+class AgentNet(nn.Module):
+    """Encoder + optional aggregator + trunk + output layer; base of the three networks.
+
+    Args:
+        encoder: module ``(boundary, targets, targets_mask) -> [*B, n, e]`` with an ``out_dim`` attribute.
+        aggregator: GAT / mean aggregator (with ``out_dim``) or ``None``.
+        hidden_sizes: trunk widths after the concatenation of code and aggregate.
+        out_dim: width of the output layer.
+        activation: trunk activation.
+    """
+
+    def __init__(
+        self,
+        encoder: nn.Module,
+        aggregator: nn.Module | None,
+        hidden_sizes: Sequence[int],
+        out_dim: int,
+        activation: str = "relu",
+    ) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.aggregator = aggregator
+        agg_dim = aggregator.out_dim if aggregator is not None else 0
+        self.trunk = _Trunk(encoder.out_dim, agg_dim, hidden_sizes, activation)
+        self.out = nn.Linear(self.trunk.out_dim, out_dim)
+
+    @property
+    def uses_messages(self) -> bool:
+        """Whether the network reads the received messages (False for No-Comm)."""
+        return self.aggregator is not None
+
+    def encode(self, boundary: Tensor, targets: Tensor, targets_mask: Tensor) -> Tensor:
+        """Observation code: ``[*B, n, 6], [*B, n, K_T, 4], [*B, n, K_T] -> [*B, n, e]``."""
+        return self.encoder(boundary, targets, targets_mask)
+
+    def aggregate(
+        self, messages: Tensor | None, received_mask: Tensor | None, neighbours: Tensor | None = None
+    ) -> Tensor | None:
+        """GAT(c_t^i) / mean(c_t^i) ``-> [*B, n, h]``, or ``None`` without an aggregator."""
+        if self.aggregator is None:
+            return None
+        if messages is None or received_mask is None:
+            raise ValueError(f"{type(self).__name__} aggregates messages: pass messages and received_mask")
+        return self.aggregator(messages, received_mask, neighbours)
+
+    def hidden(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
+        """Last hidden layer h of the trunk: ``-> [..., hidden_sizes[-1]]``."""
+        return self.trunk(code, aggregated)
+
+    def head(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
+        """Output from code ``[..., e]`` and aggregate ``[..., h]`` (broadcastable leading dims)."""
+        return self.out(self.trunk(code, aggregated))
+
+    def forward(
+        self,
+        boundary: Tensor,
+        targets: Tensor,
+        targets_mask: Tensor,
+        messages: Tensor | None = None,
+        received_mask: Tensor | None = None,
+        neighbours: Tensor | None = None,
+    ) -> Tensor:
+        code = self.encode(boundary, targets, targets_mask)
+        return self.head(code, self.aggregate(messages, received_mask, neighbours))
+
+    def slot_variant_aggregates(
+        self,
+        messages: Tensor,
+        new_messages: Tensor,
+        received_mask: Tensor,
+        neighbours: Tensor | None = None,
+    ) -> Tensor:
+        """``[*B, n, K, h]``: the aggregate with only slot k's message replaced (see gat.py)."""
+        if self.aggregator is None:
+            raise ValueError(f"{type(self).__name__} has no aggregator: no slot variants")
+        return self.aggregator.forward_slot_variants(messages, new_messages, received_mask, neighbours)
+
+    def forward_slot_variants(
+        self,
+        boundary: Tensor,
+        targets: Tensor,
+        targets_mask: Tensor,
+        messages: Tensor,
+        new_messages: Tensor,
+        received_mask: Tensor,
+        neighbours: Tensor | None = None,
+    ) -> Tensor:
+        """Eq. 21-22 inputs: output ``[*B, n, K, out]`` of receiver j when only slot k is replaced."""
+        code = self.encode(boundary, targets, targets_mask).unsqueeze(-2)
+        variants = self.slot_variant_aggregates(messages, new_messages, received_mask, neighbours)
+        return self.head(code, variants)
+
+
+class ActionNet(AgentNet):
+    """pi_a(a | o, GAT(c); theta_a), Eq. 16 (Eq. 23 without aggregator): logits ``[*B, n, N_a]``.
+
+    With ``publish_hidden=True`` (Local-CommNet Eq. 24-25, Att-Hidden Eq. 26)
+    ``forward`` returns ``(logits, h)`` where ``h [*B, n, hidden_sizes[-1]]`` is
+    the last hidden layer, which the UAV broadcasts as its message.
+    """
+
+    def __init__(
+        self,
+        encoder: nn.Module,
+        aggregator: nn.Module | None,
+        n_actions: int,
+        hidden_sizes: Sequence[int] = (128, 100),
+        activation: str = "relu",
+        publish_hidden: bool = False,
+    ) -> None:
+        super().__init__(encoder, aggregator, hidden_sizes, n_actions, activation)
+        self.n_actions = int(n_actions)
+        self.publish_hidden = bool(publish_hidden)
+
+    def head_with_hidden(self, code: Tensor, aggregated: Tensor | None) -> tuple[Tensor, Tensor]:
+        """``(logits [..., N_a], h [..., hidden_sizes[-1]])``."""
+        h = self.trunk(code, aggregated)
+        return self.out(h), h
+
+    def forward(
+        self,
+        boundary: Tensor,
+        targets: Tensor,
+        targets_mask: Tensor,
+        messages: Tensor | None = None,
+        received_mask: Tensor | None = None,
+        neighbours: Tensor | None = None,
+    ) -> Tensor | tuple[Tensor, Tensor]:
+        code = self.encode(boundary, targets, targets_mask)
+        agg = self.aggregate(messages, received_mask, neighbours)
+        if self.publish_hidden:
+            return self.head_with_hidden(code, agg)
+        return self.head(code, agg)
+
+
+class CommNet(AgentNet):
+    """pi_c(o, GAT(c); theta_c), Eq. 15: deterministic message ``[*B, n, msg_dim]``.
+
+    The paper only says messages are continuous; ``bound="tanh"`` (default)
+    squashes every component into (-1, 1) so that message scale cannot grow
+    without limit (the GAT scores are inner products of transformed messages
+    and would otherwise saturate the softmax); ``"none"`` leaves it linear.
+    """
+
+    def __init__(
+        self,
+        encoder: nn.Module,
+        aggregator: nn.Module | None,
+        msg_dim: int = 100,
+        hidden_sizes: Sequence[int] = (128, 100),
+        activation: str = "relu",
+        bound: str = "tanh",
+    ) -> None:
+        if bound not in MESSAGE_BOUNDS:
+            raise ValueError(f"message bound must be one of {MESSAGE_BOUNDS}, got {bound!r}")
+        super().__init__(encoder, aggregator, hidden_sizes, msg_dim, activation)
+        self.msg_dim = int(msg_dim)
+        self.bound = bound
+
+    def head(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
+        m = super().head(code, aggregated)
+        return torch.tanh(m) if self.bound == "tanh" else m
+
+
+class QNet(AgentNet):
+    """Q(o, c, a; phi_Q) for all actions, section 5.2.1: ``[*B, n, N_a]``.
+
+    Has its own encoder and aggregator (not shared with the policies).  The
+    target network phi_Q^- is a ``copy.deepcopy`` of this module made by the loss.
+    Use :meth:`chosen` for Q(o, c, a) of a given action.
+    """
+
+    def __init__(
+        self,
+        encoder: nn.Module,
+        aggregator: nn.Module | None,
+        n_actions: int,
+        hidden_sizes: Sequence[int] = (128, 128),
+        activation: str = "relu",
+    ) -> None:
+        super().__init__(encoder, aggregator, hidden_sizes, n_actions, activation)
+        self.n_actions = int(n_actions)
+
+    @staticmethod
+    def chosen(action_value: Tensor, action: Tensor) -> Tensor:
+        """``[*B, n, N_a], [*B, n] int64 -> [*B, n, 1]``: the value of the taken action."""
+        return action_value.gather(-1, action.unsqueeze(-1))

@@ -1,0 +1,20 @@
+"""Losses of section 5.2: action value and action policy (Eq. 17-20), communication policy (Eq. 21-22).
+
+* :class:`ActionValueLoss`    (:mod:`uavcomm.objectives.action`)         Q and pi_a, all four algorithms.
+* :class:`CommunicationLoss`  (:mod:`uavcomm.objectives.communication`)  pi_c, Att-Message only.
+* :class:`IntervalSoftUpdate` (:mod:`uavcomm.objectives.utils`)          phi^- <- lr^- phi + (1 - lr^-) phi^-
+  every ``interval`` gradient steps (Algorithm 1 line 15).
+"""
+
+from uavcomm.objectives.action import DEFAULT_TARGET_UPDATE_RATE, ActionValueLoss
+from uavcomm.objectives.communication import NEXT_ACTIONS, CommunicationLoss
+from uavcomm.objectives.utils import IntervalSoftUpdate, run_network
+
+__all__ = [
+    "ActionValueLoss",
+    "CommunicationLoss",
+    "DEFAULT_TARGET_UPDATE_RATE",
+    "IntervalSoftUpdate",
+    "NEXT_ACTIONS",
+    "run_network",
+]

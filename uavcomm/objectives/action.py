@@ -1,0 +1,304 @@
+r"""Action-value and action-policy loss of section 5.2.1 (Eq. 17-20, Algorithm 1 lines 13-17).
+
+For every agent experience :math:`e_a^i = (o^i, c^i, a^i, r^i, o^{i'}, c^{i'})`:
+
+.. math::
+
+    y^i &= r^i + \gamma\,(1 - \mathrm{term})\,Q(o^{i'}, c^{i'}, a^{i'}; \phi_Q^-),
+        \qquad a^{i'} \sim \pi_a(\cdot \mid o^{i'}, c^{i'}; \theta_a)          && \text{(Eq. 17)} \\
+    \mathcal{L}_Q(\phi_Q) &= \tfrac{1}{2 B_1} \textstyle\sum_k (y^k - Q(o^k, c^k, a^k; \phi_Q))^2
+        && \text{(Eq. 17, Alg. 1 l. 14)} \\
+    \delta^i &= y^i - Q(o^i, c^i, a^i; \phi_Q), \quad
+        \nabla_{\phi_Q} \mathcal{L}_Q = -\delta\, \nabla_{\phi_Q} Q           && \text{(Eq. 18)} \\
+    \nabla_{\theta_a} J_a &\approx \tfrac{1}{B_1} \textstyle\sum_k
+        \nabla_{\theta_a} \log \pi_a(a^k \mid o^k, c^k; \theta_a)\, \delta^k
+        && \text{(Eq. 19-20, Alg. 1 l. 17)}
+
+so ``loss_actor = -mean(stop_grad(delta) * log pi_a(a | o, c))`` (Eq. 20) and
+``loss_qvalue = mean(0.5 * delta**2)``.  The target is built without gradient from the
+target critic :math:`\phi_Q^-` and the *current* policy :math:`\theta_a`.
+
+The received messages c, c' are inputs read from the data (also for Local-CommNet /
+Att-Hidden, whose messages are pi_a's hidden layers, paper 6.1); no gradient flows into
+them, so the communication policy is frozen here (section 5.2: "when one network is
+updated, the other one is frozen").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.utils import NestedKey
+from torch import Tensor, nn
+from torchrl.objectives.common import LossModule
+from torchrl.objectives.utils import ValueEstimators
+
+from uavcomm import keys as K
+from uavcomm.objectives.utils import (
+    LAYOUTS,
+    IntervalSoftUpdate,
+    check_choice,
+    check_int,
+    check_probability,
+    get_key,
+    next_key,
+    reduce_loss,
+    run_network,
+    sample_categorical,
+)
+
+__all__ = ["ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE"]
+
+#: lr^- of Algorithm 1 line 15 (not given by the paper).  See :class:`ActionValueLoss`.
+DEFAULT_TARGET_UPDATE_RATE = 0.1
+
+TARGETS = ("sample", "expected")
+REDUCTIONS = ("mean", "sum", "none")
+
+
+def _per_agent(flag: Tensor, like: Tensor) -> Tensor:
+    """Broadcast a done/terminated flag ``[*B, 1]`` (swarm) or ``[*B, n, 1]`` / ``[*B, n]`` (per agent)
+    to ``like [*B, n]``."""
+    if flag.dim() == like.dim() + 1 and flag.shape[-1] == 1:
+        flag = flag.squeeze(-1)
+    if flag.dim() != like.dim():
+        raise ValueError(
+            f"terminated flag of shape {tuple(flag.shape)} does not match the per-agent values "
+            f"{tuple(like.shape)}: expected [*B, 1], [*B, n] or [*B, n, 1]"
+        )
+    return flag.expand_as(like)
+
+
+class ActionValueLoss(LossModule):
+    r"""Critic and actor losses of Eq. 17-20 for all four algorithms of section 6.1.
+
+    Args:
+        actor_network: pi_a, a :class:`~uavcomm.modules.ActionNet` (``AlgorithmModules.action_net``),
+            or any module ``(boundary, targets, targets_mask[, messages..]) -> logits [*B, n, N_a]``
+            with a ``uses_messages`` attribute (a tuple output keeps its first element).
+        qvalue_network: Q, a :class:`~uavcomm.modules.QNet` (``AlgorithmModules.q_net``),
+            ``-> [*B, n, N_a]``.  The loss keeps a target copy phi_Q^- of its parameters.
+
+    Keyword Args:
+        gamma: discount factor gamma in [0, 1] (Table 2: 0.95).  Also settable with
+            ``make_value_estimator(gamma=...)`` (torchrl convention); torchrl's value
+            estimators are not used because the bootstrap is Q^- at a *sampled* next
+            action, per agent.
+        target: ``"sample"`` (the paper: a' ~ pi_a(.|o', c'), one sample per agent
+            experience) or ``"expected"`` (sum_a pi_a(a|o', c') Q^-(o', c', a), a
+            lower-variance expected-SARSA target).
+        target_update_rate: lr^- in (0, 1] of Algorithm 1 line 15.  The paper does not give
+            it; the default 0.1 makes the target an exponential average over about
+            ``interval / lr^- = 1000`` gradient steps (5 episodes of 200 steps with one
+            gradient step per env step), a lag between DDPG/MADDPG's per-step
+            tau = 0.01 (about 100 steps) and DQN's hard copies every 10^4 steps, while a
+            single update still moves the target only 10 % of the way, so the 100-step
+            interval does not turn it into a jumpy hard copy (lr^- = 1).
+        target_update_interval: gradient steps between two soft updates (Table 2: 100).
+            Both are used by :meth:`make_target_updater`.
+        reduction: ``"mean"`` (Algorithm 1: average over the B_1 experiences), ``"sum"``
+            or ``"none"`` (per-agent ``[*B, n]`` losses).
+        message_layout: ``"auto"`` (received layout when ``received_messages`` is in the
+            data, as in a D1 sample, else sender layout), ``"sender"`` or ``"received"``.
+        generator: optional ``torch.Generator`` (on the data's device) for a' sampling;
+            default: torch's global generator.
+
+    Input keys (``tensor_keys``, change with :meth:`set_keys`), shapes for a batch
+    ``[*B]`` of swarms with ``n`` agents (``n = 1`` for D1 samples):
+
+    * ``boundary [*B, n, 6]``, ``targets [*B, n, K_T, 4]``, ``targets_mask [*B, n, K_T]`` and the
+      same under ``"next"``;
+    * messages (not for No-Comm), at the root and under ``"next"``: either
+      ``messages [*B, n, d]`` + ``neighbours [*B, n, K]`` + ``received_mask [*B, n, K]`` or
+      ``received_messages [*B, n, K, d]`` + ``received_mask``;
+    * ``action [*B, n]`` int64; ``("next", reward) [*B, n, 1]``;
+      ``("next", terminated) [*B, 1]`` (or per agent ``[*B, n(, 1)]``).  ``done`` /
+      ``truncated`` are not read: a truncated step (the env truncates at 200 steps and
+      never terminates) still bootstraps.
+
+    Output (``forward``): a TensorDict ``[]`` with ``loss_qvalue``, ``loss_actor`` and the
+    detached diagnostics ``td_error`` (mean delta), ``td_error_abs`` (mean ``|delta|``),
+    ``pred_value`` (mean Q), ``target_value`` (mean y), ``log_prob`` (mean log pi_a(a|o,c)),
+    ``entropy`` (mean entropy of pi_a).  With ``reduction="none"`` the losses are ``[*B, n]``.
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Tensordict keys read by the loss (set with ``set_keys(name=key)``).
+
+        Observation / message keys are read at the root (step t) and under ``"next"``
+        (step t+1).  Defaults are :mod:`uavcomm.keys`.
+        """
+
+        boundary: NestedKey = K.OBS_BOUNDARY
+        targets: NestedKey = K.OBS_TARGETS
+        targets_mask: NestedKey = K.OBS_TARGETS_MASK
+        messages: NestedKey = K.MESSAGES
+        neighbours: NestedKey = K.NEIGHBOURS
+        received_mask: NestedKey = K.RECEIVED_MASK
+        received_messages: NestedKey = K.RECEIVED_MESSAGES
+        action: NestedKey = K.ACTION
+        reward: NestedKey = K.REWARD
+        terminated: NestedKey = "terminated"
+
+    tensor_keys: _AcceptedKeys
+    default_keys = _AcceptedKeys
+    default_value_estimator = ValueEstimators.TD0
+    out_keys = [
+        "loss_qvalue",
+        "loss_actor",
+        "td_error",
+        "td_error_abs",
+        "pred_value",
+        "target_value",
+        "log_prob",
+        "entropy",
+    ]
+
+    actor_network: nn.Module
+    qvalue_network: nn.Module
+    actor_network_params: TensorDictParams
+    qvalue_network_params: TensorDictParams
+    target_actor_network_params: TensorDictParams
+    target_qvalue_network_params: TensorDictParams
+
+    def __init__(
+        self,
+        actor_network: nn.Module,
+        qvalue_network: nn.Module,
+        *,
+        gamma: float = 0.95,
+        target: str = "sample",
+        target_update_rate: float = DEFAULT_TARGET_UPDATE_RATE,
+        target_update_interval: int = 100,
+        reduction: str = "mean",
+        message_layout: str = "auto",
+        generator: torch.Generator | None = None,
+    ) -> None:
+        self._in_keys = None
+        super().__init__()
+        self.gamma = check_probability("gamma", gamma)
+        self.target = check_choice("target", target, TARGETS)
+        self.target_update_rate = check_probability(
+            "target_update_rate (lr^-)", target_update_rate, low_open=True
+        )
+        self.target_update_interval = check_int("target_update_interval", target_update_interval)
+        self.reduction = check_choice("reduction", reduction, REDUCTIONS)
+        self.message_layout = check_choice("message_layout", message_layout, LAYOUTS)
+        self.generator = generator
+        if actor_network is None or qvalue_network is None:
+            raise ValueError("ActionValueLoss needs both actor_network (pi_a) and qvalue_network (Q)")
+        self.convert_to_functional(actor_network, "actor_network", create_target_params=False)
+        self.convert_to_functional(qvalue_network, "qvalue_network", create_target_params=True)
+
+    @classmethod
+    def from_modules(cls, modules, **kwargs) -> ActionValueLoss:
+        """From :func:`uavcomm.modules.build_algorithm`'s ``AlgorithmModules`` (uses its raw nets)."""
+        return cls(modules.action_net, modules.q_net, **kwargs)
+
+    # ------------------------------------------------------------------ torchrl plumbing
+    def make_value_estimator(
+        self, value_type: ValueEstimators | None = None, **hyperparams
+    ) -> ActionValueLoss:
+        """Only TD(0) (Eq. 17) is supported; ``gamma=`` changes the discount (torchrl convention)."""
+        if value_type not in (None, ValueEstimators.TD0):
+            raise NotImplementedError(f"{type(self).__name__} implements the TD(0) target of Eq. 17 only")
+        gamma = hyperparams.pop("gamma", None)
+        if hyperparams:
+            raise TypeError(f"unknown value-estimator argument(s) {sorted(hyperparams)}; only gamma")
+        if gamma is not None:
+            self.gamma = check_probability("gamma", gamma)
+        self.value_type = ValueEstimators.TD0
+        return self
+
+    def make_target_updater(self) -> IntervalSoftUpdate:
+        """The Algorithm 1 line 15 updater with this loss's ``target_update_rate`` / ``_interval``."""
+        return IntervalSoftUpdate(self, rate=self.target_update_rate, interval=self.target_update_interval)
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        self._set_in_keys()
+
+    def _set_in_keys(self) -> None:
+        k = self.tensor_keys
+        step = [k.boundary, k.targets, k.targets_mask]
+        if getattr(self.actor_network, "uses_messages", False) or getattr(
+            self.qvalue_network, "uses_messages", False
+        ):
+            step += [k.received_mask, k.messages, k.neighbours]
+        keys = step + [k.action] + [next_key(x) for x in step + [k.reward, k.terminated]]
+        self._in_keys = sorted(set(keys), key=str)
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        """Keys read (sender layout listed; the received layout reads ``received_messages`` instead)."""
+        if self._in_keys is None:
+            self._set_in_keys()
+        return self._in_keys
+
+    @in_keys.setter
+    def in_keys(self, values) -> None:
+        self._in_keys = values
+
+    # ------------------------------------------------------------------ maths
+    def _actor(self, td: TensorDictBase, params: TensorDictBase) -> Tensor:
+        with params.to_module(self.actor_network):
+            return run_network(self.actor_network, td, self.tensor_keys, self.message_layout)
+
+    def _qvalue(self, td: TensorDictBase, params: TensorDictBase) -> Tensor:
+        with params.to_module(self.qvalue_network):
+            return run_network(self.qvalue_network, td, self.tensor_keys, self.message_layout)
+
+    @torch.no_grad()
+    def value_target(self, tensordict: TensorDictBase) -> Tensor:
+        r"""y = r + gamma (1 - terminated) Q^-(o', c', a'), ``[*B, n]``, without gradient (Eq. 17).
+
+        a' ~ pi_a(.|o', c'; theta_a) (``target="sample"``) or the expectation over pi_a
+        (``target="expected"``).
+        """
+        k = self.tensor_keys
+        nxt = get_key(tensordict, "next", "the next step t+1")
+        logits = self._actor(nxt, self.actor_network_params)  # [*B, n, N_a]
+        q_next = self._qvalue(nxt, self.target_qvalue_network_params)  # [*B, n, N_a]
+        if self.target == "sample":
+            a_next = sample_categorical(logits, self.generator)
+            v_next = q_next.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
+        else:
+            v_next = (torch.softmax(logits, -1) * q_next).sum(-1)
+        reward = get_key(tensordict, next_key(k.reward), "the reward r")
+        if reward.dim() == v_next.dim() + 1:
+            reward = reward.squeeze(-1)
+        terminated = get_key(tensordict, next_key(k.terminated), "the terminated flag").bool()
+        terminated = _per_agent(terminated, v_next)
+        return reward + self.gamma * torch.where(terminated, torch.zeros_like(v_next), v_next)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        """Eq. 17-20 on a batch of agent experiences; see the class docstring for keys and shapes."""
+        k = self.tensor_keys
+        action = get_key(tensordict, k.action, "the action a")  # [*B, n]
+        y = self.value_target(tensordict)  # [*B, n]
+        q = self._qvalue(tensordict, self.qvalue_network_params).gather(-1, action.unsqueeze(-1)).squeeze(-1)
+        delta = y - q  # Eq. 18, gradient through Q only
+        loss_q = 0.5 * delta.pow(2)  # Eq. 17
+        logits = self._actor(tensordict, self.actor_network_params)
+        log_pi = torch.log_softmax(logits, -1)
+        log_prob = log_pi.gather(-1, action.unsqueeze(-1)).squeeze(-1)  # [*B, n]
+        loss_actor = -delta.detach() * log_prob  # Eq. 20 (gradient ascent on J_a)
+        with torch.no_grad():
+            entropy = -(log_pi.exp() * log_pi).sum(-1)
+            d = delta.detach()
+            diagnostics = {
+                "td_error": d.mean(),
+                "td_error_abs": d.abs().mean(),
+                "pred_value": q.detach().mean(),
+                "target_value": y.mean(),
+                "log_prob": log_prob.detach().mean(),
+                "entropy": entropy.mean(),
+            }
+        out = {
+            "loss_qvalue": reduce_loss(loss_q, self.reduction),
+            "loss_actor": reduce_loss(loss_actor, self.reduction),
+            **diagnostics,
+        }
+        return TensorDict(out, batch_size=[])

@@ -1,0 +1,317 @@
+r"""Communication-policy loss of section 5.2.2 (Eq. 21-22, Algorithm 1 lines 18-19), Att-Message only.
+
+Sender i's message m_t^i = pi_c(o_t^i, c_t^i; theta_c) (Eq. 15) is received at t+1 by its
+neighbours j in N^i.  Its objective is the action value of those receivers when their
+received set holds the *new* message of i and, for every other slot, the messages as
+stored (c_{t+1}^{j/i}):
+
+.. math::
+
+    J_c^i(\theta_c) &= \frac{1}{|\mathcal N^i|} \sum_{j \in \mathcal N^i}
+        Q\big(o_{t+1}^j, (c_{t+1}^{j/i}, m_t^i), a_{t+1}^j; \phi_Q\big),
+        \qquad m_t^i = \pi_c(o_t^i, c_t^i; \theta_c)                              && \text{(Eq. 21)} \\
+    \nabla_{\theta_c} J_c^i &= \frac{1}{|\mathcal N^i|} \sum_{j \in \mathcal N^i}
+        \nabla_{\theta_c} \pi_c \big[\nabla_{m_t^i} \log \pi_a(a_{t+1}^j \mid o_{t+1}^j,
+        (c_{t+1}^{j/i}, m_t^i))\, Q(\cdot) + \nabla_{m_t^i} Q(\cdot)\big]         && \text{(Eq. 22)}
+
+Eq. 22 is the gradient of the surrogate
+``log pi_a(a_{t+1}^j | ...) * stop_grad(Q(...)) + Q(...)`` (score-function term plus
+pathwise term), which is what this loss ascends, averaged over the B_2 sampled senders
+(Algorithm 1 line 19): ``loss_communication = -(1/B_2) sum_i J_c^i``.
+
+Design decisions
+----------------
+* **Vectorised over (receiver, slot).**  For every receiver j at t+1 and every slot k of
+  its received set, the networks' ``forward_slot_variants`` (running on
+  :func:`~uavcomm.modules.aggregate_slot_variants`) give pi_a and Q of j with *only* slot
+  k replaced by the recomputed message of that slot's sender, in O(K) per receiver.  The
+  pair (j, k) contributes to sender ``i = neighbours[j, k]``.  No Python loop over agents.
+* **Which pairs count.**  Slot k >= 1 with ``received_mask`` True at t+1 whose sender is
+  not j itself (Eq. 21 sums over neighbours j != i; lost messages are not received).
+  The receiver's own slot 0 -- its own m_t^j, which is also the GAT *query* -- is never
+  replaced: i's message enters j's set only as a source, so the query of j is unaffected.
+  Likewise the effect of m_t^i on i's own next decision is not part of J_c^i.
+* **Normalisation.**  |N^i| is the number of such pairs of sender i (receivers of i at
+  t+1); a sender with no receiver has J_c^i = 0 but still counts in the B_2 average
+  (it is a sampled experience, Algorithm 1 line 19).
+* **Frozen pi_a and Q.**  They run with detached parameters (section 5.2: the other
+  networks are frozen): gradient reaches the messages and so theta_c, never theta_a or
+  phi_Q (their ``.grad`` stays untouched).  Q is the current critic phi_Q, not the target.
+* **a_{t+1}^j.**  ``next_action="stored"``: the action in the data at t+1 (D2 stores
+  a^{j'}, Algorithm 1 line 11); ``"sample"``: a fresh sample from pi_a under the modified
+  set, one per (j, k) (Eq. 21's conditioning ``a_{t+1}^j ~ pi(a | o, (c^{j/i}, m^i))``).
+* **No backpropagation through time.**  c_t^i (the input of pi_c) is the stored set of
+  m_{t-1}: only the newest message carries gradient.
+
+The loss needs the sender layout (``messages [*B, n, d]`` and ``neighbours [*B, n, K]``
+at t and t+1), i.e. whole swarms such as a D2 sample of
+:class:`~uavcomm.data.SwarmReplayBuffer` or a collector batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.utils import NestedKey
+from torch import Tensor, nn
+from torchrl.objectives.common import LossModule
+
+from uavcomm import keys as K
+from uavcomm.data.replay import NEXT_ACTION_VALID, SENDER_MASK
+from uavcomm.objectives.utils import (
+    check_choice,
+    frozen,
+    get_key,
+    next_key,
+    run_network,
+    sample_categorical,
+)
+
+__all__ = ["CommunicationLoss", "NEXT_ACTIONS"]
+
+NEXT_ACTIONS = ("stored", "sample")
+
+
+class CommunicationLoss(LossModule):
+    r"""Eq. 21-22: train pi_c through the frozen pi_a and Q of the receivers at t+1.
+
+    Args:
+        comm_network: pi_c, a :class:`~uavcomm.modules.CommNet` (``AlgorithmModules.comm_net``).
+            Its parameters are the only trainable ones of this loss.
+        actor_network: pi_a (:class:`~uavcomm.modules.ActionNet`), frozen here.
+        qvalue_network: Q (:class:`~uavcomm.modules.QNet`), frozen here.  Both must
+            aggregate messages (have ``forward_slot_variants``).
+
+    Keyword Args:
+        next_action: ``"stored"`` (default, a_{t+1}^j from the data) or ``"sample"``.
+        generator: optional ``torch.Generator`` for ``next_action="sample"``.
+
+    Input keys (``tensor_keys``), for a batch ``[*B]`` of swarm transitions with ``n`` agents:
+
+    * at t (root): ``boundary [*B, n, 6]``, ``targets [*B, n, K_T, 4]``, ``targets_mask``,
+      ``messages [*B, n, d]`` (m_{t-1}), ``neighbours [*B, n, K]``, ``received_mask [*B, n, K]``;
+    * at t+1 (``"next"``): the same observation keys, ``messages [*B, n, d]`` (the stored
+      m_t), ``neighbours``, ``received_mask`` and, for ``next_action="stored"``,
+      ``action [*B, n]`` (a_{t+1});
+    * optional ``sender_mask [*B, n]`` bool: the sampled sender experiences (default: every
+      agent); optional ``next_action_valid [*B, 1]``: with ``"stored"``, transitions
+      whose a_{t+1} is unknown (episode end) are left out.
+
+    Output: a TensorDict ``[]`` with ``loss_communication`` (= -J_c) and the detached
+    diagnostics ``objective`` (J_c), ``pathwise_objective`` (the Q part),
+    ``score_objective`` (the log pi * Q part), ``n_receivers`` (mean |N^i| of the selected
+    senders), ``isolated_fraction`` (selected senders with no receiver),
+    ``num_senders`` (B_2) and ``message_abs`` (mean |m_t|).
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Tensordict keys read by the loss (set with ``set_keys(name=key)``)."""
+
+        boundary: NestedKey = K.OBS_BOUNDARY
+        targets: NestedKey = K.OBS_TARGETS
+        targets_mask: NestedKey = K.OBS_TARGETS_MASK
+        messages: NestedKey = K.MESSAGES
+        neighbours: NestedKey = K.NEIGHBOURS
+        received_mask: NestedKey = K.RECEIVED_MASK
+        received_messages: NestedKey = K.RECEIVED_MESSAGES
+        action: NestedKey = K.ACTION
+        sender_mask: NestedKey = SENDER_MASK
+        next_action_valid: NestedKey = NEXT_ACTION_VALID
+
+    tensor_keys: _AcceptedKeys
+    default_keys = _AcceptedKeys
+    default_value_estimator = None
+    out_keys = [
+        "loss_communication",
+        "objective",
+        "pathwise_objective",
+        "score_objective",
+        "n_receivers",
+        "isolated_fraction",
+        "num_senders",
+        "message_abs",
+    ]
+
+    comm_network: nn.Module
+    comm_network_params: TensorDictParams
+    target_comm_network_params: TensorDictParams
+
+    def __init__(
+        self,
+        comm_network: nn.Module | None,
+        actor_network: nn.Module,
+        qvalue_network: nn.Module,
+        *,
+        next_action: str = "stored",
+        generator: torch.Generator | None = None,
+    ) -> None:
+        self._in_keys = None
+        super().__init__()
+        if comm_network is None:
+            raise ValueError(
+                "CommunicationLoss needs a communication policy pi_c (comm_network); only att_message has "
+                "one. Local-CommNet / Att-Hidden publish pi_a's hidden layer and No-Comm sends nothing: "
+                "train them with ActionValueLoss alone"
+            )
+        for name, net in (("actor_network", actor_network), ("qvalue_network", qvalue_network)):
+            if not getattr(net, "uses_messages", False) or not hasattr(net, "forward_slot_variants"):
+                raise ValueError(f"CommunicationLoss: {name} must aggregate messages (forward_slot_variants)")
+        self.next_action = check_choice("next_action", next_action, NEXT_ACTIONS)
+        self.generator = generator
+        self.convert_to_functional(comm_network, "comm_network", create_target_params=False)
+        # pi_a and Q are used frozen: kept out of this loss's parameters (and of its optimiser)
+        self.__dict__["actor_network"] = actor_network
+        self.__dict__["qvalue_network"] = qvalue_network
+
+    @classmethod
+    def from_modules(cls, modules, **kwargs) -> CommunicationLoss:
+        """From ``AlgorithmModules``; ``ValueError`` for an algorithm without pi_c."""
+        if modules.comm_net is None:
+            raise ValueError(
+                f"CommunicationLoss needs a communication policy pi_c, which algorithm "
+                f"{modules.config.name!r} does not have (only att_message does)"
+            )
+        return cls(modules.comm_net, modules.action_net, modules.q_net, **kwargs)
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        self._set_in_keys()
+
+    def _set_in_keys(self) -> None:
+        k = self.tensor_keys
+        step = [k.boundary, k.targets, k.targets_mask, k.messages, k.neighbours, k.received_mask]
+        keys = step + [next_key(x) for x in step]
+        if self.next_action == "stored":
+            keys.append(next_key(k.action))
+        self._in_keys = sorted(set(keys), key=str)
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        if self._in_keys is None:
+            self._set_in_keys()
+        return self._in_keys
+
+    @in_keys.setter
+    def in_keys(self, values) -> None:
+        self._in_keys = values
+
+    # ------------------------------------------------------------------ maths
+    def new_messages(self, tensordict: TensorDictBase) -> Tensor:
+        """Eq. 15: m_t = pi_c(o_t, c_t; theta_c) for every sender, with gradient: ``[*B, n, d]``."""
+        with self.comm_network_params.to_module(self.comm_network):
+            return run_network(self.comm_network, tensordict, self.tensor_keys, "sender")
+
+    def slot_terms(self, tensordict: TensorDictBase) -> TensorDict:
+        """The per-(receiver, slot) pieces of Eq. 21-22.
+
+        Returns a TensorDict ``[*B]`` with
+
+        * ``new_messages [*B, n, d]``: m_t = pi_c(o_t, c_t) (with gradient);
+        * ``selected [*B, n]`` bool: the sender experiences averaged over;
+        * ``n_receivers [*B, n]``: |N^i|;
+        * ``slots [*B, n, K]`` (receiver j, slot k): ``sender`` (i = neighbours[j, k]),
+          ``valid`` (the pair counts), ``log_prob`` log pi_a(a_{t+1}^j | ., (c^{j/i}, m^i)),
+          ``q`` Q(., (c^{j/i}, m^i), a_{t+1}^j), ``term`` = log_prob * stop_grad(q) + q,
+          ``weight`` = valid * selected[i] / |N^i|, ``action`` a_{t+1}^j.
+
+        ``loss_communication = -(weight * term).sum() / selected.sum()``.
+        """
+        k = self.tensor_keys
+        nxt = get_key(tensordict, "next", "the next step t+1")
+        m_new = self.new_messages(tensordict)  # [*B, n, d]
+        stored = get_key(nxt, k.messages, "the stored messages m_t at t+1 (sender layout)")
+        nb = get_key(nxt, k.neighbours, "the neighbour indices at t+1")  # [*B, n, K]
+        mask = get_key(nxt, k.received_mask, "the received-message mask at t+1")
+        obs = (
+            get_key(nxt, k.boundary, "o_B at t+1"),
+            get_key(nxt, k.targets, "o_T at t+1"),
+            get_key(nxt, k.targets_mask, "the target mask at t+1"),
+        )
+        actor, critic = self.actor_network, self.qvalue_network
+        # pi_a and Q frozen (section 5.2): gradient flows into m_new only
+        with frozen(actor, TensorDict.from_module(actor)):
+            logits = actor.forward_slot_variants(*obs, stored, m_new, mask, nb)  # [*B, n, K, N_a]
+        with frozen(critic, TensorDict.from_module(critic)):
+            q_all = critic.forward_slot_variants(*obs, stored, m_new, mask, nb)  # [*B, n, K, N_a]
+        if self.next_action == "stored":
+            a_next = get_key(nxt, k.action, "the stored next action a_{t+1}")
+            a_next = a_next.unsqueeze(-1).expand(logits.shape[:-1])
+        else:
+            a_next = sample_categorical(logits, self.generator)
+        log_prob = torch.log_softmax(logits, -1).gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
+        q = q_all.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)  # [*B, n, K]
+        term = log_prob * q.detach() + q  # surrogate whose gradient is Eq. 22
+
+        *batch, n, kk = nb.shape
+        p = max(1, int(torch.Size(batch).numel()))
+        own = torch.arange(n, device=nb.device).view(n, 1)
+        slot = torch.arange(kk, device=nb.device)
+        valid = mask.bool() & (slot >= 1) & (nb != own)  # [*B, n, K]
+
+        selected = tensordict.get(k.sender_mask, None)
+        selected = (
+            torch.ones(nb.shape[:-1], dtype=torch.bool, device=nb.device) if selected is None else selected
+        )
+        selected = selected.bool()
+        if self.next_action == "stored":
+            ok = tensordict.get(k.next_action_valid, None)
+            if ok is not None:
+                selected = selected & ok.bool().reshape(*batch, 1)
+
+        offsets = (torch.arange(p, device=nb.device) * n).view(p, 1, 1)
+        flat = (nb.reshape(p, n, kk) + offsets).reshape(-1)  # sender index in the flattened batch
+        counts = torch.zeros(p * n, dtype=q.dtype, device=q.device)
+        counts.index_add_(0, flat, valid.reshape(-1).to(q.dtype))  # |N^i|
+        sel_of_sender = selected.reshape(-1)[flat].view_as(nb)
+        count_of_sender = counts[flat].view_as(nb)
+        weight = torch.where(
+            valid & sel_of_sender,
+            1.0 / count_of_sender.clamp_min(1.0),
+            torch.zeros((), dtype=q.dtype, device=q.device),
+        )
+        slots = TensorDict(
+            {
+                "sender": nb,
+                "valid": valid,
+                "log_prob": log_prob,
+                "q": q,
+                "term": term,
+                "weight": weight,
+                "action": a_next,
+            },
+            batch_size=nb.shape,
+        )
+        return TensorDict(
+            {
+                "new_messages": m_new,
+                "selected": selected,
+                "n_receivers": counts.view(*batch, n),
+                "slots": slots,
+            },
+            batch_size=batch,
+        )
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        """Eq. 21-22 on a batch of swarm transitions; see the class docstring for keys and shapes."""
+        parts = self.slot_terms(tensordict)
+        slots = parts["slots"]
+        weight = slots["weight"]
+        selected = parts["selected"]
+        num = selected.sum().clamp_min(1).to(weight.dtype)
+        objective = (weight * slots["term"]).sum() / num
+        with torch.no_grad():
+            n_rec = parts["n_receivers"][selected]
+            diagnostics = {
+                "objective": objective.detach(),
+                "pathwise_objective": (weight * slots["q"]).sum() / num,
+                "score_objective": (weight * slots["log_prob"] * slots["q"]).sum() / num,
+                "n_receivers": n_rec.mean() if n_rec.numel() else torch.zeros((), device=weight.device),
+                "isolated_fraction": (n_rec == 0).float().mean()
+                if n_rec.numel()
+                else torch.zeros((), device=weight.device),
+                "num_senders": selected.sum(),
+                "message_abs": parts["new_messages"].detach().abs().mean(),
+            }
+        return TensorDict({"loss_communication": -objective, **diagnostics}, batch_size=[])

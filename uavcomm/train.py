@@ -1,0 +1,200 @@
+"""``uavcomm-train``: Algorithm 1 (and the section-6.1 baselines), driven by Hydra.
+
+Read top to bottom, the run is:
+
+1. build the env batch, the networks, the losses and the replay buffers;
+2. (resume) load the checkpoint of the run directory, truncate the logs to it;
+3. for each batch of B parallel episodes: for t = 1..T, act with π_c and π_a,
+   step all swarms, store the swarm transitions, make
+   ``round(B · updates_per_env_step)`` gradient updates (critic, actor, then
+   communicator: Algorithm 1 lines 13–19); log the episode metrics and
+   checkpoint every ``checkpoint_every`` episodes;
+4. final checkpoint, deterministic evaluation, training-curve PNG.
+
+Examples::
+
+    uavcomm-train                                  # Table 2 defaults, Att-Message on the paper scenario
+    uavcomm-train experiment=quickstart            # the README main job: minutes on a 2-core CPU
+    uavcomm-train -m algorithm=no_comm,local_commnet,att_hidden,att_message seed=0,1,2
+    uavcomm-train experiment=quickstart resume=outputs/2026-12-13/20-00-00_att_message_s0
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import hydra
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from uavcomm.config import TrainConfig, register_configs
+from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.learner import Learner
+from uavcomm.modules import AlgorithmConfig, env_overrides
+from uavcomm.utils.checkpoint import atomic_save, load_checkpoint
+from uavcomm.utils.logging import EpisodeStats, make_logger, plot_curves, truncate_logs
+
+CHECKPOINT = "checkpoint.pt"
+
+
+def to_train_config(cfg: DictConfig | TrainConfig) -> TrainConfig:
+    """Turn the Hydra config into a validated :class:`TrainConfig`."""
+    if isinstance(cfg, TrainConfig):
+        return cfg.validate()
+    data = OmegaConf.to_container(cfg, resolve=True)
+    data.pop("experiment", None)
+    env = TrackingConfig.from_kwargs(**data.pop("env"))
+    algorithm = AlgorithmConfig.from_any(data.pop("algorithm"))
+    from uavcomm.config import LoggerConfig
+
+    logger = LoggerConfig(**data.pop("logger"))
+    return TrainConfig(env=env, algorithm=algorithm, logger=logger, **data).validate()
+
+
+def make_env(cfg: TrainConfig) -> MultiTargetTrackingEnv:
+    """The B parallel swarms, with the message size the algorithm needs."""
+    env_cfg = asdict(cfg.env)
+    env_cfg.update(env_overrides(cfg.algorithm))
+    return MultiTargetTrackingEnv(
+        TrackingConfig(**env_cfg), batch_size=(cfg.num_envs,), device=cfg.device, seed=cfg.seed
+    )
+
+
+def config_dict(cfg: TrainConfig) -> dict:
+    """The config as plain containers (stored in checkpoints)."""
+    return asdict(cfg)
+
+
+def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
+    """Run one training job into ``run_dir``; returns the final summary."""
+    cfg.validate()
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if cfg.device == "cpu":
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+
+    # 1. world, networks, losses, replay
+    env = make_env(cfg)
+    learner = Learner(cfg, env)
+    episode = 0  # finished episodes
+    env_steps = 0  # vectorised steps (each is B env steps)
+
+    # 2. resume
+    ckpt_path = run_dir / CHECKPOINT
+    if cfg.resume is not None:
+        ckpt = load_checkpoint(ckpt_path, config_dict(cfg))
+        learner.load_state_dict(ckpt["learner"], run_dir)
+        env._rng.set_state(ckpt["env_rng"])
+        env._comm_rng.set_state(ckpt["env_comm_rng"])
+        torch.set_rng_state(ckpt["torch_rng"])
+        episode, env_steps = int(ckpt["episode"]), int(ckpt["env_steps"])
+        truncate_logs(run_dir, episode)
+        print(f"resumed {run_dir} at episode {episode} ({env_steps} vectorised steps)")
+    logger = make_logger(cfg, run_dir)
+
+    def checkpoint() -> None:
+        learner.save_replay(run_dir)
+        atomic_save(
+            {
+                "format": "uavcomm-checkpoint-v1",
+                "config": config_dict(cfg),
+                "learner": learner.state_dict(),
+                "env_rng": env._rng.get_state(),
+                "env_comm_rng": env._comm_rng.get_state(),
+                "torch_rng": torch.get_rng_state(),
+                "episode": episode,
+                "env_steps": env_steps,
+            },
+            ckpt_path,
+        )
+
+    # 3. collect and learn
+    per_step_updates = cfg.num_envs * cfg.updates_per_env_step
+    start = time.perf_counter()
+    bar = None
+    if cfg.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.episodes, initial=episode, unit="ep", dynamic_ncols=True, mininterval=2.0)
+    out_of_time = False
+    while episode < cfg.episodes and not out_of_time:
+        td = env.reset()
+        stats = EpisodeStats()
+        t0 = time.perf_counter()
+        for _ in range(cfg.env.max_steps):
+            td = learner.act(td)
+            td, td_next = env.step_and_maybe_reset(td)
+            learner.store(td)
+            stats.add_step(td.get("next"))
+            env_steps += 1
+            # fractional update rates carry over: updates so far = floor(steps · rate)
+            n_updates = math.floor(env_steps * per_step_updates) - math.floor(
+                (env_steps - 1) * per_step_updates
+            )
+            for _ in range(n_updates):
+                losses = learner.update()
+                if losses is not None:
+                    stats.add_losses(losses)
+            td = td_next
+        episode += cfg.num_envs
+        seconds = time.perf_counter() - t0
+        row = stats.summary()
+        row.update(
+            episode=episode,
+            env_steps=env_steps * cfg.num_envs,
+            updates=learner.updates,
+            agent_steps_per_s=cfg.env.max_steps * cfg.num_envs * env.n / seconds,
+            updates_per_s=stats.n_updates / seconds,
+            wall_minutes=(time.perf_counter() - start) / 60.0,
+        )
+        logger.log(row, step=episode)
+        if bar is not None:
+            bar.update(cfg.num_envs)
+            bar.set_postfix(coverage=f"{row['coverage']:.3f}", reward=f"{row['avg_reward']:.3f}")
+        out_of_time = cfg.max_minutes is not None and time.perf_counter() - start > 60.0 * cfg.max_minutes
+        if episode % cfg.checkpoint_every < cfg.num_envs or episode >= cfg.episodes or out_of_time:
+            checkpoint()
+    if bar is not None:
+        bar.close()
+
+    # 4. evaluate, plot
+    summary = {"episode": episode, "env_steps": env_steps * cfg.num_envs, "updates": learner.updates}
+    if cfg.eval_episodes > 0:
+        from uavcomm.evaluation import evaluate_policy
+
+        metrics = evaluate_policy(
+            learner.modules.policy, make_env(cfg), cfg.eval_episodes, seed=cfg.seed + 10_000
+        )
+        summary.update({f"eval_{k}": v for k, v in metrics.items()})
+        with open(run_dir / "eval.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(metrics))
+            w.writeheader()
+            w.writerow(metrics)
+    logger.close()
+    plot_curves(run_dir, run_dir / "training_curves.png")
+    return summary
+
+
+register_configs()
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="train")
+def main(cfg: DictConfig) -> float:
+    """Hydra entry point (console script ``uavcomm-train``)."""
+    tc = to_train_config(cfg)
+    from hydra.core.hydra_config import HydraConfig
+
+    run_dir = tc.resume if tc.resume is not None else HydraConfig.get().runtime.output_dir
+    summary = train(tc, run_dir)
+    print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in summary.items()})
+    return float(summary.get("eval_coverage", 0.0))
+
+
+if __name__ == "__main__":
+    main()
