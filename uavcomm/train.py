@@ -138,7 +138,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
                 (env_steps - 1) * per_step_updates
             )
             for _ in range(n_updates):
-                losses = learner.update()
+                losses = learner.update()  # NonFiniteLossError propagates: no checkpoint after it
                 if losses is not None:
                     stats.add_losses(losses)
             td = td_next

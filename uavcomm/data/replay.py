@@ -210,7 +210,8 @@ def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
 
     def per_agent(td: TensorDictBase, keys: Sequence[NestedKey]) -> TensorDict:
         agents = td.get(K.AGENTS).select(*(k[1:] for k in keys), strict=False)
-        return agents[rows, agent].unsqueeze(1)  # [B, 1]
+        # the storage keeps only the transition dim as batch: index the leaves' agent dim explicitly
+        return agents.apply(lambda x: x[rows, agent], batch_size=[b]).unsqueeze(1)  # [B, 1]
 
     root = per_agent(swarm, (*_OBS, K.RECEIVED_MASK, K.ACTION))
     nxt = swarm.get("next")

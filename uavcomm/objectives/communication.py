@@ -214,7 +214,8 @@ class CommunicationLoss(LossModule):
         * ``slots [*B, n, K]`` (receiver j, slot k): ``sender`` (i = neighbours[j, k]),
           ``valid`` (the pair counts), ``log_prob`` log pi_a(a_{t+1}^j | ., (c^{j/i}, m^i)),
           ``q`` Q(., (c^{j/i}, m^i), a_{t+1}^j), ``term`` = log_prob * stop_grad(q) + q,
-          ``weight`` = valid * selected[i] / |N^i|, ``action`` a_{t+1}^j.
+          ``weight`` = valid * selected[i] / |N^i|, ``action`` a_{t+1}^j.  ``log_prob``, ``q``
+          and ``term`` are evaluated only where ``weight > 0`` (zero elsewhere).
 
         ``loss_communication = -(weight * term).sum() / selected.sum()``.
         """
@@ -229,21 +230,6 @@ class CommunicationLoss(LossModule):
             get_key(nxt, k.targets, "o_T at t+1"),
             get_key(nxt, k.targets_mask, "the target mask at t+1"),
         )
-        actor, critic = self.actor_network, self.qvalue_network
-        # pi_a and Q frozen (section 5.2): gradient flows into m_new only
-        with frozen(actor, TensorDict.from_module(actor)):
-            logits = actor.forward_slot_variants(*obs, stored, m_new, mask, nb)  # [*B, n, K, N_a]
-        with frozen(critic, TensorDict.from_module(critic)):
-            q_all = critic.forward_slot_variants(*obs, stored, m_new, mask, nb)  # [*B, n, K, N_a]
-        if self.next_action == "stored":
-            a_next = get_key(nxt, k.action, "the stored next action a_{t+1}")
-            a_next = a_next.unsqueeze(-1).expand(logits.shape[:-1])
-        else:
-            a_next = sample_categorical(logits, self.generator)
-        log_prob = torch.log_softmax(logits, -1).gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
-        q = q_all.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)  # [*B, n, K]
-        term = log_prob * q.detach() + q  # surrogate whose gradient is Eq. 22
-
         *batch, n, kk = nb.shape
         p = max(1, int(torch.Size(batch).numel()))
         own = torch.arange(n, device=nb.device).view(n, 1)
@@ -262,15 +248,44 @@ class CommunicationLoss(LossModule):
 
         offsets = (torch.arange(p, device=nb.device) * n).view(p, 1, 1)
         flat = (nb.reshape(p, n, kk) + offsets).reshape(-1)  # sender index in the flattened batch
-        counts = torch.zeros(p * n, dtype=q.dtype, device=q.device)
-        counts.index_add_(0, flat, valid.reshape(-1).to(q.dtype))  # |N^i|
+        counts = torch.zeros(p * n, dtype=m_new.dtype, device=m_new.device)
+        counts.index_add_(0, flat, valid.reshape(-1).to(m_new.dtype))  # |N^i|
         sel_of_sender = selected.reshape(-1)[flat].view_as(nb)
         count_of_sender = counts[flat].view_as(nb)
         weight = torch.where(
             valid & sel_of_sender,
             1.0 / count_of_sender.clamp_min(1.0),
-            torch.zeros((), dtype=q.dtype, device=q.device),
+            torch.zeros((), dtype=m_new.dtype, device=m_new.device),
         )
+
+        # Only the (receiver j, slot k) pairs that carry weight go through the heads of pi_a and Q:
+        # with D2's one sender per swarm that is ~|N^i| rows instead of n*K.  The O(K) slot-variant
+        # aggregates are computed for every slot (cheap), the trunks only for those rows.
+        rows = (weight > 0).nonzero(as_tuple=True)
+        actor, critic = self.actor_network, self.qvalue_network
+
+        def variant_outputs(net: nn.Module) -> Tensor:  # pi_a / Q frozen (section 5.2): grad into m_new only
+            with frozen(net, TensorDict.from_module(net)):
+                code = net.encode(*obs)  # [*B, n, e]
+                agg = net.slot_variant_aggregates(stored, m_new, mask, nb)  # [*B, n, K, h]
+                return net.head(code[rows[:-1]], agg[rows])  # [R, N_a]
+
+        logits = variant_outputs(actor)
+        q_all = variant_outputs(critic)
+        if self.next_action == "stored":
+            a_all = get_key(nxt, k.action, "the stored next action a_{t+1}").unsqueeze(-1).expand(nb.shape)
+            a_next = a_all[rows]
+        else:
+            a_next = sample_categorical(logits, self.generator)
+            a_all = torch.zeros(nb.shape, dtype=torch.long, device=nb.device).index_put(rows, a_next)
+        log_prob_r = torch.log_softmax(logits, -1).gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
+        q_r = q_all.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)  # [R]
+        term_r = log_prob_r * q_r.detach() + q_r  # surrogate whose gradient is Eq. 22
+
+        def full(x: Tensor) -> Tensor:  # [R] -> [*B, n, K], zero where no weight
+            return torch.zeros(nb.shape, dtype=x.dtype, device=x.device).index_put(rows, x)
+
+        log_prob, q, term = full(log_prob_r), full(q_r), full(term_r)
         slots = TensorDict(
             {
                 "sender": nb,
@@ -279,7 +294,7 @@ class CommunicationLoss(LossModule):
                 "q": q,
                 "term": term,
                 "weight": weight,
-                "action": a_next,
+                "action": a_all,
             },
             batch_size=nb.shape,
         )

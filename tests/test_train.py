@@ -1,0 +1,202 @@
+"""Training (Algorithm 1): smoke runs of the four algorithms, checkpoints, resume, sweeps."""
+
+from __future__ import annotations
+
+import csv
+import math
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+import torch
+
+from uavcomm.config import LoggerConfig, TrainConfig
+from uavcomm.envs import TrackingConfig
+from uavcomm.learner import Learner, NonFiniteLossError
+from uavcomm.modules import AlgorithmConfig
+from uavcomm.train import CHECKPOINT, config_dict, make_env, train
+from uavcomm.utils.checkpoint import load_checkpoint
+
+ROOT = Path(__file__).resolve().parent.parent
+ALGORITHMS = ("no_comm", "local_commnet", "att_hidden", "att_message")
+
+
+def tiny(algorithm: str = "att_message", **kw) -> TrainConfig:
+    env = TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=10)
+    base = dict(
+        env=env,
+        algorithm=AlgorithmConfig(
+            name=algorithm,
+            hidden_sizes=[32, 16],
+            encoder_hidden_sizes=[16],
+            code_dim=16,
+            gat_dim=16,
+            critic_hidden_sizes=[32],
+        ),
+        logger=LoggerConfig(kind="csv"),
+        num_envs=2,
+        episodes=4,
+        buffer_size=400,
+        batch_size=8,
+        warmup_agent_steps=16,
+        checkpoint_every=2,
+        eval_episodes=2,
+        progress=False,
+    )
+    base.update(kw)
+    return TrainConfig(**base).validate()
+
+
+def rows(run: Path) -> list[dict]:
+    with open(run / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_smoke_training_each_algorithm(tmp_path, algorithm):
+    cfg = tiny(algorithm)
+    summary = train(cfg, tmp_path)
+    assert summary["episode"] == 4 and summary["updates"] > 0
+    logged = rows(tmp_path)
+    assert [int(r["episode"]) for r in logged] == [2, 4]
+    for r in logged:
+        for key in ("loss_qvalue", "loss_actor"):
+            assert math.isfinite(float(r[key]))
+        if algorithm == "att_message":
+            assert math.isfinite(float(r["loss_communication"]))
+    for name in ("checkpoint.pt", "training_curves.png", "eval.csv"):
+        assert (tmp_path / name).is_file()
+    assert (tmp_path / "torchrl" / "scalars" / "coverage.csv").is_file()
+    # the checkpoint reloads into a fresh learner and gives the same policy
+    ckpt = load_checkpoint(tmp_path / CHECKPOINT, config_dict(cfg))
+    env = make_env(cfg)
+    fresh = Learner(cfg, env)
+    fresh.load_state_dict(ckpt["learner"])
+    for name in ("action_net", "q_net") + (("comm_net",) if algorithm == "att_message" else ()):
+        saved = ckpt["learner"][name]
+        for k, v in getattr(fresh.modules, name).state_dict().items():
+            assert torch.equal(v, saved[k])
+    assert fresh.updates == summary["updates"]
+
+
+def test_resume_after_kill_has_no_lost_or_duplicated_rows(tmp_path):
+    full, part = tmp_path / "full", tmp_path / "part"
+    train(tiny(episodes=4), full)
+    train(tiny(episodes=2), part)
+    with open(part / "metrics.csv", "a") as f:  # a row logged after the checkpoint, then kill -9 mid-row
+        f.write("0.1,0.2,0.3\n")
+    train(tiny(episodes=4, resume=str(part)), part)
+    a, b = rows(full), rows(part)
+    assert [r["episode"] for r in b] == ["2", "4"]
+    skip = {"agent_steps_per_s", "updates_per_s", "wall_minutes"}
+    for ra, rb in zip(a, b, strict=True):
+        assert {k: v for k, v in ra.items() if k not in skip} == {
+            k: v for k, v in rb.items() if k not in skip
+        }
+    lines = (part / "torchrl" / "scalars" / "coverage.csv").read_text().splitlines()
+    assert [ln.split(",")[0] for ln in lines] == ["2", "4"]
+
+
+def test_resume_refuses_incompatible_config(tmp_path):
+    train(tiny(episodes=2), tmp_path)
+    bad = tiny(episodes=4, resume=str(tmp_path), lr_actor=3e-4)
+    with pytest.raises(ValueError, match="lr_actor"):
+        train(bad, tmp_path)
+    other = replace(tiny(episodes=4, resume=str(tmp_path)), algorithm=AlgorithmConfig(name="no_comm"))
+    with pytest.raises(ValueError, match="algorithm.name"):
+        train(other, tmp_path)
+
+
+def test_checkpoint_files_are_safe(tmp_path):
+    (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a readable uavcomm checkpoint"):
+        load_checkpoint(tmp_path / "checkpoint.pt")
+    torch.save({"hello": 1}, tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="not a uavcomm checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_non_finite_loss_stops_and_keeps_last_good_checkpoint(tmp_path, monkeypatch):
+    cfg = tiny(episodes=6)
+    calls = {"n": 0}
+    original = Learner.update
+
+    def update(self):
+        out = original(self)
+        if out is not None:
+            calls["n"] += 1
+            if self.updates > 40:  # after the first checkpoint (episode 2)
+                self._check({"loss_qvalue": torch.tensor(float("nan"))}, self.updates)
+        return out
+
+    monkeypatch.setattr(Learner, "update", update)
+    with pytest.raises(NonFiniteLossError, match="loss_qvalue is nan"):
+        train(cfg, tmp_path)
+    ckpt = load_checkpoint(tmp_path / CHECKPOINT)
+    assert ckpt["episode"] in (2, 4)
+    for r in rows(tmp_path):
+        assert int(r["episode"]) <= ckpt["episode"] + 2
+
+
+def test_bad_train_config_names_the_field():
+    with pytest.raises(ValueError, match="gamma"):
+        tiny(gamma=1.5)
+    with pytest.raises(ValueError, match="target_tau"):
+        tiny(target_tau=0.0)
+    with pytest.raises(ValueError, match="batch_size"):
+        tiny(buffer_size=4, batch_size=8)
+    with pytest.raises(ValueError, match="logger.kind"):
+        tiny(logger=LoggerConfig(kind="mlflow"))
+
+
+def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "uavcomm.train", *args], capture_output=True, text=True, cwd=cwd, timeout=600
+    )
+
+
+def test_cli_smoke_and_typo(tmp_path):
+    out = run_cli("experiment=smoke", "episodes=2", f"hydra.run.dir={tmp_path / 'run'}", cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert (tmp_path / "run" / "checkpoint.pt").is_file()
+    bad = run_cli("experiment=smoke", "lr_actor=abc", f"hydra.run.dir={tmp_path / 'bad'}", cwd=ROOT)
+    assert bad.returncode != 0 and "lr_actor" in bad.stderr
+    typo = run_cli("experiment=smoke", "env.n_uavz=3", f"hydra.run.dir={tmp_path / 'bad2'}", cwd=ROOT)
+    assert typo.returncode != 0 and "n_uavz" in typo.stderr
+
+
+def test_cli_multirun_sweep_with_joblib(tmp_path):
+    out = run_cli(
+        "-m",
+        "experiment=smoke",
+        "episodes=2",
+        "eval_episodes=1",
+        "algorithm=no_comm,att_message",
+        f"hydra.sweep.dir={tmp_path}",
+        cwd=ROOT,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    for name in ("no_comm_s0", "att_message_s0"):
+        assert (tmp_path / name / "metrics.csv").is_file(), list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_cli_multirun_sweep_on_local_ray(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_ray_launcher")
+    out = run_cli(
+        "-m",
+        "hydra/launcher=ray_local",
+        "experiment=smoke",
+        "episodes=2",
+        "eval_episodes=1",
+        "seed=0,1",
+        f"hydra.sweep.dir={tmp_path}",
+        cwd=ROOT,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    for name in ("att_message_s0", "att_message_s1"):
+        assert (tmp_path / name / "metrics.csv").is_file()
