@@ -67,9 +67,9 @@ def gather_senders(x: Tensor, neighbours: Tensor) -> Tensor:
         neighbours: ``[*B, n, K]`` int64 indices in ``[0, n)``.
 
     Returns:
-        ``[*B, n, K, h]``.  One ``index_select`` on the flattened batch (its
-        backward is an ``index_add``), so the cost is independent of how
-        many batch dimensions there are and there is no loop over agents.
+        ``[*B, n, K, h]``.  One row gather (``embedding``) on the flattened batch
+        (its backward scatters-adds into the senders' rows), so the cost is
+        independent of how many batch dimensions there are; no loop over agents.
     """
     *batch, n, h = x.shape
     if tuple(neighbours.shape[:-1]) != (*batch, n):
@@ -80,8 +80,9 @@ def gather_senders(x: Tensor, neighbours: Tensor) -> Tensor:
     k = neighbours.shape[-1]
     p = math.prod(batch)
     offsets = torch.arange(p, device=neighbours.device, dtype=neighbours.dtype).mul_(n)
-    flat_idx = (neighbours.reshape(p, n * k) + offsets.unsqueeze(-1)).reshape(-1)
-    return x.reshape(p * n, h).index_select(0, flat_idx).reshape(*batch, n, k, h)
+    flat_idx = neighbours.reshape(p, n * k) + offsets.unsqueeze(-1)
+    # embedding = row gather of a 2-D table (faster than index_select on CPU, vmap-able)
+    return torch.nn.functional.embedding(flat_idx, x.reshape(p * n, h)).reshape(*batch, n, k, h)
 
 
 def _finite_or_zero(m: Tensor) -> Tensor:

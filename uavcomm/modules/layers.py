@@ -100,9 +100,10 @@ class ConcatLinear(nn.Module):
             if out is None:  # the bias rides on the first product (one fused addmm)
                 out = torch.nn.functional.linear(x, w, self.bias)
             elif x.shape[:-1] == out.shape[:-1] and x.dim() >= 2:
-                # accumulate in the GEMM (beta = 1): no temporary and no separate add pass;
-                # safe for autograd: the producer of `out` (a linear) does not need it for backward
-                out.view(-1, out.shape[-1]).addmm_(x.reshape(-1, x.shape[-1]), w.t())
+                # accumulate in the GEMM (beta = 1): no separate add pass over the output;
+                # functional addmm (not addmm_) so that torch.vmap has a batching rule
+                shape = out.shape
+                out = torch.addmm(out.reshape(-1, shape[-1]), x.reshape(-1, x.shape[-1]), w.t()).view(shape)
             else:  # broadcasting inputs (e.g. code [.., 1, e] with slot variants [.., K, h])
                 out = out + torch.nn.functional.linear(x, w)
         if out is None:
