@@ -507,3 +507,36 @@ def test_losses_and_replay_on_cuda():
     c_out = c_loss(rb.sample_comm())
     (out["loss_qvalue"] + out["loss_actor"] + c_out["loss_communication"]).backward()
     assert out["loss_qvalue"].device.type == "cuda" and torch.isfinite(c_out["loss_communication"])
+
+
+# --------------------------------------------------------------------------- switches beyond the paper
+def test_expected_actor_objective_and_entropy_bonus():
+    """actor_objective="expected": loss_actor = -mean(sum_a pi(a) Q(a)); entropy_coeff subtracts c*H."""
+    batch = stub_batch([0.0, 0.0, 0.0])
+    plain = stub_loss(target="expected", actor_objective="expected")
+    out = plain(batch)
+    # root logits are scale * boundary[..., 3:6] = 0 -> uniform pi; Q = 2 * boundary[..., :3]
+    q_root = 2 * torch.tensor([[[1.0, 2, 3], [0, 1, 0]], [[1, 1, 1], [2, 0, 0]]])
+    torch.testing.assert_close(out["loss_actor"], -(q_root.mean(-1)).mean())
+    bonus = stub_loss(target="expected", actor_objective="expected", entropy_coeff=0.5)
+    torch.testing.assert_close(bonus(batch)["loss_actor"], out["loss_actor"] - 0.5 * math.log(3))
+    # the gradient of the expectation reaches pi_a even when no replayed action is involved
+    g = torch.autograd.grad(plain(batch)["loss_actor"], plain.actor_network_params["scale"])[0]
+    assert torch.isfinite(g)
+    with pytest.raises(ValueError, match="actor_objective"):
+        stub_loss(actor_objective="ppo")
+    with pytest.raises(ValueError, match="entropy_coeff"):
+        stub_loss(entropy_coeff=-1.0)
+
+
+def test_comm_score_baseline_subtracts_the_value():
+    mods, td = comm_setup(seed=6)
+    td = designed_graph(td)
+    raw = CommunicationLoss.from_modules(mods).slot_terms(td)["slots"]
+    base = CommunicationLoss.from_modules(mods, score_baseline=True).slot_terms(td)["slots"]
+    w = raw["weight"] > 0
+    torch.testing.assert_close(raw["q"], base["q"])  # the pathwise term and Q itself are unchanged
+    torch.testing.assert_close(raw["log_prob"], base["log_prob"])
+    # term = log_prob * (Q - V) + Q with V = sum_b pi(b) Q(b), so (raw - base) / log_prob = V
+    v = ((raw["term"] - base["term"])[w] / raw["log_prob"][w]).detach()
+    assert torch.isfinite(v).all() and not torch.allclose(v, torch.zeros_like(v))

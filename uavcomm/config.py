@@ -79,8 +79,19 @@ class TrainConfig:
     target_tau: float = 0.1
     #: TD target: "sample" a' ~ π_a (Eq. 17) or "expected" Σ π_a(a') Q⁻(a').
     td_target: str = "sample"
+    #: actor objective: "td_error" (Eq. 20, the paper) or "expected" (all-actions policy
+    #: gradient Σ_a π_a(a) Q(a); an improvement, see uavcomm.objectives.action).
+    actor_objective: str = "td_error"
+    #: entropy bonus on π_a (0 = the paper).
+    entropy_coeff: float = 0.0
     #: next action a_{t+1} in the communication loss: "stored" (D2 as in Algorithm 1) or "sample".
     comm_next_action: str = "stored"
+    #: D2 sampling: "pairs" (B_2 i.i.d. (transition, sender) pairs, the paper's "randomly
+    #: sample B_2 experiences") or "swarms" (ceil(B_2/n) whole swarms: n times less compute
+    #: per sender, senders of one step correlated).
+    comm_sampling: str = "pairs"
+    #: subtract V = Σ π_a Q in Eq. 22's score term (an improvement; False = the paper).
+    comm_score_baseline: bool = False
     #: gradient-norm clip for every network (0 disables; the paper is silent).
     grad_clip: float = 10.0
     #: checkpoint every this many finished episodes, and at the end.
@@ -132,6 +143,14 @@ class TrainConfig:
             raise ValueError(f"max_minutes must be > 0 or null, got {self.max_minutes!r}")
         if self.td_target not in ("sample", "expected"):
             raise ValueError(f"td_target must be one of ('sample', 'expected'), got {self.td_target!r}")
+        if self.actor_objective not in ("td_error", "expected"):
+            raise ValueError(
+                f"actor_objective must be one of ('td_error', 'expected'), got {self.actor_objective!r}"
+            )
+        if self.comm_sampling not in ("pairs", "swarms"):
+            raise ValueError(f"comm_sampling must be one of ('pairs', 'swarms'), got {self.comm_sampling!r}")
+        if not self.entropy_coeff >= 0:
+            raise ValueError(f"entropy_coeff must be >= 0, got {self.entropy_coeff!r}")
         if self.comm_next_action not in ("stored", "sample"):
             raise ValueError(
                 f"comm_next_action must be one of ('stored', 'sample'), got {self.comm_next_action!r}"

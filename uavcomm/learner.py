@@ -61,12 +61,16 @@ class Learner:
             m,
             gamma=cfg.gamma,
             target=cfg.td_target,
+            actor_objective=cfg.actor_objective,
+            entropy_coeff=cfg.entropy_coeff,
             target_update_rate=cfg.target_tau,
             target_update_interval=cfg.target_update_interval,
         )
         self.target_updater = self.action_loss.make_target_updater()
         self.comm_loss = (
-            CommunicationLoss.from_modules(m, next_action=cfg.comm_next_action)
+            CommunicationLoss.from_modules(
+                m, next_action=cfg.comm_next_action, score_baseline=cfg.comm_score_baseline
+            )
             if m.comm_net is not None
             else None
         )
@@ -80,6 +84,7 @@ class Learner:
             n_agents=env.n,
             batch_size=cfg.batch_size,
             comm_batch_size=cfg.batch_size,
+            comm_sampling=cfg.comm_sampling,
             comm_require_next_action=self.comm_loss is not None and cfg.comm_next_action == "stored",
             device=device,
             seed=cfg.seed,
@@ -128,8 +133,8 @@ class Learner:
         self._step(out["loss_actor"], "actor", self.optim_actor)
         self.target_updater.step()
         result = {
-            "loss_qvalue": float(out["loss_qvalue"]),
-            "loss_actor": float(out["loss_actor"]),
+            "loss_qvalue": float(out["loss_qvalue"].detach()),
+            "loss_actor": float(out["loss_actor"].detach()),
             "td_error_abs": float(out["td_error_abs"]),
             "entropy": float(out["entropy"]),
         }
@@ -139,7 +144,7 @@ class Learner:
             self.optim_comm.zero_grad(set_to_none=True)
             comm["loss_communication"].backward()
             self._step(comm["loss_communication"], "comm", self.optim_comm)
-            result["loss_communication"] = float(comm["loss_communication"])
+            result["loss_communication"] = float(comm["loss_communication"].detach())
         self.updates += 1
         return result
 

@@ -15,8 +15,19 @@ For every agent experience :math:`e_a^i = (o^i, c^i, a^i, r^i, o^{i'}, c^{i'})`:
         && \text{(Eq. 19-20, Alg. 1 l. 17)}
 
 so ``loss_actor = -mean(stop_grad(delta) * log pi_a(a | o, c))`` (Eq. 20) and
-``loss_qvalue = mean(0.5 * delta**2)``.  The target is built without gradient from the
-target critic :math:`\phi_Q^-` and the *current* policy :math:`\theta_a`.
+``loss_qvalue = mean(0.5 * delta**2)``.
+
+Switches beyond the paper (defaults keep it exact):
+
+* ``actor_objective="expected"``: ``loss_actor = -mean(sum_a pi_a(a|o,c) stop_grad(Q(o,c,a)))``,
+  the all-actions policy gradient.  Eq. 20 applied to *replayed* actions keeps pushing the
+  log-probability of old actions with negative delta towards -inf (seen here: the policy
+  collapses after a few thousand updates); the expectation uses the critic for every action
+  and does not depend on which action the old policy took.
+* ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``.
+
+The target is built without gradient from the target critic :math:`\phi_Q^-` and the
+*current* policy :math:`\theta_a`.
 
 The received messages c, c' are inputs read from the data (also for Local-CommNet /
 Att-Hidden, whose messages are pi_a's hidden layers, paper 6.1); no gradient flows into
@@ -55,6 +66,9 @@ __all__ = ["ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE"]
 DEFAULT_TARGET_UPDATE_RATE = 0.1
 
 TARGETS = ("sample", "expected")
+#: actor objective: the paper's TD-error weighted log-probability (Eq. 20), or the
+#: all-actions expectation sum_a pi_a(a) stop_grad(Q(a)) (an improvement, see ActionValueLoss).
+ACTOR_OBJECTIVES = ("td_error", "expected")
 REDUCTIONS = ("mean", "sum", "none")
 
 
@@ -171,6 +185,8 @@ class ActionValueLoss(LossModule):
         *,
         gamma: float = 0.95,
         target: str = "sample",
+        actor_objective: str = "td_error",
+        entropy_coeff: float = 0.0,
         target_update_rate: float = DEFAULT_TARGET_UPDATE_RATE,
         target_update_interval: int = 100,
         reduction: str = "mean",
@@ -181,6 +197,10 @@ class ActionValueLoss(LossModule):
         super().__init__()
         self.gamma = check_probability("gamma", gamma)
         self.target = check_choice("target", target, TARGETS)
+        self.actor_objective = check_choice("actor_objective", actor_objective, ACTOR_OBJECTIVES)
+        if not isinstance(entropy_coeff, (int, float)) or not entropy_coeff >= 0:
+            raise ValueError(f"entropy_coeff must be a number >= 0, got {entropy_coeff!r}")
+        self.entropy_coeff = float(entropy_coeff)
         self.target_update_rate = check_probability(
             "target_update_rate (lr^-)", target_update_rate, low_open=True
         )
@@ -278,15 +298,21 @@ class ActionValueLoss(LossModule):
         k = self.tensor_keys
         action = get_key(tensordict, k.action, "the action a")  # [*B, n]
         y = self.value_target(tensordict)  # [*B, n]
-        q = self._qvalue(tensordict, self.qvalue_network_params).gather(-1, action.unsqueeze(-1)).squeeze(-1)
+        q_all = self._qvalue(tensordict, self.qvalue_network_params)  # [*B, n, N_a]
+        q = q_all.gather(-1, action.unsqueeze(-1)).squeeze(-1)
         delta = y - q  # Eq. 18, gradient through Q only
         loss_q = 0.5 * delta.pow(2)  # Eq. 17
         logits = self._actor(tensordict, self.actor_network_params)
         log_pi = torch.log_softmax(logits, -1)
         log_prob = log_pi.gather(-1, action.unsqueeze(-1)).squeeze(-1)  # [*B, n]
-        loss_actor = -delta.detach() * log_prob  # Eq. 20 (gradient ascent on J_a)
+        entropy = -(log_pi.exp() * log_pi).sum(-1)
+        if self.actor_objective == "td_error":
+            loss_actor = -delta.detach() * log_prob  # Eq. 20 (gradient ascent on J_a)
+        else:
+            loss_actor = -(log_pi.exp() * q_all.detach()).sum(-1)  # all-actions policy gradient
+        if self.entropy_coeff > 0:
+            loss_actor = loss_actor - self.entropy_coeff * entropy
         with torch.no_grad():
-            entropy = -(log_pi.exp() * log_pi).sum(-1)
             d = delta.detach()
             diagnostics = {
                 "td_error": d.mean(),
@@ -294,7 +320,7 @@ class ActionValueLoss(LossModule):
                 "pred_value": q.detach().mean(),
                 "target_value": y.mean(),
                 "log_prob": log_prob.detach().mean(),
-                "entropy": entropy.mean(),
+                "entropy": entropy.detach().mean(),
             }
         out = {
             "loss_qvalue": reduce_loss(loss_q, self.reduction),

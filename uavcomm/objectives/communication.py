@@ -40,6 +40,11 @@ Design decisions
 * **a_{t+1}^j.**  ``next_action="stored"``: the action in the data at t+1 (D2 stores
   a^{j'}, Algorithm 1 line 11); ``"sample"``: a fresh sample from pi_a under the modified
   set, one per (j, k) (Eq. 21's conditioning ``a_{t+1}^j ~ pi(a | o, (c^{j/i}, m^i))``).
+* **Score baseline (switch, off = the paper).**  With ``score_baseline=True`` the
+  score-function term uses the advantage ``Q(a) - sum_b pi_a(b) Q(b)`` instead of ``Q(a)``:
+  the same expected gradient with far less variance.  With raw Q (mostly of one sign)
+  the score term pushes every receiver's log-probability of its stored action up, and the
+  action policy's entropy collapses within a few hundred updates.
 * **No backpropagation through time.**  c_t^i (the input of pi_c) is the stored set of
   m_{t-1}: only the newest message carries gradient.
 
@@ -146,6 +151,7 @@ class CommunicationLoss(LossModule):
         qvalue_network: nn.Module,
         *,
         next_action: str = "stored",
+        score_baseline: bool = False,
         generator: torch.Generator | None = None,
     ) -> None:
         self._in_keys = None
@@ -160,6 +166,7 @@ class CommunicationLoss(LossModule):
             if not getattr(net, "uses_messages", False) or not hasattr(net, "forward_slot_variants"):
                 raise ValueError(f"CommunicationLoss: {name} must aggregate messages (forward_slot_variants)")
         self.next_action = check_choice("next_action", next_action, NEXT_ACTIONS)
+        self.score_baseline = bool(score_baseline)
         self.generator = generator
         self.convert_to_functional(comm_network, "comm_network", create_target_params=False)
         # pi_a and Q are used frozen: kept out of this loss's parameters (and of its optimiser)
@@ -280,7 +287,10 @@ class CommunicationLoss(LossModule):
             a_all = torch.zeros(nb.shape, dtype=torch.long, device=nb.device).index_put(rows, a_next)
         log_prob_r = torch.log_softmax(logits, -1).gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
         q_r = q_all.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)  # [R]
-        term_r = log_prob_r * q_r.detach() + q_r  # surrogate whose gradient is Eq. 22
+        weight_r = q_r.detach()
+        if self.score_baseline:  # advantage: subtract V = sum_b pi_a(b) Q(b) (same expectation)
+            weight_r = weight_r - (torch.softmax(logits, -1) * q_all).sum(-1).detach()
+        term_r = log_prob_r * weight_r + q_r  # surrogate whose gradient is Eq. 22
 
         def full(x: Tensor) -> Tensor:  # [R] -> [*B, n, K], zero where no weight
             return torch.zeros(nb.shape, dtype=x.dtype, device=x.device).index_put(rows, x)
