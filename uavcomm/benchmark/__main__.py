@@ -87,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
             msg_dim=args.msg_dim,
             device=device,
             iters=args.iters,
+            threads=threads,
+            seed=args.seed,
         )
     print(json.dumps(result))
     return 0
