@@ -610,3 +610,18 @@ def test_collector_on_env():
     assert batch[K.ACTION].shape[-1] == 5 and ACTION_LOG_PROB in batch.keys(True)
     # the message written at step t is the one the env delivers at t+1
     torch.testing.assert_close(batch[0, 0][("next",) + K.MESSAGES], batch[0, 0][K.MESSAGE])
+
+
+def test_algorithm_config_is_a_structured_config_schema():
+    from omegaconf import OmegaConf
+    from omegaconf.errors import ValidationError
+
+    schema = OmegaConf.structured(AlgorithmConfig)
+    for name in ALGORITHMS:
+        data = yaml.safe_load((ROOT / "conf" / "algorithm" / f"{name}.yaml").read_text())
+        merged = OmegaConf.merge(schema, data)
+        assert AlgorithmConfig.from_any(merged).resolved() == AlgorithmConfig.preset(name).resolved()
+    with pytest.raises(ValidationError):
+        OmegaConf.merge(schema, {"gat_dim": "abc"})
+    with pytest.raises(ValidationError):
+        OmegaConf.merge(schema, {"hidden_sizes": ["x"]})
