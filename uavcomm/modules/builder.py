@@ -262,6 +262,7 @@ def build_algorithm(
             cfg.hidden_sizes,
             cfg.activation,
             publish_hidden=cfg.publishes_hidden,
+            hidden_bound=cfg.message_bound if cfg.publishes_hidden else "none",
         )
         comm_net = None
         if cfg.has_communicator:

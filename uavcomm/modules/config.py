@@ -71,7 +71,8 @@ class AlgorithmConfig:
     include_self: bool | None = None
     #: divide the GAT scores by sqrt(gat_dim) (False = the paper's plain inner product, Eq. 12).
     scaled_attention: bool = False
-    #: squashing of the pi_c output: "tanh" (bounded in (-1, 1)) or "none".
+    #: squashing of the message: the pi_c output (att_message) or the published hidden layer
+    #: (local_commnet, att_hidden): "tanh" (bounded in (-1, 1)) or "none".
     message_bound: str = "tanh"
     #: "sender": read ("agents","messages") + ("agents","neighbours"); "received": read
     #: ("agents","received_messages") (env.materialize_received=True, needed for message error).

@@ -153,6 +153,11 @@ class AgentNet(nn.Module):
 class ActionNet(AgentNet):
     """pi_a(a | o, GAT(c); theta_a), Eq. 16 (Eq. 23 without aggregator): logits ``[*B, n, N_a]``.
 
+    ``hidden_bound="tanh"`` squashes the last hidden layer with tanh (the builder sets it from
+    ``AlgorithmConfig.message_bound`` for the hidden-layer baselines, so their messages are
+    bounded like Att-Message's: with an unbounded ReLU layer as the message, Local-CommNet's
+    critic diverged to an infinite loss after ~700 updates on the paper scenario).
+
     With ``publish_hidden=True`` (Local-CommNet Eq. 24-25, Att-Hidden Eq. 26)
     ``forward`` returns ``(logits, h)`` where ``h [*B, n, hidden_sizes[-1]]`` is
     the last hidden layer, which the UAV broadcasts as its message.
@@ -166,14 +171,26 @@ class ActionNet(AgentNet):
         hidden_sizes: Sequence[int] = (128, 100),
         activation: str = "relu",
         publish_hidden: bool = False,
+        hidden_bound: str = "none",
     ) -> None:
         super().__init__(encoder, aggregator, hidden_sizes, n_actions, activation)
+        if hidden_bound not in MESSAGE_BOUNDS:
+            raise ValueError(f"hidden_bound must be one of {MESSAGE_BOUNDS}, got {hidden_bound!r}")
         self.n_actions = int(n_actions)
         self.publish_hidden = bool(publish_hidden)
+        self.hidden_bound = hidden_bound
+
+    def hidden(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
+        """Last hidden layer h; tanh-squashed when ``hidden_bound="tanh"`` (then h is also the message)."""
+        h = self.trunk(code, aggregated)
+        return torch.tanh(h) if self.hidden_bound == "tanh" else h
+
+    def head(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
+        return self.out(self.hidden(code, aggregated))
 
     def head_with_hidden(self, code: Tensor, aggregated: Tensor | None) -> tuple[Tensor, Tensor]:
         """``(logits [..., N_a], h [..., hidden_sizes[-1]])``."""
-        h = self.trunk(code, aggregated)
+        h = self.hidden(code, aggregated)
         return self.out(h), h
 
     def forward(
