@@ -1,0 +1,391 @@
+"""Shared machinery of the section-6 experiments: batched, chunked, seeded evaluation and statistics.
+
+Every experiment runs a policy for ``episodes`` full episodes (``max_steps``
+steps each) of a scenario and reports the per-episode means of the four
+metrics of Eq. 27–30.  The episodes of one scenario run as **one env batch**
+(``batch_size=(episodes,)``) whenever ``episodes · n_uavs`` fits the budget
+``max_agents_per_batch``; otherwise they are split into as few, as equal
+chunks as the budget allows (the 1000-UAV scenario of Table 3).  Chunk ``c``
+is seeded with :func:`chunk_seed` ``(seed, c)``: the same settings give the
+same numbers, and every policy sees the same initial states and target
+motions (common random numbers: the world's generator does not depend on the
+actions).  The chunk plan is a function of ``(episodes, n_uavs, budget)`` only
+and is recorded with the results.  Because every chunk is seeded on its own,
+chunks can also be spread over ``workers`` processes (:func:`worker_pool`)
+without changing a number.
+
+Confidence intervals are the normal approximation ``1.96 · s / √N`` with
+``s`` the sample standard deviation over the ``N`` episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import multiprocessing
+import os
+import time
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.evaluation import METRIC_NAMES, run_episodes
+from uavcomm.policies import LoadedPolicy, load_policy
+from uavcomm.rollout import load_scenario
+
+__all__ = [
+    "METRIC_LABELS",
+    "METRIC_NAMES",
+    "P_GRID",
+    "TABLE3_SCENARIOS",
+    "EvalSettings",
+    "ScenarioRunner",
+    "chunk_seed",
+    "ci95",
+    "load_policies",
+    "make_progress",
+    "plan_chunks",
+    "run_chunk",
+    "scenario_config",
+    "worker_pool",
+    "write_csv",
+]
+
+#: the eight scenarios of Table 3, in the table's order.
+TABLE3_SCENARIOS = (
+    "t3_1km_5",
+    "t3_1km_10",
+    "t3_2km_10",
+    "t3_2km_20",
+    "t3_2km_50",
+    "t3_5km_100",
+    "t3_5km_200",
+    "t3_10km_1000",
+)
+#: failure probabilities of section 6.5: {0, 0.1, ..., 1.0}.
+P_GRID = tuple(round(0.1 * i, 1) for i in range(11))
+#: the paper's metric names (Eq. 27–30).
+METRIC_LABELS = {
+    "avg_reward": "Average Reward",
+    "avg_target": "Average Target",
+    "collective_target": "Collective Target",
+    "coverage": "Coverage",
+}
+#: 97.5 % quantile of the standard normal.
+Z95 = 1.96
+
+
+@dataclass
+class EvalSettings:
+    """How every episode batch is run."""
+
+    #: episodes per (policy, scenario[, p]) (section 6.4: 100 rounds).
+    episodes: int = 100
+    #: steps per episode (Table 2: 200).
+    max_steps: int = 200
+    #: base seed of the envs (and of random / stochastic policies).
+    seed: int = 0
+    #: argmax actions (the paper's tests) instead of sampling π_a.
+    deterministic: bool = True
+    #: torch device of envs and networks.
+    device: str = "cpu"
+    #: memory budget: UAVs stepped together (episodes per chunk = budget // n_uavs).
+    max_agents_per_batch: int = 2000
+    #: show tqdm progress bars.
+    progress: bool = True
+    #: worker processes the chunks are spread over (1 = in this process).  Chunks are seeded
+    #: independently, so the numbers do not depend on it.  CPU only.
+    workers: int = 1
+    #: torch threads of each worker process.
+    worker_threads: int = 1
+
+    def validate(self) -> EvalSettings:
+        for name in ("episodes", "max_steps", "max_agents_per_batch", "workers", "worker_threads"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if self.workers > 1 and torch.device(self.device).type != "cpu":
+            raise ValueError(f"workers > 1 is for CPU runs; use workers=1 on {self.device!r}")
+        return self
+
+
+def ci95(values: torch.Tensor | Sequence[float]) -> tuple[float, float, float]:
+    """``(mean, half-width, std)``: 95 % normal-approximation interval ``1.96·s/√N`` over episodes.
+
+    ``s`` is the sample standard deviation (``N − 1``); with one value the
+    half-width and std are NaN.
+    """
+    x = torch.as_tensor(values, dtype=torch.float64).reshape(-1)
+    n = x.numel()
+    if n == 0:
+        raise ValueError("ci95 needs at least one value")
+    mean = float(x.mean())
+    if n < 2:
+        return mean, math.nan, math.nan
+    std = float(x.std(unbiased=True))
+    return mean, Z95 * std / math.sqrt(n), std
+
+
+def plan_chunks(episodes: int, n_uavs: int, max_agents: int) -> list[int]:
+    """Split ``episodes`` into as few, as equal env batches as ``max_agents`` UAVs at a time allow.
+
+    >>> plan_chunks(100, 10, 4000)
+    [100]
+    >>> plan_chunks(100, 1000, 4000)[:3], len(plan_chunks(100, 1000, 4000))
+    ([4, 4, 4], 25)
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    per = max(1, max_agents // max(1, n_uavs))
+    n_chunks = -(-episodes // per)
+    base, extra = divmod(episodes, n_chunks)
+    return [base + 1] * extra + [base] * (n_chunks - extra)
+
+
+def chunk_seed(seed: int, chunk: int) -> int:
+    """Seed of chunk ``chunk`` of a run seeded ``seed`` (chunk 0 uses ``seed`` itself)."""
+    return int(seed) + 1_000_003 * int(chunk)
+
+
+def scenario_config(name_or_fields: str | Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+    """``(name, env fields)`` of a scenario: a ``conf/env`` name or a field dict (optional 'name')."""
+    if isinstance(name_or_fields, str):
+        return name_or_fields, load_scenario(name_or_fields)
+    fields = dict(name_or_fields)
+    name = str(fields.pop("name", "custom"))
+    return name, fields
+
+
+def load_policies(
+    specs: Iterable[str | os.PathLike | LoadedPolicy],
+    device: str = "cpu",
+    base_dir: str | os.PathLike | None = None,
+) -> list[LoadedPolicy]:
+    """Load every spec (see :func:`uavcomm.policies.load_policy`; loaded policies pass through).
+
+    Repeated names get ``#2``, ``#3``... so that every column / line is distinct.
+    """
+    out: list[LoadedPolicy] = []
+    seen: dict[str, int] = {}
+    for spec in specs:
+        p = spec if isinstance(spec, LoadedPolicy) else load_policy(spec, device=device, base_dir=base_dir)
+        seen[p.name] = seen.get(p.name, 0) + 1
+        if seen[p.name] > 1:
+            p.name = f"{p.name}#{seen[p.name]}"
+        out.append(p)
+    if not out:
+        raise ValueError("at least one policy is needed")
+    return out
+
+
+def make_progress(total: float, desc: str, enabled: bool):
+    """A tqdm bar over UAV-steps (so its rate and ETA weigh a 1000-UAV step 1000×), or a no-op."""
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="UAV-step", unit_scale=True, dynamic_ncols=True, mininterval=1.0)
+
+
+class _NoBar:
+    def update(self, n: float = 1) -> None:
+        pass
+
+    def set_postfix_str(self, s: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def run_chunk(
+    policy: LoadedPolicy,
+    env: MultiTargetTrackingEnv,
+    chunk: int,
+    settings: EvalSettings,
+    message_layout: str | None,
+    loss_prob: float,
+    error_prob: float,
+) -> dict[str, torch.Tensor]:
+    """Chunk ``chunk`` of a run: ``env.batch_size`` episodes seeded with :func:`chunk_seed`.
+
+    The env's world and channel generators, the random policy's generator and the global
+    torch generator (stochastic actions) are all seeded from the chunk seed, so a chunk's
+    numbers depend neither on the chunks run before it nor on the process it runs in.
+    """
+    size = env.batch_size.numel()
+    env.set_comm_failure(loss_prob=loss_prob, error_prob=error_prob)
+    seed = chunk_seed(settings.seed, chunk)
+    act = policy.make_policy(env, message_layout=message_layout, seed=seed)
+    devices = [] if torch.device(settings.device).type == "cpu" else [torch.device(settings.device)]
+    with torch.random.fork_rng(devices=devices):
+        torch.manual_seed(seed)
+        out = run_episodes(act, env, size, seed=seed, deterministic=settings.deterministic)
+    return {k: out[k].to(torch.float64) for k in METRIC_NAMES}
+
+
+# ----------------------------------------------------------------------------- worker processes
+_WORKER_POLICIES: dict[tuple[str, str, str], LoadedPolicy] = {}
+_WORKER_ENVS: dict[tuple[str, int], MultiTargetTrackingEnv] = {}
+
+
+def _init_worker(threads: int) -> None:
+    torch.set_num_threads(threads)
+
+
+def _worker_chunk(
+    policy: LoadedPolicy,
+    env_fields: dict[str, Any],
+    settings: EvalSettings,
+    message_layout: str | None,
+    loss_prob: float,
+    error_prob: float,
+    chunk: int,
+    size: int,
+) -> dict[str, torch.Tensor]:
+    """:func:`run_chunk` in a worker process (policies and envs cached per process)."""
+    key = (policy.kind, policy.source, policy.name)
+    if key not in _WORKER_POLICIES:
+        _WORKER_POLICIES.clear()
+        _WORKER_POLICIES[key] = policy
+    env_key = (json.dumps(env_fields, sort_keys=True), size)
+    if env_key not in _WORKER_ENVS:
+        _WORKER_ENVS.clear()
+        _WORKER_ENVS[env_key] = MultiTargetTrackingEnv(
+            batch_size=(size,), device=settings.device, seed=settings.seed, **env_fields
+        )
+    env = _WORKER_ENVS[env_key]
+    return run_chunk(_WORKER_POLICIES[key], env, chunk, settings, message_layout, loss_prob, error_prob)
+
+
+@contextmanager
+def worker_pool(settings: EvalSettings) -> Iterator[Executor | None]:
+    """``settings.workers`` spawned worker processes (``None`` for ``workers=1``), shut down on exit."""
+    if settings.workers <= 1:
+        yield None
+        return
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(
+        max_workers=settings.workers,
+        mp_context=ctx,
+        initializer=_init_worker,
+        initargs=(settings.worker_threads,),
+    )
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+class ScenarioRunner:
+    """One policy on one scenario: the env batches of the chunk plan, built once and reused.
+
+    Args:
+        policy: a :class:`LoadedPolicy`.
+        env_fields: scenario fields (``conf/env/<name>.yaml``); ``max_steps`` is set from ``settings``.
+        settings: :class:`EvalSettings`.
+        message_layout: passed to :meth:`LoadedPolicy.make_policy` (None: from the env).
+        materialize_received: build the envs with the received set (needed for message error).
+        pool: worker processes to spread the chunks over (:func:`worker_pool`); None: this process.
+    """
+
+    def __init__(
+        self,
+        policy: LoadedPolicy,
+        env_fields: Mapping[str, Any],
+        settings: EvalSettings,
+        *,
+        message_layout: str | None = None,
+        materialize_received: bool = False,
+        pool: Executor | None = None,
+    ) -> None:
+        self.policy = policy
+        self.settings = settings.validate()
+        self.message_layout = message_layout
+        self.pool = pool
+        fields = dict(env_fields)
+        fields.update(policy.env_overrides(message_layout))
+        fields["max_steps"] = settings.max_steps
+        if materialize_received:
+            fields["materialize_received"] = True
+        self.env_fields = fields
+        self.n_uavs = int(fields.get("n_uavs", 10))
+        self.chunks = plan_chunks(settings.episodes, self.n_uavs, settings.max_agents_per_batch)
+        self._envs: dict[int, MultiTargetTrackingEnv] = {}
+        self.seconds = 0.0
+
+    def env(self, size: int) -> MultiTargetTrackingEnv:
+        """The env batch of ``size`` episodes (built on first use)."""
+        if size not in self._envs:
+            self._envs[size] = MultiTargetTrackingEnv(
+                batch_size=(size,), device=self.settings.device, seed=self.settings.seed, **self.env_fields
+            )
+        return self._envs[size]
+
+    @property
+    def uav_steps(self) -> int:
+        """UAV-steps of one :meth:`run` (the unit of the progress bars)."""
+        return self.settings.episodes * self.settings.max_steps * self.n_uavs
+
+    def run(
+        self, loss_prob: float = 0.0, error_prob: float = 0.0, bar: Any = None
+    ) -> dict[str, torch.Tensor]:
+        """All episodes at the given failure probabilities: metric name → ``[episodes]`` float64."""
+        return self.run_many([(loss_prob, error_prob)], bar=bar)[0]
+
+    def run_many(
+        self, failures: Sequence[tuple[float, float]], bar: Any = None
+    ) -> list[dict[str, torch.Tensor]]:
+        """:meth:`run` for several ``(loss_prob, error_prob)`` pairs (all chunks at once with a pool)."""
+        s = self.settings
+        t0 = time.perf_counter()
+        outs: dict[tuple[int, int], dict[str, torch.Tensor]] = {}
+        tasks = [(i, c, size) for i in range(len(failures)) for c, size in enumerate(self.chunks)]
+        if self.pool is None:
+            for i, c, size in tasks:
+                loss, error = failures[i]
+                outs[(i, c)] = run_chunk(self.policy, self.env(size), c, s, self.message_layout, loss, error)
+                if bar is not None:
+                    bar.update(size * s.max_steps * self.n_uavs)
+        else:
+            futures = {
+                self.pool.submit(
+                    _worker_chunk, self.policy, self.env_fields, s, self.message_layout, *failures[i], c, size
+                ): (i, c, size)
+                for i, c, size in tasks
+            }
+            for fut in as_completed(futures):
+                i, c, size = futures[fut]
+                outs[(i, c)] = fut.result()
+                if bar is not None:
+                    bar.update(size * s.max_steps * self.n_uavs)
+        self.seconds += time.perf_counter() - t0
+        return [
+            {k: torch.cat([outs[(i, c)][k] for c in range(len(self.chunks))]) for k in METRIC_NAMES}
+            for i in range(len(failures))
+        ]
+
+    def close(self) -> None:
+        """Drop the env batches (their memory) once the runs are done."""
+        self._envs.clear()
+
+
+def write_csv(path: str | os.PathLike, rows: Sequence[Mapping[str, Any]], fieldnames: Sequence[str]) -> Path:
+    """Write ``rows`` (atomically: temporary file then rename); floats with full precision."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(fieldnames))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in fieldnames})
+    os.replace(tmp, path)
+    return path
