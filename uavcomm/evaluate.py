@@ -13,6 +13,7 @@ or to ``out_dir``.  Relative paths (policy files, run directories,
 Examples::
 
     uavcomm-eval experiment=scalability policies=[reference,random] episodes=100
+    uavcomm-eval experiment=scalability policies=[reference] workers=2      # 2 processes x 1 thread
     uavcomm-eval experiment=scalability policies=[outputs/2026-12-13/20-00-00_att_message_s0] \
         scalability.scenarios=[t3_1km_5,t3_2km_10]
     uavcomm-eval experiment=comm_failure policies=[att_message_s0,reference] comm_failure.kinds=[loss]
