@@ -50,6 +50,7 @@ from uavcomm import keys as K
 from uavcomm.objectives.utils import (
     LAYOUTS,
     IntervalSoftUpdate,
+    LazyInKeys,
     check_choice,
     check_int,
     check_probability,
@@ -85,7 +86,7 @@ def _per_agent(flag: Tensor, like: Tensor) -> Tensor:
     return flag.expand_as(like)
 
 
-class ActionValueLoss(LossModule):
+class ActionValueLoss(LazyInKeys, LossModule):
     r"""Critic and actor losses of Eq. 17-20 for all four algorithms of section 6.1.
 
     Args:
@@ -249,17 +250,6 @@ class ActionValueLoss(LossModule):
             step += [k.received_mask, k.messages, k.neighbours]
         keys = step + [k.action] + [next_key(x) for x in step + [k.reward, k.terminated]]
         self._in_keys = sorted(set(keys), key=str)
-
-    @property
-    def in_keys(self) -> list[NestedKey]:
-        """Keys read (sender layout listed; the received layout reads ``received_messages`` instead)."""
-        if self._in_keys is None:
-            self._set_in_keys()
-        return self._in_keys
-
-    @in_keys.setter
-    def in_keys(self, values) -> None:
-        self._in_keys = values
 
     # ------------------------------------------------------------------ maths
     def _actor(self, td: TensorDictBase, params: TensorDictBase) -> Tensor:

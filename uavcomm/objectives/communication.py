@@ -66,6 +66,7 @@ from torchrl.objectives.common import LossModule
 from uavcomm import keys as K
 from uavcomm.data.replay import NEXT_ACTION_VALID, SENDER_MASK
 from uavcomm.objectives.utils import (
+    LazyInKeys,
     check_choice,
     frozen,
     get_key,
@@ -79,7 +80,7 @@ __all__ = ["CommunicationLoss", "NEXT_ACTIONS"]
 NEXT_ACTIONS = ("stored", "sample")
 
 
-class CommunicationLoss(LossModule):
+class CommunicationLoss(LazyInKeys, LossModule):
     r"""Eq. 21-22: train pi_c through the frozen pi_a and Q of the receivers at t+1.
 
     Args:
@@ -193,16 +194,6 @@ class CommunicationLoss(LossModule):
         if self.next_action == "stored":
             keys.append(next_key(k.action))
         self._in_keys = sorted(set(keys), key=str)
-
-    @property
-    def in_keys(self) -> list[NestedKey]:
-        if self._in_keys is None:
-            self._set_in_keys()
-        return self._in_keys
-
-    @in_keys.setter
-    def in_keys(self, values) -> None:
-        self._in_keys = values
 
     # ------------------------------------------------------------------ maths
     def new_messages(self, tensordict: TensorDictBase) -> Tensor:

@@ -213,3 +213,23 @@ class IntervalSoftUpdate(TargetNetUpdater):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(rate={self.rate}, interval={self.interval}, counter={self.counter})"
+
+
+class LazyInKeys:
+    """``in_keys`` computed on first use by the loss's ``_set_in_keys`` (after ``set_keys``)."""
+
+    _in_keys: list | None = None
+
+    def _set_in_keys(self) -> None:  # pragma: no cover - every loss defines it
+        raise NotImplementedError
+
+    @property
+    def in_keys(self) -> list:
+        """Keys read (sender layout listed; the received layout reads ``received_messages`` instead)."""
+        if self._in_keys is None:
+            self._set_in_keys()
+        return self._in_keys
+
+    @in_keys.setter
+    def in_keys(self, values) -> None:
+        self._in_keys = values
