@@ -151,10 +151,14 @@ def _sweep(
     timing: list[dict[str, Any]],
 ) -> None:
     """Run every (policy, kind) over the p grid (all p at once when a worker pool is used)."""
-    for p, kind, runner in plan:
+    # queue everything first: with a worker pool every (policy, kind, p) chunk runs side by side
+    jobs = [
+        r.submit([(prob, 0.0) if kind == "loss" else (0.0, prob) for prob in ps], bar=bar)
+        for _, kind, r in plan
+    ]
+    for (p, kind, runner), job in zip(plan, jobs, strict=True):
         bar.set_postfix_str(f"{p.name} {kind}")
-        failures = [(prob, 0.0) if kind == "loss" else (0.0, prob) for prob in ps]
-        for prob, metrics in zip(ps, runner.run_many(failures, bar=bar), strict=True):
+        for prob, metrics in zip(ps, job.result(), strict=True):
             for metric in METRIC_NAMES:
                 mean, half, std = ci95(metrics[metric])
                 rows.append(

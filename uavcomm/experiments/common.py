@@ -27,7 +27,7 @@ import multiprocessing
 import os
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +46,7 @@ __all__ = [
     "P_GRID",
     "TABLE3_SCENARIOS",
     "EvalSettings",
+    "PendingRun",
     "ScenarioRunner",
     "chunk_seed",
     "ci95",
@@ -232,6 +233,8 @@ def run_chunk(
 
 
 # ----------------------------------------------------------------------------- worker processes
+#: policies / env batches kept per worker process (oldest dropped first).
+_WORKER_CACHE = 8
 _WORKER_POLICIES: dict[tuple[str, str, str], LoadedPolicy] = {}
 _WORKER_ENVS: dict[tuple[str, int], MultiTargetTrackingEnv] = {}
 
@@ -253,11 +256,13 @@ def _worker_chunk(
     """:func:`run_chunk` in a worker process (policies and envs cached per process)."""
     key = (policy.kind, policy.source, policy.name)
     if key not in _WORKER_POLICIES:
-        _WORKER_POLICIES.clear()
+        if len(_WORKER_POLICIES) >= _WORKER_CACHE:
+            _WORKER_POLICIES.pop(next(iter(_WORKER_POLICIES)))
         _WORKER_POLICIES[key] = policy
     env_key = (json.dumps(env_fields, sort_keys=True), size)
     if env_key not in _WORKER_ENVS:
-        _WORKER_ENVS.clear()
+        if len(_WORKER_ENVS) >= _WORKER_CACHE:
+            _WORKER_ENVS.pop(next(iter(_WORKER_ENVS)))
         _WORKER_ENVS[env_key] = MultiTargetTrackingEnv(
             batch_size=(size,), device=settings.device, seed=settings.seed, **env_fields
         )
@@ -344,37 +349,66 @@ class ScenarioRunner:
         self, failures: Sequence[tuple[float, float]], bar: Any = None
     ) -> list[dict[str, torch.Tensor]]:
         """:meth:`run` for several ``(loss_prob, error_prob)`` pairs (all chunks at once with a pool)."""
-        s = self.settings
-        t0 = time.perf_counter()
-        outs: dict[tuple[int, int], dict[str, torch.Tensor]] = {}
-        tasks = [(i, c, size) for i in range(len(failures)) for c, size in enumerate(self.chunks)]
-        if self.pool is None:
-            for i, c, size in tasks:
-                loss, error = failures[i]
-                outs[(i, c)] = run_chunk(self.policy, self.env(size), c, s, self.message_layout, loss, error)
-                if bar is not None:
-                    bar.update(size * s.max_steps * self.n_uavs)
-        else:
-            futures = {
-                self.pool.submit(
-                    _worker_chunk, self.policy, self.env_fields, s, self.message_layout, *failures[i], c, size
-                ): (i, c, size)
-                for i, c, size in tasks
-            }
-            for fut in as_completed(futures):
-                i, c, size = futures[fut]
-                outs[(i, c)] = fut.result()
-                if bar is not None:
-                    bar.update(size * s.max_steps * self.n_uavs)
-        self.seconds += time.perf_counter() - t0
-        return [
-            {k: torch.cat([outs[(i, c)][k] for c in range(len(self.chunks))]) for k in METRIC_NAMES}
-            for i in range(len(failures))
-        ]
+        return self.submit(failures, bar=bar).result()
+
+    def submit(self, failures: Sequence[tuple[float, float]], bar: Any = None) -> PendingRun:
+        """Queue every chunk of every ``(loss_prob, error_prob)`` pair; :meth:`PendingRun.result` collects.
+
+        With a pool the chunks start at once, so several runners submitted before the first
+        ``result()`` keep every worker busy; without one they run in ``result()``.
+        """
+        return PendingRun(self, [tuple(map(float, f)) for f in failures], bar)
 
     def close(self) -> None:
         """Drop the env batches (their memory) once the runs are done."""
         self._envs.clear()
+
+
+def _timed_worker_chunk(*args: Any) -> tuple[dict[str, torch.Tensor], float]:
+    t0 = time.perf_counter()
+    out = _worker_chunk(*args)
+    return out, time.perf_counter() - t0
+
+
+class PendingRun:
+    """The queued chunks of one :meth:`ScenarioRunner.submit` call."""
+
+    def __init__(self, runner: ScenarioRunner, failures: list[tuple[float, float]], bar: Any) -> None:
+        self.runner, self.failures, self.bar = runner, failures, bar
+        self.tasks = [(i, c, size) for i in range(len(failures)) for c, size in enumerate(runner.chunks)]
+        self.futures: dict[tuple[int, int], Future] = {}
+        r, s = runner, runner.settings
+        if r.pool is not None:
+            for i, c, size in self.tasks:
+                fut = r.pool.submit(
+                    _timed_worker_chunk, r.policy, r.env_fields, s, r.message_layout, *failures[i], c, size
+                )
+                if bar is not None:
+                    fut.add_done_callback(lambda _f, n=size * s.max_steps * r.n_uavs: bar.update(n))
+                self.futures[(i, c)] = fut
+
+    def result(self) -> list[dict[str, torch.Tensor]]:
+        """Metric name → ``[episodes]`` float64, one dict per failure pair (chunks in plan order).
+
+        ``runner.seconds`` grows by the compute time of the chunks (summed over workers).
+        """
+        r, s = self.runner, self.runner.settings
+        outs: dict[tuple[int, int], dict[str, torch.Tensor]] = {}
+        for i, c, size in self.tasks:
+            if self.futures:
+                outs[(i, c)], seconds = self.futures[(i, c)].result()
+            else:
+                t0 = time.perf_counter()
+                loss, error = self.failures[i]
+                outs[(i, c)] = run_chunk(r.policy, r.env(size), c, s, r.message_layout, loss, error)
+                seconds = time.perf_counter() - t0
+                if self.bar is not None:
+                    self.bar.update(size * s.max_steps * r.n_uavs)
+            r.seconds += seconds
+        return [
+            {k: torch.cat([outs[(i, c)][k] for c in range(len(r.chunks))]) for k in METRIC_NAMES}
+            for i in range(len(self.failures))
+        ]
 
 
 def write_csv(path: str | os.PathLike, rows: Sequence[Mapping[str, Any]], fieldnames: Sequence[str]) -> Path:

@@ -155,10 +155,12 @@ def run_scalability(
             sum(r.uav_steps for row in runners for r in row), "scalability", settings.progress
         )
         try:
-            for p, row in zip(loaded, runners, strict=True):
-                for (sc_name, _), runner in zip(scen, row, strict=True):
+            # queue everything first: with a worker pool no worker idles between scenarios
+            pending = [[r.submit([(0.0, 0.0)], bar=bar) for r in row] for row in runners]
+            for p, row, prow in zip(loaded, runners, pending, strict=True):
+                for (sc_name, _), runner, job in zip(scen, row, prow, strict=True):
                     bar.set_postfix_str(f"{p.name} on {sc_name}")
-                    metrics = runner.run(bar=bar)
+                    metrics = job.result()[0]
                     summary, per_episode = _rows(
                         p.name, sc_name, runner.env_fields, metrics, settings.episodes
                     )
