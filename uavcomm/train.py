@@ -184,7 +184,11 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
 register_configs()
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="train")
+#: absolute, so the console script works from any directory (a relative path is read as a package path)
+CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
+
+
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
 def main(cfg: DictConfig) -> float:
     """Hydra entry point (console script ``uavcomm-train``)."""
     tc = to_train_config(cfg)
