@@ -108,7 +108,7 @@ class AgentNet(nn.Module):
 
     def head(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
         """Output from code ``[..., e]`` and aggregate ``[..., h]`` (broadcastable leading dims)."""
-        return self.out(self.trunk(code, aggregated))
+        return self.out(self.hidden(code, aggregated))
 
     def forward(
         self,
@@ -184,9 +184,6 @@ class ActionNet(AgentNet):
         """Last hidden layer h; tanh-squashed when ``hidden_bound="tanh"`` (then h is also the message)."""
         h = self.trunk(code, aggregated)
         return torch.tanh(h) if self.hidden_bound == "tanh" else h
-
-    def head(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
-        return self.out(self.hidden(code, aggregated))
 
     def head_with_hidden(self, code: Tensor, aggregated: Tensor | None) -> tuple[Tensor, Tensor]:
         """``(logits [..., N_a], h [..., hidden_sizes[-1]])``."""
