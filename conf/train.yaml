@@ -6,7 +6,7 @@ defaults:
   - algorithm: att_message
   - logger: csv
   - experiment: null
-  - override hydra/launcher: joblib
+  - override hydra/launcher: local
   - _self_
 
 hydra:
@@ -15,9 +15,5 @@ hydra:
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${algorithm.name}_s${seed}
-  launcher:
-    # two cores: two runs side by side, each on one torch thread would be
-    # threads=1; the default keeps 2 threads per run and 1 job at a time.
-    n_jobs: 1
   job:
     chdir: false

@@ -200,3 +200,26 @@ def test_cli_multirun_sweep_on_local_ray(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     for name in ("att_message_s0", "att_message_s1"):
         assert (tmp_path / name / "metrics.csv").is_file()
+
+
+@pytest.mark.parametrize(
+    ("launcher", "plugin", "target"),
+    [
+        ("local", "hydra_plugins.hydra_joblib_launcher", "JoblibLauncher"),
+        ("ray_local", "hydra_plugins.hydra_ray_launcher", "RayLauncher"),
+        ("ray_cluster", "hydra_plugins.hydra_ray_launcher", "RayLauncher"),
+        ("slurm", "hydra_plugins.hydra_submitit_launcher", "SlurmLauncher"),
+    ],
+)
+def test_launcher_configs_compose(launcher, plugin, target):
+    """Every shipped launcher config composes with train.yaml (a joblib-only key once broke Ray)."""
+    pytest.importorskip(plugin)
+    from hydra import compose, initialize_config_dir
+
+    from uavcomm.train import CONF_DIR
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=[f"hydra/launcher={launcher}"], return_hydra_config=True)
+    assert cfg.hydra.launcher._target_.endswith(target)
+    if launcher == "local":
+        assert cfg.hydra.launcher.n_jobs == 1
