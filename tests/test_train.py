@@ -99,6 +99,46 @@ def test_resume_after_kill_has_no_lost_or_duplicated_rows(tmp_path):
     assert [ln.split(",")[0] for ln in lines] == ["2", "4"]
 
 
+def test_periodic_evaluation_writes_eval_curve(tmp_path):
+    summary = train(tiny(episodes=4, eval_every=2, eval_episodes=3), tmp_path)
+    with open(tmp_path / "eval_curve.csv", newline="") as f:
+        curve = list(csv.DictReader(f))
+    assert [r["episode"] for r in curve] == ["2", "4"]
+    assert {"updates", "train_minutes", "coverage", "avg_reward"} <= set(curve[0])
+    minutes = [float(r["train_minutes"]) for r in curve]
+    assert 0 < minutes[0] <= minutes[1] <= summary["train_minutes"]
+    # the periodic evaluation and the final one use the same fixed episodes: same policy, same numbers
+    assert float(curve[-1]["coverage"]) == pytest.approx(summary["eval_coverage"], abs=1e-6)
+    assert "minutes_to_target" not in summary
+
+
+def test_periodic_evaluation_does_not_change_training(tmp_path):
+    train(tiny(episodes=4), tmp_path / "a")
+    train(tiny(episodes=4, eval_every=2, eval_episodes=3), tmp_path / "b")
+    assert rows_of(tmp_path / "a") == rows_of(tmp_path / "b")
+
+
+def rows_of(run: Path) -> list[dict]:
+    skip = {"agent_steps_per_s", "updates_per_s", "wall_minutes"}
+    return [{k: v for k, v in r.items() if k not in skip} for r in rows(run)]
+
+
+def test_target_coverage_stops_early_and_reports_time(tmp_path):
+    summary = train(tiny(episodes=8, eval_every=2, eval_episodes=3, target_coverage=1e-6), tmp_path)
+    assert summary["episode"] == 2  # stopped at the first evaluation, not at episodes=8
+    assert 0 < summary["minutes_to_target"] <= summary["train_minutes"]
+    assert load_checkpoint(tmp_path / CHECKPOINT)["episode"] == 2
+
+
+def test_resume_truncates_eval_curve(tmp_path):
+    train(tiny(episodes=2, eval_every=2, eval_episodes=2), tmp_path)
+    with open(tmp_path / "eval_curve.csv", "a") as f:  # written after the checkpoint, then killed
+        f.write("4,8,0.5,0.1\n")
+    train(tiny(episodes=4, eval_every=2, eval_episodes=2, resume=str(tmp_path)), tmp_path)
+    with open(tmp_path / "eval_curve.csv", newline="") as f:
+        assert [r["episode"] for r in csv.DictReader(f)] == ["2", "4"]
+
+
 def test_resume_refuses_incompatible_config(tmp_path):
     train(tiny(episodes=2), tmp_path)
     bad = tiny(episodes=4, resume=str(tmp_path), lr_actor=3e-4)
@@ -151,6 +191,12 @@ def test_bad_train_config_names_the_field():
         tiny(buffer_size=4, batch_size=8)
     with pytest.raises(ValueError, match="logger.kind"):
         tiny(logger=LoggerConfig(kind="mlflow"))
+    with pytest.raises(ValueError, match="target_coverage must be in"):
+        tiny(target_coverage=1.5, eval_every=2)
+    with pytest.raises(ValueError, match="eval_every"):
+        tiny(target_coverage=0.5)
+    with pytest.raises(ValueError, match="eval_every"):
+        tiny(eval_every=-1)
 
 
 def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:

@@ -100,8 +100,14 @@ class TrainConfig:
     checkpoint_replay: bool = True
     #: a run directory to continue from (kill -9 safe).
     resume: str | None = None
-    #: deterministic evaluation episodes at the end (0 = none).
+    #: deterministic evaluation episodes at the end, and at every periodic evaluation (0 = none).
     eval_episodes: int = 20
+    #: also evaluate every this many finished episodes (0 = only at the end), into
+    #: ``<run>/eval_curve.csv`` with the training wall-clock (evaluation time excluded).
+    eval_every: int = 0
+    #: stop as soon as a periodic evaluation reaches this coverage (Eq. 30); None = never.
+    #: With ``eval_episodes=100`` this is the issue's "time to coverage 0.67" measurement.
+    target_coverage: float | None = None
     #: show a progress bar.
     progress: bool = True
 
@@ -125,6 +131,15 @@ class TrainConfig:
             integer(name, 1)
         integer("warmup_agent_steps", 0)
         integer("eval_episodes", 0)
+        integer("eval_every", 0)
+        if self.target_coverage is not None:
+            if not (isinstance(self.target_coverage, (int, float)) and 0.0 < self.target_coverage <= 1.0):
+                raise ValueError(f"target_coverage must be in (0, 1] or null, got {self.target_coverage!r}")
+            if self.eval_every < 1 or self.eval_episodes < 1:
+                raise ValueError(
+                    "target_coverage needs periodic evaluation: set eval_every >= 1 and eval_episodes >= 1 "
+                    f"(got eval_every={self.eval_every}, eval_episodes={self.eval_episodes})"
+                )
         for name in ("lr_actor", "lr_comm", "lr_critic"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:

@@ -9,7 +9,10 @@ Read top to bottom, the run is:
    ``round(B · updates_per_env_step)`` gradient updates (critic, actor, then
    communicator: Algorithm 1 lines 13–19); log the episode metrics and
    checkpoint every ``checkpoint_every`` episodes;
-4. final checkpoint, deterministic evaluation, training-curve PNG.
+4. every ``eval_every`` episodes (optional) a deterministic evaluation into
+   ``eval_curve.csv`` with the training wall-clock so far, stopping early once
+   ``target_coverage`` is reached;
+5. final checkpoint, deterministic evaluation, training-curve PNG.
 
 Examples::
 
@@ -34,10 +37,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from uavcomm.config import TrainConfig, register_configs
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.evaluation import evaluate_policy
 from uavcomm.learner import Learner
 from uavcomm.modules import AlgorithmConfig, env_overrides
 from uavcomm.utils.checkpoint import atomic_save, load_checkpoint
-from uavcomm.utils.logging import EpisodeStats, make_logger, plot_curves, truncate_logs
+from uavcomm.utils.logging import EVAL_CURVE_CSV, EpisodeStats, make_logger, plot_curves, truncate_logs
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -56,13 +60,31 @@ def to_train_config(cfg: DictConfig | TrainConfig) -> TrainConfig:
     return TrainConfig(env=env, algorithm=algorithm, logger=logger, **data).validate()
 
 
-def make_env(cfg: TrainConfig) -> MultiTargetTrackingEnv:
-    """The B parallel swarms, with the message size the algorithm needs."""
+def make_env(cfg: TrainConfig, num_envs: int | None = None) -> MultiTargetTrackingEnv:
+    """The B parallel swarms (``num_envs`` overrides B), with the message size the algorithm needs."""
     env_cfg = asdict(cfg.env)
     env_cfg.update(env_overrides(cfg.algorithm))
+    batch = cfg.num_envs if num_envs is None else num_envs
     return MultiTargetTrackingEnv(
-        TrackingConfig(**env_cfg), batch_size=(cfg.num_envs,), device=cfg.device, seed=cfg.seed
+        TrackingConfig(**env_cfg), batch_size=(batch,), device=cfg.device, seed=cfg.seed
     )
+
+
+#: at most this many evaluation episodes run side by side
+EVAL_BATCH = 100
+
+
+def write_eval_row(run_dir: Path, row: dict) -> None:
+    """Append one row to ``<run>/eval_curve.csv`` (header on first write, fsynced)."""
+    path = run_dir / EVAL_CURVE_CSV
+    new = not path.is_file()
+    with open(path, "a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(row))
+        if new:
+            w.writeheader()
+        w.writerow(row)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def config_dict(cfg: TrainConfig) -> dict:
@@ -84,6 +106,15 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     learner = Learner(cfg, env)
     episode = 0  # finished episodes
     env_steps = 0  # vectorised steps (each is B env steps)
+    train_seconds = 0.0  # wall-clock of collection + updates + checkpoints, evaluations excluded
+    eval_env = None
+
+    def evaluate() -> dict[str, float]:
+        """Deterministic evaluation on ``eval_episodes`` fixed-seed episodes (the same every time)."""
+        nonlocal eval_env
+        if eval_env is None:
+            eval_env = make_env(cfg, num_envs=min(cfg.eval_episodes, EVAL_BATCH))
+        return evaluate_policy(learner.modules.policy, eval_env, cfg.eval_episodes, seed=cfg.seed + 10_000)
 
     # 2. resume
     ckpt_path = run_dir / CHECKPOINT
@@ -94,6 +125,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
         env._comm_rng.set_state(ckpt["env_comm_rng"])
         torch.set_rng_state(ckpt["torch_rng"])
         episode, env_steps = int(ckpt["episode"]), int(ckpt["env_steps"])
+        train_seconds = float(ckpt.get("train_seconds", 0.0))
         truncate_logs(run_dir, episode)
         print(f"resumed {run_dir} at episode {episode} ({env_steps} vectorised steps)")
     logger = make_logger(cfg, run_dir)
@@ -110,6 +142,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
                 "torch_rng": torch.get_rng_state(),
                 "episode": episode,
                 "env_steps": env_steps,
+                "train_seconds": train_seconds + time.perf_counter() - start,
             },
             ckpt_path,
         )
@@ -122,8 +155,9 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
         from tqdm import tqdm
 
         bar = tqdm(total=cfg.episodes, initial=episode, unit="ep", dynamic_ncols=True, mininterval=2.0)
-    out_of_time = False
-    while episode < cfg.episodes and not out_of_time:
+    out_of_time = reached = False
+    minutes_to_target = None
+    while episode < cfg.episodes and not out_of_time and not reached:
         td = env.reset()
         stats = EpisodeStats()
         t0 = time.perf_counter()
@@ -151,26 +185,45 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
             updates=learner.updates,
             agent_steps_per_s=cfg.env.max_steps * cfg.num_envs * env.n / seconds,
             updates_per_s=stats.n_updates / seconds,
-            wall_minutes=(time.perf_counter() - start) / 60.0,
+            wall_minutes=(train_seconds + time.perf_counter() - start) / 60.0,  # evaluations excluded
         )
         logger.log(row, step=episode)
         if bar is not None:
             bar.update(cfg.num_envs)
             bar.set_postfix(coverage=f"{row['coverage']:.3f}", reward=f"{row['avg_reward']:.3f}")
-        out_of_time = cfg.max_minutes is not None and time.perf_counter() - start > 60.0 * cfg.max_minutes
-        if episode % cfg.checkpoint_every < cfg.num_envs or episode >= cfg.episodes or out_of_time:
+        train_minutes = (train_seconds + time.perf_counter() - start) / 60.0
+        out_of_time = cfg.max_minutes is not None and train_minutes > cfg.max_minutes
+        if cfg.eval_every and episode % cfg.eval_every < cfg.num_envs and cfg.eval_episodes:
+            paused = time.perf_counter()
+            metrics = evaluate()
+            write_eval_row(
+                run_dir,
+                {"episode": episode, "updates": learner.updates, "train_minutes": train_minutes, **metrics},
+            )
+            reached = cfg.target_coverage is not None and metrics["coverage"] >= cfg.target_coverage
+            if reached:
+                minutes_to_target = train_minutes
+                print(
+                    f"coverage {metrics['coverage']:.4f} >= {cfg.target_coverage} "
+                    f"after {train_minutes:.2f} training minutes"
+                )
+            start += time.perf_counter() - paused  # evaluation time does not count as training time
+        if episode % cfg.checkpoint_every < cfg.num_envs or episode >= cfg.episodes or out_of_time or reached:
             checkpoint()
     if bar is not None:
         bar.close()
 
-    # 4. evaluate, plot
-    summary = {"episode": episode, "env_steps": env_steps * cfg.num_envs, "updates": learner.updates}
+    # 5. evaluate, plot
+    summary = {
+        "episode": episode,
+        "env_steps": env_steps * cfg.num_envs,
+        "updates": learner.updates,
+        "train_minutes": (train_seconds + time.perf_counter() - start) / 60.0,
+    }
+    if minutes_to_target is not None:
+        summary["minutes_to_target"] = minutes_to_target
     if cfg.eval_episodes > 0:
-        from uavcomm.evaluation import evaluate_policy
-
-        metrics = evaluate_policy(
-            learner.modules.policy, make_env(cfg), cfg.eval_episodes, seed=cfg.seed + 10_000
-        )
+        metrics = evaluate()
         summary.update({f"eval_{k}": v for k, v in metrics.items()})
         with open(run_dir / "eval.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(metrics))

@@ -23,6 +23,8 @@ RESUME_MAY_DIFFER = (
     "max_minutes",
     "progress",
     "eval_episodes",
+    "eval_every",
+    "target_coverage",
     "checkpoint_every",
     "threads",
     "logger",

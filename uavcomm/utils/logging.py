@@ -21,6 +21,8 @@ from tensordict import TensorDictBase
 from uavcomm import keys as K
 
 METRICS_CSV = "metrics.csv"
+#: periodic deterministic evaluations during training (``eval_every``), one row each
+EVAL_CURVE_CSV = "eval_curve.csv"
 _TERMS = {
     "tracking_reward": K.TRACKING_REWARD,
     "repeated_penalty": K.REPEATED_PENALTY,
@@ -123,7 +125,21 @@ def make_logger(cfg: Any, run_dir: Path) -> RunLogger:
 
 def truncate_logs(run_dir: Path, episode: int) -> None:
     """Drop every log row past ``episode`` (rows written after the last checkpoint)."""
-    path = Path(run_dir) / METRICS_CSV
+    for name in (METRICS_CSV, EVAL_CURVE_CSV):
+        _truncate_csv(Path(run_dir) / name, episode)
+    scalars = Path(run_dir) / "torchrl" / "scalars"
+    if scalars.is_dir():
+        for file in scalars.glob("*.csv"):
+            lines = [
+                ln for ln in file.read_text().splitlines() if ln and int(float(ln.split(",")[0])) <= episode
+            ]
+            tmp = file.with_name(file.name + ".tmp")
+            tmp.write_text("".join(ln + "\n" for ln in lines))
+            os.replace(tmp, file)
+
+
+def _truncate_csv(path: Path, episode: int) -> None:
+    """Keep the header and the complete rows with ``episode`` <= ``episode`` (a torn last row goes)."""
     if path.is_file():
         with open(path, newline="") as f:
             rows = list(csv.reader(f))
@@ -141,15 +157,6 @@ def truncate_logs(run_dir: Path, episode: int) -> None:
             with open(tmp, "w", newline="") as f:
                 csv.writer(f).writerows(keep)
             os.replace(tmp, path)
-    scalars = Path(run_dir) / "torchrl" / "scalars"
-    if scalars.is_dir():
-        for file in scalars.glob("*.csv"):
-            lines = [
-                ln for ln in file.read_text().splitlines() if ln and int(float(ln.split(",")[0])) <= episode
-            ]
-            tmp = file.with_name(file.name + ".tmp")
-            tmp.write_text("".join(ln + "\n" for ln in lines))
-            os.replace(tmp, file)
 
 
 def _step_of(line: str) -> int | None:
