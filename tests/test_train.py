@@ -197,6 +197,17 @@ def test_bad_train_config_names_the_field():
         tiny(target_coverage=0.5)
     with pytest.raises(ValueError, match="eval_every"):
         tiny(eval_every=-1)
+    with pytest.raises(ValueError, match="comm_batch_size"):
+        tiny(comm_batch_size=0)
+
+
+def test_comm_batch_size_is_b2(tmp_path):
+    cfg = tiny(comm_batch_size=3, comm_sampling="pairs")
+    learner = Learner(cfg, make_env(cfg))
+    assert learner.replay.comm_batch_size == 3 and learner.replay.batch_size == 8
+    assert Learner(tiny(), make_env(tiny())).replay.comm_batch_size == 8  # default B_2 = B_1 (Table 2)
+    summary = train(cfg, tmp_path)
+    assert summary["updates"] > 0 and math.isfinite(float(rows(tmp_path)[-1]["loss_communication"]))
 
 
 def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:

@@ -63,8 +63,11 @@ class TrainConfig:
     updates_per_env_step: float = 1.0
     #: agent transitions collected before the first update (the paper is silent).
     warmup_agent_steps: int = 2000
-    #: agent experiences per update (Table 2: 64).
+    #: agent experiences per update, B_1 of Algorithm 1 line 13 (Table 2: 64).
     batch_size: int = 64
+    #: sender experiences per communication update, B_2 of line 18 (None = batch_size: Table 2
+    #: gives one batch size).  Eq. 22 is the costliest loss, so a smaller B_2 buys updates.
+    comm_batch_size: int | None = None
     #: replay capacity in agent transitions (Table 2: 5 × 10^5).
     buffer_size: int = 500_000
     #: learning rates: pi_a (Table 2: 1e-4), pi_c (Table 2: 5e-5), Q (not given: 1e-3).
@@ -130,6 +133,8 @@ class TrainConfig:
         ):
             integer(name, 1)
         integer("warmup_agent_steps", 0)
+        if self.comm_batch_size is not None:
+            integer("comm_batch_size", 1)
         integer("eval_episodes", 0)
         integer("eval_every", 0)
         if self.target_coverage is not None:

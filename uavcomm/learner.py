@@ -83,7 +83,7 @@ class Learner:
             cfg.buffer_size,
             n_agents=env.n,
             batch_size=cfg.batch_size,
-            comm_batch_size=cfg.batch_size,
+            comm_batch_size=cfg.batch_size if cfg.comm_batch_size is None else cfg.comm_batch_size,
             comm_sampling=cfg.comm_sampling,
             comm_require_next_action=self.comm_loss is not None and cfg.comm_next_action == "stored",
             device=device,
