@@ -280,3 +280,19 @@ def test_launcher_configs_compose(launcher, plugin, target):
     assert cfg.hydra.launcher._target_.endswith(target)
     if launcher == "local":
         assert cfg.hydra.launcher.n_jobs == 1
+
+
+def test_entropy_schedule_is_linear_then_constant(tmp_path):
+    cfg = tiny(entropy_coeff=0.1, entropy_coeff_final=0.02, entropy_decay_updates=4)
+    learner = Learner(cfg, make_env(cfg))
+    seen = []
+    for updates in (0, 2, 4, 9):
+        learner.updates = updates
+        seen.append(learner.entropy_coeff())
+    assert seen == pytest.approx([0.1, 0.06, 0.02, 0.02])
+    assert Learner(tiny(entropy_coeff=0.05), make_env(tiny())).entropy_coeff() == 0.05
+    train(cfg, tmp_path)  # the coefficient used is logged per episode batch
+    logged = [float(r["entropy_coeff"]) for r in rows(tmp_path)]
+    assert logged[0] > logged[-1] >= 0.02
+    with pytest.raises(ValueError, match="entropy_coeff_final"):
+        tiny(entropy_coeff_final=-1.0)

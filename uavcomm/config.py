@@ -87,6 +87,12 @@ class TrainConfig:
     actor_objective: str = "td_error"
     #: entropy bonus on π_a (0 = the paper).
     entropy_coeff: float = 0.0
+    #: if set, the entropy bonus goes linearly from ``entropy_coeff`` to this value over
+    #: ``entropy_decay_updates`` updates, then stays (None = constant).  A high-entropy π_a
+    #: explores, but its one-step action gaps are tiny, so its argmax (the deterministic policy
+    #: that is evaluated) is close to arbitrary where nothing is in view.
+    entropy_coeff_final: float | None = None
+    entropy_decay_updates: int = 10_000
     #: next action a_{t+1} in the communication loss: "stored" (D2 as in Algorithm 1) or "sample".
     comm_next_action: str = "stored"
     #: D2 sampling: "pairs" (B_2 i.i.d. (transition, sender) pairs, the paper's "randomly
@@ -169,6 +175,13 @@ class TrainConfig:
             )
         if self.comm_sampling not in ("pairs", "swarms"):
             raise ValueError(f"comm_sampling must be one of ('pairs', 'swarms'), got {self.comm_sampling!r}")
+        integer("entropy_decay_updates", 1)
+        if self.entropy_coeff_final is not None and not (
+            isinstance(self.entropy_coeff_final, (int, float)) and self.entropy_coeff_final >= 0
+        ):
+            raise ValueError(
+                f"entropy_coeff_final must be a number >= 0 or null, got {self.entropy_coeff_final!r}"
+            )
         if not self.entropy_coeff >= 0:
             raise ValueError(f"entropy_coeff must be >= 0, got {self.entropy_coeff!r}")
         if self.comm_next_action not in ("stored", "sample"):

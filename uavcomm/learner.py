@@ -122,6 +122,7 @@ class Learner:
         """One gradient update of Algorithm 1 (lines 13–19); ``None`` during warm-up."""
         if len(self.replay) < max(self.cfg.warmup_agent_steps, self.cfg.batch_size):
             return None
+        self.action_loss.entropy_coeff = self.entropy_coeff()
         batch = self.replay.sample_action()
         out = self.action_loss(batch)
         losses = {"loss_qvalue": out["loss_qvalue"], "loss_actor": out["loss_actor"]}
@@ -137,6 +138,7 @@ class Learner:
             "loss_actor": float(out["loss_actor"].detach()),
             "td_error_abs": float(out["td_error_abs"]),
             "entropy": float(out["entropy"]),
+            "entropy_coeff": self.action_loss.entropy_coeff,
         }
         if self.comm_loss is not None:
             comm = self.comm_loss(self.replay.sample_comm())
@@ -147,6 +149,14 @@ class Learner:
             result["loss_communication"] = float(comm["loss_communication"].detach())
         self.updates += 1
         return result
+
+    def entropy_coeff(self) -> float:
+        """Entropy bonus of the next update: constant, or linear to ``entropy_coeff_final``."""
+        c = self.cfg
+        if c.entropy_coeff_final is None:
+            return c.entropy_coeff
+        frac = min(1.0, self.updates / c.entropy_decay_updates)
+        return c.entropy_coeff + (c.entropy_coeff_final - c.entropy_coeff) * frac
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:
