@@ -102,6 +102,11 @@ def test_td_target_and_losses_by_hand():
     sampled = stub_loss(target="sample")
     y_s = sampled.value_target(stub_batch([0.0, -1e4, -1e4]))
     torch.testing.assert_close(y_s, torch.tensor([[1 + GAMMA * 2, -0.5 + GAMMA * 3], [2.0, 0.0]]))
+    # the mode of pi_a(.|o') (action 1 here) and Q-learning's max over Q^-(o', .)
+    mode = stub_loss(target="mode").value_target(stub_batch([-1e4, 0.0, -1e4]))
+    torch.testing.assert_close(mode, torch.tensor([[1 + GAMMA * 4, -0.5 + GAMMA * 3], [2.0, 0.0]]))
+    greedy = stub_loss(target="max").value_target(stub_batch([0.0, 0.0, 0.0]))
+    torch.testing.assert_close(greedy, torch.tensor([[1 + GAMMA * 6, -0.5 + GAMMA * 3], [2.0, 0.0]]))
     # reduction="none" gives the per-agent losses
     per_agent = stub_loss(target="expected", reduction="none")
     torch.testing.assert_close(per_agent(stub_batch([0.0, 0.0, 0.0]))["loss_qvalue"], 0.5 * delta**2)

@@ -21,6 +21,7 @@ from hydra.core.config_store import ConfigStore
 
 from uavcomm.envs.config import TrackingConfig
 from uavcomm.modules.config import AlgorithmConfig
+from uavcomm.objectives.action import TARGETS as TD_TARGETS
 
 LOGGERS = ("csv", "tensorboard", "wandb", "none")
 
@@ -80,7 +81,8 @@ class TrainConfig:
     target_update_interval: int = 100
     #: ... with rate lr⁻ (not given by the paper).
     target_tau: float = 0.1
-    #: TD target: "sample" a' ~ π_a (Eq. 17) or "expected" Σ π_a(a') Q⁻(a').
+    #: TD target: "sample" a' ~ π_a (Eq. 17), "expected" Σ π_a(a') Q⁻(a'), "mode" Q⁻(argmax π_a)
+    #: (the value of the deterministic policy that is evaluated) or "max" max_a' Q⁻ (Q-learning).
     td_target: str = "sample"
     #: actor objective: "td_error" (Eq. 20, the paper) or "expected" (all-actions policy
     #: gradient Σ_a π_a(a) Q(a); an improvement, see uavcomm.objectives.action).
@@ -167,8 +169,8 @@ class TrainConfig:
             raise ValueError(f"grad_clip must be >= 0, got {self.grad_clip!r}")
         if self.max_minutes is not None and not self.max_minutes > 0:
             raise ValueError(f"max_minutes must be > 0 or null, got {self.max_minutes!r}")
-        if self.td_target not in ("sample", "expected"):
-            raise ValueError(f"td_target must be one of ('sample', 'expected'), got {self.td_target!r}")
+        if self.td_target not in TD_TARGETS:
+            raise ValueError(f"td_target must be one of {TD_TARGETS}, got {self.td_target!r}")
         if self.actor_objective not in ("td_error", "expected"):
             raise ValueError(
                 f"actor_objective must be one of ('td_error', 'expected'), got {self.actor_objective!r}"

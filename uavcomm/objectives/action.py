@@ -66,7 +66,9 @@ __all__ = ["ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE"]
 #: lr^- of Algorithm 1 line 15 (not given by the paper).  See :class:`ActionValueLoss`.
 DEFAULT_TARGET_UPDATE_RATE = 0.1
 
-TARGETS = ("sample", "expected")
+#: a' of the TD target: sampled from pi_a (Eq. 17), the expectation over pi_a, the mode of pi_a
+#: (the deterministic policy that is evaluated) or the target critic's max (Q-learning).
+TARGETS = ("sample", "expected", "mode", "max")
 #: actor objective: the paper's TD-error weighted log-probability (Eq. 20), or the
 #: all-actions expectation sum_a pi_a(a) stop_grad(Q(a)) (an improvement, see ActionValueLoss).
 ACTOR_OBJECTIVES = ("td_error", "expected")
@@ -264,8 +266,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
     def value_target(self, tensordict: TensorDictBase) -> Tensor:
         r"""y = r + gamma (1 - terminated) Q^-(o', c', a'), ``[*B, n]``, without gradient (Eq. 17).
 
-        a' ~ pi_a(.|o', c'; theta_a) (``target="sample"``) or the expectation over pi_a
-        (``target="expected"``).
+        a' ~ pi_a(.|o', c'; theta_a) (``target="sample"``), the expectation over pi_a
+        (``"expected"``), a' = argmax pi_a (``"mode"``: the value of the deterministic policy
+        that is evaluated) or max_a' Q^- (``"max"``: Q-learning).
         """
         k = self.tensor_keys
         nxt = get_key(tensordict, "next", "the next step t+1")
@@ -274,8 +277,12 @@ class ActionValueLoss(LazyInKeys, LossModule):
         if self.target == "sample":
             a_next = sample_categorical(logits, self.generator)
             v_next = q_next.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
-        else:
+        elif self.target == "expected":
             v_next = (torch.softmax(logits, -1) * q_next).sum(-1)
+        elif self.target == "mode":
+            v_next = q_next.gather(-1, logits.argmax(-1, keepdim=True)).squeeze(-1)
+        else:  # "max"
+            v_next = q_next.amax(-1)
         reward = get_key(tensordict, next_key(k.reward), "the reward r")
         if reward.dim() == v_next.dim() + 1:
             reward = reward.squeeze(-1)
