@@ -296,3 +296,23 @@ def test_entropy_schedule_is_linear_then_constant(tmp_path):
     assert logged[0] > logged[-1] >= 0.02
     with pytest.raises(ValueError, match="entropy_coeff_final"):
         tiny(entropy_coeff_final=-1.0)
+
+
+TRAIN_PRESETS = sorted(  # conf/experiment also holds the uavcomm-eval experiments (they set experiment_name)
+    p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml") if "experiment_name:" not in p.read_text()
+)
+
+
+@pytest.mark.parametrize("preset", TRAIN_PRESETS)
+def test_experiment_presets_compose_and_validate(preset):
+    """Every training preset composes with train.yaml into a valid TrainConfig."""
+    assert {"quickstart", "quickstart_v1", "smoke", "time_to_coverage"} <= set(TRAIN_PRESETS)
+    from hydra import compose, initialize_config_dir
+
+    from uavcomm.train import CONF_DIR, to_train_config
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = to_train_config(compose("train", overrides=[f"experiment={preset}"]))
+    if preset == "time_to_coverage":  # the issue-4 measurement: quickstart + periodic 100-episode evaluation
+        assert (cfg.target_coverage, cfg.eval_episodes, cfg.max_minutes) == (0.67, 100, 15)
+        assert cfg.algorithm.name == "att_message" and cfg.td_target == "mode"

@@ -1,15 +1,23 @@
 # @package _global_
 # The README main job: Att-Message on the paper scenario (Table 1), a few minutes on a 2-core CPU.
-# Paper settings except the budget and four documented switches that make a short run stable
-# (see README, "Switches beyond the paper").
-num_envs: 8
-episodes: 160
-updates_per_env_step: 0.25      # 2 updates per vectorised step of 8 swarms
+# Table 2's settings except the budget, the batch sizes, the learning rates and the documented
+# switches below that make a short run learn (README, "Switches beyond the paper" and
+# "Training budget").  The first preset, used for the shipped policies, is `quickstart_v1`.
+num_envs: 16
+episodes: 256
+updates_per_env_step: 0.0625    # 1 update per vectorised step of 16 swarms
 warmup_agent_steps: 2000
-checkpoint_every: 40
-eval_episodes: 20
-max_minutes: 15
+batch_size: 512                 # B_1
+comm_batch_size: 128            # B_2: Eq. 22 is the costliest loss
+lr_actor: 1.0e-3
+lr_comm: 1.0e-4
+target_update_interval: 1       # soft target update every update ...
+target_tau: 0.02                # ... averaging over ~50 updates instead of ~1000
+td_target: mode                 # y = r + γ Q⁻(o', c', argmax π_a): the value of the evaluated policy
 actor_objective: expected       # all-actions policy gradient instead of Eq. 20 on replayed actions
-entropy_coeff: 0.01
+entropy_coeff: 0.05
 comm_score_baseline: true       # advantage instead of raw Q in Eq. 22's score term
 comm_sampling: swarms           # D2: whole swarms, n times less compute per sender
+checkpoint_every: 64
+eval_episodes: 100
+max_minutes: 15
