@@ -57,7 +57,8 @@ class TrainConfig:
     num_envs: int = 1
     #: training episodes in total (Table 2: 2000); B episodes run side by side.
     episodes: int = 2000
-    #: optional wall-clock budget in minutes; the run stops (and checkpoints) when it is spent.
+    #: optional training budget in wall-clock minutes (collection, updates, checkpoints; periodic
+    #: evaluations excluded; summed over resumes); the run stops (and checkpoints) when it is spent.
     max_minutes: float | None = None
     #: gradient updates per environment step; the paper makes one (Algorithm 1, lines 13-19),
     #: so with B parallel envs a vectorised step makes round(B * updates_per_env_step) updates.
