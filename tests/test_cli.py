@@ -35,12 +35,32 @@ def run_module(*args: str) -> str:
 
 def test_env_benchmark_prints_json_last():
     out = run_module(
-        "uavcomm.benchmark", "env", "--num-envs", "4", "--n-uavs", "5", "--n-targets", "5",
-        "--map-size", "1000", "--msg-dim", "8", "--steps", "10",
+        "uavcomm.benchmark",
+        "env",
+        "--num-envs",
+        "4",
+        "--n-uavs",
+        "5",
+        "--n-targets",
+        "5",
+        "--map-size",
+        "1000",
+        "--msg-dim",
+        "8",
+        "--steps",
+        "10",
     )
     res = json.loads(out.strip().splitlines()[-1])
-    for key in ("num_envs", "n_uavs", "n_targets", "msg_dim", "steps", "seconds", "env_steps_per_s",
-                "agent_steps_per_s"):
+    for key in (
+        "num_envs",
+        "n_uavs",
+        "n_targets",
+        "msg_dim",
+        "steps",
+        "seconds",
+        "env_steps_per_s",
+        "agent_steps_per_s",
+    ):
         assert key in res
     assert res["num_envs"] == 4 and res["steps"] == 10
     assert res["agent_steps_per_s"] == pytest.approx(res["env_steps_per_s"] * 5, rel=1e-3)
@@ -49,7 +69,10 @@ def test_env_benchmark_prints_json_last():
 def test_benchmark_rejects_bad_arguments():
     out = subprocess.run(
         [sys.executable, "-m", "uavcomm.benchmark", "env", "--num-envs", "0"],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
     )
     assert out.returncode != 0 and "--num-envs" in out.stderr
 

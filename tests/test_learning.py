@@ -12,14 +12,33 @@ from uavcomm.train import make_env, train
 def test_att_message_learns_to_beat_random(tmp_path):
     env = TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=50)
     alg = AlgorithmConfig(
-        name="att_message", hidden_sizes=[64, 32], encoder_hidden_sizes=[32], code_dim=32, gat_dim=32,
-        critic_hidden_sizes=[64], msg_dim=16,
+        name="att_message",
+        hidden_sizes=[64, 32],
+        encoder_hidden_sizes=[32],
+        code_dim=32,
+        gat_dim=32,
+        critic_hidden_sizes=[64],
+        msg_dim=16,
     )
     cfg = TrainConfig(
-        env=env, algorithm=alg, logger=LoggerConfig(kind="none"), num_envs=8, episodes=96,
-        buffer_size=50_000, updates_per_env_step=0.5, warmup_agent_steps=500, eval_episodes=32,
-        progress=False, checkpoint_every=10_000, checkpoint_replay=False, lr_actor=1e-3, lr_comm=5e-4,
-        actor_objective="expected", entropy_coeff=0.01, comm_score_baseline=True, comm_sampling="swarms",
+        env=env,
+        algorithm=alg,
+        logger=LoggerConfig(kind="none"),
+        num_envs=8,
+        episodes=96,
+        buffer_size=50_000,
+        updates_per_env_step=0.5,
+        warmup_agent_steps=500,
+        eval_episodes=32,
+        progress=False,
+        checkpoint_every=10_000,
+        checkpoint_replay=False,
+        lr_actor=1e-3,
+        lr_comm=5e-4,
+        actor_objective="expected",
+        entropy_coeff=0.01,
+        comm_score_baseline=True,
+        comm_sampling="swarms",
     )
     summary = train(cfg, tmp_path)
     random = evaluate_policy(None, make_env(cfg), 32, seed=cfg.seed + 10_000)

@@ -345,7 +345,9 @@ class MultiTargetTrackingEnv(EnvBase):
         return self._observe(reward=True)
 
     # ------------------------------------------------------------------ observation
-    def _candidates(self, query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int) -> Candidates:  # noqa: E501
+    def _candidates(
+        self, query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int
+    ) -> Candidates:
         if self._grid is None:
             cand = dense_candidates(query, points, exclude_self)
         else:
