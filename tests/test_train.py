@@ -316,3 +316,47 @@ def test_experiment_presets_compose_and_validate(preset):
     if preset == "time_to_coverage":  # the issue-4 measurement: quickstart + periodic 100-episode evaluation
         assert (cfg.target_coverage, cfg.eval_episodes, cfg.max_minutes) == (0.67, 100, 15)
         assert cfg.algorithm.name == "att_message" and cfg.td_target == "mode"
+
+
+def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp_path):
+    cfg = tiny(policy_ema=0.75)
+    learner = Learner(cfg, make_env(cfg))
+    online, ema = learner.modules, learner.ema_modules
+    for a, b in zip(ema.action_net.parameters(), online.action_net.parameters(), strict=True):
+        assert torch.equal(a, b) and not a.requires_grad  # starts as a copy, never trained directly
+    env = make_env(cfg)
+    td = env.reset()
+    for _ in range(10):  # past the warm-up
+        td = learner.act(td)
+        td, nxt = env.step_and_maybe_reset(td)
+        learner.store(td)
+        td = nxt
+    before = [p.detach().clone() for p in ema.comm_net.parameters()]
+    assert learner.update() is not None
+    for old, new, p in zip(before, ema.comm_net.parameters(), online.comm_net.parameters(), strict=True):
+        torch.testing.assert_close(new, 0.75 * old + 0.25 * p.detach())
+    assert learner.eval_policy is ema.policy and Learner(tiny(), make_env(tiny())).ema_modules is None
+
+    # trained end to end: the checkpoint holds the EMA weights, the final evaluation and the
+    # exported policy use them
+    summary = train(cfg, tmp_path / "run")
+    ckpt = load_checkpoint(tmp_path / "run" / CHECKPOINT, config_dict(cfg))
+    fresh = Learner(cfg, make_env(cfg))
+    fresh.load_state_dict(ckpt["learner"])
+    for k, v in fresh.ema_modules.action_net.state_dict().items():
+        assert torch.equal(v, ckpt["learner"]["policy_ema"]["action_net"][k])
+    assert not all(
+        torch.equal(v, ckpt["learner"]["action_net"][k])
+        for k, v in fresh.ema_modules.action_net.state_dict().items()
+    )
+    from uavcomm.evaluation import evaluate_policy
+    from uavcomm.policies import load_policy
+
+    eval_env = make_env(cfg, num_envs=cfg.eval_episodes)
+    again = evaluate_policy(fresh.eval_policy, eval_env, cfg.eval_episodes, seed=cfg.seed + 10_000)
+    assert again["coverage"] == pytest.approx(summary["eval_coverage"], abs=1e-6)
+    exported = load_policy(tmp_path / "run")
+    for k, v in exported.action_state.items():
+        assert torch.equal(v, ckpt["learner"]["policy_ema"]["action_net"][k])
+    with pytest.raises(ValueError, match="policy_ema"):
+        tiny(policy_ema=1.0)

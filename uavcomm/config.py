@@ -104,6 +104,10 @@ class TrainConfig:
     comm_sampling: str = "pairs"
     #: subtract V = Σ π_a Q in Eq. 22's score term (an improvement; False = the paper).
     comm_score_baseline: bool = False
+    #: if set, also keep an exponential moving average of π_a's (and π_c's) weights,
+    #: φ̄ ← d·φ̄ + (1 − d)·φ after every update with this decay d, and evaluate and export that
+    #: averaged policy (None = the paper: the trained weights themselves).
+    policy_ema: float | None = None
     #: gradient-norm clip for every network (0 disables; the paper is silent).
     grad_clip: float = 10.0
     #: checkpoint every this many finished episodes, and at the end.
@@ -179,6 +183,10 @@ class TrainConfig:
         if self.comm_sampling not in ("pairs", "swarms"):
             raise ValueError(f"comm_sampling must be one of ('pairs', 'swarms'), got {self.comm_sampling!r}")
         integer("entropy_decay_updates", 1)
+        if self.policy_ema is not None and not (
+            isinstance(self.policy_ema, (int, float)) and 0.0 < self.policy_ema < 1.0
+        ):
+            raise ValueError(f"policy_ema must be in (0, 1) or null, got {self.policy_ema!r}")
         if self.entropy_coeff_final is not None and not (
             isinstance(self.entropy_coeff_final, (int, float)) and self.entropy_coeff_final >= 0
         ):

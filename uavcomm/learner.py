@@ -90,6 +90,39 @@ class Learner:
             seed=cfg.seed,
         )
         self.updates = 0
+        # optional EMA copy of the policy networks (cfg.policy_ema): evaluated and exported
+        self.ema_modules: AlgorithmModules | None = None
+        if cfg.policy_ema is not None:
+            self.ema_modules = build_algorithm(
+                cfg.algorithm,
+                n_actions=env.cfg.n_actions,
+                max_obs_targets=env.n_obs,
+                device=device,
+                seed=cfg.seed,
+            )
+            for net in self._policy_nets(self.ema_modules):
+                net.requires_grad_(False)
+            self._sync_ema(1.0)
+
+    @staticmethod
+    def _policy_nets(m: AlgorithmModules) -> list[torch.nn.Module]:
+        return [m.action_net] + ([m.comm_net] if m.comm_net is not None else [])
+
+    @torch.no_grad()
+    def _sync_ema(self, weight: float) -> None:
+        """φ̄ ← (1 − weight)·φ̄ + weight·φ for the policy networks (weight 1 copies)."""
+        for ema, net in zip(
+            self._policy_nets(self.ema_modules), self._policy_nets(self.modules), strict=True
+        ):
+            ema_params, params = list(ema.parameters()), list(net.parameters())
+            torch._foreach_lerp_(ema_params, params, weight)
+            for b_ema, b in zip(ema.buffers(), net.buffers(), strict=True):
+                b_ema.copy_(b)
+
+    @property
+    def eval_policy(self):
+        """The policy that is evaluated and exported: the EMA copy when ``policy_ema`` is set."""
+        return (self.ema_modules or self.modules).policy
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
@@ -147,6 +180,8 @@ class Learner:
             comm["loss_communication"].backward()
             self._step(comm["loss_communication"], "comm", self.optim_comm)
             result["loss_communication"] = float(comm["loss_communication"].detach())
+        if self.ema_modules is not None:
+            self._sync_ema(1.0 - self.cfg.policy_ema)
         self.updates += 1
         return result
 
@@ -173,6 +208,14 @@ class Learner:
             "optim_comm": self.optim_comm.state_dict() if self.optim_comm is not None else {},
             "replay_rng": [self.replay._gen_action.get_state(), self.replay._gen_comm.get_state()],
             "updates": self.updates,
+            "policy_ema": {}
+            if self.ema_modules is None
+            else {
+                "action_net": self.ema_modules.action_net.state_dict(),
+                "comm_net": self.ema_modules.comm_net.state_dict()
+                if self.ema_modules.comm_net is not None
+                else {},
+            },
         }
 
     def load_state_dict(self, state: dict, run_dir: str | Path | None = None) -> None:
@@ -190,6 +233,13 @@ class Learner:
         self.replay._gen_action.set_state(state["replay_rng"][0])
         self.replay._gen_comm.set_state(state["replay_rng"][1])
         self.updates = int(state["updates"])
+        if self.ema_modules is not None:
+            ema = state.get("policy_ema") or {}
+            if "action_net" not in ema:
+                raise ValueError("policy_ema is set but the checkpoint holds no EMA weights")
+            self.ema_modules.action_net.load_state_dict(ema["action_net"])
+            if self.ema_modules.comm_net is not None:
+                self.ema_modules.comm_net.load_state_dict(ema["comm_net"])
         if run_dir is not None:
             self.load_replay(run_dir)
 

@@ -238,12 +238,17 @@ def _from_checkpoint(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
     meta = {k: config[k] for k in ("seed", "episodes", "num_envs") if k in config}
     meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
     meta["source"] = str(path)
+    nets = learner
+    ema = learner.get("policy_ema")
+    if isinstance(ema, Mapping) and "action_net" in ema:  # trained with policy_ema: that is the policy
+        nets = ema
+        meta["policy_ema"] = config.get("policy_ema")
     return {
         "format": POLICY_FORMAT,
         "algorithm": config["algorithm"],
         "env": config["env"],
-        "action_net": learner["action_net"],
-        "comm_net": learner.get("comm_net"),
+        "action_net": nets["action_net"],
+        "comm_net": nets.get("comm_net"),
         "meta": meta,
     }
 

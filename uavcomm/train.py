@@ -115,7 +115,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
         nonlocal eval_env
         if eval_env is None:
             eval_env = make_env(cfg, num_envs=min(cfg.eval_episodes, EVAL_BATCH))
-        return evaluate_policy(learner.modules.policy, eval_env, cfg.eval_episodes, seed=cfg.seed + 10_000)
+        return evaluate_policy(learner.eval_policy, eval_env, cfg.eval_episodes, seed=cfg.seed + 10_000)
 
     # 2. resume
     ckpt_path = run_dir / CHECKPOINT
