@@ -42,7 +42,14 @@ from uavcomm.evaluation import evaluate_policy
 from uavcomm.learner import Learner
 from uavcomm.modules import AlgorithmConfig, env_overrides
 from uavcomm.utils.checkpoint import atomic_save, load_checkpoint
-from uavcomm.utils.logging import EVAL_CURVE_CSV, EpisodeStats, make_logger, plot_curves, truncate_logs
+from uavcomm.utils.logging import (
+    EVAL_CURVE_CSV,
+    EpisodeStats,
+    RunLogger,
+    make_logger,
+    plot_curves,
+    truncate_logs,
+)
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -73,19 +80,6 @@ def make_env(cfg: TrainConfig, num_envs: int | None = None) -> MultiTargetTracki
 
 #: at most this many evaluation episodes run side by side
 EVAL_BATCH = 100
-
-
-def write_eval_row(run_dir: Path, row: dict) -> None:
-    """Append one row to ``<run>/eval_curve.csv`` (header on first write, fsynced)."""
-    path = run_dir / EVAL_CURVE_CSV
-    new = not path.is_file()
-    with open(path, "a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(row))
-        if new:
-            w.writeheader()
-        w.writerow(row)
-        f.flush()
-        os.fsync(f.fileno())
 
 
 def config_dict(cfg: TrainConfig) -> dict:
@@ -130,6 +124,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
         truncate_logs(run_dir, episode)
         print(f"resumed {run_dir} at episode {episode} ({env_steps} vectorised steps)")
     logger = make_logger(cfg, run_dir)
+    eval_log = RunLogger(run_dir, backend=None, filename=EVAL_CURVE_CSV)
 
     def checkpoint() -> None:
         learner.save_replay(run_dir)
@@ -197,9 +192,9 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
         if cfg.eval_every and episode % cfg.eval_every < cfg.num_envs and cfg.eval_episodes:
             paused = time.perf_counter()
             metrics = evaluate()
-            write_eval_row(
-                run_dir,
+            eval_log.log(
                 {"episode": episode, "updates": learner.updates, "train_minutes": train_minutes, **metrics},
+                step=episode,
             )
             reached = cfg.target_coverage is not None and metrics["coverage"] >= cfg.target_coverage
             if reached:

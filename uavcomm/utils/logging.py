@@ -59,10 +59,11 @@ class EpisodeStats:
 
 
 class RunLogger:
-    """Writes ``metrics.csv`` and forwards every scalar to a torchrl logger."""
+    """Appends rows to ``<run>/<filename>`` (``metrics.csv``) and forwards every scalar to a torchrl
+    logger (``backend``, optional).  The header is the first row's keys; an existing file keeps its own."""
 
-    def __init__(self, run_dir: Path, backend: Any | None) -> None:
-        self.path = Path(run_dir) / METRICS_CSV
+    def __init__(self, run_dir: Path, backend: Any | None, filename: str = METRICS_CSV) -> None:
+        self.path = Path(run_dir) / filename
         self.backend = backend
         self._fields: list[str] | None = None
         if self.path.is_file():
