@@ -121,6 +121,10 @@ class TrainConfig:
     #: also evaluate every this many finished episodes (0 = only at the end), into
     #: ``<run>/eval_curve.csv`` with the training wall-clock (evaluation time excluded).
     eval_every: int = 0
+    #: with messages (msg_dim > 0), every evaluation (periodic and final) also logs ``channel_gap``:
+    #: the deterministic coverage at message loss p = 0 minus at p = 1 on the same episodes (what the
+    #: neighbours' messages add; loss never touches the own message).  Costs one more evaluation.
+    eval_channel_gap: bool = True
     #: stop as soon as a periodic evaluation reaches this coverage (Eq. 30); None = never.
     #: With ``eval_episodes=100`` this is the issue's "time to coverage 0.67" measurement.
     target_coverage: float | None = None
@@ -150,6 +154,8 @@ class TrainConfig:
             integer("comm_batch_size", 1)
         integer("eval_episodes", 0)
         integer("eval_every", 0)
+        if not isinstance(self.eval_channel_gap, bool):
+            raise ValueError(f"eval_channel_gap must be true or false, got {self.eval_channel_gap!r}")
         if self.target_coverage is not None:
             if not (isinstance(self.target_coverage, (int, float)) and 0.0 < self.target_coverage <= 1.0):
                 raise ValueError(f"target_coverage must be in (0, 1] or null, got {self.target_coverage!r}")

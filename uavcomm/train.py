@@ -14,6 +14,13 @@ Read top to bottom, the run is:
    ``target_coverage`` is reached;
 5. final checkpoint, deterministic evaluation, training-curve PNG.
 
+With messages (every algorithm but No-Comm) each ``metrics.csv`` row also has
+the saturation and spread of the messages broadcast in that episode batch
+(``msg_saturation``, ``msg_abs_mean``, ``msg_dim_std``; see
+:mod:`uavcomm.diagnostics`), a warning is printed the first time they look
+saturated or constant, and every evaluation logs ``channel_gap`` (coverage at
+message loss p = 0 minus p = 1; ``eval_channel_gap``).
+
 Examples::
 
     uavcomm-train                                  # Table 2 defaults, Att-Message on the paper scenario
@@ -37,6 +44,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from uavcomm.config import TrainConfig, register_configs
+from uavcomm.diagnostics import MessageStats, channel_gap, message_warning
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
 from uavcomm.learner import Learner
@@ -103,13 +111,23 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     env_steps = 0  # vectorised steps (each is B env steps)
     train_seconds = 0.0  # wall-clock of collection + updates + checkpoints, evaluations excluded
     eval_env = None
+    has_messages = env.cfg.msg_dim > 0
+    warned = False  # the saturated/constant-messages warning is printed once per run
 
     def evaluate() -> dict[str, float]:
-        """Deterministic evaluation on ``eval_episodes`` fixed-seed episodes (the same every time)."""
+        """Deterministic evaluation on ``eval_episodes`` fixed-seed episodes (the same every time),
+        plus the channel gap (coverage at message loss p=0 minus p=1) with ``eval_channel_gap``."""
         nonlocal eval_env
         if eval_env is None:
             eval_env = make_env(cfg, num_envs=min(cfg.eval_episodes, EVAL_BATCH))
-        return evaluate_policy(learner.eval_policy, eval_env, cfg.eval_episodes, seed=cfg.seed + 10_000)
+        seed = cfg.seed + 10_000
+        metrics = evaluate_policy(learner.eval_policy, eval_env, cfg.eval_episodes, seed=seed)
+        if cfg.eval_channel_gap and has_messages:
+            perfect = cfg.env.msg_loss_prob == 0 and cfg.env.msg_error_prob == 0
+            p0 = metrics["coverage"] if perfect else None  # the regular evaluation is the p=0 one
+            gap = channel_gap(learner.eval_policy, eval_env, cfg.eval_episodes, seed=seed, coverage_p0=p0)
+            metrics["channel_gap"] = gap["channel_gap"]
+        return metrics
 
     # 2. resume
     ckpt_path = run_dir / CHECKPOINT
@@ -156,12 +174,14 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     while episode < cfg.episodes and not out_of_time and not reached:
         td = env.reset()
         stats = EpisodeStats()
+        msg_stats = MessageStats(enabled=has_messages)
         t0 = time.perf_counter()
         for _ in range(cfg.env.max_steps):
             td = learner.act(td)
             td, td_next = env.step_and_maybe_reset(td)
             learner.store(td)
             stats.add_step(td.get("next"))
+            msg_stats.add(td)  # the messages broadcast at this step (nothing without messages)
             env_steps += 1
             # fractional update rates carry over: updates so far = floor(steps · rate)
             n_updates = math.floor(env_steps * per_step_updates) - math.floor(
@@ -183,6 +203,13 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
             updates_per_s=stats.n_updates / seconds,
             wall_minutes=(train_seconds + time.perf_counter() - start) / 60.0,  # evaluations excluded
         )
+        msg = msg_stats.summary()
+        row.update({f"msg_{k}": v for k, v in msg.items()})
+        warning = None if warned else message_warning(msg)
+        if warning is not None:
+            warned = True
+            line = f"warning (episode {episode}): {warning} (printed once per run)"
+            (bar.write if bar is not None else print)(line)  # above the progress bar, if any
         logger.log(row, step=episode)
         if bar is not None:
             bar.update(cfg.num_envs)

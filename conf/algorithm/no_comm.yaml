@@ -11,6 +11,7 @@ code_dim: 64
 gat_dim: 64                       # h, output of the GAT transform F (unused by mean / no_comm)
 scaled_attention: false           # false = plain inner product, Eq. 12
 message_bound: tanh               # squashing of the pi_c output (att_message only)
+message_norm: none                # att_message only (normalises pi_c output); must stay none here
 message_layout: sender            # sender: ("agents","messages")+neighbours; received: ("agents","received_messages")
 aggregator: null                  # null = from name (none)
 critic_hidden_sizes: [128, 128]

@@ -1,5 +1,6 @@
 """Experience replay of section 5.2.3: D1 (action) and D2 (communication) on one swarm-transition storage."""
 
+from uavcomm.data.batches import ActionBatch, CommBatch, Observation
 from uavcomm.data.replay import (
     AGENT_INDEX,
     NEXT_ACTION,
@@ -14,6 +15,9 @@ from uavcomm.data.replay import (
 
 __all__ = [
     "AGENT_INDEX",
+    "ActionBatch",
+    "CommBatch",
+    "Observation",
     "AgentTransitionSampler",
     "NEXT_ACTION",
     "NEXT_ACTION_VALID",

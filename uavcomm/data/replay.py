@@ -76,6 +76,7 @@ from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.data.replay_buffers.storages import Storage
 
 from uavcomm import keys as K
+from uavcomm.data.batches import ActionBatch, CommBatch, Observation
 
 __all__ = [
     "AGENT_INDEX",
@@ -143,21 +144,40 @@ class AgentTransitionSampler(Sampler):
     def _draw(self, storage: Storage, count: int, per_transition: int) -> tuple[torch.Tensor, torch.Tensor]:
         """``count`` uniform (transition, slot) pairs with ``per_transition`` slots per transition."""
         length = len(storage)
-        if length == 0:
-            raise RuntimeError("cannot sample from an empty replay buffer")
+        valid = None
+        if self.valid_key is not None and length > 0:
+            valid = storage.get(slice(0, length)).get(self.valid_key).reshape(length)
         device = getattr(storage, "device", None)
         device = None if device == "auto" else device
+        return self.draw(length, count, per_transition, self._rng, valid, device)
+
+    def draw(
+        self,
+        length: int,
+        count: int,
+        per_transition: int,
+        generator: torch.Generator | None,
+        valid: torch.Tensor | None = None,
+        device: torch.device | str | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The draw itself, on ``length`` stored transitions (``valid [length]`` bool with ``valid_key``).
+
+        :meth:`sample` (TorchRL's path) and the plain-tensor samplers of
+        :class:`SwarmReplayBuffer` both call it, so the same generator state gives the same
+        experiences on either path.
+        """
+        if length == 0:
+            raise RuntimeError("cannot sample from an empty replay buffer")
         if self.valid_key is None:
-            flat = torch.randint(0, length * per_transition, (count,), generator=self._rng, device=device)
+            flat = torch.randint(0, length * per_transition, (count,), generator=generator, device=device)
         else:
-            valid = storage.get(slice(0, length)).get(self.valid_key).reshape(length)
             if not bool(valid.any()):
                 raise RuntimeError(
                     f"no stored transition has {self.valid_key!r} True yet (D2 needs the next action "
                     "a_{t+1}; it becomes known one step after a transition is written)"
                 )
             w = valid.to(torch.float32).repeat_interleave(per_transition)
-            flat = torch.multinomial(w, count, replacement=True, generator=self._rng)
+            flat = torch.multinomial(w, count, replacement=True, generator=generator)
         return flat // per_transition, flat % per_transition
 
     def sample(self, storage: Storage, batch_size: int) -> tuple[torch.Tensor, dict]:
@@ -314,17 +334,20 @@ class SwarmReplayBuffer:
         self.seed = int(seed)
         self._gen_action = torch.Generator(device=self.device).manual_seed(self.seed)
         self._gen_comm = torch.Generator(device=self.device).manual_seed(self.seed + 1)
+        self._action_sampler = AgentTransitionSampler(self.n_agents)
+        self._comm_sampler = AgentTransitionSampler(
+            self.n_agents, valid_key=NEXT_ACTION_VALID if comm_require_next_action else None
+        )
+        self._leaves: dict[NestedKey, torch.Tensor] | None = None  # storage leaves, for the tensor path
         self.action_buffer = TensorDictReplayBuffer(
             storage=self.storage,
-            sampler=AgentTransitionSampler(self.n_agents),
+            sampler=self._action_sampler,
             writer=RoundRobinWriter(),  # (the TensorDict writer would also store an "index" entry)
             generator=self._gen_action,
         )
         self.comm_buffer = TensorDictReplayBuffer(
             storage=self.storage,
-            sampler=AgentTransitionSampler(
-                self.n_agents, valid_key=NEXT_ACTION_VALID if comm_require_next_action else None
-            ),
+            sampler=self._comm_sampler,
             writer=RoundRobinWriter(),  # never used: every write goes through action_buffer
             generator=self._gen_comm,
         )
@@ -424,6 +447,7 @@ class SwarmReplayBuffer:
         """Drop everything (storage and the held-back step)."""
         self.action_buffer.empty()
         self._pending = None
+        self._leaves = None
 
     # ------------------------------------------------------------------ sampling
     def sample_action(self, batch_size: int | None = None) -> TensorDict:
@@ -459,6 +483,111 @@ class SwarmReplayBuffer:
             mask = mask.view(s, n).to(swarm.device)
         swarm.set(SENDER_MASK, mask)
         return with_next_messages(swarm)
+
+    # ------------------------------------------------------------------ plain-tensor sampling
+    def _leaf(self, key: NestedKey) -> torch.Tensor | None:
+        """The storage's full-capacity leaf ``[capacity, ...]`` of ``key`` (a view; None if not stored)."""
+        if self._leaves is None:
+            if not self.storage.initialized:
+                raise RuntimeError("cannot sample from an empty replay buffer")
+            data = self.storage._storage  # the allocated [max_transitions] TensorDict (no copy)
+            self._leaves = {unravel_key(k): v for k, v in data.items(True, True)}
+        return self._leaves.get(unravel_key(key))
+
+    def _rows(self, key: NestedKey, flat: torch.Tensor) -> torch.Tensor:
+        """Per-agent rows ``leaf.view(capacity * n, ...)[flat]`` of an agent-level leaf."""
+        leaf = self._leaf(key)
+        return leaf.reshape(leaf.shape[0] * leaf.shape[1], *leaf.shape[2:]).index_select(0, flat)
+
+    def _received(self, key: NestedKey, index: torch.Tensor, nb: torch.Tensor, mask: torch.Tensor):
+        """``leaf[index, nb]`` of a sender-layout leaf ``[capacity, n, d]``: ``[B, K, d]``, 0 unreceived."""
+        leaf = self._leaf(key)
+        if leaf is None:
+            return None
+        n, d = leaf.shape[1], leaf.shape[2]
+        flat = (index.unsqueeze(-1) * n + nb).reshape(-1)
+        rec = leaf.reshape(-1, d).index_select(0, flat).view(*nb.shape, d)
+        return rec * mask.unsqueeze(-1).to(rec.dtype)
+
+    def _valid(self) -> torch.Tensor | None:
+        if self._comm_sampler.valid_key is None:
+            return None
+        return self._leaf(self._comm_sampler.valid_key)[: len(self.storage)].reshape(-1)
+
+    def sample_action_tensors(self, batch_size: int | None = None) -> ActionBatch:
+        """D1 as plain tensors: the experiences :meth:`sample_action` would draw from the same state.
+
+        Only the sampled agent's rows are gathered (one index computation per key, no
+        TensorDict); see :class:`~uavcomm.data.batches.ActionBatch`.
+        """
+        b = self.batch_size if batch_size is None else _check_int("batch_size", batch_size)
+        n = self.n_agents
+        length = len(self.storage)
+        index, agent = self._action_sampler.draw(length, b, n, self._gen_action, device=self.device)
+        flat = index * n + agent
+
+        def obs(prefix: tuple) -> Observation:
+            return Observation(*(self._rows((*prefix, *key), flat) for key in _OBS))
+
+        nb, nb_next = self._rows(K.NEIGHBOURS, flat), self._rows(("next", *K.NEIGHBOURS), flat)
+        mask, mask_next = self._rows(K.RECEIVED_MASK, flat), self._rows(("next", *K.RECEIVED_MASK), flat)
+        received = self._received(K.MESSAGES, index, nb, mask)
+        received_next = None
+        if received is not None:
+            received_next = self._received(K.MESSAGE, index, nb_next, mask_next)
+            if received_next is None:  # msg_dim = 0 envs may omit the action message
+                received_next = torch.zeros_like(received)
+        terminated = self._leaf(("next", "terminated")).index_select(0, index).reshape(b).bool()
+        return ActionBatch(
+            obs=obs(()),
+            received_messages=received,
+            received_mask=mask if received is not None else None,
+            action=self._rows(K.ACTION, flat),
+            reward=self._rows(("next", *K.REWARD), flat).reshape(b),
+            terminated=terminated,
+            next_obs=obs(("next",)),
+            next_received_messages=received_next,
+            next_received_mask=mask_next if received is not None else None,
+        )
+
+    def sample_comm_tensors(self, batch_size: int | None = None) -> CommBatch:
+        """D2 as plain tensors: the swarms and senders :meth:`sample_comm` would draw from the same state."""
+        b = self.comm_batch_size if batch_size is None else _check_int("batch_size", batch_size)
+        n, dev = self.n_agents, self.device
+        if self.comm_sampling == "pairs":
+            length = len(self.storage)
+            index, sender = self._comm_sampler.draw(length, b, n, self._gen_comm, self._valid(), dev)
+            mask = torch.zeros(b, n, dtype=torch.bool, device=dev)
+            mask[torch.arange(b, device=dev), sender] = True
+        else:
+            s = math.ceil(b / n)
+            index, _ = self._comm_sampler.draw(len(self.storage), s, n, self._gen_comm, self._valid(), dev)
+            order = torch.randperm(s * n, generator=self._gen_comm, device=dev)[:b]
+            mask = torch.zeros(s * n, dtype=torch.bool, device=dev)
+            mask[order] = True
+            mask = mask.view(s, n)
+
+        def get(key: NestedKey) -> torch.Tensor:
+            return self._leaf(key).index_select(0, index)
+
+        def obs(prefix: tuple) -> Observation:
+            return Observation(*(get((*prefix, *key)) for key in _OBS))
+
+        messages = get(K.MESSAGES)
+        sent = self._leaf(K.MESSAGE)
+        return CommBatch(
+            obs=obs(()),
+            messages=messages,
+            neighbours=get(K.NEIGHBOURS),
+            received_mask=get(K.RECEIVED_MASK),
+            next_obs=obs(("next",)),
+            next_messages=torch.zeros_like(messages) if sent is None else sent.index_select(0, index),
+            next_neighbours=get(("next", *K.NEIGHBOURS)),
+            next_received_mask=get(("next", *K.RECEIVED_MASK)),
+            next_action=get(NEXT_ACTION),
+            next_action_valid=get(NEXT_ACTION_VALID).reshape(-1).bool(),
+            sender_mask=mask,
+        )
 
     def __repr__(self) -> str:
         return (

@@ -273,6 +273,7 @@ def build_algorithm(
                 cfg.hidden_sizes,
                 cfg.activation,
                 bound=cfg.message_bound,
+                norm=cfg.message_norm,
             )
         q_net = QNet(
             encoder(),

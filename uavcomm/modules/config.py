@@ -32,6 +32,8 @@ from typing import Any
 __all__ = ["ALGORITHMS", "AlgorithmConfig", "env_msg_dim", "env_overrides"]
 
 ALGORITHMS = ("no_comm", "local_commnet", "att_hidden", "att_message")
+#: normalisation of pi_c's pre-activation (see AlgorithmConfig.message_norm; CommNet's ``norm``).
+MESSAGE_NORMS = ("none", "layernorm")
 AGGREGATORS = ("none", "mean", "gat")
 LAYOUTS = ("sender", "received")
 INTERACTIONS = ("random", "deterministic")
@@ -74,6 +76,11 @@ class AlgorithmConfig:
     #: squashing of the message: the pi_c output (att_message) or the published hidden layer
     #: (local_commnet, att_hidden): "tanh" (bounded in (-1, 1)) or "none".
     message_bound: str = "tanh"
+    #: normalisation of pi_c's pre-activation before the bound (att_message only): "none" (the
+    #: paper) or "layernorm" (a LayerNorm over the d components without learnable gain and bias, so
+    #: every message has zero mean and unit variance over its components before the tanh and
+    #: cannot saturate at the bound; adds no parameters).  Must be "none" for the other algorithms.
+    message_norm: str = "none"
     #: "sender": read ("agents","messages") + ("agents","neighbours"); "received": read
     #: ("agents","received_messages") (env.materialize_received=True, needed for message error).
     message_layout: str = "sender"
@@ -163,12 +170,18 @@ class AlgorithmConfig:
             raise ValueError(f"algorithm.aggregator='none' is only valid for no_comm, not {self.name}")
         checks = (
             ("message_bound", ("tanh", "none")),
+            ("message_norm", MESSAGE_NORMS),
             ("message_layout", LAYOUTS),
             ("default_interaction", INTERACTIONS),
         )
         for name, allowed in checks:
             if getattr(self, name) not in allowed:
                 raise ValueError(f"algorithm.{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.message_norm != "none" and not self.has_communicator:
+            raise ValueError(
+                f"algorithm.message_norm={self.message_norm!r} normalises pi_c's message (att_message only); "
+                f"it must be 'none' for {self.name}"
+            )
         from uavcomm.modules.encoders import ENCODERS
         from uavcomm.modules.layers import ACTIVATIONS
 

@@ -39,7 +39,14 @@ from collections.abc import Callable, Sequence
 import torch
 from torch import Tensor, nn
 
-from uavcomm.modules.layers import ConcatLinear, make_activation, mlp
+from uavcomm.modules.layers import (
+    ConcatLinear,
+    can_pack,
+    make_activation,
+    mlp,
+    pack_rows,
+    unpack_rows,
+)
 
 __all__ = ["ENCODERS", "FlatEncoder", "SetEncoder", "make_encoder", "register_encoder"]
 
@@ -103,6 +110,16 @@ class _GatedMLP(nn.Module):
             h = self.act(torch.matmul(h, w.t()))
         return h
 
+    def forward_packed(self, x: Tensor) -> Tensor:
+        """The same map on real rows only: ``x [R, in] -> [R, p]`` (gate 1 folded into each bias).
+
+        ``act(W_L ... act(W_1 x + b_1) ... + b_L)``, equal to :meth:`forward` with gate 1.
+        """
+        h = x
+        for layer in self.layers:
+            h = self.act(torch.nn.functional.linear(h, layer.weight, layer.bias))
+        return h
+
 
 @register_encoder("deepset")
 class SetEncoder(nn.Module):
@@ -115,11 +132,14 @@ class SetEncoder(nn.Module):
         out_dim: e, width of the code.
         hidden_sizes: widths of the per-target MLP phi (its last width p is pooled).
         activation: activation name (see :data:`uavcomm.modules.layers.ACTIVATIONS`).
+        pack: run phi on the real targets only (default; same result, see below).
 
     Shapes: ``boundary [*B, n, 6], targets [*B, n, K_T, 4], targets_mask [*B, n, K_T] -> [*B, n, e]``.
 
-    Padded targets are zeroed on the narrow input, and phi (:class:`_GatedMLP`)
-    maps padded rows to exact zeros, so the mean is a plain sum over K_T divided
+    With ``pack=True`` (default) phi runs on the real targets only and its output is
+    scattered into exact zeros; with ``pack=False`` padded targets are zeroed on the
+    narrow input and phi (:class:`_GatedMLP`) maps padded rows to exact zeros.  Either
+    way padded rows are exactly 0, so the mean is a plain sum over K_T divided
     by the count and, for ReLU (non-negative features), the masked max is a
     plain max; other activations take one masking pass for the max.
     """
@@ -132,9 +152,12 @@ class SetEncoder(nn.Module):
         out_dim: int = 64,
         hidden_sizes: Sequence[int] = (64, 64),
         activation: str = "relu",
+        pack: bool = True,
     ) -> None:
         super().__init__()
         del max_targets
+        #: run phi on the real (unmasked) targets only; False runs it on every padded slot.
+        self.pack = bool(pack)
         if not hidden_sizes:
             raise ValueError("SetEncoder needs at least one per-target hidden layer")
         self.out_dim = int(out_dim)
@@ -147,8 +170,15 @@ class SetEncoder(nn.Module):
     def forward(self, boundary: Tensor, targets: Tensor, targets_mask: Tensor) -> Tensor:
         mask = targets_mask.unsqueeze(-1)  # [*B, n, K_T, 1]
         zero = torch.zeros((), dtype=targets.dtype, device=targets.device)
-        x = torch.where(mask, targets, zero)  # padded values (even NaN) never enter phi
-        feat = self.phi(x, mask.to(targets.dtype))  # [*B, n, K_T, p], padded rows exactly 0
+        if self.pack and can_pack(targets):
+            # phi on the real targets only (at Table 1-3 densities ~1-2 of K_T = 10 slots are
+            # real), scattered back into exact zeros: the same features as the dense pass
+            index = pack_rows(targets_mask)
+            real = targets.reshape(-1, targets.shape[-1]).index_select(0, index)
+            feat = unpack_rows(self.phi.forward_packed(real), index, targets_mask.shape)
+        else:
+            x = torch.where(mask, targets, zero)  # padded values (even NaN) never enter phi
+            feat = self.phi(x, mask.to(targets.dtype))  # [*B, n, K_T, p], padded rows exactly 0
         count = targets_mask.sum(-1, keepdim=True).to(feat.dtype)  # [*B, n, 1]
         mean = feat.sum(-2) / torch.clamp_min(count, 1.0)
         if feat.shape[-2] == 0:

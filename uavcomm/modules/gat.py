@@ -46,6 +46,8 @@ import math
 import torch
 from torch import Tensor, nn
 
+from uavcomm.modules.layers import can_pack, pack_rows, unpack_rows
+
 __all__ = [
     "GATAggregator",
     "MeanAggregator",
@@ -271,8 +273,12 @@ class _Aggregator(nn.Module):
                 f"received-layout messages must be [*B, n, K, d] matching mask [*B, n, K]; got "
                 f"{tuple(messages.shape)} and {tuple(mask.shape)} (pass neighbours= for the sender layout)"
             )
-        source_f = self.transform(messages)
+        source_f = self.transform_received(messages, mask)
         return source_f[..., 0, :], source_f, mask
+
+    def transform_received(self, messages: Tensor, mask: Tensor) -> Tensor:
+        """F on a received set ``[*B, n, K, d]`` -> ``[*B, n, K, h]`` (masked slots: any finite value)."""
+        return self.transform(messages)
 
     def aggregate(self, query_f: Tensor, source_f: Tensor, mask: Tensor) -> Tensor:  # pragma: no cover
         raise NotImplementedError
@@ -330,6 +336,7 @@ class GATAggregator(_Aggregator):
         scale: score multiplier; 1.0 (default) is the paper's plain inner product,
             ``1/sqrt(out_dim)`` the transformer convention.
         bias: bias of F.
+        pack: received layout only: F on the received slots only (default; same result).
     """
 
     def __init__(
@@ -340,16 +347,35 @@ class GATAggregator(_Aggregator):
         include_self: bool = True,
         scale: float = 1.0,
         bias: bool = True,
+        pack: bool = True,
     ) -> None:
         super().__init__()
         self.in_dim, self.out_dim = int(in_dim), int(out_dim)
         self.include_self = bool(include_self)
         self.scale = float(scale)
+        #: received layout: apply F to the received slots only (same result, fewer FLOPs).
+        self.pack = bool(pack)
         self.fc = nn.Linear(self.in_dim, self.out_dim, bias=bias)
 
     def transform(self, messages: Tensor) -> Tensor:
         """F: ``[..., d] -> [..., h]``."""
         return self.fc(messages)
+
+    def transform_received(self, messages: Tensor, mask: Tensor) -> Tensor:
+        """F on the received slots (and slot 0, the query) only; the other slots are exact zeros.
+
+        A received set ``[*B, n, K, d]`` is mostly padding (about 2 of K = 10 slots are real in
+        the paper scenario), and masked slots get zero attention weight anyway, so F runs on
+        the ``R`` real rows and is scattered back: the same aggregate as F on every slot.
+        ``pack=False`` (or a ``torch.vmap`` call) applies F to every slot.
+        """
+        if not self.pack or not can_pack(messages):
+            return self.fc(messages)
+        keep = mask.clone()
+        keep[..., 0] = True  # the query F(m_i) is read even when slot 0 is masked
+        index = pack_rows(keep)
+        real = messages.reshape(-1, messages.shape[-1]).index_select(0, index)
+        return unpack_rows(self.fc(real), index, mask.shape)
 
     def aggregate(
         self, query_f: Tensor, source_f: Tensor, mask: Tensor, *, finite_sources: bool = False

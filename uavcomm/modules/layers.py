@@ -14,7 +14,15 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-__all__ = ["ACTIVATIONS", "ConcatLinear", "make_activation", "mlp"]
+__all__ = [
+    "ACTIVATIONS",
+    "ConcatLinear",
+    "can_pack",
+    "make_activation",
+    "mlp",
+    "pack_rows",
+    "unpack_rows",
+]
 
 #: name -> activation class; extend with ``ACTIVATIONS["name"] = cls``.
 ACTIVATIONS: dict[str, type[nn.Module]] = {
@@ -112,3 +120,28 @@ class ConcatLinear(nn.Module):
 
     def extra_repr(self) -> str:
         return f"in_dims={self.in_dims}, out_dim={self.out_dim}, bias={self.bias is not None}"
+
+
+# --------------------------------------------------------------------------- packing
+def can_pack(x: Tensor) -> bool:
+    """Whether rows of ``x`` may be packed with a data-dependent ``nonzero``.
+
+    Not inside ``torch.vmap`` / ``torch.func`` (functorch wrappers) and not on the ``meta``
+    device (shape-only runs); those take the dense path, which gives the same values.
+    """
+    return x.device.type != "meta" and not torch._C._functorch.is_functorch_wrapped_tensor(x)
+
+
+def pack_rows(mask: Tensor) -> Tensor:
+    """Flat indices of the True entries of ``mask`` (``[*S] -> [R]`` int64), in row-major order."""
+    return mask.reshape(-1).nonzero().squeeze(-1)
+
+
+def unpack_rows(values: Tensor, index: Tensor, shape: Sequence[int]) -> Tensor:
+    """Inverse of packing: ``values [R, p]`` at flat ``index`` of a zero ``[*shape, p]`` tensor.
+
+    ``index_copy`` (differentiable: its backward is a gather of the packed rows).
+    """
+    rows = math.prod(shape)
+    out = values.new_zeros(rows, values.shape[-1]).index_copy(0, index, values)
+    return out.view(*shape, values.shape[-1])

@@ -31,9 +31,10 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
+from uavcomm.modules.config import MESSAGE_NORMS  # normalisation before the bound (see CommNet)
 from uavcomm.modules.layers import ConcatLinear, make_activation, mlp
 
-__all__ = ["ActionNet", "AgentNet", "CommNet", "QNet", "MESSAGE_BOUNDS"]
+__all__ = ["ActionNet", "AgentNet", "CommNet", "QNet", "MESSAGE_BOUNDS", "MESSAGE_NORMS"]
 
 #: output squashing of pi_c; "tanh" bounds every component to (-1, 1).
 MESSAGE_BOUNDS = ("tanh", "none")
@@ -213,6 +214,12 @@ class CommNet(AgentNet):
     squashes every component into (-1, 1) so that message scale cannot grow
     without limit (the GAT scores are inner products of transformed messages
     and would otherwise saturate the softmax); ``"none"`` leaves it linear.
+
+    ``norm="layernorm"`` normalises the pre-activation over the ``msg_dim`` components
+    (``nn.LayerNorm`` without gain and bias: no parameters, so the state dict is the same as
+    with ``"none"``) before the bound.  Every message then has zero mean and unit variance over
+    its components, so the tanh cannot be pinned at ±1 (issue 10: trained pi_c's messages were
+    saturated constants, and tanh' ≈ 0 left Eq. 22 no gradient).  ``"none"`` is the paper.
     """
 
     def __init__(
@@ -223,15 +230,21 @@ class CommNet(AgentNet):
         hidden_sizes: Sequence[int] = (128, 100),
         activation: str = "relu",
         bound: str = "tanh",
+        norm: str = "none",
     ) -> None:
         if bound not in MESSAGE_BOUNDS:
             raise ValueError(f"message bound must be one of {MESSAGE_BOUNDS}, got {bound!r}")
+        if norm not in MESSAGE_NORMS:
+            raise ValueError(f"message norm must be one of {MESSAGE_NORMS}, got {norm!r}")
         super().__init__(encoder, aggregator, hidden_sizes, msg_dim, activation)
         self.msg_dim = int(msg_dim)
         self.bound = bound
+        self.norm = nn.LayerNorm(self.msg_dim, elementwise_affine=False) if norm == "layernorm" else None
 
     def head(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
         m = super().head(code, aggregated)
+        if self.norm is not None:
+            m = self.norm(m)
         return torch.tanh(m) if self.bound == "tanh" else m
 
 

@@ -24,11 +24,16 @@ RESUME_MAY_DIFFER = (
     "progress",
     "eval_episodes",
     "eval_every",
+    "eval_channel_gap",
     "target_coverage",
     "checkpoint_every",
     "threads",
     "logger",
 )
+
+#: fields added after checkpoints were first written: a checkpoint without one was made with
+#: this value (so an old run resumes while the field is at that value).
+ADDED_FIELDS = {"algorithm.message_norm": "none"}
 
 
 def atomic_save(obj: Any, path: str | os.PathLike) -> None:
@@ -72,6 +77,7 @@ def config_differences(
 ) -> list[str]:
     """Human-readable list of fields that differ, ignoring the prefixes in ``ignore``."""
     a, b = flatten(saved), flatten(current)
+    a = {**{k: v for k, v in ADDED_FIELDS.items() if k in b}, **a}
     ignore = tuple(ignore)
 
     def ignored(key: str) -> bool:

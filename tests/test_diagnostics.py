@@ -1,0 +1,229 @@
+"""Message diagnostics (issue 10): saturation/spread statistics, the channel gap, π_c's message_norm."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import pytest
+import torch
+
+from uavcomm import keys as K
+from uavcomm.config import LoggerConfig, TrainConfig
+from uavcomm.diagnostics import MessageStats, channel_gap, message_stats, message_warning
+from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.evaluation import evaluate_policy
+from uavcomm.modules import AlgorithmConfig, build_algorithm, env_overrides
+from uavcomm.train import train
+from uavcomm.utils.checkpoint import config_differences
+
+torch.set_num_threads(1)
+
+
+# --------------------------------------------------------------------------- statistics
+def test_message_stats_exact_values():
+    # [steps=1, n=2, d=2]: dim 0 is +-1 (saturated, std 1), dim 1 is constant 0.5 (std 0)
+    m = torch.tensor([[[1.0, 0.5], [-1.0, 0.5]]])
+    s = message_stats(m)
+    assert s["saturation"] == pytest.approx(0.5)
+    assert s["abs_mean"] == pytest.approx(0.75)
+    assert s["dim_std"] == pytest.approx(0.5)
+    assert message_stats(m, threshold=0.4)["saturation"] == pytest.approx(1.0)
+    # any leading dims: the std is over every UAV, env and step together
+    m2 = torch.tensor([0.0, 0.2, 0.4, 0.6]).reshape(2, 2, 1, 1)  # [steps, B, n, d=1]
+    s2 = message_stats(m2)
+    assert s2["saturation"] == 0.0
+    assert s2["abs_mean"] == pytest.approx(0.3)
+    assert s2["dim_std"] == pytest.approx(math.sqrt(0.05))
+    with pytest.raises(ValueError, match="d >= 1"):
+        message_stats(torch.zeros(3, 0))
+
+
+def test_message_stats_accumulated_equals_batched():
+    g = torch.Generator().manual_seed(0)
+    steps = [torch.tanh(3 * torch.randn(2, 5, 7, generator=g) + 1.0) for _ in range(6)]
+    acc = MessageStats()
+    for m in steps:
+        acc.add(m)
+    want = message_stats(torch.stack(steps))
+    got = acc.summary()
+    assert got.keys() == want.keys()
+    for k in want:
+        assert got[k] == pytest.approx(want[k], rel=1e-9, abs=1e-12)
+    off = MessageStats(enabled=False)
+    off.add(None)
+    assert off.summary() == {} and MessageStats().summary() == {}
+
+
+def test_message_warning():
+    assert message_warning({"saturation": 0.5, "abs_mean": 0.5, "dim_std": 0.1}) is None
+    assert "saturated/constant" in message_warning({"saturation": 0.95, "abs_mean": 0.99, "dim_std": 0.1})
+    assert "saturated/constant" in message_warning({"saturation": 0.0, "abs_mean": 0.1, "dim_std": 1e-4})
+    assert message_warning({}) is None
+
+
+# --------------------------------------------------------------------------- pi_c on real observations
+def _messages(norm: str, steps: int = 6) -> torch.Tensor:
+    """Fresh π_c (paper preset) on the paper scenario (Table 1), 4 swarms: messages ``[T, 4, n, d]``."""
+    cfg = AlgorithmConfig.preset("att_message", message_norm=norm)
+    env = MultiTargetTrackingEnv(batch_size=(4,), seed=0, **env_overrides(cfg))
+    assert env.cfg.n_uavs == 10 and env.cfg.map_size == 2000.0
+    mods = build_algorithm(cfg, n_actions=env.cfg.n_actions, seed=0)
+    td, out = env.reset(), []
+    with torch.no_grad():
+        for _ in range(steps):
+            td = mods.policy(td)
+            out.append(td[K.MESSAGE].clone())
+            td = env.step_and_maybe_reset(td)[1]
+    return torch.stack(out)
+
+
+@pytest.mark.parametrize("norm", ["none", "layernorm"])
+def test_fresh_communicator_is_not_saturated_on_real_observations(norm):
+    m = _messages(norm)
+    assert m.shape == (6, 4, 10, 100)
+    s = message_stats(m)
+    assert s["saturation"] < 0.05, s
+    assert message_warning(s) is None, s
+
+
+def test_layernorm_changes_messages_keeps_them_bounded_and_varied():
+    plain, normed = _messages("none"), _messages("layernorm")
+    assert not torch.allclose(plain, normed)
+    assert normed.abs().max() < 1.0
+    s = message_stats(normed)
+    assert s["dim_std"] > 1e-2, s  # differs between UAVs and steps, not one vector for everyone
+    # LayerNorm without gain/bias: each pre-activation has zero mean and unit variance over d
+    pre = torch.atanh(normed.double().clamp(-1 + 1e-7, 1 - 1e-7))
+    assert pre.mean(-1).abs().max() < 1e-3
+    assert pre.var(-1, correction=0).sub(1).abs().max() < 1e-2
+    # the normalisation has no parameters: the same state dict keys as the paper's pi_c
+    keys = {
+        n: set(
+            build_algorithm(
+                AlgorithmConfig.preset("att_message", message_norm=n), seed=0
+            ).comm_net.state_dict()
+        )
+        for n in ("none", "layernorm")
+    }
+    assert keys["none"] == keys["layernorm"]
+
+
+def test_bad_message_norm_names_the_field():
+    with pytest.raises(ValueError, match=r"algorithm\.message_norm.*'layernorm'"):
+        AlgorithmConfig.preset("att_message", message_norm="batchnorm")
+    with pytest.raises(ValueError, match=r"algorithm\.message_norm"):
+        AlgorithmConfig.preset("att_hidden", message_norm="layernorm")
+
+
+def test_old_configs_without_message_norm_still_load_and_resume():
+    old = AlgorithmConfig.preset("att_message").to_dict()
+    old.pop("message_norm")
+    assert AlgorithmConfig.from_any(old).message_norm == "none"
+    cur = {"algorithm": AlgorithmConfig.preset("att_message").to_dict()}
+    assert config_differences({"algorithm": old}, cur) == []
+    ln = {"algorithm": AlgorithmConfig.preset("att_message", message_norm="layernorm").to_dict()}
+    assert any("message_norm" in d for d in config_differences({"algorithm": old}, ln))
+
+
+def test_shipped_policy_without_the_field_loads():
+    from uavcomm.policies import load_policy
+
+    p = load_policy("att_message_s0")
+    assert p.algorithm.message_norm == "none" and p.modules.comm_net.norm is None
+
+
+# --------------------------------------------------------------------------- channel gap
+def test_channel_gap_is_p0_minus_p1_and_restores_the_channel():
+    cfg = AlgorithmConfig.preset(
+        "att_message", hidden_sizes=[16, 8], encoder_hidden_sizes=[8], code_dim=8, gat_dim=8
+    )
+    env = MultiTargetTrackingEnv(
+        TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=8, **env_overrides(cfg)),
+        batch_size=(2,),
+        seed=0,
+    )
+    policy = build_algorithm(cfg, n_actions=env.cfg.n_actions, seed=0).policy
+    gap = channel_gap(policy, env, episodes=2, seed=3)
+    assert gap["channel_gap"] == pytest.approx(gap["coverage_p0"] - gap["coverage_p1"])
+    assert gap["coverage_p0"] == pytest.approx(evaluate_policy(policy, env, 2, seed=3)["coverage"])
+    assert (env.channel.loss_prob, env.channel.error_prob) == (0.0, 0.0)
+    env.set_comm_failure(loss_prob=1.0)
+    assert gap["coverage_p1"] == pytest.approx(evaluate_policy(policy, env, 2, seed=3)["coverage"])
+    assert channel_gap(policy, env, 2, seed=3, coverage_p0=0.5)["channel_gap"] == pytest.approx(
+        0.5 - gap["coverage_p1"]
+    )
+    assert env.channel.loss_prob == 1.0  # restored to what it was
+    with pytest.raises(ValueError, match="msg_dim"):
+        channel_gap(None, MultiTargetTrackingEnv(batch_size=(1,), msg_dim=0, n_uavs=2, n_targets=2), 1)
+
+
+# --------------------------------------------------------------------------- training logs
+def tiny(algorithm: str, **kw) -> TrainConfig:
+    base = dict(
+        env=TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=10),
+        algorithm=AlgorithmConfig(
+            name=algorithm,
+            hidden_sizes=[32, 16],
+            encoder_hidden_sizes=[16],
+            code_dim=16,
+            gat_dim=16,
+            critic_hidden_sizes=[32],
+        ),
+        logger=LoggerConfig(kind="none"),
+        num_envs=2,
+        episodes=4,
+        buffer_size=400,
+        batch_size=8,
+        warmup_agent_steps=16,
+        checkpoint_every=2,
+        eval_episodes=2,
+        threads=1,
+        progress=False,
+    )
+    base.update(kw)
+    return TrainConfig(**base).validate()
+
+
+def _csv(path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+MSG_COLUMNS = {"msg_saturation", "msg_abs_mean", "msg_dim_std"}
+
+
+def test_training_logs_message_stats_and_channel_gap(tmp_path):
+    summary = train(tiny("att_message", eval_every=2), tmp_path)
+    rows = _csv(tmp_path / "metrics.csv")
+    assert len(rows) == 2
+    for r in rows:
+        assert MSG_COLUMNS <= set(r)
+        assert 0.0 <= float(r["msg_saturation"]) <= 1.0
+        assert 0.0 < float(r["msg_abs_mean"]) < 1.0 and float(r["msg_dim_std"]) > 0.0
+    for name in ("eval.csv", "eval_curve.csv"):
+        for r in _csv(tmp_path / name):
+            assert -1.0 <= float(r["channel_gap"]) <= 1.0
+    assert float(_csv(tmp_path / "eval.csv")[0]["channel_gap"]) == pytest.approx(summary["eval_channel_gap"])
+
+
+def test_training_without_messages_or_gap_logs_no_message_columns(tmp_path):
+    train(tiny("no_comm"), tmp_path / "a")
+    assert not MSG_COLUMNS & set(_csv(tmp_path / "a" / "metrics.csv")[0])
+    assert "channel_gap" not in _csv(tmp_path / "a" / "eval.csv")[0]
+    train(tiny("att_hidden", episodes=2, eval_channel_gap=False), tmp_path / "b")
+    assert MSG_COLUMNS <= set(_csv(tmp_path / "b" / "metrics.csv")[0])  # hidden-layer messages
+    assert "channel_gap" not in _csv(tmp_path / "b" / "eval.csv")[0]
+
+
+def test_saturated_messages_warn_once(tmp_path, capsys, monkeypatch):
+    import uavcomm.train as tr
+
+    class Strict(tr.MessageStats):  # threshold 0: every entry counts as saturated
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, threshold=0.0, **kwargs)
+
+    monkeypatch.setattr(tr, "MessageStats", Strict)
+    train(tiny("att_message", eval_episodes=0), tmp_path)
+    assert capsys.readouterr().out.count("messages are saturated/constant") == 1
+    assert float(_csv(tmp_path / "metrics.csv")[0]["msg_saturation"]) == 1.0
