@@ -24,6 +24,9 @@ from uavcomm.modules.config import AlgorithmConfig
 from uavcomm.objectives.action import TARGETS as TD_TARGETS
 
 LOGGERS = ("csv", "tensorboard", "wandb", "none")
+UPDATE_PATHS = ("tensors", "tensordict")
+#: Adam implementations (see ``uavcomm.learner.make_adam``).
+OPTIMIZER_IMPLS = ("fused", "foreach", "loop")
 
 
 @dataclass
@@ -108,6 +111,13 @@ class TrainConfig:
     #: φ̄ ← d·φ̄ + (1 − d)·φ after every update with this decay d, and evaluate and export that
     #: averaged policy (None = the paper: the trained weights themselves).
     policy_ema: float | None = None
+    #: the learner's hot path: "tensors" (plain-tensor D1/D2 batches and the losses'
+    #: ``forward_tensors``) or "tensordict" (TensorDict batches through the TorchRL loss modules).
+    #: Same experiences and mathematics; "tensors" is several times faster (README, Benchmarks).
+    update_path: str = "tensors"
+    #: Adam implementation: "fused" (default), "foreach" or "loop" (torch's per-parameter loop,
+    #: the CPU default before); the same update rule.
+    optimizer_impl: str = "fused"
     #: gradient-norm clip for every network (0 disables; the paper is silent).
     grad_clip: float = 10.0
     #: checkpoint every this many finished episodes, and at the end.
@@ -186,6 +196,10 @@ class TrainConfig:
             raise ValueError(
                 f"actor_objective must be one of ('td_error', 'expected'), got {self.actor_objective!r}"
             )
+        if self.update_path not in UPDATE_PATHS:
+            raise ValueError(f"update_path must be one of {UPDATE_PATHS}, got {self.update_path!r}")
+        if self.optimizer_impl not in OPTIMIZER_IMPLS:
+            raise ValueError(f"optimizer_impl must be one of {OPTIMIZER_IMPLS}, got {self.optimizer_impl!r}")
         if self.comm_sampling not in ("pairs", "swarms"):
             raise ValueError(f"comm_sampling must be one of ('pairs', 'swarms'), got {self.comm_sampling!r}")
         integer("entropy_decay_updates", 1)

@@ -18,13 +18,15 @@ from __future__ import annotations
 
 import math
 import shutil
+from collections.abc import Callable, Iterable
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType, set_interaction_type
 
-from uavcomm.config import TrainConfig
+from uavcomm.config import OPTIMIZER_IMPLS, TrainConfig
 from uavcomm.data import SwarmReplayBuffer
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.modules import AlgorithmModules, build_algorithm
@@ -32,6 +34,18 @@ from uavcomm.objectives import ActionValueLoss, CommunicationLoss
 from uavcomm.utils.checkpoint import atomic_replace_dir
 
 REPLAY_DIR = "replay"
+
+
+def make_adam(params: Iterable[torch.nn.Parameter], lr: float, impl: str = "fused") -> torch.optim.Adam:
+    """``torch.optim.Adam`` with the implementation ``impl`` (same update rule for all three)."""
+    if impl not in OPTIMIZER_IMPLS:
+        raise ValueError(f"optimizer_impl must be one of {OPTIMIZER_IMPLS}, got {impl!r}")
+    kwargs = {"fused": True} if impl == "fused" else {"foreach": impl == "foreach"}
+    return torch.optim.Adam(params, lr=lr, **kwargs)
+
+
+def _no_timer(name: str) -> AbstractContextManager:
+    return nullcontext()
 
 
 class NonFiniteLossError(RuntimeError):
@@ -74,10 +88,12 @@ class Learner:
             if m.comm_net is not None
             else None
         )
-        self.optim_critic = torch.optim.Adam(m.q_net.parameters(), lr=cfg.lr_critic)
-        self.optim_actor = torch.optim.Adam(m.action_net.parameters(), lr=cfg.lr_actor)
+        self.optim_critic = make_adam(m.q_net.parameters(), cfg.lr_critic, cfg.optimizer_impl)
+        self.optim_actor = make_adam(m.action_net.parameters(), cfg.lr_actor, cfg.optimizer_impl)
         self.optim_comm = (
-            torch.optim.Adam(m.comm_net.parameters(), lr=cfg.lr_comm) if m.comm_net is not None else None
+            make_adam(m.comm_net.parameters(), cfg.lr_comm, cfg.optimizer_impl)
+            if m.comm_net is not None
+            else None
         )
         self.replay = SwarmReplayBuffer(
             cfg.buffer_size,
@@ -136,53 +152,74 @@ class Learner:
         self.replay.extend(td)
 
     # ------------------------------------------------------------------ learning
-    def _step(self, loss: torch.Tensor, name: str, optim: torch.optim.Optimizer) -> None:
-        params = [p for g in optim.param_groups for p in g["params"]]
+    def _step(self, optim: torch.optim.Optimizer) -> None:
         if self.cfg.grad_clip > 0:
+            params = [p for g in optim.param_groups for p in g["params"]]
             torch.nn.utils.clip_grad_norm_(params, self.cfg.grad_clip)
         optim.step()
 
     @staticmethod
-    def _check(losses: dict[str, torch.Tensor], update: int) -> None:
+    def _check(losses: dict[str, torch.Tensor | float], update: int) -> None:
         for name, value in losses.items():
-            if not math.isfinite(float(value.detach())):
+            value = float(value.detach()) if isinstance(value, torch.Tensor) else float(value)
+            if not math.isfinite(value):
                 raise NonFiniteLossError(
-                    f"{name} is {float(value.detach())} at update {update}: training stopped; the last good "
+                    f"{name} is {value} at update {update}: training stopped; the last good "
                     "checkpoint is kept (lower the learning rates or enable grad_clip)"
                 )
 
-    def update(self) -> dict[str, float] | None:
-        """One gradient update of Algorithm 1 (lines 13–19); ``None`` during warm-up."""
+    def update(self, timer: Callable[[str], AbstractContextManager] | None = None) -> dict[str, float] | None:
+        r"""One gradient update of Algorithm 1 (lines 13–19); ``None`` during warm-up.
+
+        ``update_path="tensors"`` (default) samples plain-tensor batches and calls the losses'
+        ``forward_tensors``; ``"tensordict"`` samples TensorDicts and calls the losses as
+        TorchRL ``LossModule``\ s.  Same experiences, same mathematics (tested to float
+        tolerance).  ``timer(name)`` (the learner benchmark's) wraps the parts ``sample``,
+        ``eq17_20`` (forward and backward of Eq. 17–20), ``optim`` (clipping, the optimiser
+        steps, the target update of line 15), ``eq22`` and ``other``.  The diagnostics are
+        read back once per update, in one transfer, and checked for NaN/inf then (a
+        non-finite loss raises :class:`NonFiniteLossError`; training stops without
+        checkpointing that update).
+        """
         if len(self.replay) < max(self.cfg.warmup_agent_steps, self.cfg.batch_size):
             return None
+        t = timer or _no_timer
+        tensors = self.cfg.update_path == "tensors"
         self.action_loss.entropy_coeff = self.entropy_coeff()
-        batch = self.replay.sample_action()
-        out = self.action_loss(batch)
-        losses = {"loss_qvalue": out["loss_qvalue"], "loss_actor": out["loss_actor"]}
-        self._check(losses, self.updates)
-        self.optim_critic.zero_grad(set_to_none=True)
-        self.optim_actor.zero_grad(set_to_none=True)
-        (out["loss_qvalue"] + out["loss_actor"]).backward()  # disjoint parameters: δ is detached
-        self._step(out["loss_qvalue"], "critic", self.optim_critic)
-        self._step(out["loss_actor"], "actor", self.optim_actor)
-        self.target_updater.step()
-        result = {
-            "loss_qvalue": float(out["loss_qvalue"].detach()),
-            "loss_actor": float(out["loss_actor"].detach()),
-            "td_error_abs": float(out["td_error_abs"]),
-            "entropy": float(out["entropy"]),
-            "entropy_coeff": self.action_loss.entropy_coeff,
-        }
+        with t("sample"):
+            batch = self.replay.sample_action_tensors() if tensors else self.replay.sample_action()
+        with t("eq17_20"):
+            out = self.action_loss.forward_tensors(batch) if tensors else self.action_loss(batch)
+            self.optim_critic.zero_grad(set_to_none=True)
+            self.optim_actor.zero_grad(set_to_none=True)
+            (out["loss_qvalue"] + out["loss_actor"]).backward()  # disjoint parameters: δ is detached
+        with t("optim"):
+            self._step(self.optim_critic)
+            self._step(self.optim_actor)
+            self.target_updater.step()
+        names = ["loss_qvalue", "loss_actor", "td_error_abs", "entropy"]
+        values = [out[k].detach() for k in names]
         if self.comm_loss is not None:
-            comm = self.comm_loss(self.replay.sample_comm())
-            self._check({"loss_communication": comm["loss_communication"]}, self.updates)
-            self.optim_comm.zero_grad(set_to_none=True)
-            comm["loss_communication"].backward()
-            self._step(comm["loss_communication"], "comm", self.optim_comm)
-            result["loss_communication"] = float(comm["loss_communication"].detach())
-        if self.ema_modules is not None:
-            self._sync_ema(1.0 - self.cfg.policy_ema)
-        self.updates += 1
+            with t("sample"):
+                cbatch = self.replay.sample_comm_tensors() if tensors else self.replay.sample_comm()
+            with t("eq22"):
+                comm = self.comm_loss.forward_tensors(cbatch) if tensors else self.comm_loss(cbatch)
+                self.optim_comm.zero_grad(set_to_none=True)
+                comm["loss_communication"].backward()
+            with t("optim"):
+                self._step(self.optim_comm)
+            names.append("loss_communication")
+            values.append(comm["loss_communication"].detach())
+        with t("other"):
+            if self.ema_modules is not None:
+                self._sync_ema(1.0 - self.cfg.policy_ema)
+            result = dict(zip(names, torch.stack(values).tolist(), strict=True))  # one read-back
+            self._check(
+                {k: result[k] for k in ("loss_qvalue", "loss_actor", "loss_communication") if k in result},
+                self.updates,
+            )
+            result["entropy_coeff"] = self.action_loss.entropy_coeff
+            self.updates += 1
         return result
 
     def entropy_coeff(self) -> float:

@@ -30,6 +30,12 @@ def _policy(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--iters", type=int, default=20)
 
 
+def _learner(sub: argparse._SubParsersAction) -> None:
+    from uavcomm.benchmark.learner import add_arguments
+
+    add_arguments(sub.add_parser("learner", help="complete Algorithm 1 updates against their compute floor"))
+
+
 def _check_positive(args: argparse.Namespace, names: list[str], parser: argparse.ArgumentParser) -> None:
     for name in names:
         v = getattr(args, name, None)
@@ -45,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="what", required=True)
     _env(sub)
     _policy(sub)
+    _learner(sub)
     # allow --device/--threads after the sub-command too
     for sp in sub.choices.values():
         sp.add_argument("--device", dest="device_sub", default=None)
@@ -54,7 +61,20 @@ def main(argv: list[str] | None = None) -> int:
     threads = args.threads_sub or args.threads
     _check_positive(
         args,
-        ["num_envs", "n_uavs", "n_targets", "map_size", "steps", "num_agents", "neighbours", "iters"],
+        [
+            "num_envs",
+            "n_uavs",
+            "n_targets",
+            "map_size",
+            "steps",
+            "num_agents",
+            "neighbours",
+            "iters",
+            "batch_size",
+            "comm_batch_size",
+            "updates",
+            "fill_steps",
+        ],
         parser,
     )
     if getattr(args, "msg_dim", 0) < 0:
@@ -77,6 +97,12 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             neighbour_search=args.neighbour_search,
         )
+    elif args.what == "learner":
+        from uavcomm.benchmark.learner import from_args
+
+        if args.warmup_updates < 0:
+            parser.error(f"--warmup-updates must be >= 0, got {args.warmup_updates}")
+        result = from_args(args, device)
     else:
         from uavcomm.benchmark.policy import run_policy_benchmark
 

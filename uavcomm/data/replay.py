@@ -504,9 +504,9 @@ class SwarmReplayBuffer:
         leaf = self._leaf(key)
         if leaf is None:
             return None
-        n, d = leaf.shape[1], leaf.shape[2]
+        cap, n, d = leaf.shape
         flat = (index.unsqueeze(-1) * n + nb).reshape(-1)
-        rec = leaf.reshape(-1, d).index_select(0, flat).view(*nb.shape, d)
+        rec = leaf.reshape(cap * n, d).index_select(0, flat).view(*nb.shape, d)
         return rec * mask.unsqueeze(-1).to(rec.dtype)
 
     def _valid(self) -> torch.Tensor | None:

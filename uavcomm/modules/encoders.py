@@ -45,7 +45,7 @@ from uavcomm.modules.layers import (
     make_activation,
     mlp,
     pack_rows,
-    unpack_rows,
+    segment_sum_max,
 )
 
 __all__ = ["ENCODERS", "FlatEncoder", "SetEncoder", "make_encoder", "register_encoder"]
@@ -136,12 +136,13 @@ class SetEncoder(nn.Module):
 
     Shapes: ``boundary [*B, n, 6], targets [*B, n, K_T, 4], targets_mask [*B, n, K_T] -> [*B, n, e]``.
 
-    With ``pack=True`` (default) phi runs on the real targets only and its output is
-    scattered into exact zeros; with ``pack=False`` padded targets are zeroed on the
-    narrow input and phi (:class:`_GatedMLP`) maps padded rows to exact zeros.  Either
-    way padded rows are exactly 0, so the mean is a plain sum over K_T divided
-    by the count and, for ReLU (non-negative features), the masked max is a
-    plain max; other activations take one masking pass for the max.
+    With ``pack=True`` (default, ReLU) phi runs on the real targets only and the
+    features are pooled per UAV with segment sums and maxima (started at 0, which is
+    exact for non-negative features).  Otherwise padded targets are zeroed on the
+    narrow input and phi (:class:`_GatedMLP`) maps padded rows to exact zeros, so the
+    mean is a plain sum over K_T divided by the count and, for ReLU, the masked max is
+    a plain max; other activations take one masking pass for the max.  Both give the
+    same values.
     """
 
     def __init__(
@@ -170,16 +171,22 @@ class SetEncoder(nn.Module):
     def forward(self, boundary: Tensor, targets: Tensor, targets_mask: Tensor) -> Tensor:
         mask = targets_mask.unsqueeze(-1)  # [*B, n, K_T, 1]
         zero = torch.zeros((), dtype=targets.dtype, device=targets.device)
-        if self.pack and can_pack(targets):
+        count = targets_mask.sum(-1, keepdim=True).to(targets.dtype)  # [*B, n, 1]
+        if self.pack and self._nonneg and can_pack(targets):
             # phi on the real targets only (at Table 1-3 densities ~1-2 of K_T = 10 slots are
-            # real), scattered back into exact zeros: the same features as the dense pass
+            # real), pooled per UAV by segment sums / maxima: the dense pass's values, without
+            # the [*B, n, K_T, p] tensor
+            k_t = targets_mask.shape[-1]
             index = pack_rows(targets_mask)
             real = targets.reshape(-1, targets.shape[-1]).index_select(0, index)
-            feat = unpack_rows(self.phi.forward_packed(real), index, targets_mask.shape)
-        else:
-            x = torch.where(mask, targets, zero)  # padded values (even NaN) never enter phi
-            feat = self.phi(x, mask.to(targets.dtype))  # [*B, n, K_T, p], padded rows exactly 0
-        count = targets_mask.sum(-1, keepdim=True).to(feat.dtype)  # [*B, n, 1]
+            feat = self.phi.forward_packed(real)  # [R, p], >= 0
+            total, mx = segment_sum_max(feat, torch.div(index, k_t, rounding_mode="floor"), count.numel())
+            lead = targets_mask.shape[:-1]
+            mean = total.view(*lead, -1) / torch.clamp_min(count, 1.0)
+            mx = mx.view(*lead, -1)
+            return self.act(self.rho(mean, mx, torch.log1p(count), boundary))
+        x = torch.where(mask, targets, zero)  # padded values (even NaN) never enter phi
+        feat = self.phi(x, mask.to(targets.dtype))  # [*B, n, K_T, p], padded rows exactly 0
         mean = feat.sum(-2) / torch.clamp_min(count, 1.0)
         if feat.shape[-2] == 0:
             mx = mean  # zeros

@@ -390,10 +390,41 @@ class GATAggregator(_Aggregator):
 
     def forward(self, messages: Tensor, mask: Tensor, neighbours: Tensor | None = None) -> Tensor:
         """Eq. 12-14 for every UAV: ``[*B, n, d]`` + neighbours or ``[*B, n, K, d]`` -> ``[*B, n, h]``."""
+        if neighbours is None and self.pack and can_pack(messages):
+            return self.forward_received_packed(messages, mask)
         query_f, source_f, mask = self.prepare(messages, mask, neighbours)
         # sender layout: every slot (padded or lost too) indexes a real sender, whose F(m) is finite
         # whenever the messages are, so the masking pass over [*B, n, K, h] can be skipped
         return self.aggregate(query_f, source_f, mask, finite_sources=neighbours is not None)
+
+    def forward_received_packed(self, messages: Tensor, mask: Tensor) -> Tensor:
+        """Eq. 12-14 on a received set ``[*B, n, K, d]`` computed on its received slots only.
+
+        The same aggregate as the dense path (tested): q = F(m_own) from slot 0; F, the
+        scores e = <q, F_k>, the masked softmax (max-subtracted per receiver, the max a
+        constant) and the weighted sum run over the R received sources as packed rows
+        (segment max / sum by receiver), never over the K padded slots.
+        """
+        if messages.dim() < 2 or messages.shape[:-1] != mask.shape:
+            raise ValueError(
+                f"received-layout messages must be [*B, n, K, d] matching mask [*B, n, K]; got "
+                f"{tuple(messages.shape)} and {tuple(mask.shape)} (pass neighbours= for the sender layout)"
+            )
+        *lead, k, d = messages.shape
+        rows = math.prod(lead)
+        query_f = self.fc(messages[..., 0, :]).reshape(rows, self.out_dim)  # [P, h]
+        index = pack_rows(self.source_mask(mask))  # flat (receiver, slot) of the sources
+        receiver = torch.div(index, k, rounding_mode="floor")
+        source_f = self.fc(messages.reshape(rows * k, d).index_select(0, index))  # [R, h]
+        e = (query_f.index_select(0, receiver) * source_f).sum(-1)  # Eq. 12
+        if self.scale != 1.0:
+            e = e * self.scale
+        top = e.new_zeros(rows).scatter_reduce_(0, receiver, e.detach(), "amax", include_self=False)
+        w = torch.exp(e - top.index_select(0, receiver))  # Eq. 13 numerator, <= 1
+        z = e.new_zeros(rows).index_add_(0, receiver, w)
+        out = source_f.new_zeros(rows, self.out_dim).index_add_(0, receiver, w.unsqueeze(-1) * source_f)
+        out = out / _safe_den(z).unsqueeze(-1)  # Eq. 14; no source: exact zeros
+        return out.view(*lead, self.out_dim)
 
     def slot_variants(self, query_f: Tensor, source_f: Tensor, new_source_f: Tensor, mask: Tensor) -> Tensor:
         """See :func:`aggregate_slot_variants`: ``-> [..., K, h]``."""

@@ -21,6 +21,7 @@ __all__ = [
     "make_activation",
     "mlp",
     "pack_rows",
+    "segment_sum_max",
     "unpack_rows",
 ]
 
@@ -140,8 +141,23 @@ def pack_rows(mask: Tensor) -> Tensor:
 def unpack_rows(values: Tensor, index: Tensor, shape: Sequence[int]) -> Tensor:
     """Inverse of packing: ``values [R, p]`` at flat ``index`` of a zero ``[*shape, p]`` tensor.
 
-    ``index_copy`` (differentiable: its backward is a gather of the packed rows).
+    ``index_copy_`` into fresh zeros (differentiable: its backward is a gather of the packed rows).
     """
     rows = math.prod(shape)
-    out = values.new_zeros(rows, values.shape[-1]).index_copy(0, index, values)
+    out = values.new_zeros(rows, values.shape[-1]).index_copy_(0, index, values)
     return out.view(*shape, values.shape[-1])
+
+
+def segment_sum_max(values: Tensor, segment: Tensor, segments: int) -> tuple[Tensor, Tensor]:
+    """Per-segment sum and max of non-negative packed rows: ``values [R, p]``, ``segment [R]`` ->
+    two ``[segments, p]`` tensors; an empty segment gives 0 for both.
+
+    The max starts from 0 (``scatter_reduce`` with ``include_self``), which is the true max
+    because the values are ``>= 0`` (ReLU features), and equals the dense max over a
+    zero-padded set.
+    """
+    p = values.shape[-1]
+    total = values.new_zeros(segments, p).index_add_(0, segment, values)
+    index = segment.unsqueeze(-1).expand(-1, p)
+    top = values.new_zeros(segments, p).scatter_reduce_(0, index, values, "amax", include_self=True)
+    return total, top

@@ -37,6 +37,7 @@ updated, the other one is frozen").
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import torch
@@ -47,6 +48,7 @@ from torchrl.objectives.common import LossModule
 from torchrl.objectives.utils import ValueEstimators
 
 from uavcomm import keys as K
+from uavcomm.data.batches import ActionBatch
 from uavcomm.objectives.utils import (
     LAYOUTS,
     IntervalSoftUpdate,
@@ -73,6 +75,11 @@ TARGETS = ("sample", "expected", "mode", "max")
 #: all-actions expectation sum_a pi_a(a) stop_grad(Q(a)) (an improvement, see ActionValueLoss).
 ACTOR_OBJECTIVES = ("td_error", "expected")
 REDUCTIONS = ("mean", "sum", "none")
+
+
+def _first(out: Tensor | tuple[Tensor, ...]) -> Tensor:
+    """A publishing pi_a returns ``(logits, h)``: keep the logits."""
+    return out[0] if isinstance(out, tuple) else out
 
 
 def _per_agent(flag: Tensor, like: Tensor) -> Tensor:
@@ -274,6 +281,12 @@ class ActionValueLoss(LazyInKeys, LossModule):
         nxt = get_key(tensordict, "next", "the next step t+1")
         logits = self._actor(nxt, self.actor_network_params)  # [*B, n, N_a]
         q_next = self._qvalue(nxt, self.target_qvalue_network_params)  # [*B, n, N_a]
+        reward = get_key(tensordict, next_key(k.reward), "the reward r")
+        terminated = get_key(tensordict, next_key(k.terminated), "the terminated flag")
+        return self._bootstrap(logits, q_next, reward, terminated)
+
+    def _bootstrap(self, logits: Tensor, q_next: Tensor, reward: Tensor, terminated: Tensor) -> Tensor:
+        """Eq. 17's y from pi_a's logits and Q^- at t+1 (``[*B, n, N_a]``), r and the terminated flag."""
         if self.target == "sample":
             a_next = sample_categorical(logits, self.generator)
             v_next = q_next.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
@@ -283,11 +296,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
             v_next = q_next.gather(-1, logits.argmax(-1, keepdim=True)).squeeze(-1)
         else:  # "max"
             v_next = q_next.amax(-1)
-        reward = get_key(tensordict, next_key(k.reward), "the reward r")
         if reward.dim() == v_next.dim() + 1:
             reward = reward.squeeze(-1)
-        terminated = get_key(tensordict, next_key(k.terminated), "the terminated flag").bool()
-        terminated = _per_agent(terminated, v_next)
+        terminated = _per_agent(terminated.bool(), v_next)
         return reward + self.gamma * torch.where(terminated, torch.zeros_like(v_next), v_next)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
@@ -296,17 +307,22 @@ class ActionValueLoss(LazyInKeys, LossModule):
         action = get_key(tensordict, k.action, "the action a")  # [*B, n]
         y = self.value_target(tensordict)  # [*B, n]
         q_all = self._qvalue(tensordict, self.qvalue_network_params)  # [*B, n, N_a]
+        logits = self._actor(tensordict, self.actor_network_params)
+        return TensorDict(self._losses(action, y, q_all, logits), batch_size=[])
+
+    def _losses(self, action: Tensor, y: Tensor, q_all: Tensor, logits: Tensor) -> dict[str, Tensor]:
+        """Eq. 17-20 from a, y and the current Q (``[*B, n, N_a]``) and pi_a logits at t."""
         q = q_all.gather(-1, action.unsqueeze(-1)).squeeze(-1)
         delta = y - q  # Eq. 18, gradient through Q only
         loss_q = 0.5 * delta.pow(2)  # Eq. 17
-        logits = self._actor(tensordict, self.actor_network_params)
         log_pi = torch.log_softmax(logits, -1)
+        pi = log_pi.exp()
         log_prob = log_pi.gather(-1, action.unsqueeze(-1)).squeeze(-1)  # [*B, n]
-        entropy = -(log_pi.exp() * log_pi).sum(-1)
+        entropy = -(pi * log_pi).sum(-1)
         if self.actor_objective == "td_error":
             loss_actor = -delta.detach() * log_prob  # Eq. 20 (gradient ascent on J_a)
         else:
-            loss_actor = -(log_pi.exp() * q_all.detach()).sum(-1)  # all-actions policy gradient
+            loss_actor = -(pi * q_all.detach()).sum(-1)  # all-actions policy gradient
         if self.entropy_coeff > 0:
             loss_actor = loss_actor - self.entropy_coeff * entropy
         with torch.no_grad():
@@ -319,9 +335,48 @@ class ActionValueLoss(LazyInKeys, LossModule):
                 "log_prob": log_prob.detach().mean(),
                 "entropy": entropy.detach().mean(),
             }
-        out = {
+        return {
             "loss_qvalue": reduce_loss(loss_q, self.reduction),
             "loss_actor": reduce_loss(loss_actor, self.reduction),
             **diagnostics,
         }
-        return TensorDict(out, batch_size=[])
+
+    # ------------------------------------------------------------------ plain-tensor path
+    def _target_qvalue_module(self) -> nn.Module:
+        """A copy of Q whose parameters *are* phi_Q^- (shared storage, so target updates and
+        ``load_state_dict`` reach it): Q^- without swapping parameters on every call."""
+        net = self.__dict__.get("_target_q_alias")
+        if net is None:
+            net = copy.deepcopy(self.qvalue_network)
+            self.target_qvalue_network_params.to_module(net)
+            net.requires_grad_(False)
+            self.__dict__["_target_q_alias"] = net  # not a submodule: no second copy in state_dict
+        return net
+
+    def forward_tensors(self, batch: ActionBatch) -> dict[str, Tensor]:
+        """Eq. 17-20 on a plain-tensor D1 batch (:meth:`SwarmReplayBuffer.sample_action_tensors`).
+
+        The same losses and gradients as :meth:`forward` on the TensorDict of the same
+        experiences (tested), without TensorDict plumbing: pi_a and Q run as the modules
+        themselves (whose parameters this loss shares) and Q^- as a module aliasing phi_Q^-.
+        Returns the ``forward`` entries as a dict of tensors.
+        """
+        actor, critic = self.actor_network, self.qvalue_network
+
+        def inputs(obs, received, mask) -> tuple[Tensor, ...]:
+            return obs.as_args() + ((received, mask) if received is not None else ())
+
+        root = inputs(batch.obs, batch.received_messages, batch.received_mask)
+        nxt = inputs(batch.next_obs, batch.next_received_messages, batch.next_received_mask)
+        with torch.no_grad():
+            logits_next = _first(actor(*self._for(actor, nxt)))
+            q_next = _first(self._target_qvalue_module()(*self._for(critic, nxt)))
+            y = self._bootstrap(logits_next, q_next, batch.reward, batch.terminated)
+        q_all = _first(critic(*self._for(critic, root)))
+        logits = _first(actor(*self._for(actor, root)))
+        return self._losses(batch.action, y, q_all, logits)
+
+    @staticmethod
+    def _for(net: nn.Module, args: tuple[Tensor, ...]) -> tuple[Tensor, ...]:
+        """The observation only for a network without aggregator (No-Comm)."""
+        return args if getattr(net, "uses_messages", False) else args[:3]

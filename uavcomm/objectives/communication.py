@@ -55,6 +55,7 @@ at t and t+1), i.e. whole swarms such as a D2 sample of
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -64,6 +65,7 @@ from torch import Tensor, nn
 from torchrl.objectives.common import LossModule
 
 from uavcomm import keys as K
+from uavcomm.data.batches import CommBatch
 from uavcomm.data.replay import NEXT_ACTION_VALID, SENDER_MASK
 from uavcomm.objectives.utils import (
     LazyInKeys,
@@ -78,6 +80,54 @@ from uavcomm.objectives.utils import (
 __all__ = ["CommunicationLoss", "NEXT_ACTIONS"]
 
 NEXT_ACTIONS = ("stored", "sample")
+
+
+@dataclass
+class _SlotInputs:
+    """What Eq. 21-22 reads at t+1 (sender layout ``[*B, n, ...]``), from either path."""
+
+    obs: tuple[Tensor, Tensor, Tensor]
+    stored: Tensor  # m_t as received at t+1, [*B, n, d]
+    neighbours: Tensor  # [*B, n, K]
+    mask: Tensor  # received mask at t+1, [*B, n, K]
+    next_action: Tensor | None  # a_{t+1} [*B, n] ("stored")
+    next_action_valid: Tensor | None  # [*B] bool
+    sender_mask: Tensor | None  # [*B, n] bool
+
+
+@dataclass
+class _SlotRows:
+    """Eq. 21-22 evaluated on the R weighted (receiver, slot) pairs ``rows`` of ``[*B, n, K]``."""
+
+    rows: tuple[Tensor, ...]
+    valid: Tensor
+    weight: Tensor
+    selected: Tensor
+    counts: Tensor
+    action: Tensor
+    log_prob: Tensor
+    q: Tensor
+    term: Tensor
+
+
+@contextmanager
+def _frozen_params(net: nn.Module):
+    """pi_a / Q with detached parameters (TensorDict path, functional-call friendly)."""
+    with frozen(net, TensorDict.from_module(net)):
+        yield
+
+
+@contextmanager
+def _no_grad_params(net: nn.Module):
+    """pi_a / Q with ``requires_grad`` off for the call: no graph into their weights, no swap."""
+    flags = [(p, p.requires_grad) for p in net.parameters()]
+    for p, _ in flags:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p, flag in flags:
+            p.requires_grad_(flag)
 
 
 class CommunicationLoss(LazyInKeys, LossModule):
@@ -220,29 +270,71 @@ class CommunicationLoss(LazyInKeys, LossModule):
         k = self.tensor_keys
         nxt = get_key(tensordict, "next", "the next step t+1")
         m_new = self.new_messages(tensordict)  # [*B, n, d]
-        stored = get_key(nxt, k.messages, "the stored messages m_t at t+1 (sender layout)")
         nb = get_key(nxt, k.neighbours, "the neighbour indices at t+1")  # [*B, n, K]
-        mask = get_key(nxt, k.received_mask, "the received-message mask at t+1")
-        obs = (
-            get_key(nxt, k.boundary, "o_B at t+1"),
-            get_key(nxt, k.targets, "o_T at t+1"),
-            get_key(nxt, k.targets_mask, "the target mask at t+1"),
+        selected = tensordict.get(k.sender_mask, None)
+        ok = tensordict.get(k.next_action_valid, None)
+        x = _SlotInputs(
+            obs=(
+                get_key(nxt, k.boundary, "o_B at t+1"),
+                get_key(nxt, k.targets, "o_T at t+1"),
+                get_key(nxt, k.targets_mask, "the target mask at t+1"),
+            ),
+            stored=get_key(nxt, k.messages, "the stored messages m_t at t+1 (sender layout)"),
+            neighbours=nb,
+            mask=get_key(nxt, k.received_mask, "the received-message mask at t+1"),
+            next_action=get_key(nxt, k.action, "the stored next action a_{t+1}")
+            if self.next_action == "stored"
+            else None,
+            next_action_valid=None if ok is None else ok.bool().reshape(nb.shape[:-2]),
+            sender_mask=selected,
         )
+        r = self._rows(x, m_new, _frozen_params)
+
+        def full(v: Tensor) -> Tensor:  # [R] -> [*B, n, K], zero where no weight
+            return torch.zeros(nb.shape, dtype=v.dtype, device=v.device).index_put(r.rows, v)
+
+        if self.next_action == "stored":
+            a_all = x.next_action.unsqueeze(-1).expand(nb.shape)
+        else:
+            a_all = full(r.action)
+        slots = TensorDict(
+            {
+                "sender": nb,
+                "valid": r.valid,
+                "log_prob": full(r.log_prob),
+                "q": full(r.q),
+                "term": full(r.term),
+                "weight": r.weight,
+                "action": a_all,
+            },
+            batch_size=nb.shape,
+        )
+        return TensorDict(
+            {
+                "new_messages": m_new,
+                "selected": r.selected,
+                "n_receivers": r.counts,
+                "slots": slots,
+            },
+            batch_size=nb.shape[:-2],
+        )
+
+    def _rows(self, x: _SlotInputs, m_new: Tensor, freeze) -> _SlotRows:
+        """Eq. 21-22 on the (receiver j, slot k) pairs that carry weight (shared by both paths)."""
+        nb, mask = x.neighbours, x.mask
         *batch, n, kk = nb.shape
         p = max(1, int(torch.Size(batch).numel()))
         own = torch.arange(n, device=nb.device).view(n, 1)
         slot = torch.arange(kk, device=nb.device)
         valid = mask.bool() & (slot >= 1) & (nb != own)  # [*B, n, K]
 
-        selected = tensordict.get(k.sender_mask, None)
+        selected = x.sender_mask
         selected = (
             torch.ones(nb.shape[:-1], dtype=torch.bool, device=nb.device) if selected is None else selected
         )
         selected = selected.bool()
-        if self.next_action == "stored":
-            ok = tensordict.get(k.next_action_valid, None)
-            if ok is not None:
-                selected = selected & ok.bool().reshape(*batch, 1)
+        if self.next_action == "stored" and x.next_action_valid is not None:
+            selected = selected & x.next_action_valid.reshape(*batch, 1)
 
         offsets = (torch.arange(p, device=nb.device) * n).view(p, 1, 1)
         flat = (nb.reshape(p, n, kk) + offsets).reshape(-1)  # sender index in the flattened batch
@@ -263,71 +355,95 @@ class CommunicationLoss(LazyInKeys, LossModule):
         actor, critic = self.actor_network, self.qvalue_network
 
         def variant_outputs(net: nn.Module) -> Tensor:  # pi_a / Q frozen (section 5.2): grad into m_new only
-            with frozen(net, TensorDict.from_module(net)):
-                code = net.encode(*obs)  # [*B, n, e]
-                agg = net.slot_variant_aggregates(stored, m_new, mask, nb)  # [*B, n, K, h]
+            with freeze(net):
+                code = net.encode(*x.obs)  # [*B, n, e]
+                agg = net.slot_variant_aggregates(x.stored, m_new, mask, nb)  # [*B, n, K, h]
                 return net.head(code[rows[:-1]], agg[rows])  # [R, N_a]
 
         logits = variant_outputs(actor)
         q_all = variant_outputs(critic)
         if self.next_action == "stored":
-            a_all = get_key(nxt, k.action, "the stored next action a_{t+1}").unsqueeze(-1).expand(nb.shape)
-            a_next = a_all[rows]
+            a_next = x.next_action.unsqueeze(-1).expand(nb.shape)[rows]
         else:
             a_next = sample_categorical(logits, self.generator)
-            a_all = torch.zeros(nb.shape, dtype=torch.long, device=nb.device).index_put(rows, a_next)
         log_prob_r = torch.log_softmax(logits, -1).gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
         q_r = q_all.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)  # [R]
         weight_r = q_r.detach()
         if self.score_baseline:  # advantage: subtract V = sum_b pi_a(b) Q(b) (same expectation)
             weight_r = weight_r - (torch.softmax(logits, -1) * q_all).sum(-1).detach()
         term_r = log_prob_r * weight_r + q_r  # surrogate whose gradient is Eq. 22
-
-        def full(x: Tensor) -> Tensor:  # [R] -> [*B, n, K], zero where no weight
-            return torch.zeros(nb.shape, dtype=x.dtype, device=x.device).index_put(rows, x)
-
-        log_prob, q, term = full(log_prob_r), full(q_r), full(term_r)
-        slots = TensorDict(
-            {
-                "sender": nb,
-                "valid": valid,
-                "log_prob": log_prob,
-                "q": q,
-                "term": term,
-                "weight": weight,
-                "action": a_all,
-            },
-            batch_size=nb.shape,
+        return _SlotRows(
+            rows=rows,
+            valid=valid,
+            weight=weight,
+            selected=selected,
+            counts=counts.view(*batch, n),
+            action=a_next,
+            log_prob=log_prob_r,
+            q=q_r,
+            term=term_r,
         )
-        return TensorDict(
-            {
-                "new_messages": m_new,
-                "selected": selected,
-                "n_receivers": counts.view(*batch, n),
-                "slots": slots,
-            },
-            batch_size=batch,
+
+    def forward_tensors(self, batch: CommBatch) -> dict[str, Tensor]:
+        """Eq. 21-22 on a plain-tensor D2 batch (:meth:`SwarmReplayBuffer.sample_comm_tensors`).
+
+        The same loss and gradient as :meth:`forward` on the TensorDict of the same swarms
+        (tested).  pi_c runs as the module itself; pi_a and Q are frozen by switching off
+        ``requires_grad`` of their parameters for the call (no parameter swap), so their
+        ``.grad`` stays untouched.  Returns the ``forward`` entries as a dict of tensors.
+        """
+        m_new = self.comm_network(*batch.obs.as_args(), batch.messages, batch.received_mask, batch.neighbours)
+        x = _SlotInputs(
+            obs=batch.next_obs.as_args(),
+            stored=batch.next_messages,
+            neighbours=batch.next_neighbours,
+            mask=batch.next_received_mask,
+            next_action=batch.next_action,
+            next_action_valid=batch.next_action_valid,
+            sender_mask=batch.sender_mask,
         )
+        r = self._rows(x, m_new, _no_grad_params)
+        w = r.weight[r.rows]
+        return self._reduce(r, (w * r.term).sum(), (w * r.q).sum(), (w * r.log_prob * r.q).sum(), m_new)
+
+    def _reduce(self, r: _SlotRows, objective_sum, pathwise_sum, score_sum, m_new) -> dict[str, Tensor]:
+        num = r.selected.sum().clamp_min(1).to(r.weight.dtype)
+        objective = objective_sum / num
+        with torch.no_grad():
+            n_rec = r.counts[r.selected]
+            zero = torch.zeros((), device=r.weight.device)
+            diagnostics = {
+                "objective": objective.detach(),
+                "pathwise_objective": pathwise_sum.detach() / num,
+                "score_objective": score_sum.detach() / num,
+                "n_receivers": n_rec.mean() if n_rec.numel() else zero,
+                "isolated_fraction": (n_rec == 0).float().mean() if n_rec.numel() else zero,
+                "num_senders": r.selected.sum(),
+                "message_abs": m_new.detach().abs().mean(),
+            }
+        return {"loss_communication": -objective, **diagnostics}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Eq. 21-22 on a batch of swarm transitions; see the class docstring for keys and shapes."""
         parts = self.slot_terms(tensordict)
         slots = parts["slots"]
         weight = slots["weight"]
-        selected = parts["selected"]
-        num = selected.sum().clamp_min(1).to(weight.dtype)
-        objective = (weight * slots["term"]).sum() / num
-        with torch.no_grad():
-            n_rec = parts["n_receivers"][selected]
-            diagnostics = {
-                "objective": objective.detach(),
-                "pathwise_objective": (weight * slots["q"]).sum() / num,
-                "score_objective": (weight * slots["log_prob"] * slots["q"]).sum() / num,
-                "n_receivers": n_rec.mean() if n_rec.numel() else torch.zeros((), device=weight.device),
-                "isolated_fraction": (n_rec == 0).float().mean()
-                if n_rec.numel()
-                else torch.zeros((), device=weight.device),
-                "num_senders": selected.sum(),
-                "message_abs": parts["new_messages"].detach().abs().mean(),
-            }
-        return TensorDict({"loss_communication": -objective, **diagnostics}, batch_size=[])
+        r = _SlotRows(
+            rows=(),
+            valid=slots["valid"],
+            weight=weight,
+            selected=parts["selected"],
+            counts=parts["n_receivers"],
+            action=slots["action"],
+            log_prob=slots["log_prob"],
+            q=slots["q"],
+            term=slots["term"],
+        )
+        out = self._reduce(
+            r,
+            (weight * slots["term"]).sum(),
+            (weight * slots["q"]).sum(),
+            (weight * slots["log_prob"] * slots["q"]).sum(),
+            parts["new_messages"],
+        )
+        return TensorDict(out, batch_size=[])

@@ -25,6 +25,8 @@ RESUME_MAY_DIFFER = (
     "eval_episodes",
     "eval_every",
     "eval_channel_gap",
+    "update_path",
+    "optimizer_impl",
     "target_coverage",
     "checkpoint_every",
     "threads",

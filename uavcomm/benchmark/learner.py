@@ -1,0 +1,298 @@
+"""Learner throughput: complete Algorithm 1 updates (lines 13-19) against their compute floor.
+
+:func:`run_learner_benchmark` builds a :class:`~uavcomm.learner.Learner` for the paper
+scenario (Table 1), fills its replay with real transitions (the fresh policy acting on
+``num_envs`` swarms, not timed), then times ``updates`` complete updates: sampling D1
+and D2, Eq. 17-20 (forward and backward), the optimiser steps and the target update of
+line 15, Eq. 22, and the bookkeeping.  Interleaved with the updates (one bound pass
+after every update, so both see the same machine load) it times the **bound**: the
+forward and backward of the same networks on the same rows with plain tensors that
+were sampled once up front (no sampling, no loss algebra, no optimiser):
+
+* Eq. 17-20 rows: pi_a and Q on the B_1 experiences at t (forward + backward), pi_a and
+  Q^- on them at t+1 (forward, no gradient);
+* Eq. 22 rows: pi_c on the sampled swarms' senders (forward + backward), the encoders of
+  pi_a and Q on the receivers at t+1, their slot-variant aggregates and their heads on
+  the R weighted (receiver, slot) rows (forward; the backward reaches pi_c only).
+
+Printed figures (the CLI prints them as one JSON line): ``updates_per_s``,
+``agent_samples_per_s`` (B_1 per update through Eq. 17-20), ``senders_per_s`` (B_2
+through Eq. 22), ``ms_update`` and its parts ``ms_sample``, ``ms_eq17_20``, ``ms_eq22``,
+``ms_optim``, ``ms_other`` (the remainder: EMA, the one read-back of the diagnostics),
+``ms_bound``, ``bound_agent_samples_per_s`` (B_1 / bound time) and
+``fraction_of_bound`` (bound time / update time).  Times are means over the timed
+updates; ``ms_update_median`` and ``fraction_of_bound_paired_median`` (median over
+iterations of bound / update, each pair timed back to back) are the load-robust versions.
+
+The module also runs as a script (``python path/to/learner.py ...``) against another
+checkout on ``PYTHONPATH`` (e.g. an older commit in a ``git worktree``): a learner whose
+``update`` takes no timer is timed as a whole (parts ``null``), and config fields that
+checkout does not know are dropped (listed under ``dropped_fields``).
+"""
+
+from __future__ import annotations
+
+import inspect
+import statistics
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import fields
+
+import torch
+
+PARTS = ("sample", "eq17_20", "eq22", "optim", "other")
+
+#: the README main job's learner settings (conf/experiment/quickstart.yaml)
+QUICKSTART = {
+    "batch_size": 512,
+    "comm_batch_size": 128,
+    "comm_sampling": "swarms",
+    "td_target": "mode",
+    "actor_objective": "expected",
+    "entropy_coeff": 0.05,
+    "comm_score_baseline": True,
+    "target_update_interval": 1,
+    "target_tau": 0.02,
+    "lr_actor": 1e-3,
+    "lr_comm": 1e-4,
+}
+
+
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+def build_learner(algorithm: str, num_envs: int, device: str, seed: int, **overrides):
+    """A Learner of ``algorithm`` on the paper scenario; returns ``(learner, env, dropped_fields)``."""
+    from uavcomm.config import TrainConfig
+    from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+    from uavcomm.learner import Learner
+    from uavcomm.modules import AlgorithmConfig, env_overrides
+
+    known = {f.name for f in fields(TrainConfig)}
+    dropped = sorted(k for k in overrides if k not in known)
+    kwargs = {k: v for k, v in overrides.items() if k in known}
+    alg = AlgorithmConfig.preset(algorithm)
+    cfg = TrainConfig(algorithm=alg, num_envs=num_envs, device=device, seed=seed, **kwargs).validate()
+    env_cfg = TrackingConfig(**{**TrackingConfig().__dict__, **env_overrides(alg)})
+    env = MultiTargetTrackingEnv(env_cfg, batch_size=(num_envs,), device=device, seed=seed)
+    return Learner(cfg, env), env, dropped
+
+
+def fill_replay(learner, env, steps: int) -> None:
+    """``steps`` vectorised steps of the (fresh) policy into the learner's replay (not timed)."""
+    td = env.reset()
+    for _ in range(steps):
+        td = learner.act(td)
+        td, td_next = env.step_and_maybe_reset(td)
+        learner.store(td)
+        td = td_next
+
+
+def _bound_pass(learner) -> Callable[[], None] | None:
+    """The compute floor of one update (see the module docstring), or None for an old checkout."""
+    replay = learner.replay
+    if not hasattr(replay, "sample_action_tensors"):
+        return None
+    m = learner.modules
+    actor, critic = m.action_net, m.q_net
+    target = learner.action_loss._target_qvalue_module()
+    d1 = replay.sample_action_tensors()
+    uses = actor.uses_messages
+
+    def args(obs, received, mask):
+        return obs.as_args() + ((received, mask) if uses else ())
+
+    root = args(d1.obs, d1.received_messages, d1.received_mask)
+    nxt = args(d1.next_obs, d1.next_received_messages, d1.next_received_mask)
+    first = lambda o: o[0] if isinstance(o, tuple) else o  # noqa: E731
+    comm = None
+    if m.comm_net is not None:
+        d2 = replay.sample_comm_tensors()
+        k = learner.comm_loss
+        with torch.no_grad():  # the weighted rows of this batch, prepared once
+            from uavcomm.objectives.communication import _no_grad_params, _SlotInputs
+
+            x = _SlotInputs(
+                obs=d2.next_obs.as_args(),
+                stored=d2.next_messages,
+                neighbours=d2.next_neighbours,
+                mask=d2.next_received_mask,
+                next_action=d2.next_action,
+                next_action_valid=d2.next_action_valid,
+                sender_mask=d2.sender_mask,
+            )
+            m_probe = m.comm_net(*d2.obs.as_args(), d2.messages, d2.received_mask, d2.neighbours)
+            rows = k._rows(x, m_probe, _no_grad_params).rows
+        comm = (d2, rows, _no_grad_params)
+
+    def run() -> None:
+        out = first(actor(*root)).sum() + first(critic(*root)).sum()
+        with torch.no_grad():
+            first(actor(*nxt))
+            first(target(*nxt))
+        out.backward()
+        if comm is not None:
+            d2, rows, freeze = comm
+            m_new = m.comm_net(*d2.obs.as_args(), d2.messages, d2.received_mask, d2.neighbours)
+            total = m_new.new_zeros(())
+            for net in (actor, critic):
+                with freeze(net):
+                    code = net.encode(*d2.next_obs.as_args())
+                    agg = net.slot_variant_aggregates(
+                        d2.next_messages, m_new, d2.next_received_mask, d2.next_neighbours
+                    )
+                    total = total + net.head(code[rows[:-1]], agg[rows]).sum()
+            total.backward()
+        for p in learner.modules.q_net.parameters():
+            p.grad = None
+        for net in (actor, m.comm_net):
+            if net is not None:
+                for p in net.parameters():
+                    p.grad = None
+
+    return run
+
+
+def run_learner_benchmark(
+    algorithm: str = "att_message",
+    batch_size: int = 512,
+    comm_batch_size: int = 128,
+    updates: int = 100,
+    warmup_updates: int = 10,
+    num_envs: int = 16,
+    fill_steps: int = 200,
+    device: str = "cpu",
+    seed: int = 0,
+    **overrides,
+) -> dict:
+    """Time ``updates`` learner updates and their bound; see the module docstring."""
+    settings = {**QUICKSTART, **overrides, "batch_size": batch_size, "comm_batch_size": comm_batch_size}
+    settings["warmup_agent_steps"] = 0
+    learner, env, dropped = build_learner(algorithm, num_envs, device, seed, **settings)
+    fill_replay(learner, env, fill_steps)
+    timed_parts = "timer" in inspect.signature(learner.update).parameters
+    totals = dict.fromkeys(PARTS, 0.0)
+
+    @contextmanager
+    def timer(name: str):
+        _sync(device)
+        t0 = time.perf_counter()
+        yield
+        _sync(device)
+        totals[name] += time.perf_counter() - t0
+
+    def update():
+        return learner.update(timer=timer) if timed_parts else learner.update()
+
+    bound = _bound_pass(learner)
+    for _ in range(warmup_updates):
+        update()
+        if bound is not None:
+            bound()
+    totals = dict.fromkeys(PARTS, 0.0)
+    t_update, t_bound = [], []
+    for _ in range(updates):
+        _sync(device)
+        t0 = time.perf_counter()
+        if update() is None:
+            raise RuntimeError("the replay is still in warm-up: raise --fill-steps")
+        _sync(device)
+        t1 = time.perf_counter()
+        if bound is not None:
+            bound()
+            _sync(device)
+        t2 = time.perf_counter()
+        t_update.append(t1 - t0)
+        t_bound.append(t2 - t1)
+    ms_update = 1e3 * sum(t_update) / updates
+    per_update = 1.0 / (sum(t_update) / updates)
+    has_comm = learner.comm_loss is not None
+    out = {
+        "benchmark": "learner",
+        "algorithm": algorithm,
+        "batch_size": batch_size,
+        "comm_batch_size": comm_batch_size if has_comm else 0,
+        "updates": updates,
+        "num_envs": num_envs,
+        "replay_agent_transitions": len(learner.replay),
+        "device": device,
+        "torch_threads": torch.get_num_threads(),
+        "update_path": getattr(learner.cfg, "update_path", "tensordict (old checkout)"),
+        "optimizer_impl": getattr(learner.cfg, "optimizer_impl", "loop (old checkout)"),
+        "updates_per_s": round(per_update, 2),
+        "agent_samples_per_s": round(per_update * batch_size, 1),
+        "senders_per_s": round(per_update * comm_batch_size, 1) if has_comm else 0.0,
+        "ms_update": round(ms_update, 3),
+        "ms_update_median": round(1e3 * statistics.median(t_update), 3),
+    }
+    for name in PARTS:
+        out[f"ms_{name}"] = round(1e3 * totals[name] / updates, 3) if timed_parts else None
+    if timed_parts:  # whatever the timer did not cover (the call itself, warm-up checks)
+        out["ms_other"] = round(ms_update - sum(out[f"ms_{n}"] for n in PARTS if n != "other"), 3)
+    if bound is not None:
+        ms_bound = 1e3 * sum(t_bound) / updates
+        out["ms_bound"] = round(ms_bound, 3)
+        out["bound_agent_samples_per_s"] = round(batch_size / (ms_bound / 1e3), 1)
+        out["fraction_of_bound"] = round(ms_bound / ms_update, 3)
+        out["fraction_of_bound_paired_median"] = round(
+            statistics.median(b / u for b, u in zip(t_bound, t_update, strict=True)), 3
+        )
+    else:
+        out.update(ms_bound=None, bound_agent_samples_per_s=None, fraction_of_bound=None)
+    if dropped:
+        out["dropped_fields"] = dropped
+    return out
+
+
+def add_arguments(p) -> None:
+    """The ``learner`` sub-command's options (also used when run as a script)."""
+    p.add_argument("--algorithm", default="att_message")
+    p.add_argument("--batch-size", type=int, default=512, help="B_1 (default: the quickstart preset's)")
+    p.add_argument("--comm-batch-size", type=int, default=128, help="B_2")
+    p.add_argument("--updates", type=int, default=100)
+    p.add_argument("--warmup-updates", type=int, default=10)
+    p.add_argument("--num-envs", type=int, default=16, help="swarms that fill the replay")
+    p.add_argument("--fill-steps", type=int, default=200, help="vectorised steps that fill the replay")
+    p.add_argument("--comm-sampling", default="swarms", choices=["pairs", "swarms"])
+    p.add_argument("--td-target", default="mode", choices=["sample", "expected", "mode", "max"])
+    p.add_argument("--actor-objective", default="expected", choices=["td_error", "expected"])
+    p.add_argument("--update-path", default="tensors", choices=["tensors", "tensordict"])
+    p.add_argument("--optimizer-impl", default="fused", choices=["fused", "foreach", "loop"])
+    p.add_argument("--policy-ema", type=float, default=None)
+
+
+def from_args(args, device: str) -> dict:
+    return run_learner_benchmark(
+        algorithm=args.algorithm,
+        batch_size=args.batch_size,
+        comm_batch_size=args.comm_batch_size,
+        updates=args.updates,
+        warmup_updates=args.warmup_updates,
+        num_envs=args.num_envs,
+        fill_steps=args.fill_steps,
+        device=device,
+        seed=args.seed,
+        comm_sampling=args.comm_sampling,
+        td_target=args.td_target,
+        actor_objective=args.actor_objective,
+        update_path=args.update_path,
+        optimizer_impl=args.optimizer_impl,
+        policy_ema=args.policy_ema,
+    )
+
+
+if __name__ == "__main__":  # script mode, e.g. against an older checkout on PYTHONPATH
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--seed", type=int, default=0)
+    add_arguments(parser)
+    a = parser.parse_args()
+    torch.set_num_threads(a.threads)
+    print(json.dumps(from_args(a, a.device)))
