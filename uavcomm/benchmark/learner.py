@@ -64,8 +64,11 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def build_learner(algorithm: str, num_envs: int, device: str, seed: int, **overrides):
-    """A Learner of ``algorithm`` on the paper scenario; returns ``(learner, env, dropped_fields)``."""
+def build_learner(
+    algorithm: str, num_envs: int, device: str, seed: int, scenario: dict | None = None, **overrides
+):
+    """A Learner of ``algorithm`` on the paper scenario (``scenario`` overrides Table 1 fields);
+    returns ``(learner, env, dropped_fields)``."""
     from uavcomm.config import TrainConfig
     from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
     from uavcomm.learner import Learner
@@ -76,7 +79,7 @@ def build_learner(algorithm: str, num_envs: int, device: str, seed: int, **overr
     kwargs = {k: v for k, v in overrides.items() if k in known}
     alg = AlgorithmConfig.preset(algorithm)
     cfg = TrainConfig(algorithm=alg, num_envs=num_envs, device=device, seed=seed, **kwargs).validate()
-    env_cfg = TrackingConfig(**{**TrackingConfig().__dict__, **env_overrides(alg)})
+    env_cfg = TrackingConfig(**{**TrackingConfig().__dict__, **(scenario or {}), **env_overrides(alg)})
     env = MultiTargetTrackingEnv(env_cfg, batch_size=(num_envs,), device=device, seed=seed)
     return Learner(cfg, env), env, dropped
 
@@ -141,10 +144,10 @@ def _bound_pass(learner) -> Callable[[], None] | None:
             for net in (actor, critic):
                 with freeze(net):
                     code = net.encode(*d2.next_obs.as_args())
-                    agg = net.slot_variant_aggregates(
-                        d2.next_messages, m_new, d2.next_received_mask, d2.next_neighbours
+                    agg = net.row_variant_aggregates(
+                        d2.next_messages, m_new, d2.next_received_mask, d2.next_neighbours, rows
                     )
-                    total = total + net.head(code[rows[:-1]], agg[rows]).sum()
+                    total = total + net.head(code[rows[:-1]], agg).sum()
             total.backward()
         for p in learner.modules.q_net.parameters():
             p.grad = None
@@ -166,12 +169,13 @@ def run_learner_benchmark(
     fill_steps: int = 200,
     device: str = "cpu",
     seed: int = 0,
+    scenario: dict | None = None,
     **overrides,
 ) -> dict:
     """Time ``updates`` learner updates and their bound; see the module docstring."""
     settings = {**QUICKSTART, **overrides, "batch_size": batch_size, "comm_batch_size": comm_batch_size}
     settings["warmup_agent_steps"] = 0
-    learner, env, dropped = build_learner(algorithm, num_envs, device, seed, **settings)
+    learner, env, dropped = build_learner(algorithm, num_envs, device, seed, scenario, **settings)
     fill_replay(learner, env, fill_steps)
     timed_parts = "timer" in inspect.signature(learner.update).parameters
     totals = dict.fromkeys(PARTS, 0.0)
@@ -217,6 +221,7 @@ def run_learner_benchmark(
         "comm_batch_size": comm_batch_size if has_comm else 0,
         "updates": updates,
         "num_envs": num_envs,
+        "n_uavs": env.n,
         "replay_agent_transitions": len(learner.replay),
         "device": device,
         "torch_threads": torch.get_num_threads(),
@@ -262,6 +267,9 @@ def add_arguments(p) -> None:
     p.add_argument("--update-path", default="tensors", choices=["tensors", "tensordict"])
     p.add_argument("--optimizer-impl", default="fused", choices=["fused", "foreach", "loop"])
     p.add_argument("--policy-ema", type=float, default=None)
+    p.add_argument("--n-uavs", type=int, default=None, help="scenario override (default Table 1: 10)")
+    p.add_argument("--n-targets", type=int, default=None, help="scenario override (default Table 1: 10)")
+    p.add_argument("--map-size", type=float, default=None, help="scenario override (default Table 1: 2000 m)")
 
 
 def from_args(args, device: str) -> dict:
@@ -281,6 +289,11 @@ def from_args(args, device: str) -> dict:
         update_path=args.update_path,
         optimizer_impl=args.optimizer_impl,
         policy_ema=args.policy_ema,
+        scenario={
+            k: v
+            for k, v in (("n_uavs", args.n_uavs), ("n_targets", args.n_targets), ("map_size", args.map_size))
+            if v is not None
+        },
     )
 
 

@@ -505,9 +505,16 @@ class SwarmReplayBuffer:
         if leaf is None:
             return None
         cap, n, d = leaf.shape
-        flat = (index.unsqueeze(-1) * n + nb).reshape(-1)
-        rec = leaf.reshape(cap * n, d).index_select(0, flat).view(*nb.shape, d)
-        return rec * mask.unsqueeze(-1).to(rec.dtype)
+        keep = mask.clone()
+        keep[..., 0] = True  # slot 0 (the UAV's own message, the GAT query) is always read
+        slots = keep.reshape(-1).nonzero().squeeze(-1)  # only these rows are gathered
+        flat = (index.unsqueeze(-1) * n + nb).reshape(-1).index_select(0, slots)
+        rec = leaf.new_zeros(nb.numel(), d).index_copy_(
+            0, slots, leaf.reshape(cap * n, d).index_select(0, flat)
+        )
+        rec = rec.view(*nb.shape, d)
+        rec[..., 0, :] *= mask[..., :1].to(rec.dtype)  # an unreceived slot 0 reads as zero, like the others
+        return rec
 
     def _valid(self) -> torch.Tensor | None:
         if self._comm_sampler.valid_key is None:

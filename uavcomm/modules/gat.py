@@ -317,6 +317,32 @@ class _Aggregator(nn.Module):
             new_source_f = self.transform(new_messages)
         return self.slot_variants(query_f, source_f, new_source_f, mask)
 
+    def forward_row_variants(
+        self,
+        messages: Tensor,
+        new_messages: Tensor,
+        mask: Tensor,
+        neighbours: Tensor,
+        rows: tuple[Tensor, ...],
+    ) -> Tensor:
+        """``forward_slot_variants(...)[rows]`` computed for those (receiver, slot) pairs only: ``[R, h]``.
+
+        Sender layout.  ``rows`` indexes ``[*B, n, K]`` (e.g. ``nonzero(as_tuple=True)`` of the
+        weighted pairs of Eq. 22).  For each pair the receiver's sources are gathered with
+        slot k's replaced by the new message of its sender, and aggregated directly (a
+        plain masked softmax over K slots): no running sums, no leave-one-out frames.
+        """
+        query_f, source_f, mask = self.prepare(messages, mask, neighbours)
+        new_f = self.transform(new_messages)  # [*B, n, h]
+        receiver, slot = rows[:-1], rows[-1]
+        sender = neighbours[rows]  # [R]
+        new_source = new_f[(*rows[:-2], sender)]  # [R, h]
+        src = source_f[receiver]  # [R, K, h]
+        k = src.shape[-2]
+        hit = (torch.arange(k, device=slot.device) == slot.unsqueeze(-1)).unsqueeze(-1)  # [R, K, 1]
+        src = torch.where(hit, new_source.unsqueeze(-2), src)
+        return self.aggregate(query_f[receiver], src, mask[receiver])
+
 
 class GATAggregator(_Aggregator):
     """Graph-attention aggregation of the received messages, Eq. 12-14.
@@ -412,10 +438,19 @@ class GATAggregator(_Aggregator):
             )
         *lead, k, d = messages.shape
         rows = math.prod(lead)
-        query_f = self.fc(messages[..., 0, :]).reshape(rows, self.out_dim)  # [P, h]
-        index = pack_rows(self.source_mask(mask))  # flat (receiver, slot) of the sources
-        receiver = torch.div(index, k, rounding_mode="floor")
-        source_f = self.fc(messages.reshape(rows * k, d).index_select(0, index))  # [R, h]
+        # F once on the rows read: every source, plus slot 0 (the query) where it is no source
+        source = self.source_mask(mask)
+        read = source.clone()
+        read[..., 0] = True
+        index = pack_rows(read)  # flat (receiver, slot), row-major: each receiver's slot 0 first
+        f = self.fc(messages.reshape(rows * k, d).index_select(0, index))  # [R', h]
+        counts = read.reshape(rows, k).sum(-1)
+        first = torch.cumsum(counts, 0) - counts  # position of each receiver's slot 0 in the packed rows
+        query_f = f.index_select(0, first)  # [P, h]
+        is_source = source.reshape(-1).index_select(0, index)
+        src_pos = is_source.nonzero().squeeze(-1)
+        source_f = f.index_select(0, src_pos)  # [R, h]
+        receiver = torch.div(index.index_select(0, src_pos), k, rounding_mode="floor")
         e = (query_f.index_select(0, receiver) * source_f).sum(-1)  # Eq. 12
         if self.scale != 1.0:
             e = e * self.scale

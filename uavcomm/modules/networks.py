@@ -135,6 +135,19 @@ class AgentNet(nn.Module):
             raise ValueError(f"{type(self).__name__} has no aggregator: no slot variants")
         return self.aggregator.forward_slot_variants(messages, new_messages, received_mask, neighbours)
 
+    def row_variant_aggregates(
+        self,
+        messages: Tensor,
+        new_messages: Tensor,
+        received_mask: Tensor,
+        neighbours: Tensor,
+        rows: tuple[Tensor, ...],
+    ) -> Tensor:
+        """``slot_variant_aggregates(...)[rows]`` for the given (receiver, slot) pairs only: ``[R, h]``."""
+        if self.aggregator is None:
+            raise ValueError(f"{type(self).__name__} has no aggregator: no slot variants")
+        return self.aggregator.forward_row_variants(messages, new_messages, received_mask, neighbours, rows)
+
     def forward_slot_variants(
         self,
         boundary: Tensor,

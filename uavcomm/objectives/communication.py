@@ -319,7 +319,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
             batch_size=nb.shape[:-2],
         )
 
-    def _rows(self, x: _SlotInputs, m_new: Tensor, freeze) -> _SlotRows:
+    def _rows(self, x: _SlotInputs, m_new: Tensor, freeze, by_rows: bool = False) -> _SlotRows:
         """Eq. 21-22 on the (receiver j, slot k) pairs that carry weight (shared by both paths)."""
         nb, mask = x.neighbours, x.mask
         *batch, n, kk = nb.shape
@@ -357,8 +357,11 @@ class CommunicationLoss(LazyInKeys, LossModule):
         def variant_outputs(net: nn.Module) -> Tensor:  # pi_a / Q frozen (section 5.2): grad into m_new only
             with freeze(net):
                 code = net.encode(*x.obs)  # [*B, n, e]
-                agg = net.slot_variant_aggregates(x.stored, m_new, mask, nb)  # [*B, n, K, h]
-                return net.head(code[rows[:-1]], agg[rows])  # [R, N_a]
+                if by_rows:  # the R weighted pairs' aggregates directly
+                    agg = net.row_variant_aggregates(x.stored, m_new, mask, nb, rows)  # [R, h]
+                else:  # every slot's variant by running sums, then the weighted rows
+                    agg = net.slot_variant_aggregates(x.stored, m_new, mask, nb)[rows]  # [*B, n, K, h]
+                return net.head(code[rows[:-1]], agg)  # [R, N_a]
 
         logits = variant_outputs(actor)
         q_all = variant_outputs(critic)
@@ -402,7 +405,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
             next_action_valid=batch.next_action_valid,
             sender_mask=batch.sender_mask,
         )
-        r = self._rows(x, m_new, _no_grad_params)
+        r = self._rows(x, m_new, _no_grad_params, by_rows=True)
         w = r.weight[r.rows]
         return self._reduce(r, (w * r.term).sum(), (w * r.q).sum(), (w * r.log_prob * r.q).sum(), m_new)
 

@@ -188,6 +188,7 @@ class IntervalSoftUpdate(TargetNetUpdater):
         self.rate = check_probability("target_update_rate (lr^-)", rate, low_open=True)
         self.interval = check_int("target_update_interval", interval)
         self.counter = 0
+        self._pairs: tuple[list[Tensor], list[Tensor]] | None = None
         super().__init__(loss_module)
 
     @property
@@ -205,8 +206,27 @@ class IntervalSoftUpdate(TargetNetUpdater):
         update = self.due
         self.counter += 1
         if update:
-            super().step()
+            if self._pairs is None:
+                super().step()  # torchrl's checks (initialised, targets outside any graph) once
+                self._pairs = self._leaf_pairs()
+            else:
+                targets, sources = self._pairs
+                torch._foreach_lerp_(targets, sources, self.rate)  # one multi-tensor lerp
         return update
+
+    def _leaf_pairs(self) -> tuple[list[Tensor], list[Tensor]]:
+        """The (target, source) parameter tensors, matched by name (they are updated in place)."""
+        targets, sources = [], []
+        for key, param in self._sources.items():
+            target = self._targets.get(f"target_{key}")
+            if isinstance(param, TensorDictBase):
+                for name in param.keys(True, True):
+                    targets.append(target.get(name).data)
+                    sources.append(param.get(name).data)
+            else:
+                targets.append(target.data)
+                sources.append(param.data)
+        return targets, sources
 
     def _step(self, p_source: Tensor | TensorDict, p_target: Tensor | TensorDict) -> None:
         p_target.data.lerp_(p_source.data, self.rate)
