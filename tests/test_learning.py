@@ -1,4 +1,11 @@
-"""One seeded run shows learning: Att-Message beats a uniformly random policy on a small scenario."""
+"""One seeded run shows learning: Att-Message beats a uniformly random policy on a small scenario.
+
+The run uses the quickstart preset's learning switches (``td_target=mode``, a soft target update
+every update with lr^- = 0.02, entropy bonus 0.05): with Table 2's target schedule (interval 100)
+this budget is too short to learn reliably (measured: 1 of 3 seeds below the bar on the commit
+before the learner-speed work, 3 of 3 after it, from float-level differences alone), while with
+the quickstart switches seeds 0, 1 and 2 all clear it.
+"""
 
 from __future__ import annotations
 
@@ -36,9 +43,12 @@ def test_att_message_learns_to_beat_random(tmp_path):
         lr_actor=1e-3,
         lr_comm=5e-4,
         actor_objective="expected",
-        entropy_coeff=0.01,
         comm_score_baseline=True,
         comm_sampling="swarms",
+        td_target="mode",
+        target_update_interval=1,
+        target_tau=0.02,
+        entropy_coeff=0.05,
     )
     summary = train(cfg, tmp_path)
     random = evaluate_policy(None, make_env(cfg), 32, seed=cfg.seed + 10_000)
