@@ -107,6 +107,10 @@ class TrainConfig:
     comm_sampling: str = "pairs"
     #: subtract V = Σ π_a Q in Eq. 22's score term (an improvement; False = the paper).
     comm_score_baseline: bool = False
+    #: weight of the auxiliary positive-signalling loss of π_c (0 = the paper): a linear decoder
+    #: must recover a summary of the sender's observation from its message
+    #: (``uavcomm.objectives.message_aux``); training only, never used when acting.
+    comm_aux_coeff: float = 0.0
     #: if set, also keep an exponential moving average of π_a's (and π_c's) weights,
     #: φ̄ ← d·φ̄ + (1 − d)·φ after every update with this decay d, and evaluate and export that
     #: averaged policy (None = the paper: the trained weights themselves).
@@ -213,6 +217,10 @@ class TrainConfig:
             raise ValueError(
                 f"entropy_coeff_final must be a number >= 0 or null, got {self.entropy_coeff_final!r}"
             )
+        if not (isinstance(self.comm_aux_coeff, (int, float)) and math.isfinite(self.comm_aux_coeff)) or (
+            self.comm_aux_coeff < 0
+        ):
+            raise ValueError(f"comm_aux_coeff must be a finite number >= 0, got {self.comm_aux_coeff!r}")
         if not self.entropy_coeff >= 0:
             raise ValueError(f"entropy_coeff must be >= 0, got {self.entropy_coeff!r}")
         if self.comm_next_action not in ("stored", "sample"):

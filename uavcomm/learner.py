@@ -26,11 +26,13 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType, set_interaction_type
 
+from uavcomm import keys as K
 from uavcomm.config import OPTIMIZER_IMPLS, TrainConfig
 from uavcomm.data import SwarmReplayBuffer
+from uavcomm.data.replay import SENDER_MASK
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.modules import AlgorithmModules, build_algorithm
-from uavcomm.objectives import ActionValueLoss, CommunicationLoss
+from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
 from uavcomm.utils.checkpoint import atomic_replace_dir
 
 REPLAY_DIR = "replay"
@@ -90,11 +92,16 @@ class Learner:
         )
         self.optim_critic = make_adam(m.q_net.parameters(), cfg.lr_critic, cfg.optimizer_impl)
         self.optim_actor = make_adam(m.action_net.parameters(), cfg.lr_actor, cfg.optimizer_impl)
-        self.optim_comm = (
-            make_adam(m.comm_net.parameters(), cfg.lr_comm, cfg.optimizer_impl)
-            if m.comm_net is not None
+        # optional positive-signalling loss of pi_c (comm_aux_coeff > 0): its decoder trains with pi_c
+        self.aux_loss = (
+            MessageReconstructionLoss(m.comm_net.msg_dim).to(device)
+            if m.comm_net is not None and cfg.comm_aux_coeff > 0
             else None
         )
+        comm_params = [] if m.comm_net is None else list(m.comm_net.parameters())
+        if self.aux_loss is not None:
+            comm_params += list(self.aux_loss.parameters())
+        self.optim_comm = make_adam(comm_params, cfg.lr_comm, cfg.optimizer_impl) if comm_params else None
         self.replay = SwarmReplayBuffer(
             cfg.buffer_size,
             n_agents=env.n,
@@ -204,8 +211,14 @@ class Learner:
                 cbatch = self.replay.sample_comm_tensors() if tensors else self.replay.sample_comm()
             with t("eq22"):
                 comm = self.comm_loss.forward_tensors(cbatch) if tensors else self.comm_loss(cbatch)
+                total = comm["loss_communication"]
+                if self.aux_loss is not None:
+                    aux = self._aux(cbatch, comm.get("new_messages") if tensors else None)
+                    total = total + self.cfg.comm_aux_coeff * aux
+                    names.append("loss_message_aux")
+                    values.append(aux.detach())
                 self.optim_comm.zero_grad(set_to_none=True)
-                comm["loss_communication"].backward()
+                total.backward()
             with t("optim"):
                 self._step(self.optim_comm)
             names.append("loss_communication")
@@ -221,6 +234,16 @@ class Learner:
             result["entropy_coeff"] = self.action_loss.entropy_coeff
             self.updates += 1
         return result
+
+    def _aux(self, batch, messages: torch.Tensor | None) -> torch.Tensor:
+        """L_aux on the D2 senders (``uavcomm.objectives.message_aux``), m_t shared with Eq. 22."""
+        if messages is None:  # TensorDict path: recompute m_t = pi_c(o_t, c_t)
+            messages = self.comm_loss.new_messages(batch)
+            obs = [batch.get(k) for k in (K.OBS_BOUNDARY, K.OBS_TARGETS, K.OBS_TARGETS_MASK)]
+            sender = batch.get(SENDER_MASK, None)
+        else:
+            obs, sender = batch.obs.as_args(), batch.sender_mask
+        return self.aux_loss(messages, *obs, sender_mask=sender)
 
     def entropy_coeff(self) -> float:
         """Entropy bonus of the next update: constant, or linear to ``entropy_coeff_final``."""
@@ -243,6 +266,7 @@ class Learner:
             "optim_critic": self.optim_critic.state_dict(),
             "optim_actor": self.optim_actor.state_dict(),
             "optim_comm": self.optim_comm.state_dict() if self.optim_comm is not None else {},
+            "message_aux": self.aux_loss.state_dict() if self.aux_loss is not None else {},
             "replay_rng": [self.replay._gen_action.get_state(), self.replay._gen_comm.get_state()],
             "updates": self.updates,
             "policy_ema": {}
@@ -267,6 +291,8 @@ class Learner:
         self.optim_actor.load_state_dict(state["optim_actor"])
         if self.optim_comm is not None:
             self.optim_comm.load_state_dict(state["optim_comm"])
+        if self.aux_loss is not None:
+            self.aux_loss.load_state_dict(state["message_aux"])
         self.replay._gen_action.set_state(state["replay_rng"][0])
         self.replay._gen_comm.set_state(state["replay_rng"][1])
         self.updates = int(state["updates"])

@@ -2,12 +2,15 @@
 
 * :class:`ActionValueLoss`    (:mod:`uavcomm.objectives.action`)         Q and pi_a, all four algorithms.
 * :class:`CommunicationLoss`  (:mod:`uavcomm.objectives.communication`)  pi_c, Att-Message only.
+* :class:`MessageReconstructionLoss` (:mod:`uavcomm.objectives.message_aux`) an auxiliary
+  positive-signalling loss for pi_c (beyond the paper, ``comm_aux_coeff``).
 * :class:`IntervalSoftUpdate` (:mod:`uavcomm.objectives.utils`)          phi^- <- lr^- phi + (1 - lr^-) phi^-
   every ``interval`` gradient steps (Algorithm 1 line 15).
 """
 
 from uavcomm.objectives.action import DEFAULT_TARGET_UPDATE_RATE, ActionValueLoss
 from uavcomm.objectives.communication import NEXT_ACTIONS, CommunicationLoss
+from uavcomm.objectives.message_aux import MessageReconstructionLoss
 from uavcomm.objectives.utils import IntervalSoftUpdate, run_network
 
 __all__ = [
@@ -15,6 +18,7 @@ __all__ = [
     "CommunicationLoss",
     "DEFAULT_TARGET_UPDATE_RATE",
     "IntervalSoftUpdate",
+    "MessageReconstructionLoss",
     "NEXT_ACTIONS",
     "run_network",
 ]

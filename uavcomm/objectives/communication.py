@@ -393,7 +393,8 @@ class CommunicationLoss(LazyInKeys, LossModule):
         The same loss and gradient as :meth:`forward` on the TensorDict of the same swarms
         (tested).  pi_c runs as the module itself; pi_a and Q are frozen by switching off
         ``requires_grad`` of their parameters for the call (no parameter swap), so their
-        ``.grad`` stays untouched.  Returns the ``forward`` entries as a dict of tensors.
+        ``.grad`` stays untouched.  Returns the ``forward`` entries as a dict of tensors, plus
+        ``new_messages [S, n, d]`` (m_t = pi_c(o_t, c_t) with gradient).
         """
         m_new = self.comm_network(*batch.obs.as_args(), batch.messages, batch.received_mask, batch.neighbours)
         x = _SlotInputs(
@@ -407,7 +408,9 @@ class CommunicationLoss(LazyInKeys, LossModule):
         )
         r = self._rows(x, m_new, _no_grad_params, by_rows=True)
         w = r.weight[r.rows]
-        return self._reduce(r, (w * r.term).sum(), (w * r.q).sum(), (w * r.log_prob * r.q).sum(), m_new)
+        out = self._reduce(r, (w * r.term).sum(), (w * r.q).sum(), (w * r.log_prob * r.q).sum(), m_new)
+        out["new_messages"] = m_new  # m_t with gradient, for an auxiliary message loss
+        return out
 
     def _reduce(self, r: _SlotRows, objective_sum, pathwise_sum, score_sum, m_new) -> dict[str, Tensor]:
         num = r.selected.sum().clamp_min(1).to(r.weight.dtype)

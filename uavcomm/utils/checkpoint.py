@@ -35,7 +35,7 @@ RESUME_MAY_DIFFER = (
 
 #: fields added after checkpoints were first written: a checkpoint without one was made with
 #: this value (so an old run resumes while the field is at that value).
-ADDED_FIELDS = {"algorithm.message_norm": "none"}
+ADDED_FIELDS = {"algorithm.message_norm": "none", "comm_aux_coeff": 0.0}
 
 
 def atomic_save(obj: Any, path: str | os.PathLike) -> None:
