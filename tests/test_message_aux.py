@@ -1,0 +1,76 @@
+"""The positive-signalling message loss (``comm_aux_coeff``, issue 10): maths, wiring, checkpoints."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from uavcomm.config import TrainConfig
+from uavcomm.objectives.message_aux import MessageReconstructionLoss, observation_summary
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_fast_update import make  # noqa: E402
+
+
+def test_observation_summary_by_hand():
+    boundary = torch.arange(6.0).view(1, 6)
+    targets = torch.tensor([[[1.0, 2.0, 3.0, 4.0], [3.0, 4.0, 5.0, 6.0], [9e9, 9e9, 9e9, 9e9]]])
+    mask = torch.tensor([[True, True, False]])
+    s = observation_summary(boundary, targets, mask)
+    expected = torch.tensor([[0, 1, 2, 3, 4, 5, 2 / 3, 2.0, 3.0, 4.0, 5.0]])
+    torch.testing.assert_close(s, expected)
+    empty = observation_summary(boundary, targets, torch.zeros_like(mask))
+    torch.testing.assert_close(empty[0, 6:], torch.zeros(5))
+
+
+def test_reconstruction_loss_weights_the_sampled_senders_only():
+    loss = MessageReconstructionLoss(msg_dim=3)
+    with torch.no_grad():
+        loss.decoder.weight.zero_()
+        loss.decoder.bias.zero_()
+    m = torch.randn(2, 2, 3)
+    boundary = torch.ones(2, 2, 6)
+    targets = torch.zeros(2, 2, 1, 4)
+    tmask = torch.zeros(2, 2, 1, dtype=torch.bool)
+    sender = torch.tensor([[True, False], [False, False]])
+    # decoder output 0, target [1]*6 + [0]*5: squared error 6 per sender
+    assert float(loss(m, boundary, targets, tmask, sender)) == pytest.approx(6.0)
+    assert float(loss(m, boundary, targets, tmask)) == pytest.approx(6.0)
+
+
+@pytest.mark.parametrize("path", ["tensors", "tensordict"])
+def test_learner_trains_pi_c_and_the_decoder_with_the_aux_loss(path):
+    learner = make(comm_aux_coeff=0.5, update_path=path)
+    decoder = learner.aux_loss.decoder.weight.detach().clone()
+    comm = [p.detach().clone() for p in learner.modules.comm_net.parameters()]
+    out = learner.update()
+    assert out["loss_message_aux"] > 0
+    assert not torch.equal(decoder, learner.aux_loss.decoder.weight)
+    assert any(
+        not torch.equal(a, b) for a, b in zip(comm, learner.modules.comm_net.parameters(), strict=True)
+    )
+    state = learner.state_dict()
+    other = make(comm_aux_coeff=0.5, update_path=path)
+    other.load_state_dict(state)
+    torch.testing.assert_close(other.aux_loss.decoder.weight, learner.aux_loss.decoder.weight)
+
+
+def test_aux_loss_is_the_same_on_both_paths():
+    values = []
+    for path in ("tensors", "tensordict"):
+        learner = make(comm_aux_coeff=1.0, update_path=path)
+        torch.manual_seed(0)
+        values.append(learner.update()["loss_message_aux"])
+    assert values[0] == pytest.approx(values[1], rel=1e-4)
+
+
+def test_aux_loss_off_by_default_and_bad_values_refused():
+    assert make().aux_loss is None
+    assert "loss_message_aux" not in make().update()
+    with pytest.raises(ValueError, match="comm_aux_coeff"):
+        TrainConfig(comm_aux_coeff=-1.0).validate()
+    with pytest.raises(ValueError, match="comm_aux_coeff"):
+        TrainConfig(comm_aux_coeff=float("nan")).validate()
