@@ -476,7 +476,11 @@ class SwarmReplayBuffer:
             mask[torch.arange(b, device=swarm.device), sender] = True
         else:
             s = math.ceil(b / n)
-            swarm = self.comm_buffer.sample(s)
+            # whole transitions: one draw per transition (not per agent slot), O(len) not O(n len)
+            index, _ = self._comm_sampler.draw(
+                len(self.storage), s, 1, self._gen_comm, self._valid(), self.device
+            )
+            swarm = self.storage[index]
             order = torch.randperm(s * n, generator=self._gen_comm, device=self.device)[:b]
             mask = torch.zeros(s * n, dtype=torch.bool, device=self.device)
             mask[order] = True
@@ -568,7 +572,7 @@ class SwarmReplayBuffer:
             mask[torch.arange(b, device=dev), sender] = True
         else:
             s = math.ceil(b / n)
-            index, _ = self._comm_sampler.draw(len(self.storage), s, n, self._gen_comm, self._valid(), dev)
+            index, _ = self._comm_sampler.draw(len(self.storage), s, 1, self._gen_comm, self._valid(), dev)
             order = torch.randperm(s * n, generator=self._gen_comm, device=dev)[:b]
             mask = torch.zeros(s * n, dtype=torch.bool, device=dev)
             mask[order] = True

@@ -1,0 +1,76 @@
+"""Evaluate policies for the issue-10 ablation: coverage in both action modes and the channel gap.
+
+    python scripts/issue10_eval.py runs/issue10/A_quickstart_s0 runs/issue10/B_... reference
+
+For each policy spec (run directory, policy file, shipped name, ``reference``): the four metrics
+(Eq. 27-30) on the same 100 fixed episodes of the policy's training scenario with argmax and
+with sampled actions, the coverage with every neighbour message lost (p = 1; slot 0, the own
+message, is never lost) and the channel gap p = 0 minus p = 1 in each mode, plus the message
+saturation / spread of 16 swarms x 60 steps (sampled mode).  One JSON line per policy, on
+stdout and appended to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from tensordict.nn import InteractionType, set_interaction_type
+
+from uavcomm import keys as K
+from uavcomm.diagnostics import channel_gap, message_stats
+from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.evaluation import evaluate_policy
+from uavcomm.policies import load_policy
+
+
+def probe_messages(policy, cfg: TrackingConfig, seed: int) -> dict[str, float]:
+    env = MultiTargetTrackingEnv(cfg, batch_size=(16,), seed=seed)
+    td = env.reset()
+    msgs = []
+    with torch.no_grad(), set_interaction_type(InteractionType.RANDOM):
+        for t in range(60):
+            td = policy(td)
+            if t >= 5:
+                msgs.append(td.get(K.MESSAGE).clone())
+            td = env.step_and_maybe_reset(td)[1]
+    return message_stats(torch.stack(msgs))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("policies", nargs="+")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=10_000, help="the training runs' evaluation seed (seed 0)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--out", default="runs/issue10/eval.jsonl")
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    for spec in args.policies:
+        loaded = load_policy(spec)
+        base = loaded.env or TrackingConfig()
+        cfg = TrackingConfig(**{**asdict(base), **loaded.env_overrides()})
+        env = MultiTargetTrackingEnv(cfg, batch_size=(min(args.episodes, 100),), seed=args.seed)
+        policy = loaded.make_policy(env)
+        row: dict[str, object] = {"policy": spec}
+        for mode, det in (("argmax", True), ("sample", False)):
+            m = evaluate_policy(policy, env, args.episodes, seed=args.seed, deterministic=det)
+            row.update({f"{k}_{mode}": round(v, 4) for k, v in m.items()})
+            if cfg.msg_dim > 0 and loaded.uses_messages:
+                gap = channel_gap(policy, env, args.episodes, args.seed, det, coverage_p0=m["coverage"])
+                row[f"coverage_p1_{mode}"] = round(gap["coverage_p1"], 4)
+                row[f"channel_gap_{mode}"] = round(gap["channel_gap"], 4)
+        if cfg.msg_dim > 0 and loaded.kind == "network":
+            row.update({f"msg_{k}": round(v, 4) for k, v in probe_messages(policy, cfg, args.seed).items()})
+        print(json.dumps(row), flush=True)
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+
+if __name__ == "__main__":
+    main()
