@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -16,6 +18,9 @@ from uavcomm.evaluation import evaluate_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm, env_overrides
 from uavcomm.train import train
 from uavcomm.utils.checkpoint import config_differences
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_train import tiny as train_tiny  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -160,29 +165,8 @@ def test_channel_gap_is_p0_minus_p1_and_restores_the_channel():
 
 # --------------------------------------------------------------------------- training logs
 def tiny(algorithm: str, **kw) -> TrainConfig:
-    base = dict(
-        env=TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=10),
-        algorithm=AlgorithmConfig(
-            name=algorithm,
-            hidden_sizes=[32, 16],
-            encoder_hidden_sizes=[16],
-            code_dim=16,
-            gat_dim=16,
-            critic_hidden_sizes=[32],
-        ),
-        logger=LoggerConfig(kind="none"),
-        num_envs=2,
-        episodes=4,
-        buffer_size=400,
-        batch_size=8,
-        warmup_agent_steps=16,
-        checkpoint_every=2,
-        eval_episodes=2,
-        threads=1,
-        progress=False,
-    )
-    base.update(kw)
-    return TrainConfig(**base).validate()
+    """The training tests' tiny run (``tests/test_train.py``), on one thread without a logger."""
+    return train_tiny(algorithm, **{"logger": LoggerConfig(kind="none"), "threads": 1, **kw})
 
 
 def _csv(path) -> list[dict]:

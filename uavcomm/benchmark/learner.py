@@ -116,17 +116,9 @@ def _bound_pass(learner) -> Callable[[], None] | None:
         d2 = replay.sample_comm_tensors()
         k = learner.comm_loss
         with torch.no_grad():  # the weighted rows of this batch, prepared once
-            from uavcomm.objectives.communication import _no_grad_params, _SlotInputs
+            from uavcomm.objectives.communication import _no_grad_params, slot_inputs
 
-            x = _SlotInputs(
-                obs=d2.next_obs.as_args(),
-                stored=d2.next_messages,
-                neighbours=d2.next_neighbours,
-                mask=d2.next_received_mask,
-                next_action=d2.next_action,
-                next_action_valid=d2.next_action_valid,
-                sender_mask=d2.sender_mask,
-            )
+            x = slot_inputs(d2)
             m_probe = m.comm_net(*d2.obs.as_args(), d2.messages, d2.received_mask, d2.neighbours)
             rows = k._rows(x, m_probe, _no_grad_params).rows
         comm = (d2, rows, _no_grad_params)

@@ -110,6 +110,19 @@ class _SlotRows:
     term: Tensor
 
 
+def slot_inputs(batch: CommBatch) -> _SlotInputs:
+    """What Eq. 21-22 reads at t+1, from a plain-tensor D2 batch."""
+    return _SlotInputs(
+        obs=batch.next_obs.as_args(),
+        stored=batch.next_messages,
+        neighbours=batch.next_neighbours,
+        mask=batch.next_received_mask,
+        next_action=batch.next_action,
+        next_action_valid=batch.next_action_valid,
+        sender_mask=batch.sender_mask,
+    )
+
+
 @contextmanager
 def _frozen_params(net: nn.Module):
     """pi_a / Q with detached parameters (TensorDict path, functional-call friendly)."""
@@ -397,16 +410,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
         ``new_messages [S, n, d]`` (m_t = pi_c(o_t, c_t) with gradient).
         """
         m_new = self.comm_network(*batch.obs.as_args(), batch.messages, batch.received_mask, batch.neighbours)
-        x = _SlotInputs(
-            obs=batch.next_obs.as_args(),
-            stored=batch.next_messages,
-            neighbours=batch.next_neighbours,
-            mask=batch.next_received_mask,
-            next_action=batch.next_action,
-            next_action_valid=batch.next_action_valid,
-            sender_mask=batch.sender_mask,
-        )
-        r = self._rows(x, m_new, _no_grad_params, by_rows=True)
+        r = self._rows(slot_inputs(batch), m_new, _no_grad_params, by_rows=True)
         w = r.weight[r.rows]
         out = self._reduce(r, (w * r.term).sum(), (w * r.q).sum(), (w * r.log_prob * r.q).sum(), m_new)
         out["new_messages"] = m_new  # m_t with gradient, for an auxiliary message loss
