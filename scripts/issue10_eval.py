@@ -21,23 +21,28 @@ import torch
 from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
-from uavcomm.diagnostics import channel_gap, message_stats
+from uavcomm.diagnostics import channel_gap, message_influence, message_stats
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
 from uavcomm.policies import load_policy
 
 
-def probe_messages(policy, cfg: TrackingConfig, seed: int) -> dict[str, float]:
+def probe_messages(policy, action_net, cfg: TrackingConfig, seed: int) -> dict[str, float]:
+    """Message saturation / spread and the neighbours' influence on pi_a, 16 swarms x 60 steps."""
     env = MultiTargetTrackingEnv(cfg, batch_size=(16,), seed=seed)
     td = env.reset()
-    msgs = []
+    msgs, infl = [], []
     with torch.no_grad(), set_interaction_type(InteractionType.RANDOM):
         for t in range(60):
+            if t >= 5:
+                infl.append(message_influence(action_net, td))
             td = policy(td)
             if t >= 5:
                 msgs.append(td.get(K.MESSAGE).clone())
             td = env.step_and_maybe_reset(td)[1]
-    return message_stats(torch.stack(msgs))
+    out = message_stats(torch.stack(msgs))
+    out.update({f"influence_{k}": sum(x[k] for x in infl) / len(infl) for k in infl[0]})
+    return out
 
 
 def main() -> None:
@@ -64,7 +69,8 @@ def main() -> None:
                 row[f"coverage_p1_{mode}"] = round(gap["coverage_p1"], 4)
                 row[f"channel_gap_{mode}"] = round(gap["channel_gap"], 4)
         if cfg.msg_dim > 0 and loaded.kind == "network":
-            row.update({f"msg_{k}": round(v, 4) for k, v in probe_messages(policy, cfg, args.seed).items()})
+            probe = probe_messages(policy, loaded.modules.action_net, cfg, args.seed)
+            row.update({f"msg_{k}": round(v, 4) for k, v in probe.items()})
         print(json.dumps(row), flush=True)
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)

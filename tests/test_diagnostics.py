@@ -211,3 +211,23 @@ def test_saturated_messages_warn_once(tmp_path, capsys, monkeypatch):
     train(tiny("att_message", eval_episodes=0), tmp_path)
     assert capsys.readouterr().out.count("messages are saturated/constant") == 1
     assert float(_csv(tmp_path / "metrics.csv")[0]["msg_saturation"]) == 1.0
+
+
+def test_message_influence_is_zero_for_a_policy_that_ignores_its_neighbours():
+    from uavcomm.diagnostics import message_influence
+
+    alg = AlgorithmConfig.preset("att_message")
+    env = MultiTargetTrackingEnv(
+        TrackingConfig(n_uavs=8, n_targets=6, map_size=800.0, **env_overrides(alg)), batch_size=(4,), seed=0
+    )
+    mods = build_algorithm(alg, n_actions=env.cfg.n_actions, max_obs_targets=env.n_obs, seed=0)
+    td = env.reset()
+    td.set(K.MESSAGES, torch.rand(4, 8, env.cfg.msg_dim) * 2 - 1)  # something to listen to
+    fresh = message_influence(mods.action_net, td)
+    assert fresh["with_neighbours"] > 0.5 and fresh["tv"] > 0  # a random pi_a does react
+    with torch.no_grad():
+        mods.action_net.trunk.first.weights[1].zero_()  # the aggregate's input weights
+    deaf = message_influence(mods.action_net, td)
+    assert deaf["tv"] == 0.0 and deaf["argmax_changed"] == 0.0
+    with pytest.raises(ValueError, match="messages"):
+        message_influence(build_algorithm(AlgorithmConfig.preset("no_comm"), n_actions=7).action_net, td)

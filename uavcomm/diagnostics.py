@@ -11,7 +11,10 @@ Two probes (issue 10, ``shared/notes/channel-probes.md``):
 * the **channel gap** (:func:`channel_gap`): deterministic coverage (Eq. 30)
   with perfect communication minus coverage with every neighbour message lost
   (message loss p = 1; loss never touches slot 0, the UAV's own message), on
-  the same fixed-seed episodes: what the neighbours' messages add.
+  the same fixed-seed episodes: what the neighbours' messages add;
+* the **influence** of the neighbours' messages on pi_a's decision
+  (:func:`message_influence`): the action distribution with and without the
+  neighbour slots of the received set, per UAV and step.
 
 The statistics work on plain tensors and import neither the networks nor the
 environment; :func:`channel_gap` imports the evaluation code only when called.
@@ -32,6 +35,7 @@ __all__ = [
     "SATURATION_WARN",
     "MessageStats",
     "channel_gap",
+    "message_influence",
     "message_stats",
     "message_warning",
 ]
@@ -172,3 +176,37 @@ def channel_gap(
         env.set_comm_failure(loss_prob=saved[0], error_prob=saved[1])
     out["channel_gap"] = out["coverage_p0"] - out["coverage_p1"]
     return out
+
+
+@torch.no_grad()
+def message_influence(action_net: torch.nn.Module, td: Any, keys: Any = K) -> dict[str, float]:
+    """How much the neighbours' messages move pi_a's decision at one step (a listening probe).
+
+    pi_a's logits with the received set as it is and with every neighbour slot (k >= 1)
+    dropped (only the UAV's own message kept, as under message loss p = 1), for every UAV
+    of the step ``td`` (sender layout, e.g. an env step).  Returns ``tv`` (mean total-variation
+    distance between the two action distributions), ``argmax_changed`` (fraction of UAVs
+    whose argmax action changes) and ``with_neighbours`` (fraction of UAVs that received at
+    least one neighbour message: the influence can only come from those).  A policy that
+    ignores its neighbours has ``tv`` = ``argmax_changed`` = 0 (Lowe et al., 2019, measure
+    communication by such interventions rather than by message statistics).
+    """
+    if not getattr(action_net, "uses_messages", False):
+        raise ValueError("message_influence needs a pi_a that reads messages")
+    obs = (td.get(keys.OBS_BOUNDARY), td.get(keys.OBS_TARGETS), td.get(keys.OBS_TARGETS_MASK))
+    messages, neighbours = td.get(keys.MESSAGES), td.get(keys.NEIGHBOURS)
+    mask = td.get(keys.RECEIVED_MASK).bool()
+    alone = mask.clone()
+    alone[..., 1:] = False
+
+    def logits(m: Tensor) -> Tensor:
+        out = action_net(*obs, messages, m, neighbours)
+        return out[0] if isinstance(out, tuple) else out
+
+    a, b = logits(mask), logits(alone)
+    tv = 0.5 * (torch.softmax(a, -1) - torch.softmax(b, -1)).abs().sum(-1)
+    return {
+        "tv": float(tv.mean()),
+        "argmax_changed": float((a.argmax(-1) != b.argmax(-1)).float().mean()),
+        "with_neighbours": float(mask[..., 1:].any(-1).float().mean()),
+    }
