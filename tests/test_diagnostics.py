@@ -231,3 +231,20 @@ def test_message_influence_is_zero_for_a_policy_that_ignores_its_neighbours():
     assert deaf["tv"] == 0.0 and deaf["argmax_changed"] == 0.0
     with pytest.raises(ValueError, match="messages"):
         message_influence(build_algorithm(AlgorithmConfig.preset("no_comm"), n_actions=7).action_net, td)
+
+
+def test_sampled_evaluation_is_reproducible_and_leaves_the_global_stream_alone():
+    alg = AlgorithmConfig.preset("att_message")
+    env = MultiTargetTrackingEnv(
+        TrackingConfig(n_uavs=4, n_targets=4, map_size=800.0, max_steps=20, **env_overrides(alg)),
+        batch_size=(3,),
+        seed=0,
+    )
+    mods = build_algorithm(alg, n_actions=env.cfg.n_actions, max_obs_targets=env.n_obs, seed=0)
+    torch.manual_seed(123)
+    before = torch.get_rng_state()
+    a = evaluate_policy(mods.policy, env, 3, seed=7, deterministic=False)
+    assert torch.equal(torch.get_rng_state(), before)
+    torch.manual_seed(999)
+    b = evaluate_policy(mods.policy, env, 3, seed=7, deterministic=False)
+    assert a == b

@@ -46,12 +46,25 @@ def run_episodes(
 ) -> dict[str, torch.Tensor]:
     """Run ``episodes`` full episodes (in batches of the env's batch size).
 
+    With ``deterministic=False`` the actions are sampled with torch's global generator,
+    seeded with ``seed`` for the call and restored afterwards, so a sampled evaluation is
+    reproducible too and leaves the caller's random stream as it was.
+
     Returns:
         metric name → ``[episodes]`` tensor of per-episode means over the
         ``max_steps`` steps (Eq. 27–30 are these means).
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if not deterministic:  # sampled actions draw from torch's global generator: seed it, restore it after
+        devices = [env.device] if torch.device(env.device).type == "cuda" else []
+        with torch.random.fork_rng(devices=devices):
+            torch.manual_seed(seed)
+            return _run_episodes(policy, env, episodes, seed, deterministic, progress)
+    return _run_episodes(policy, env, episodes, seed, deterministic, progress)
+
+
+def _run_episodes(policy, env, episodes: int, seed: int, deterministic: bool, progress: bool):
     env.set_seed(seed)
     g = torch.Generator(device=env.device).manual_seed(seed)
     act = policy if policy is not None else random_policy(env, g)
