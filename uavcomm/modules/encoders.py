@@ -169,8 +169,6 @@ class SetEncoder(nn.Module):
         self.act = make_activation(activation, inplace=True)
 
     def forward(self, boundary: Tensor, targets: Tensor, targets_mask: Tensor) -> Tensor:
-        mask = targets_mask.unsqueeze(-1)  # [*B, n, K_T, 1]
-        zero = torch.zeros((), dtype=targets.dtype, device=targets.device)
         count = targets_mask.sum(-1, keepdim=True).to(targets.dtype)  # [*B, n, 1]
         if self.pack and self._nonneg and can_pack(targets):
             # phi on the real targets only (at Table 1-3 densities ~1-2 of K_T = 10 slots are
@@ -185,6 +183,8 @@ class SetEncoder(nn.Module):
             mean = total.view(*lead, -1) / torch.clamp_min(count, 1.0)
             mx = mx.view(*lead, -1)
             return self.act(self.rho(mean, mx, torch.log1p(count), boundary))
+        mask = targets_mask.unsqueeze(-1)  # [*B, n, K_T, 1]
+        zero = torch.zeros((), dtype=targets.dtype, device=targets.device)
         x = torch.where(mask, targets, zero)  # padded values (even NaN) never enter phi
         feat = self.phi(x, mask.to(targets.dtype))  # [*B, n, K_T, p], padded rows exactly 0
         mean = feat.sum(-2) / torch.clamp_min(count, 1.0)

@@ -237,6 +237,15 @@ def mean_slot_variants(
     return (src.sum(-2, keepdim=True) - src + new) / count
 
 
+def _check_received(messages: Tensor, mask: Tensor) -> None:
+    """A received set must be ``[*B, n, K, d]`` with a matching mask ``[*B, n, K]``."""
+    if messages.dim() < 2 or messages.shape[:-1] != mask.shape:
+        raise ValueError(
+            f"received-layout messages must be [*B, n, K, d] matching mask [*B, n, K]; got "
+            f"{tuple(messages.shape)} and {tuple(mask.shape)} (pass neighbours= for the sender layout)"
+        )
+
+
 def _exclude_self(mask: Tensor) -> Tensor:
     """Set slot 0 (the UAV's own message) to False: ``[..., K] -> [..., K]``."""
     return torch.cat([torch.zeros_like(mask[..., :1]), mask[..., 1:]], dim=-1)
@@ -268,11 +277,7 @@ class _Aggregator(nn.Module):
         if neighbours is not None:
             f = self.transform(messages)
             return f, gather_senders(f, neighbours), mask
-        if messages.dim() < 2 or messages.shape[:-1] != mask.shape:
-            raise ValueError(
-                f"received-layout messages must be [*B, n, K, d] matching mask [*B, n, K]; got "
-                f"{tuple(messages.shape)} and {tuple(mask.shape)} (pass neighbours= for the sender layout)"
-            )
+        _check_received(messages, mask)
         source_f = self.transform_received(messages, mask)
         return source_f[..., 0, :], source_f, mask
 
@@ -431,11 +436,7 @@ class GATAggregator(_Aggregator):
         constant) and the weighted sum run over the R received sources as packed rows
         (segment max / sum by receiver), never over the K padded slots.
         """
-        if messages.dim() < 2 or messages.shape[:-1] != mask.shape:
-            raise ValueError(
-                f"received-layout messages must be [*B, n, K, d] matching mask [*B, n, K]; got "
-                f"{tuple(messages.shape)} and {tuple(mask.shape)} (pass neighbours= for the sender layout)"
-            )
+        _check_received(messages, mask)
         *lead, k, d = messages.shape
         rows = math.prod(lead)
         # F once on the rows read: every source, plus slot 0 (the query) where it is no source
