@@ -27,6 +27,13 @@ Observation (root of a step TensorDict, and under ``"next"``):
   ``materialize_received=True`` (needed for message *error*): the received
   set with corrupted links replaced by noise.
 
+Privileged, for a centralised critic only (``TrackingConfig.peers=True``; never read by a policy):
+
+* ``PEERS``             ``[*B, n, K-1, 4]`` the neighbours of slots 1..K-1 (the order of
+  ``NEIGHBOURS``) in the UAV's heading frame, the features of o_T: relative position / d_o and
+  relative velocity / v_U; zeros where padded.
+* ``PEERS_MASK``        ``[*B, n, K-1]`` bool, ``NEIGHBOURS_MASK[..., 1:]``.
+
 Action: ``ACTION`` ``[*B, n]`` int64 in ``[0, N_a)``; ``MESSAGE`` ``[*B, n, d]``.
 Reward: ``REWARD`` ``[*B, n, 1]`` (Eq. 9).  Per-term diagnostics under
 ``INFO``.  Global state under ``"state"`` and metrics (Eq. 27-30, per step)
@@ -47,6 +54,10 @@ NEIGHBOURS_MASK = (AGENTS, "neighbours_mask")
 RECEIVED_MASK = (AGENTS, "received_mask")
 MESSAGES = (AGENTS, "messages")
 RECEIVED_MESSAGES = (AGENTS, "received_messages")
+
+CRITIC = (AGENTS, "critic")
+PEERS = (AGENTS, "critic", "peers")
+PEERS_MASK = (AGENTS, "critic", "peers_mask")
 
 ACTION = (AGENTS, "action")
 MESSAGE = (AGENTS, "message")

@@ -111,6 +111,7 @@ class Learner:
             comm_require_next_action=self.comm_loss is not None and cfg.comm_next_action == "stored",
             device=device,
             seed=cfg.seed,
+            store_peers=cfg.algorithm.critic_peers,
         )
         self.updates = 0
         # optional EMA copy of the policy networks (cfg.policy_ema): evaluated and exported

@@ -80,6 +80,8 @@ def make_env(cfg: TrainConfig, num_envs: int | None = None) -> MultiTargetTracki
     """The B parallel swarms (``num_envs`` overrides B), with the message size the algorithm needs."""
     env_cfg = asdict(cfg.env)
     env_cfg.update(env_overrides(cfg.algorithm))
+    if cfg.algorithm.critic_peers:  # a centralised critic learns from the privileged peers
+        env_cfg["peers"] = True
     batch = cfg.num_envs if num_envs is None else num_envs
     return MultiTargetTrackingEnv(
         TrackingConfig(**env_cfg), batch_size=(batch,), device=cfg.device, seed=cfg.seed

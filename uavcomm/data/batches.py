@@ -14,20 +14,42 @@ from dataclasses import dataclass, fields
 
 from torch import Tensor
 
+from uavcomm.modules.encoders import critic_view
+
 __all__ = ["ActionBatch", "CommBatch", "Observation"]
 
 
 @dataclass
 class Observation:
-    """o^i of one step: ``boundary [*R, 6]``, ``targets [*R, K_T, 4]``, ``targets_mask [*R, K_T]``."""
+    """o^i of one step: ``boundary [*R, 6]``, ``targets [*R, K_T, 4]``, ``targets_mask [*R, K_T]``.
+
+    ``peers [*R, K-1, 4]`` / ``peers_mask [*R, K-1]`` (:data:`uavcomm.keys.PEERS`) are the
+    privileged neighbour geometry, present only when the replay stores it (a centralised
+    critic, ``algorithm.critic_peers``); :meth:`as_args` (every policy's input) never has them.
+    """
 
     boundary: Tensor
     targets: Tensor
     targets_mask: Tensor
+    peers: Tensor | None = None
+    peers_mask: Tensor | None = None
 
     def as_args(self) -> tuple[Tensor, Tensor, Tensor]:
-        """The positional inputs of a uavcomm network's encoder."""
+        """The positional inputs of a uavcomm network's encoder (the UAV's own o^i only)."""
         return self.boundary, self.targets, self.targets_mask
+
+    def critic_args(self) -> tuple[Tensor, Tensor, Tensor]:
+        """The encoder inputs of a centralised critic: o^i with the peers as more set elements.
+
+        ``targets [*R, K_T + K-1, 5]``: o_T with a 0 type column, then the peers with a 1;
+        ``targets_mask [*R, K_T + K-1]``.  See :func:`critic_view`.
+        """
+        if self.peers is None or self.peers_mask is None:
+            raise ValueError(
+                "a centralised critic (algorithm.critic_peers=true) needs the peers in the batch: "
+                "the env must emit them (env.peers=true) and the replay store them"
+            )
+        return critic_view(self.boundary, self.targets, self.targets_mask, self.peers, self.peers_mask)
 
 
 @dataclass

@@ -99,6 +99,8 @@ NEXT_ACTION_VALID = ("next", "action_valid")
 
 _OBS = (K.OBS_BOUNDARY, K.OBS_TARGETS, K.OBS_TARGETS_MASK)
 _GRAPH = (K.NEIGHBOURS, K.RECEIVED_MASK)
+#: the privileged neighbour geometry of a centralised critic (kept when the env emits it).
+_PEERS = (K.PEERS, K.PEERS_MASK)
 #: what a swarm transition keeps (plus NEXT_ACTION / NEXT_ACTION_VALID added by the writer).
 STORED_KEYS: tuple[NestedKey, ...] = (
     *_OBS,
@@ -233,9 +235,9 @@ def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
         # the storage keeps only the transition dim as batch: index the leaves' agent dim explicitly
         return agents.apply(lambda x: x[rows, agent], batch_size=[b]).unsqueeze(1)  # [B, 1]
 
-    root = per_agent(swarm, (*_OBS, K.RECEIVED_MASK, K.ACTION))
+    root = per_agent(swarm, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.ACTION))  # peers: only when stored
     nxt = swarm.get("next")
-    nxt_agents = per_agent(nxt, (*_OBS, K.RECEIVED_MASK, K.REWARD, (K.AGENTS, "action")))
+    nxt_agents = per_agent(nxt, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.REWARD, (K.AGENTS, "action")))
     nb = swarm.get(K.NEIGHBOURS)[rows, agent]  # [B, K]
     mask = swarm.get(K.RECEIVED_MASK)[rows, agent]
     nb_next = nxt.get(K.NEIGHBOURS)[rows, agent]
@@ -290,6 +292,8 @@ class SwarmReplayBuffer:
         device: device of the storage and of the samples.
         seed: seeds the two samplers' generators (same seed -> same samples).
         extra_keys: more keys to keep per swarm transition (e.g. ``("agents", "logits")``).
+        store_peers: also keep :data:`uavcomm.keys.PEERS` / ``PEERS_MASK`` at t and t+1 (a
+            centralised critic's input); the plain-tensor batches then carry them.
 
     Attributes:
         storage: the shared ``LazyTensorStorage``.
@@ -312,6 +316,7 @@ class SwarmReplayBuffer:
         device: torch.device | str = "cpu",
         seed: int | None = None,
         extra_keys: Sequence[NestedKey] = (),
+        store_peers: bool = False,
     ) -> None:
         self.n_agents = _check_int("n_agents", n_agents)
         self.capacity = _check_int("capacity", capacity)
@@ -326,7 +331,9 @@ class SwarmReplayBuffer:
             raise ValueError(f"comm_sampling must be one of {COMM_SAMPLING}, got {comm_sampling!r}")
         self.comm_sampling = comm_sampling
         self.device = torch.device(device)
-        self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *extra_keys))
+        peers = (*_PEERS, *(("next", *k) for k in _PEERS)) if store_peers else ()
+        self.store_peers = bool(store_peers)
+        self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *extra_keys))
         self.max_transitions = self.capacity // self.n_agents
         self.storage = LazyTensorStorage(self.max_transitions, device=self.device)
         if seed is None:
@@ -378,9 +385,13 @@ class SwarmReplayBuffer:
     # ------------------------------------------------------------------ writing
     def _select(self, td: TensorDictBase) -> TensorDictBase:
         out = td.select(*self.keys, strict=False)
-        missing = [k for k in (K.ACTION, ("next", *K.REWARD), ("next", "done")) if k not in out.keys(True)]
+        need = (K.ACTION, ("next", *K.REWARD), ("next", "done")) + ((K.PEERS,) if self.store_peers else ())
+        missing = [k for k in need if k not in out.keys(True)]
         if missing:
-            raise KeyError(f"replay transitions need the keys {missing} (an env step with its 'next')")
+            raise KeyError(
+                f"replay transitions need the keys {missing} (an env step with its 'next'; the peers "
+                "need an env built with env.peers=true)"
+            )
         return out
 
     def _write(self, td: TensorDictBase) -> None:
@@ -537,8 +548,11 @@ class SwarmReplayBuffer:
         index, agent = self._action_sampler.draw(length, b, n, self._gen_action, device=self.device)
         flat = index * n + agent
 
+        peers = self._leaf(K.PEERS) is not None
+
         def obs(prefix: tuple) -> Observation:
-            return Observation(*(self._rows((*prefix, *key), flat) for key in _OBS))
+            keys = _OBS + (_PEERS if peers else ())
+            return Observation(*(self._rows((*prefix, *key), flat) for key in keys))
 
         nb, nb_next = self._rows(K.NEIGHBOURS, flat), self._rows(("next", *K.NEIGHBOURS), flat)
         mask, mask_next = self._rows(K.RECEIVED_MASK, flat), self._rows(("next", *K.RECEIVED_MASK), flat)
@@ -581,8 +595,10 @@ class SwarmReplayBuffer:
         def get(key: NestedKey) -> torch.Tensor:
             return self._leaf(key).index_select(0, index)
 
+        peers = self._leaf(K.PEERS) is not None
+
         def obs(prefix: tuple) -> Observation:
-            return Observation(*(get((*prefix, *key)) for key in _OBS))
+            return Observation(*(get((*prefix, *key)) for key in _OBS + (_PEERS if peers else ())))
 
         messages = get(K.MESSAGES)
         sent = self._leaf(K.MESSAGE)

@@ -71,6 +71,9 @@ class TrackingConfig:
     msg_noise_std: float = 1.0
     #: emit ("agents", "received_messages") [*B, n, K, d]; needed for message error.
     materialize_received: bool = False
+    #: emit the privileged neighbour geometry ("agents", "critic", "peers" / "peers_mask"),
+    #: the input of a centralised critic (``algorithm.critic_peers``); no policy reads it.
+    peers: bool = False
     #: neighbour search: "auto", "dense" (all pairs, small swarms) or "grid"
     #: (uniform cell grid, O(n) memory, large swarms).
     neighbour_search: str = "auto"

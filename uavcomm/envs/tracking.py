@@ -204,6 +204,13 @@ class MultiTargetTrackingEnv(EnvBase):
         )
         if c.materialize_received:
             agents["received_messages"] = Unbounded((n, k, d), device=dev)
+        if c.peers:
+            agents["critic"] = Composite(
+                peers=Unbounded((n, k - 1, 4), device=dev),
+                peers_mask=Categorical(shape=(n, k - 1), **boolean),
+                shape=(n,),
+                device=dev,
+            )
         state = Composite(
             uav_pos=Bounded(0.0, c.map_size, shape=(n, 2), device=dev),
             uav_heading=Bounded(-math.pi, math.pi, shape=(n,), device=dev),
@@ -439,6 +446,25 @@ class MultiTargetTrackingEnv(EnvBase):
                 "n_tracked": n_tracked.view(*shape, n, 1),
             },
         }
+        if c.peers:  # privileged neighbour geometry for a centralised critic (keys.PEERS)
+            pdx, pdy = nsel.take(uc.dx), nsel.take(uc.dy)  # [Bf, n, K-1], neighbour minus self
+            nidx = (nsel.take(uc.index) + torch.arange(bf, device=dev).view(bf, 1, 1) * n).reshape(-1)
+            nh = heading.reshape(-1)[nidx].view_as(pdx)
+            pw = nsel.mask.to(pdx.dtype)
+            pvx, pvy = v_u * (torch.cos(nh) - ch), v_u * (torch.sin(nh) - sh)
+            peers = torch.stack(
+                [
+                    (ch * pdx + sh * pdy) * (pw / r_o),
+                    (ch * pdy - sh * pdx) * (pw / r_o),
+                    (ch * pvx + sh * pvy) * (pw / v_u),
+                    (ch * pvy - sh * pvx) * (pw / v_u),
+                ],
+                -1,
+            )
+            agents["critic"] = {
+                "peers": peers.view(*shape, n, kk - 1, 4),
+                "peers_mask": nsel.mask.reshape(*shape, n, kk - 1),
+            }
         if received_messages is not None:
             agents["received_messages"] = received_messages.view(*shape, n, kk, c.msg_dim)
         if reward:

@@ -27,7 +27,7 @@ from torchrl.modules import ProbabilisticActor
 
 from uavcomm import keys as K
 from uavcomm.modules.config import AlgorithmConfig
-from uavcomm.modules.encoders import make_encoder
+from uavcomm.modules.encoders import critic_view, make_encoder
 from uavcomm.modules.gat import GATAggregator, MeanAggregator
 from uavcomm.modules.networks import ActionNet, AgentNet, CommNet, QNet
 
@@ -59,6 +59,8 @@ class ModuleKeys:
     boundary: NestedKey = K.OBS_BOUNDARY
     targets: NestedKey = K.OBS_TARGETS
     targets_mask: NestedKey = K.OBS_TARGETS_MASK
+    peers: NestedKey = K.PEERS
+    peers_mask: NestedKey = K.PEERS_MASK
     messages: NestedKey = K.MESSAGES
     neighbours: NestedKey = K.NEIGHBOURS
     received_mask: NestedKey = K.RECEIVED_MASK
@@ -129,12 +131,32 @@ def make_communicator(
     return TensorDictModule(net, in_keys=keys.input_keys(net, layout), out_keys=[keys.message])
 
 
+class PeersView(nn.Module):
+    """A centralised critic on separate keys: ``(o_B, o_T, mask, peers, peers_mask, *c) -> Q(...)``.
+
+    Merges the targets and the privileged peers into one typed set
+    (:func:`uavcomm.modules.encoders.critic_view`) and calls the wrapped :class:`QNet` (shared, not copied).
+    """
+
+    def __init__(self, net: QNet) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, boundary, targets, targets_mask, peers, peers_mask, *messages) -> torch.Tensor:
+        return self.net(*critic_view(boundary, targets, targets_mask, peers, peers_mask), *messages)
+
+
 def make_qvalue(net: QNet, *, layout: str = "sender", keys: ModuleKeys | None = None) -> TensorDictModule:
     """Q(o, c, .) as a ``TensorDictModule`` writing ``keys.action_value`` ``[*B, n, N_a]``.
 
-    Needs no action; see :func:`make_chosen_qvalue` for Q(o, c, a).
+    Needs no action; see :func:`make_chosen_qvalue` for Q(o, c, a).  A centralised critic
+    (``net.reads_peers``) also reads ``keys.peers`` / ``keys.peers_mask`` (through :class:`PeersView`).
     """
     keys = keys or ModuleKeys()
+    if getattr(net, "reads_peers", False):
+        obs = keys.observation_keys() + [keys.peers, keys.peers_mask]
+        msg = keys.message_keys(layout) if net.uses_messages else []
+        return TensorDictModule(PeersView(net), in_keys=obs + msg, out_keys=[keys.action_value])
     return TensorDictModule(net, in_keys=keys.input_keys(net, layout), out_keys=[keys.action_value])
 
 
@@ -240,11 +262,11 @@ def build_algorithm(
     layout = cfg.message_layout
     kind = cfg.aggregator_kind
 
-    def encoder() -> nn.Module:
+    def encoder(entity_dim: int = target_dim) -> nn.Module:
         return make_encoder(
             cfg.encoder,
             boundary_dim=boundary_dim,
-            target_dim=target_dim,
+            target_dim=entity_dim,
             max_targets=max_obs_targets,
             out_dim=cfg.code_dim,
             hidden_sizes=cfg.encoder_hidden_sizes,
@@ -276,11 +298,12 @@ def build_algorithm(
                 norm=cfg.message_norm,
             )
         q_net = QNet(
-            encoder(),
+            encoder(target_dim + 1 if cfg.critic_peers else target_dim),  # + the entity type column
             _make_aggregator(kind, msg_dim, cfg.resolved_critic_gat_dim(), cfg),
             n_actions,
             cfg.critic_hidden_sizes,
             cfg.activation,
+            reads_peers=cfg.critic_peers,
         )
     if device is not None:
         for net in (action_net, comm_net, q_net):

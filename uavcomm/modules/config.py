@@ -88,6 +88,10 @@ class AlgorithmConfig:
     aggregator: str | None = None
     #: trunk widths of the critic Q.
     critic_hidden_sizes: list[int] = field(default_factory=lambda: [128, 128])
+    #: centralised critic (beyond the paper, training only): Q also reads the privileged
+    #: geometry of the neighbours within d_c (uavcomm.keys.PEERS; the env emits it with
+    #: env.peers=true, set by uavcomm-train).  The policies pi_a and pi_c never see it.
+    critic_peers: bool = False
     #: h of the critic's own GAT; None: gat_dim.
     critic_gat_dim: int | None = None
     #: what the actor does outside a set_interaction_type block: "random" samples a ~ pi_a,
@@ -191,6 +195,13 @@ class AlgorithmConfig:
             )
         if self.encoder not in ENCODERS:
             raise ValueError(f"algorithm.encoder must be one of {sorted(ENCODERS)}, got {self.encoder!r}")
+        if not isinstance(self.critic_peers, bool):
+            raise ValueError(f"algorithm.critic_peers must be true or false, got {self.critic_peers!r}")
+        if self.critic_peers and self.encoder != "deepset":
+            raise ValueError(
+                "algorithm.critic_peers=true needs algorithm.encoder='deepset' (the critic encodes the "
+                f"targets and the peers as one set), got {self.encoder!r}"
+            )
         d = self.resolved_msg_dim()
         if self.name == "att_message" and d < 1:
             raise ValueError(f"algorithm.msg_dim must be >= 1 for att_message, got {d}")

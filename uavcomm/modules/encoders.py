@@ -48,7 +48,7 @@ from uavcomm.modules.layers import (
     segment_sum_max,
 )
 
-__all__ = ["ENCODERS", "FlatEncoder", "SetEncoder", "make_encoder", "register_encoder"]
+__all__ = ["ENCODERS", "FlatEncoder", "SetEncoder", "critic_view", "make_encoder", "register_encoder"]
 
 #: name -> encoder class (see :func:`register_encoder`).
 ENCODERS: dict[str, type[nn.Module]] = {}
@@ -71,6 +71,19 @@ def make_encoder(kind: str, **kwargs) -> nn.Module:
     except KeyError:
         raise ValueError(f"unknown encoder {kind!r}; valid: {sorted(ENCODERS)}") from None
     return cls(**kwargs)
+
+
+def critic_view(
+    boundary: Tensor, targets: Tensor, targets_mask: Tensor, peers: Tensor, peers_mask: Tensor
+) -> tuple[Tensor, Tensor, Tensor]:
+    """``(o_B, o_T ⊕ peers, mask)``: targets and peers as one set of typed entities.
+
+    ``[*R, 6], [*R, K_T, 4], [*R, K_T], [*R, P, 4], [*R, P] -> [*R, 6], [*R, K_T + P, 5],
+    [*R, K_T + P]``; the fifth feature is 0 for a target and 1 for a peer (a UAV).
+    """
+    t = torch.cat([targets, targets.new_zeros((*targets.shape[:-1], 1))], -1)
+    p = torch.cat([peers, peers_mask.unsqueeze(-1).to(peers.dtype)], -1)
+    return boundary, torch.cat([t, p], -2), torch.cat([targets_mask, peers_mask], -1)
 
 
 class _GatedMLP(nn.Module):

@@ -276,9 +276,14 @@ class QNet(AgentNet):
         n_actions: int,
         hidden_sizes: Sequence[int] = (128, 128),
         activation: str = "relu",
+        reads_peers: bool = False,
     ) -> None:
         super().__init__(encoder, aggregator, hidden_sizes, n_actions, activation)
         self.n_actions = int(n_actions)
+        #: a centralised critic (``AlgorithmConfig.critic_peers``): its observation input is
+        #: :func:`uavcomm.modules.encoders.critic_view` (o_T and the privileged peers as one typed
+        #: set, entities of 5 features) instead of o^i.  Training only: no policy reads peers.
+        self.reads_peers = bool(reads_peers)
 
     @staticmethod
     def chosen(action_value: Tensor, action: Tensor) -> Tensor:

@@ -257,6 +257,8 @@ class ActionValueLoss(LazyInKeys, LossModule):
             self.qvalue_network, "uses_messages", False
         ):
             step += [k.received_mask, k.messages, k.neighbours]
+        if getattr(self.qvalue_network, "reads_peers", False):
+            step += [K.PEERS, K.PEERS_MASK]
         keys = step + [k.action] + [next_key(x) for x in step + [k.reward, k.terminated]]
         self._in_keys = sorted(set(keys), key=str)
 
@@ -363,17 +365,25 @@ class ActionValueLoss(LazyInKeys, LossModule):
         """
         actor, critic = self.actor_network, self.qvalue_network
 
-        def inputs(obs, received, mask) -> tuple[Tensor, ...]:
-            return obs.as_args() + ((received, mask) if received is not None else ())
+        central = getattr(critic, "reads_peers", False)
 
-        root = inputs(batch.obs, batch.received_messages, batch.received_mask)
-        nxt = inputs(batch.next_obs, batch.next_received_messages, batch.next_received_mask)
+        def inputs(obs, received, mask, net: nn.Module) -> tuple[Tensor, ...]:
+            o = obs.critic_args() if net is critic and central else obs.as_args()
+            args = o + ((received, mask) if received is not None else ())
+            return self._for(net, args)
+
+        def root(net: nn.Module) -> tuple[Tensor, ...]:
+            return inputs(batch.obs, batch.received_messages, batch.received_mask, net)
+
+        def nxt(net: nn.Module) -> tuple[Tensor, ...]:
+            return inputs(batch.next_obs, batch.next_received_messages, batch.next_received_mask, net)
+
         with torch.no_grad():
-            logits_next = _first(actor(*self._for(actor, nxt)))
-            q_next = _first(self._target_qvalue_module()(*self._for(critic, nxt)))
+            logits_next = _first(actor(*nxt(actor)))
+            q_next = _first(self._target_qvalue_module()(*nxt(critic)))
             y = self._bootstrap(logits_next, q_next, batch.reward, batch.terminated)
-        q_all = _first(critic(*self._for(critic, root)))
-        logits = _first(actor(*self._for(actor, root)))
+        q_all = _first(critic(*root(critic)))
+        logits = _first(actor(*root(actor)))
         return self._losses(batch.action, y, q_all, logits)
 
     @staticmethod

@@ -67,6 +67,7 @@ from torchrl.objectives.common import LossModule
 from uavcomm import keys as K
 from uavcomm.data.batches import CommBatch
 from uavcomm.data.replay import NEXT_ACTION_VALID, SENDER_MASK
+from uavcomm.modules.encoders import critic_view
 from uavcomm.objectives.utils import (
     LazyInKeys,
     check_choice,
@@ -88,6 +89,7 @@ class _SlotInputs:
 
     obs: tuple[Tensor, Tensor, Tensor]
     stored: Tensor  # m_t as received at t+1, [*B, n, d]
+    critic_obs: tuple[Tensor, ...] | None  # a centralised critic's observation at t+1 (critic_view)
     neighbours: Tensor  # [*B, n, K]
     mask: Tensor  # received mask at t+1, [*B, n, K]
     next_action: Tensor | None  # a_{t+1} [*B, n] ("stored")
@@ -115,6 +117,7 @@ def slot_inputs(batch: CommBatch) -> _SlotInputs:
     return _SlotInputs(
         obs=batch.next_obs.as_args(),
         stored=batch.next_messages,
+        critic_obs=None if batch.next_obs.peers is None else batch.next_obs.critic_args(),
         neighbours=batch.next_neighbours,
         mask=batch.next_received_mask,
         next_action=batch.next_action,
@@ -254,6 +257,8 @@ class CommunicationLoss(LazyInKeys, LossModule):
         k = self.tensor_keys
         step = [k.boundary, k.targets, k.targets_mask, k.messages, k.neighbours, k.received_mask]
         keys = step + [next_key(x) for x in step]
+        if getattr(self.qvalue_network, "reads_peers", False):
+            keys += [next_key(K.PEERS), next_key(K.PEERS_MASK)]
         if self.next_action == "stored":
             keys.append(next_key(k.action))
         self._in_keys = sorted(set(keys), key=str)
@@ -293,6 +298,17 @@ class CommunicationLoss(LazyInKeys, LossModule):
                 get_key(nxt, k.targets_mask, "the target mask at t+1"),
             ),
             stored=get_key(nxt, k.messages, "the stored messages m_t at t+1 (sender layout)"),
+            critic_obs=(
+                critic_view(
+                    get_key(nxt, k.boundary, "o_B at t+1"),
+                    get_key(nxt, k.targets, "o_T at t+1"),
+                    get_key(nxt, k.targets_mask, "the target mask at t+1"),
+                    get_key(nxt, K.PEERS, "the peers at t+1 (env.peers=true)"),
+                    get_key(nxt, K.PEERS_MASK, "the peers mask at t+1"),
+                )
+                if getattr(self.qvalue_network, "reads_peers", False)
+                else None
+            ),
             neighbours=nb,
             mask=get_key(nxt, k.received_mask, "the received-message mask at t+1"),
             next_action=get_key(nxt, k.action, "the stored next action a_{t+1}")
@@ -369,7 +385,15 @@ class CommunicationLoss(LazyInKeys, LossModule):
 
         def variant_outputs(net: nn.Module) -> Tensor:  # pi_a / Q frozen (section 5.2): grad into m_new only
             with freeze(net):
-                code = net.encode(*x.obs)  # [*B, n, e]
+                obs = x.obs
+                if getattr(net, "reads_peers", False):  # a centralised critic
+                    if x.critic_obs is None:
+                        raise ValueError(
+                            "the critic reads the peers (algorithm.critic_peers=true) but the D2 batch "
+                            "has none: build the env with env.peers=true and the replay with store_peers=True"
+                        )
+                    obs = x.critic_obs
+                code = net.encode(*obs)  # [*B, n, e]
                 if by_rows:  # the R weighted pairs' aggregates directly
                     agg = net.row_variant_aggregates(x.stored, m_new, mask, nb, rows)  # [R, h]
                 else:  # every slot's variant by running sums, then the weighted rows

@@ -38,6 +38,9 @@ from tensordict.utils import NestedKey, unravel_key
 from torch import Tensor, nn
 from torchrl.objectives.utils import TargetNetUpdater
 
+from uavcomm import keys as K
+from uavcomm.modules.encoders import critic_view
+
 __all__ = [
     "IntervalSoftUpdate",
     "LAYOUTS",
@@ -121,6 +124,10 @@ def network_inputs(
         get_key(td, keys.targets, "the target observation o_T"),
         get_key(td, keys.targets_mask, "the target mask"),
     )
+    if getattr(net, "reads_peers", False):  # a centralised critic: o_T and the peers as one set
+        peers = get_key(td, getattr(keys, "peers", K.PEERS), "the peers (env.peers=true)")
+        peers_mask = get_key(td, getattr(keys, "peers_mask", K.PEERS_MASK), "the peers mask")
+        obs = critic_view(*obs, peers, peers_mask)
     if not getattr(net, "uses_messages", False):
         return obs
     if layout == "auto":
