@@ -4,8 +4,15 @@
 # training, evaluated every 64 episodes on the same 100 fixed episodes (argmax) with the channel
 # gap (coverage at message loss p = 0 minus p = 1).  Runs land in runs/issue10/<name>.
 #   scripts/issue10_ablation.sh MINUTES name1 "overrides1" name2 "overrides2"
+# MINUTES may also be e<EPISODES> (e.g. e1100): a fixed number of training episodes (so a fixed
+# number of updates, whatever the machine's load), with a 30-minute safety limit.
 set -euo pipefail
-minutes=$1; shift
+budget=$1; shift
+if [[ $budget == e* ]]; then
+  limits="episodes=${budget#e} max_minutes=30"
+else
+  limits="episodes=100000 max_minutes=$budget"
+fi
 here=$(cd "$(dirname "$0")/.." && pwd)
 py=${PYTHON:-$here/.venv/bin/python}
 pids=()
@@ -14,7 +21,7 @@ while [ $# -ge 2 ]; do
   dir=$here/runs/issue10/$name
   mkdir -p "$dir"
   # shellcheck disable=SC2086
-  nohup "$py" -m uavcomm.train experiment=quickstart threads=1 episodes=100000 max_minutes="$minutes" \
+  nohup "$py" -m uavcomm.train experiment=quickstart threads=1 $limits \
     eval_every=64 progress=false checkpoint_replay=false checkpoint_every=512 \
     hydra.run.dir="$dir" $overrides > "$dir/train.log" 2>&1 &
   pids+=($!)

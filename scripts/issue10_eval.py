@@ -45,6 +45,23 @@ def probe_messages(policy, action_net, cfg: TrackingConfig, seed: int) -> dict[s
     return out
 
 
+def curve_summary(run: Path) -> dict[str, float]:
+    """From a run directory's eval_curve.csv: the updates made, and the mean coverage of the
+    periodic evaluations in the last third of training (less noisy than the final policy alone:
+    the argmax coverage swings by up to 0.1 between evaluations 64 episodes apart)."""
+    path = run / "eval_curve.csv"
+    if not path.is_file():
+        return {}
+    import csv
+
+    rows = [r for r in csv.DictReader(open(path)) if r.get("coverage")]
+    if not rows:
+        return {}
+    last = float(rows[-1]["updates"])
+    late = [float(r["coverage"]) for r in rows if float(r["updates"]) >= 2 * last / 3]
+    return {"updates": int(last), "late_coverage": round(sum(late) / len(late), 4), "late_evals": len(late)}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("policies", nargs="+")
@@ -61,6 +78,7 @@ def main() -> None:
         env = MultiTargetTrackingEnv(cfg, batch_size=(min(args.episodes, 100),), seed=args.seed)
         policy = loaded.make_policy(env)
         row: dict[str, object] = {"policy": spec}
+        row.update(curve_summary(Path(spec)))
         for mode, det in (("argmax", True), ("sample", False)):
             m = evaluate_policy(policy, env, args.episodes, seed=args.seed, deterministic=det)
             row.update({f"{k}_{mode}": round(v, 4) for k, v in m.items()})

@@ -216,4 +216,4 @@ def test_paper_scenario_storage_fits_in_1GB():
     per_transition = sum(t.numel() * t.element_size() for t in one.values(True, True))
     assert nbytes == per_transition * 50_000
     assert nbytes <= 1_000_000_000, f"replay storage {nbytes / 1e6:.0f} MB > 1 GB"
-    assert per_transition == 13_884  # documented in uavcomm/data/replay.py
+    assert per_transition == 13_892  # documented in uavcomm/data/replay.py

@@ -85,6 +85,10 @@ class TrainConfig:
     target_update_interval: int = 100
     #: ... with rate lr⁻ (not given by the paper).
     target_tau: float = 0.1
+    #: n-step TD target (beyond the paper, whose Eq. 17 is one-step): y = Σ_{k<M} γ^k r_{t+k} +
+    #: γ^M Q⁻ at t+M, M <= n_step along the stored swarm transitions (stopping at an episode end).
+    #: update_path="tensors" only.
+    n_step: int = 1
     #: TD target: "sample" a' ~ π_a (Eq. 17), "expected" Σ π_a(a') Q⁻(a'), "mode" Q⁻(argmax π_a)
     #: (the value of the deterministic policy that is evaluated) or "max" max_a' Q⁻ (Q-learning).
     td_target: str = "sample"
@@ -202,6 +206,13 @@ class TrainConfig:
             )
         if self.update_path not in UPDATE_PATHS:
             raise ValueError(f"update_path must be one of {UPDATE_PATHS}, got {self.update_path!r}")
+        if isinstance(self.n_step, bool) or not isinstance(self.n_step, int) or not 1 <= self.n_step <= 64:
+            raise ValueError(f"n_step must be an integer in [1, 64], got {self.n_step!r}")
+        if self.n_step > 1 and self.update_path != "tensors":
+            raise ValueError(
+                f"n_step={self.n_step} needs update_path='tensors' (the n-step returns are built by the "
+                f"plain-tensor sampler), got update_path={self.update_path!r}"
+            )
         if self.optimizer_impl not in OPTIMIZER_IMPLS:
             raise ValueError(f"optimizer_impl must be one of {OPTIMIZER_IMPLS}, got {self.optimizer_impl!r}")
         if self.comm_sampling not in ("pairs", "swarms"):

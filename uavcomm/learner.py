@@ -112,6 +112,8 @@ class Learner:
             device=device,
             seed=cfg.seed,
             store_peers=cfg.algorithm.critic_peers,
+            n_step=cfg.n_step,
+            gamma=cfg.gamma,
         )
         self.updates = 0
         # optional EMA copy of the policy networks (cfg.policy_ema): evaluated and exported

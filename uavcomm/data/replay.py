@@ -26,8 +26,9 @@ failure-free in the sender layout (message *loss* is kept: it is ``received_mask
 
 Capacity is counted in **agent** transitions (Table 2: 5 x 10^5): the storage holds
 ``capacity // n_agents`` swarm transitions (5 x 10^4 for n = 10).  For the paper scenario
-(n = m = 10, d = 100, K = K_T = 10) one swarm transition is 13 884 bytes, so a full buffer
-is 694.2 MB (see :meth:`SwarmReplayBuffer.storage_nbytes`).
+(n = m = 10, d = 100, K = K_T = 10) one swarm transition is 13 892 bytes (8 of them the
+:data:`SUCCESSOR` link of n-step returns), so a full buffer is 694.6 MB (see
+:meth:`SwarmReplayBuffer.storage_nbytes`).
 
 Sampling
 --------
@@ -96,6 +97,9 @@ SENDER_MASK = (K.AGENTS, "sender_mask")
 NEXT_ACTION = ("next", K.AGENTS, "action")
 #: whether a_{t+1} is known, ``[.., 1]`` bool.
 NEXT_ACTION_VALID = ("next", "action_valid")
+#: storage index of the same swarm's next transition, ``[..]`` int64 (-1: not stored yet, or a
+#: chain break); the links of n-step returns (``n_step``), written by the buffer itself.
+SUCCESSOR = "successor"
 
 _OBS = (K.OBS_BOUNDARY, K.OBS_TARGETS, K.OBS_TARGETS_MASK)
 _GRAPH = (K.NEIGHBOURS, K.RECEIVED_MASK)
@@ -294,6 +298,8 @@ class SwarmReplayBuffer:
         extra_keys: more keys to keep per swarm transition (e.g. ``("agents", "logits")``).
         store_peers: also keep :data:`uavcomm.keys.PEERS` / ``PEERS_MASK`` at t and t+1 (a
             centralised critic's input); the plain-tensor batches then carry them.
+        n_step / gamma: D1's plain-tensor batches (:meth:`sample_action_tensors`) carry n-step
+            returns (see there); ``n_step=1`` is Eq. 17's one-step target.
 
     Attributes:
         storage: the shared ``LazyTensorStorage``.
@@ -317,6 +323,8 @@ class SwarmReplayBuffer:
         seed: int | None = None,
         extra_keys: Sequence[NestedKey] = (),
         store_peers: bool = False,
+        n_step: int = 1,
+        gamma: float = 0.95,
     ) -> None:
         self.n_agents = _check_int("n_agents", n_agents)
         self.capacity = _check_int("capacity", capacity)
@@ -333,6 +341,11 @@ class SwarmReplayBuffer:
         self.device = torch.device(device)
         peers = (*_PEERS, *(("next", *k) for k in _PEERS)) if store_peers else ()
         self.store_peers = bool(store_peers)
+        self.n_step = _check_int("n_step", n_step)
+        if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be a number in [0, 1], got {gamma!r}")
+        self.gamma = float(gamma)
+        self._last_written: torch.Tensor | None = None  # storage index of each env's newest transition
         self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *extra_keys))
         self.max_transitions = self.capacity // self.n_agents
         self.storage = LazyTensorStorage(self.max_transitions, device=self.device)
@@ -394,14 +407,32 @@ class SwarmReplayBuffer:
             )
         return out
 
-    def _write(self, td: TensorDictBase) -> None:
-        """Write ``[*B, T]`` (time last) in chronological order: time-major, then env."""
+    def _write(self, td: TensorDictBase, chain: bool = True) -> None:
+        """Write ``[*B, T]`` (time last) in chronological order: time-major, then env.
+
+        Each transition's :data:`SUCCESSOR` is linked to the storage index of the same env's
+        next transition (within this write, and from the previous write's last step);
+        ``chain=False`` leaves this write's last step unlinked to the next one.
+        """
         nd = td.batch_dims
+        steps = td.shape[-1]
         if nd > 1:
             td = td.permute(nd - 1, *range(nd - 1)).contiguous()
         flat = td.reshape(-1)
-        if flat.numel():
-            self.action_buffer.extend(flat.to(self.device))
+        if not flat.numel():
+            return
+        flat = flat.to(self.device)
+        flat.set(SUCCESSOR, torch.full((flat.numel(),), -1, dtype=torch.int64, device=self.device))
+        index = torch.as_tensor(self.action_buffer.extend(flat), device=self.device).view(steps, -1)
+        succ = self._leaf(SUCCESSOR)
+        if succ is None:  # a storage restored from an older checkpoint: no links, one-step returns
+            return
+        if steps > 1:
+            succ[index[:-1].reshape(-1)] = index[1:].reshape(-1)
+        last = self._last_written
+        if last is not None and last.shape == index[0].shape:
+            succ[last] = index[0]
+        self._last_written = index[-1].clone() if chain else None
 
     def extend(self, td: TensorDictBase, *, time_dim: int | None = None) -> int:
         """Add transitions; returns how many swarm transitions were written to the storage now.
@@ -451,7 +482,7 @@ class SwarmReplayBuffer:
         a = last.get(K.ACTION)
         last.set(NEXT_ACTION, torch.zeros_like(a))
         last.set(NEXT_ACTION_VALID, torch.zeros_like(last.get(("next", "done")), dtype=torch.bool))
-        self._write(last.unsqueeze(-1))
+        self._write(last.unsqueeze(-1), chain=False)
         return last.numel()
 
     def empty(self) -> None:
@@ -459,6 +490,7 @@ class SwarmReplayBuffer:
         self.action_buffer.empty()
         self._pending = None
         self._leaves = None
+        self._last_written = None
 
     # ------------------------------------------------------------------ sampling
     def sample_action(self, batch_size: int | None = None) -> TensorDict:
@@ -537,43 +569,83 @@ class SwarmReplayBuffer:
         return self._leaf(self._comm_sampler.valid_key)[: len(self.storage)].reshape(-1)
 
     def sample_action_tensors(self, batch_size: int | None = None) -> ActionBatch:
-        """D1 as plain tensors: the experiences :meth:`sample_action` would draw from the same state.
+        r"""D1 as plain tensors: the experiences :meth:`sample_action` would draw from the same state.
 
         Only the sampled agent's rows are gathered (one index computation per key, no
         TensorDict); see :class:`~uavcomm.data.batches.ActionBatch`.
+
+        With ``n_step = N > 1`` each row follows its swarm's :data:`SUCCESSOR` links for up to
+        N transitions, stopping at an episode end (``next/done``) or at the newest stored
+        step, and carries the n-step return (beyond the paper, whose Eq. 17 is one-step)
+
+        .. math:: R = \textstyle\sum_{k<M} \gamma^k r_{t+k}, \qquad
+                  y = R + \gamma^M (1 - \mathrm{terminated}_{t+M})\, V^-(o_{t+M}, c_{t+M})
+
+        as ``reward = R``, ``discount = γ^M`` and the observation, received set and
+        terminated flag at t+M in the ``next_*`` fields (M <= N steps actually followed).
+        The replayed rewards come from older policies, uncorrected (as in Rainbow / R2D2).
         """
         b = self.batch_size if batch_size is None else _check_int("batch_size", batch_size)
         n = self.n_agents
         length = len(self.storage)
         index, agent = self._action_sampler.draw(length, b, n, self._gen_action, device=self.device)
         flat = index * n + agent
+        reward = self._rows(("next", *K.REWARD), flat).reshape(b)
+        last, discount = index, None
+        if self.n_step > 1 and self._leaf(SUCCESSOR) is not None:
+            last, reward, discount = self._n_step_chain(index, agent, reward)
+        flat_last = last * n + agent
 
         peers = self._leaf(K.PEERS) is not None
 
-        def obs(prefix: tuple) -> Observation:
+        def obs(prefix: tuple, rows: torch.Tensor) -> Observation:
             keys = _OBS + (_PEERS if peers else ())
-            return Observation(*(self._rows((*prefix, *key), flat) for key in keys))
+            return Observation(*(self._rows((*prefix, *key), rows) for key in keys))
 
-        nb, nb_next = self._rows(K.NEIGHBOURS, flat), self._rows(("next", *K.NEIGHBOURS), flat)
-        mask, mask_next = self._rows(K.RECEIVED_MASK, flat), self._rows(("next", *K.RECEIVED_MASK), flat)
+        nb, nb_next = self._rows(K.NEIGHBOURS, flat), self._rows(("next", *K.NEIGHBOURS), flat_last)
+        mask = self._rows(K.RECEIVED_MASK, flat)
+        mask_next = self._rows(("next", *K.RECEIVED_MASK), flat_last)
         received = self._received(K.MESSAGES, index, nb, mask)
         received_next = None
         if received is not None:
-            received_next = self._received(K.MESSAGE, index, nb_next, mask_next)
+            received_next = self._received(K.MESSAGE, last, nb_next, mask_next)
             if received_next is None:  # msg_dim = 0 envs may omit the action message
                 received_next = torch.zeros_like(received)
-        terminated = self._leaf(("next", "terminated")).index_select(0, index).reshape(b).bool()
+        terminated = self._leaf(("next", "terminated")).index_select(0, last).reshape(b).bool()
         return ActionBatch(
-            obs=obs(()),
+            obs=obs((), flat),
             received_messages=received,
             received_mask=mask if received is not None else None,
             action=self._rows(K.ACTION, flat),
-            reward=self._rows(("next", *K.REWARD), flat).reshape(b),
+            reward=reward,
             terminated=terminated,
-            next_obs=obs(("next",)),
+            next_obs=obs(("next",), flat_last),
             next_received_messages=received_next,
             next_received_mask=mask_next if received is not None else None,
+            discount=discount,
         )
+
+    def _n_step_chain(
+        self, index: torch.Tensor, agent: torch.Tensor, reward: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(last [B], R [B], γ^M [B])`` along the SUCCESSOR links (see :meth:`sample_action_tensors`).
+
+        A loop over the N - 1 further steps (N is small), batched over the B rows.
+        """
+        succ = self._leaf(SUCCESSOR)
+        done = self._leaf(("next", "done")).reshape(-1).bool()
+        n, g = self.n_agents, self.gamma
+        last = index
+        discount = torch.full_like(reward, g)
+        ended = done[last] | (succ[last] < 0)
+        for _ in range(self.n_step - 1):
+            nxt = torch.where(ended, last, succ[last].clamp_min(0))
+            r = self._rows(("next", *K.REWARD), nxt * n + agent).reshape(-1)
+            reward = reward + torch.where(ended, torch.zeros_like(r), discount * r)
+            discount = torch.where(ended, discount, discount * g)
+            last = nxt
+            ended = ended | done[last] | (succ[last] < 0)
+        return last, reward, discount
 
     def sample_comm_tensors(self, batch_size: int | None = None) -> CommBatch:
         """D2 as plain tensors: the swarms and senders :meth:`sample_comm` would draw from the same state."""

@@ -287,8 +287,18 @@ class ActionValueLoss(LazyInKeys, LossModule):
         terminated = get_key(tensordict, next_key(k.terminated), "the terminated flag")
         return self._bootstrap(logits, q_next, reward, terminated)
 
-    def _bootstrap(self, logits: Tensor, q_next: Tensor, reward: Tensor, terminated: Tensor) -> Tensor:
-        """Eq. 17's y from pi_a's logits and Q^- at t+1 (``[*B, n, N_a]``), r and the terminated flag."""
+    def _bootstrap(
+        self,
+        logits: Tensor,
+        q_next: Tensor,
+        reward: Tensor,
+        terminated: Tensor,
+        discount: Tensor | None = None,
+    ) -> Tensor:
+        """Eq. 17's y from pi_a's logits and Q^- at t+1 (``[*B, n, N_a]``), r and the terminated flag.
+
+        ``discount`` (per row) replaces gamma for n-step returns: y = R + γ^M (1 - term) V^-.
+        """
         if self.target == "sample":
             a_next = sample_categorical(logits, self.generator)
             v_next = q_next.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
@@ -301,7 +311,8 @@ class ActionValueLoss(LazyInKeys, LossModule):
         if reward.dim() == v_next.dim() + 1:
             reward = reward.squeeze(-1)
         terminated = _per_agent(terminated.bool(), v_next)
-        return reward + self.gamma * torch.where(terminated, torch.zeros_like(v_next), v_next)
+        gamma = self.gamma if discount is None else discount.reshape(v_next.shape)
+        return reward + gamma * torch.where(terminated, torch.zeros_like(v_next), v_next)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Eq. 17-20 on a batch of agent experiences; see the class docstring for keys and shapes."""
@@ -381,7 +392,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
         with torch.no_grad():
             logits_next = _first(actor(*nxt(actor)))
             q_next = _first(self._target_qvalue_module()(*nxt(critic)))
-            y = self._bootstrap(logits_next, q_next, batch.reward, batch.terminated)
+            y = self._bootstrap(logits_next, q_next, batch.reward, batch.terminated, batch.discount)
         q_all = _first(critic(*root(critic)))
         logits = _first(actor(*root(actor)))
         return self._losses(batch.action, y, q_all, logits)

@@ -35,7 +35,13 @@ RESUME_MAY_DIFFER = (
 
 #: fields added after checkpoints were first written: a checkpoint without one was made with
 #: this value (so an old run resumes while the field is at that value).
-ADDED_FIELDS = {"algorithm.message_norm": "none", "comm_aux_coeff": 0.0}
+ADDED_FIELDS = {
+    "algorithm.message_norm": "none",
+    "comm_aux_coeff": 0.0,
+    "algorithm.critic_peers": False,
+    "env.peers": False,
+    "n_step": 1,
+}
 
 
 def atomic_save(obj: Any, path: str | os.PathLike) -> None:
