@@ -31,10 +31,10 @@ ROOT = Path(__file__).resolve().parents[1]
 TOL = dict(rtol=1e-4, atol=1e-5)
 
 
-def make(algorithm="att_message", steps=30, **kw) -> Learner:
+def make(algorithm="att_message", steps=30, alg_overrides: dict | None = None, **kw) -> Learner:
     """A Learner on a small swarm with a filled replay (paper widths, 6 UAVs on 1 km)."""
     env_cfg = TrackingConfig(n_uavs=6, n_targets=8, map_size=1000.0, max_steps=12)
-    alg = AlgorithmConfig.preset(algorithm)
+    alg = AlgorithmConfig.preset(algorithm, **(alg_overrides or {}))
     env_cfg = TrackingConfig(**{**env_cfg.__dict__, **env_overrides(alg)})
     base = dict(
         env=env_cfg,

@@ -285,6 +285,7 @@ def build_algorithm(
             cfg.activation,
             publish_hidden=cfg.publishes_hidden,
             hidden_bound=cfg.message_bound if cfg.publishes_hidden else "none",
+            received_count=cfg.received_count,
         )
         comm_net = None
         if cfg.has_communicator:
@@ -296,6 +297,7 @@ def build_algorithm(
                 cfg.activation,
                 bound=cfg.message_bound,
                 norm=cfg.message_norm,
+                received_count=cfg.received_count,
             )
         q_net = QNet(
             encoder(target_dim + 1 if cfg.critic_peers else target_dim),  # + the entity type column
@@ -304,6 +306,7 @@ def build_algorithm(
             cfg.critic_hidden_sizes,
             cfg.activation,
             reads_peers=cfg.critic_peers,
+            received_count=cfg.received_count,
         )
     if device is not None:
         for net in (action_net, comm_net, q_net):

@@ -92,6 +92,9 @@ class AlgorithmConfig:
     #: geometry of the neighbours within d_c (uavcomm.keys.PEERS; the env emits it with
     #: env.peers=true, set by uavcomm-train).  The policies pi_a and pi_c never see it.
     critic_peers: bool = False
+    #: append log(1 + number of neighbour messages received) to the aggregate of pi_a, pi_c and Q
+    #: (beyond the paper; not for no_comm): the normalised attention / mean cannot count senders.
+    received_count: bool = False
     #: h of the critic's own GAT; None: gat_dim.
     critic_gat_dim: int | None = None
     #: what the actor does outside a set_interaction_type block: "random" samples a ~ pi_a,
@@ -197,6 +200,10 @@ class AlgorithmConfig:
             raise ValueError(f"algorithm.encoder must be one of {sorted(ENCODERS)}, got {self.encoder!r}")
         if not isinstance(self.critic_peers, bool):
             raise ValueError(f"algorithm.critic_peers must be true or false, got {self.critic_peers!r}")
+        if not isinstance(self.received_count, bool):
+            raise ValueError(f"algorithm.received_count must be true or false, got {self.received_count!r}")
+        if self.received_count and self.name == "no_comm":
+            raise ValueError("algorithm.received_count=true needs messages: not valid for no_comm")
         if self.critic_peers and self.encoder != "deepset":
             raise ValueError(
                 "algorithm.critic_peers=true needs algorithm.encoder='deepset' (the critic encodes the "

@@ -67,6 +67,11 @@ class AgentNet(nn.Module):
         hidden_sizes: trunk widths after the concatenation of code and aggregate.
         out_dim: width of the output layer.
         activation: trunk activation.
+        received_count: append ``log(1 + |received neighbour messages|)`` to the aggregate
+            (beyond the paper; ``AlgorithmConfig.received_count``).  The attention of Eq. 13-14
+            and the mean of Eq. 25 are normalised, so neither tells one neighbour from several;
+            the count is part of what a UAV receives (decentralised), and the repeated-
+            observation penalty of Eq. 7 grows with the number of UAVs around.
     """
 
     def __init__(
@@ -76,13 +81,30 @@ class AgentNet(nn.Module):
         hidden_sizes: Sequence[int],
         out_dim: int,
         activation: str = "relu",
+        received_count: bool = False,
     ) -> None:
         super().__init__()
         self.encoder = encoder
         self.aggregator = aggregator
-        agg_dim = aggregator.out_dim if aggregator is not None else 0
+        if received_count and aggregator is None:
+            raise ValueError("received_count needs an aggregator (there are no messages without one)")
+        self.received_count = bool(received_count)
+        agg_dim = aggregator.out_dim + int(self.received_count) if aggregator is not None else 0
         self.trunk = _Trunk(encoder.out_dim, agg_dim, hidden_sizes, activation)
         self.out = nn.Linear(self.trunk.out_dim, out_dim)
+
+    def _with_count(
+        self, agg: Tensor, received_mask: Tensor, rows: tuple[Tensor, ...] | None = None
+    ) -> Tensor:
+        """``agg [..., h]`` -> ``[..., h + 1]`` with log(1 + neighbour slots received) when enabled."""
+        if not self.received_count:
+            return agg
+        count = torch.log1p(received_mask[..., 1:].sum(-1).to(agg.dtype))  # [*B, n]
+        if rows is not None:
+            count = count[rows[:-1]]  # [R]
+        while count.dim() < agg.dim() - 1:  # slot variants [*B, n, K, h]
+            count = count.unsqueeze(-1)
+        return torch.cat([agg, count.unsqueeze(-1).expand(*agg.shape[:-1], 1)], -1)
 
     @property
     def uses_messages(self) -> bool:
@@ -101,7 +123,7 @@ class AgentNet(nn.Module):
             return None
         if messages is None or received_mask is None:
             raise ValueError(f"{type(self).__name__} aggregates messages: pass messages and received_mask")
-        return self.aggregator(messages, received_mask, neighbours)
+        return self._with_count(self.aggregator(messages, received_mask, neighbours), received_mask)
 
     def hidden(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
         """Last hidden layer h of the trunk: ``-> [..., hidden_sizes[-1]]``."""
@@ -133,7 +155,8 @@ class AgentNet(nn.Module):
         """``[*B, n, K, h]``: the aggregate with only slot k's message replaced (see gat.py)."""
         if self.aggregator is None:
             raise ValueError(f"{type(self).__name__} has no aggregator: no slot variants")
-        return self.aggregator.forward_slot_variants(messages, new_messages, received_mask, neighbours)
+        agg = self.aggregator.forward_slot_variants(messages, new_messages, received_mask, neighbours)
+        return self._with_count(agg, received_mask)
 
     def row_variant_aggregates(
         self,
@@ -146,7 +169,8 @@ class AgentNet(nn.Module):
         """``slot_variant_aggregates(...)[rows]`` for the given (receiver, slot) pairs only: ``[R, h]``."""
         if self.aggregator is None:
             raise ValueError(f"{type(self).__name__} has no aggregator: no slot variants")
-        return self.aggregator.forward_row_variants(messages, new_messages, received_mask, neighbours, rows)
+        agg = self.aggregator.forward_row_variants(messages, new_messages, received_mask, neighbours, rows)
+        return self._with_count(agg, received_mask, rows)
 
     def forward_slot_variants(
         self,
@@ -186,8 +210,9 @@ class ActionNet(AgentNet):
         activation: str = "relu",
         publish_hidden: bool = False,
         hidden_bound: str = "none",
+        received_count: bool = False,
     ) -> None:
-        super().__init__(encoder, aggregator, hidden_sizes, n_actions, activation)
+        super().__init__(encoder, aggregator, hidden_sizes, n_actions, activation, received_count)
         if hidden_bound not in MESSAGE_BOUNDS:
             raise ValueError(f"hidden_bound must be one of {MESSAGE_BOUNDS}, got {hidden_bound!r}")
         self.n_actions = int(n_actions)
@@ -244,12 +269,13 @@ class CommNet(AgentNet):
         activation: str = "relu",
         bound: str = "tanh",
         norm: str = "none",
+        received_count: bool = False,
     ) -> None:
         if bound not in MESSAGE_BOUNDS:
             raise ValueError(f"message bound must be one of {MESSAGE_BOUNDS}, got {bound!r}")
         if norm not in MESSAGE_NORMS:
             raise ValueError(f"message norm must be one of {MESSAGE_NORMS}, got {norm!r}")
-        super().__init__(encoder, aggregator, hidden_sizes, msg_dim, activation)
+        super().__init__(encoder, aggregator, hidden_sizes, msg_dim, activation, received_count)
         self.msg_dim = int(msg_dim)
         self.bound = bound
         self.norm = nn.LayerNorm(self.msg_dim, elementwise_affine=False) if norm == "layernorm" else None
@@ -277,8 +303,9 @@ class QNet(AgentNet):
         hidden_sizes: Sequence[int] = (128, 128),
         activation: str = "relu",
         reads_peers: bool = False,
+        received_count: bool = False,
     ) -> None:
-        super().__init__(encoder, aggregator, hidden_sizes, n_actions, activation)
+        super().__init__(encoder, aggregator, hidden_sizes, n_actions, activation, received_count)
         self.n_actions = int(n_actions)
         #: a centralised critic (``AlgorithmConfig.critic_peers``): its observation input is
         #: :func:`uavcomm.modules.encoders.critic_view` (o_T and the privileged peers as one typed

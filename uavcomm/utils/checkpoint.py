@@ -39,6 +39,7 @@ ADDED_FIELDS = {
     "algorithm.message_norm": "none",
     "comm_aux_coeff": 0.0,
     "algorithm.critic_peers": False,
+    "algorithm.received_count": False,
     "env.peers": False,
     "n_step": 1,
 }
