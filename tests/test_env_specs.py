@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import pathlib
-
 import pytest
 import torch
 import yaml
@@ -13,9 +11,10 @@ from torchrl.envs import StepCounter, TransformedEnv
 from torchrl.envs.utils import RandomPolicy, check_env_specs
 
 from uavcomm import keys as K
+from uavcomm.conf import group_dir
 from uavcomm.envs import MultiTargetTrackingEnv
 
-CONF_ENV = pathlib.Path(__file__).resolve().parents[1] / "conf" / "env"
+CONF_ENV = group_dir("env")
 
 
 @pytest.mark.parametrize(

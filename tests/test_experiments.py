@@ -315,7 +315,7 @@ def test_cli_rejects_typos_at_start():
 
     import uavcomm.evaluate as ev
 
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=ev.CONF_DIR, version_base="1.3"):
         cfg = compose("eval", overrides=["experiment=comm_failure", "episodes=3"])
         ec = ev.to_eval_config(cfg)
         assert ec.experiment_name == "comm_failure" and ec.episodes == 3

@@ -15,6 +15,7 @@ from tensordict import TensorDict
 from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
+from uavcomm.conf import group_dir
 from uavcomm.modules import (
     ACTION_LOG_PROB,
     ACTION_LOGITS,
@@ -541,7 +542,7 @@ def test_to_device_round_trip():
 # --------------------------------------------------------------------------- configs
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_yaml_configs_equal_presets_and_build(name):
-    data = yaml.safe_load((ROOT / "conf" / "algorithm" / f"{name}.yaml").read_text())
+    data = yaml.safe_load((group_dir("algorithm") / f"{name}.yaml").read_text())
     assert data["name"] == name
     cfg = AlgorithmConfig.from_any(data)
     assert cfg.resolved() == AlgorithmConfig.preset(name).resolved()
@@ -618,7 +619,7 @@ def test_algorithm_config_is_a_structured_config_schema():
 
     schema = OmegaConf.structured(AlgorithmConfig)
     for name in ALGORITHMS:
-        data = yaml.safe_load((ROOT / "conf" / "algorithm" / f"{name}.yaml").read_text())
+        data = yaml.safe_load((group_dir("algorithm") / f"{name}.yaml").read_text())
         merged = OmegaConf.merge(schema, data)
         assert AlgorithmConfig.from_any(merged).resolved() == AlgorithmConfig.preset(name).resolved()
     with pytest.raises(ValidationError):

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from uavcomm.conf import group_dir
 from uavcomm.config import LoggerConfig, TrainConfig
 from uavcomm.envs import TrackingConfig
 from uavcomm.learner import Learner, NonFiniteLossError
@@ -299,7 +300,7 @@ def test_entropy_schedule_is_linear_then_constant(tmp_path):
 
 
 TRAIN_PRESETS = sorted(  # conf/experiment also holds the uavcomm-eval experiments (they set experiment_name)
-    p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml") if "experiment_name:" not in p.read_text()
+    p.stem for p in (group_dir("experiment")).glob("*.yaml") if "experiment_name:" not in p.read_text()
 )
 
 

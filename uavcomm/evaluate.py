@@ -1,6 +1,6 @@
-"""``uavcomm-eval``: the section-6 experiments from the command line (Hydra, ``conf/eval.yaml``).
+"""``uavcomm-eval``: the section-6 experiments from the command line (Hydra, ``uavcomm/conf/eval.yaml``).
 
-Pick the experiment with the ``experiment`` group (``conf/experiment/<name>.yaml``,
+Pick the experiment with the ``experiment`` group (``uavcomm/conf/experiment/<name>.yaml``,
 ``# @package _global_`` presets that set ``experiment_name``); every field of
 :class:`EvalConfig` can be overridden.  The schema is registered in Hydra's
 ConfigStore as ``eval_schema``, so a misspelt key or a wrongly typed value
@@ -34,6 +34,7 @@ import torch
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
+from uavcomm.conf import CONF_DIR, CONFIG_PATH  # noqa: F401  (CONF_DIR: for initialize_config_dir)
 from uavcomm.experiments import EXPERIMENTS, FAILURE_KINDS, P_GRID, TABLE3_SCENARIOS, EvalSettings
 
 __all__ = [
@@ -53,7 +54,7 @@ __all__ = [
 class ScalabilityConfig:
     """Table 3 (section 6.4)."""
 
-    #: ``conf/env`` scenario names (default: the eight of Table 3).
+    #: ``uavcomm/conf/env`` scenario names (default: the eight of Table 3).
     scenarios: list[str] = field(default_factory=lambda: list(TABLE3_SCENARIOS))
 
 
@@ -259,12 +260,7 @@ def run_experiment(
 register_configs()
 
 
-#: ``conf/`` of the repository, as an absolute path: a relative ``config_path`` would be read as the
-#: package ``pkg://conf`` when the console script imports this module, which only resolves from the repo root.
-CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
-
-
-@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="eval")
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="eval")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point (console script ``uavcomm-eval``)."""
     from hydra.core.hydra_config import HydraConfig

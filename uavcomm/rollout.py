@@ -9,19 +9,20 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 import torch
 import yaml
 
 from uavcomm import keys as K
+from uavcomm.conf import group_dir
 from uavcomm.envs import MultiTargetTrackingEnv
 
-CONF_ENV = Path(__file__).resolve().parent.parent / "conf" / "env"
+#: the scenarios (``uavcomm/conf/env/*.yaml``, shipped in the package)
+CONF_ENV = group_dir("env")
 
 
 def load_scenario(name: str) -> dict:
-    """Fields of ``conf/env/<name>.yaml``."""
+    """Fields of ``uavcomm/conf/env/<name>.yaml``."""
     path = CONF_ENV / f"{name}.yaml"
     if not path.is_file():
         known = sorted(p.stem for p in CONF_ENV.glob("*.yaml"))
@@ -51,7 +52,7 @@ def random_rollout(env: MultiTargetTrackingEnv, episodes: int, seed: int) -> dic
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m uavcomm.rollout", description=__doc__)
-    p.add_argument("--env", default="paper", help="scenario name in conf/env/")
+    p.add_argument("--env", default="paper", help="scenario name in uavcomm/conf/env/")
     p.add_argument("--episodes", type=int, default=16)
     p.add_argument("--num-envs", type=int, default=16)
     p.add_argument("--seed", type=int, default=0)

@@ -43,6 +43,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from uavcomm.conf import CONF_DIR, CONFIG_PATH  # noqa: F401  (CONF_DIR: for initialize_config_dir)
 from uavcomm.config import TrainConfig, register_configs
 from uavcomm.diagnostics import MessageStats, channel_gap, message_warning
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
@@ -262,11 +263,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
 register_configs()
 
 
-#: absolute, so the console script works from any directory (a relative path is read as a package path)
-CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
-
-
-@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
 def main(cfg: DictConfig) -> float:
     """Hydra entry point (console script ``uavcomm-train``)."""
     tc = to_train_config(cfg)

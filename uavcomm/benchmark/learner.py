@@ -43,7 +43,7 @@ import torch
 
 PARTS = ("sample", "eq17_20", "eq22", "optim", "other")
 
-#: the README main job's learner settings (conf/experiment/quickstart.yaml)
+#: the README main job's learner settings (uavcomm/conf/experiment/quickstart.yaml)
 QUICKSTART = {
     "batch_size": 512,
     "comm_batch_size": 128,

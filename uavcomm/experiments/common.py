@@ -156,7 +156,7 @@ def chunk_seed(seed: int, chunk: int) -> int:
 
 
 def scenario_config(name_or_fields: str | Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
-    """``(name, env fields)`` of a scenario: a ``conf/env`` name or a field dict (optional 'name')."""
+    """``(name, env fields)`` of a scenario: a ``uavcomm/conf/env`` name or a field dict (optional 'name')."""
     if isinstance(name_or_fields, str):
         return name_or_fields, load_scenario(name_or_fields)
     fields = dict(name_or_fields)
@@ -294,7 +294,7 @@ class ScenarioRunner:
 
     Args:
         policy: a :class:`LoadedPolicy`.
-        env_fields: scenario fields (``conf/env/<name>.yaml``); ``max_steps`` is set from ``settings``.
+        env_fields: scenario fields (``uavcomm/conf/env/<name>.yaml``); ``max_steps`` comes from ``settings``.
         settings: :class:`EvalSettings`.
         message_layout: passed to :meth:`LoadedPolicy.make_policy` (None: from the env).
         materialize_received: build the envs with the received set (needed for message error).

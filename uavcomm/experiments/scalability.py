@@ -131,7 +131,7 @@ def run_scalability(
     Args:
         policies: policy specs (see :func:`uavcomm.policies.load_policy`) or loaded policies.
         out_dir: output directory (created).
-        scenarios: ``conf/env`` names (default: the eight Table 3 scenarios) or field dicts.
+        scenarios: ``uavcomm/conf/env`` names (default: the eight Table 3 scenarios) or field dicts.
         settings: episodes, steps, seed, device, memory budget, progress.
         base_dir: directory relative policy paths are taken from.
 

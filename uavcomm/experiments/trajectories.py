@@ -52,7 +52,7 @@ def run_trajectories(
     Args:
         policies: policy specs or loaded policies.
         out_dir: output directory.
-        scenario: ``conf/env`` name or field dict (default: the training scenario).
+        scenario: ``uavcomm/conf/env`` name or field dict (default: the training scenario).
         max_steps: episode length.
         seed: env seed (the same for every policy).
         deterministic: argmax actions.
