@@ -264,3 +264,24 @@ def test_step_before_reset_raises():
     env = MultiTargetTrackingEnv(n_uavs=2, n_targets=2, msg_dim=0, seed=0)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(_td(env, torch.zeros(2, dtype=torch.long)))
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")], ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize("batch_size", [(), (2,)])
+def test_non_finite_message_is_refused_before_any_state_change(batch_size, bad):
+    """A NaN/inf message is a ValueError naming the key (issue 11); the world does not move."""
+    env = _env(msg_dim=5, batch_size=batch_size)
+    a = torch.zeros(*batch_size, 4, dtype=torch.long)
+    msg = torch.zeros(*batch_size, 4, 5)
+    msg.view(-1)[7] = bad
+    before = {k: v.clone() for k, v in env._state.items()}
+    with pytest.raises(ValueError, match=r"\('agents', 'message'\) must be finite"):
+        env.step(_td(env, a, msg))
+    for k, v in env._state.items():
+        assert torch.equal(v, before[k]), k
+    env.step(_td(env, a, torch.zeros(*batch_size, 4, 5)))  # a finite message still steps
+
+
+def test_non_finite_message_accepted_without_validation():
+    env = _env(msg_dim=5, validate_actions=False)  # the check lives under validate_actions
+    env.step(_td(env, torch.zeros(4, dtype=torch.long), torch.full((4, 5), float("nan"))))

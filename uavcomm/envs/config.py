@@ -77,7 +77,7 @@ class TrackingConfig:
     #: neighbour search: "auto", "dense" (all pairs, small swarms) or "grid"
     #: (uniform cell grid, O(n) memory, large swarms).
     neighbour_search: str = "auto"
-    #: check every action for range and shape at every step.
+    #: check every action (range, shape) and message (shape, finite: no NaN/inf) at every step.
     validate_actions: bool = True
 
     def validate(self) -> TrackingConfig:
