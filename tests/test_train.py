@@ -82,10 +82,21 @@ def test_smoke_training_each_algorithm(tmp_path, algorithm):
     assert fresh.updates == summary["updates"]
 
 
-def test_resume_after_kill_has_no_lost_or_duplicated_rows(tmp_path):
+def test_resume_after_kill_has_no_lost_or_duplicated_rows(tmp_path, monkeypatch):
     full, part = tmp_path / "full", tmp_path / "part"
     train(tiny(episodes=4), full)
-    train(tiny(episodes=2), part)
+    original = Learner.update
+
+    def update(self):
+        out = original(self)
+        if self.updates > 20:  # in the second episode batch, after the checkpoint of episode 2
+            raise KeyboardInterrupt  # the run dies (a finished run would have removed its replay)
+        return out
+
+    monkeypatch.setattr(Learner, "update", update)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny(episodes=4), part)
+    monkeypatch.setattr(Learner, "update", original)
     with open(part / "metrics.csv", "a") as f:  # a row logged after the checkpoint, then kill -9 mid-row
         f.write("0.1,0.2,0.3\n")
     train(tiny(episodes=4, resume=str(part)), part)

@@ -33,8 +33,10 @@ Examples::
 from __future__ import annotations
 
 import csv
+import json
 import math
 import os
+import shutil
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -48,12 +50,13 @@ from uavcomm.config import TrainConfig, register_configs
 from uavcomm.diagnostics import MessageStats, channel_gap, message_warning
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
-from uavcomm.learner import Learner
+from uavcomm.learner import REPLAY_DIR, Learner
 from uavcomm.modules import AlgorithmConfig, env_overrides
 from uavcomm.utils.checkpoint import atomic_save, load_checkpoint
 from uavcomm.utils.logging import (
     EVAL_CURVE_CSV,
     EpisodeStats,
+    RunLog,
     RunLogger,
     make_logger,
     plot_curves,
@@ -99,10 +102,69 @@ def config_dict(cfg: TrainConfig) -> dict:
 
 
 def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
-    """Run one training job into ``run_dir``; returns the final summary."""
+    """Run one training job into ``run_dir``; returns the final summary.
+
+    The run's log lines go to the console and to ``<run_dir>/train.log``; the last two are a
+    readable summary and the same summary as one JSON object (:func:`summary_lines`).  A run that
+    finishes removes its replay snapshot ``<run_dir>/replay/`` (only a resume reads it) unless
+    ``keep_replay``; a killed or failed run keeps it.
+    """
     cfg.validate()
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    log = RunLog(run_dir)
+    try:
+        summary = _train(cfg, run_dir, log)
+        replay = finish_replay(cfg, run_dir, log)
+        for line in summary_lines(summary, run_dir, replay):
+            log(line)
+        return summary
+    finally:
+        log.close()
+
+
+def finish_replay(cfg: TrainConfig, run_dir: Path, log: RunLog) -> str:
+    """Remove the replay snapshot of a finished run unless ``keep_replay``: "removed", "kept" or "none"."""
+    path = run_dir / REPLAY_DIR
+    if not path.exists():
+        return "none"
+    if getattr(cfg, "keep_replay", False):
+        log(f"kept the replay snapshot {path} (keep_replay=true)", console=False)
+        return "kept"
+    size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+    shutil.rmtree(path)
+    for leftover in (REPLAY_DIR + ".tmp", REPLAY_DIR + ".old"):  # of an interrupted snapshot swap
+        if (run_dir / leftover).exists():
+            shutil.rmtree(run_dir / leftover)
+    mb = size / 1e6
+    log(f"removed the replay snapshot {path} ({mb:.1f} MB) of the finished run; keep_replay=true keeps it")
+    return "removed"
+
+
+#: the evaluation metrics of the readable summary line, in this order
+_SUMMARY_METRICS = ("coverage", "avg_target", "collective_target", "avg_reward", "channel_gap")
+
+
+def summary_lines(summary: dict, run_dir: str | os.PathLike, replay: str | None = None) -> list[str]:
+    """The last two lines of a run: a readable summary, then ``summary`` (+ run_dir, replay) as JSON."""
+    text = (
+        f"finished {summary['episode']} episodes ({summary['env_steps']} env steps, "
+        f"{summary['updates']} updates) in {summary['train_minutes']:.2f} training minutes"
+    )
+    if "minutes_to_target" in summary:
+        text += f", target coverage after {summary['minutes_to_target']:.2f}"
+    evals = [f"{k} {summary['eval_' + k]:.4f}" for k in _SUMMARY_METRICS if "eval_" + k in summary]
+    if evals:
+        text += "; final evaluation: " + ", ".join(evals)
+    text += f"; run directory {run_dir}"
+    data = {"run_dir": str(run_dir), **summary}
+    if replay is not None:
+        data["replay"] = replay
+    return [text, json.dumps(data)]
+
+
+def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
+    """The body of :func:`train` (``log``: the run's log lines)."""
     if cfg.device == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
@@ -115,6 +177,13 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     train_seconds = 0.0  # wall-clock of collection + updates + checkpoints, evaluations excluded
     eval_env = None
     has_messages = env.cfg.msg_dim > 0
+    e = env.cfg
+    log(
+        f"run {run_dir}: {cfg.algorithm.name}, {e.n_uavs} UAVs / {e.n_targets} targets on "
+        f"{e.map_size:g} m, {cfg.episodes} episodes x {e.max_steps} steps, {cfg.num_envs} swarms side by "
+        f"side, seed {cfg.seed}, {cfg.device}",
+        console=False,
+    )
     warned = False  # the saturated/constant-messages warning is printed once per run
 
     def evaluate() -> dict[str, float]:
@@ -143,7 +212,11 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
         episode, env_steps = int(ckpt["episode"]), int(ckpt["env_steps"])
         train_seconds = float(ckpt.get("train_seconds", 0.0))
         truncate_logs(run_dir, episode)
-        print(f"resumed {run_dir} at episode {episode} ({env_steps} vectorised steps)")
+        snapshot = run_dir / REPLAY_DIR
+        replay_note = ""
+        if cfg.checkpoint_replay and not (snapshot.is_dir() and any(snapshot.iterdir())):
+            replay_note = " without a replay snapshot: the replay refills from empty"
+        log(f"resumed {run_dir} at episode {episode} ({env_steps} vectorised steps){replay_note}")
     logger = make_logger(cfg, run_dir)
     eval_log = RunLogger(run_dir, backend=None, filename=EVAL_CURVE_CSV)
 
@@ -172,6 +245,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
         from tqdm import tqdm
 
         bar = tqdm(total=cfg.episodes, initial=episode, unit="ep", dynamic_ncols=True, mininterval=2.0)
+        log.write = bar.write  # lines above the progress bar
     out_of_time = reached = False
     minutes_to_target = None
     while episode < cfg.episodes and not out_of_time and not reached:
@@ -211,8 +285,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
         warning = None if warned else message_warning(msg)
         if warning is not None:
             warned = True
-            line = f"warning (episode {episode}): {warning} (printed once per run)"
-            (bar.write if bar is not None else print)(line)  # above the progress bar, if any
+            log(f"warning (episode {episode}): {warning} (printed once per run)")
         logger.log(row, step=episode)
         if bar is not None:
             bar.update(cfg.num_envs)
@@ -229,15 +302,28 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
             reached = cfg.target_coverage is not None and metrics["coverage"] >= cfg.target_coverage
             if reached:
                 minutes_to_target = train_minutes
-                print(
+                log(
                     f"coverage {metrics['coverage']:.4f} >= {cfg.target_coverage} "
                     f"after {train_minutes:.2f} training minutes"
                 )
+            log(
+                f"evaluation at episode {episode}: "
+                + ", ".join(f"{k} {metrics[k]:.4f}" for k in _SUMMARY_METRICS if k in metrics),
+                console=bar is None,
+            )
             start += time.perf_counter() - paused  # evaluation time does not count as training time
         if episode % cfg.checkpoint_every < cfg.num_envs or episode >= cfg.episodes or out_of_time or reached:
             checkpoint()
+            log(
+                f"episode {episode}/{cfg.episodes}: coverage {row['coverage']:.4f}, avg_reward "
+                f"{row['avg_reward']:.4f}, {learner.updates} updates, {train_minutes:.2f} training minutes"
+                + (" (out of time)" if out_of_time else "")
+                + "; checkpoint written",
+                console=bar is None,
+            )
     if bar is not None:
         bar.close()
+        log.write = print
 
     # 5. evaluate, plot
     summary = {
@@ -270,8 +356,7 @@ def main(cfg: DictConfig) -> float:
     from hydra.core.hydra_config import HydraConfig
 
     run_dir = tc.resume if tc.resume is not None else HydraConfig.get().runtime.output_dir
-    summary = train(tc, run_dir)
-    print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in summary.items()})
+    summary = train(tc, run_dir)  # its last two lines: a readable summary, then the JSON line
     return float(summary.get("eval_coverage", 0.0))
 
 

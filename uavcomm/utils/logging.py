@@ -5,12 +5,16 @@ curves and the experiments read) and the same scalars through a
 ``torchrl.record.loggers`` logger (CSV by default, TensorBoard or offline
 wandb on request).  On resume both are cut back to the checkpointed episode,
 so a run killed with ``kill -9`` and resumed has every row exactly once.
+The run's log lines (start, resume, warnings, checkpoints, evaluations, the
+final summary) go to the console and to ``<run>/train.log`` (:class:`RunLog`).
 """
 
 from __future__ import annotations
 
 import csv
 import os
+import sys
+import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -21,6 +25,8 @@ from tensordict import TensorDictBase
 from uavcomm import keys as K
 
 METRICS_CSV = "metrics.csv"
+#: the run's log lines (start, resume, warnings, checkpoints, evaluations, the summary)
+TRAIN_LOG = "train.log"
 #: periodic deterministic evaluations during training (``eval_every``), one row each
 EVAL_CURVE_CSV = "eval_curve.csv"
 _TERMS = {
@@ -86,9 +92,51 @@ class RunLogger:
                     self.backend.log_scalar(k, float(v), step=step)
 
     def close(self) -> None:
+        """Finish the backend's run (wandb) or flush and close its writer (TensorBoard)."""
         exp = getattr(self.backend, "experiment", None)
-        if exp is not None and hasattr(exp, "finish"):
+        if exp is None:
+            return
+        if hasattr(exp, "finish"):
             exp.finish()
+        elif hasattr(exp, "close"):
+            exp.close()
+
+
+class RunLog:
+    """The run's log lines: printed to the console and appended, timestamped, to ``<run>/train.log``.
+
+    ``write`` (``print`` by default; a progress bar's ``write`` while one is shown) prints a line.
+    When the process's stdout already is ``<run>/train.log`` (``uavcomm-train ... > <run>/train.log``)
+    the lines reach the file through stdout, and are not written a second time.
+    """
+
+    def __init__(self, run_dir: str | os.PathLike, filename: str = TRAIN_LOG) -> None:
+        self.path = Path(run_dir) / filename
+        self.write = print
+        self._file = None if _is_stdout(self.path) else open(self.path, "a", encoding="utf-8")  # noqa: SIM115
+
+    def __call__(self, line: str, console: bool = True) -> None:
+        """Log ``line`` (to the console too unless ``console=False``)."""
+        if console:
+            self.write(line)
+        if self._file is not None:
+            stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+            self._file.write(f"[{stamp}] {line}\n")
+            self._file.flush()
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+def _is_stdout(path: Path) -> bool:
+    """Whether the process's stdout is the file ``path``."""
+    try:
+        out, own = os.fstat(sys.stdout.fileno()), os.stat(path)
+    except (OSError, AttributeError, ValueError):  # no such file yet, or stdout is not a real file
+        return False
+    return (out.st_dev, out.st_ino) == (own.st_dev, own.st_ino)
 
 
 def make_logger(cfg: Any, run_dir: Path) -> RunLogger:

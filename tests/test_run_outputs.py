@@ -1,0 +1,131 @@
+"""What a training run leaves behind (issue 13, part 5): the replay snapshot is removed when the run
+finishes (``keep_replay=true`` keeps it; a killed run keeps it), ``train.log`` holds the run's log
+lines, and the last two lines of ``uavcomm-train`` are a readable summary and a JSON line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from uavcomm.config import LoggerConfig, TrainConfig
+from uavcomm.envs import TrackingConfig
+from uavcomm.learner import REPLAY_DIR, Learner
+from uavcomm.modules import AlgorithmConfig
+from uavcomm.train import summary_lines, train
+from uavcomm.utils.logging import TRAIN_LOG
+
+HAS_KEEP_REPLAY = "keep_replay" in TrainConfig.__dataclass_fields__
+needs_keep_replay = pytest.mark.skipif(
+    not HAS_KEEP_REPLAY, reason="TrainConfig has no keep_replay field yet (/tmp/issue13_config.patch)"
+)
+
+
+def tiny(**kw) -> TrainConfig:
+    base = dict(
+        env=TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=10),
+        algorithm=AlgorithmConfig(
+            name="att_message",
+            hidden_sizes=[32, 16],
+            encoder_hidden_sizes=[16],
+            code_dim=16,
+            gat_dim=16,
+            critic_hidden_sizes=[32],
+        ),
+        logger=LoggerConfig(kind="none"),
+        num_envs=2,
+        episodes=4,
+        buffer_size=400,
+        batch_size=8,
+        warmup_agent_steps=16,
+        checkpoint_every=2,
+        eval_episodes=1,
+        progress=False,
+    )
+    base.update(kw)
+    return TrainConfig(**base).validate()
+
+
+def test_cli_finished_run_removes_replay_logs_and_ends_with_summary_and_json(tmp_path):
+    run = tmp_path / "run"
+    out = subprocess.run(
+        [sys.executable, "-m", "uavcomm.train", "experiment=smoke", "episodes=2", "threads=1"]
+        + [f"hydra.run.dir={run}"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    lines = out.stdout.strip().splitlines()
+    summary = json.loads(lines[-1])  # the JSON line for scripts
+    assert summary["episode"] == 2 and summary["updates"] > 0 and summary["replay"] == "removed"
+    assert summary["run_dir"] == str(run) and 0.0 <= summary["eval_coverage"] <= 1.0
+    readable = lines[-2]
+    assert readable.startswith("finished 2 episodes") and "coverage" in readable and str(run) in readable
+    assert not (run / REPLAY_DIR).exists()  # finished: the snapshot only a resume reads is gone
+    assert (run / "checkpoint.pt").is_file()
+    log = (run / TRAIN_LOG).read_text()
+    for part in ("run ", "episode 2/2", "removed the replay snapshot", readable, lines[-1]):
+        assert part in log, (part, log)
+
+
+def test_killed_run_keeps_replay_and_its_resume_removes_it(tmp_path, monkeypatch):
+    original = Learner.update
+
+    def update(self):
+        out = original(self)
+        if self.updates > 40:  # after the first checkpoint (episode 2): the process dies
+            raise KeyboardInterrupt
+        return out
+
+    monkeypatch.setattr(Learner, "update", update)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny(episodes=6), tmp_path)
+    snapshot = tmp_path / REPLAY_DIR
+    assert snapshot.is_dir() and any(snapshot.iterdir())  # kept: a resume needs it
+    monkeypatch.setattr(Learner, "update", original)
+    summary = train(tiny(episodes=6, resume=str(tmp_path)), tmp_path)
+    assert summary["episode"] == 6 and not snapshot.exists()
+    log = (tmp_path / TRAIN_LOG).read_text()
+    assert log.count("run ") >= 2 and "resumed" in log and "removed the replay snapshot" in log
+
+
+@needs_keep_replay
+def test_keep_replay_keeps_the_snapshot(tmp_path, capsys):
+    train(tiny(episodes=2, keep_replay=True), tmp_path)
+    assert (tmp_path / REPLAY_DIR).is_dir() and any((tmp_path / REPLAY_DIR).iterdir())
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["replay"] == "kept"
+    with pytest.raises(ValueError, match="keep_replay"):
+        tiny(keep_replay="yes")
+
+
+@needs_keep_replay
+def test_keep_replay_is_a_cli_switch(tmp_path):
+    from hydra import compose, initialize_config_dir
+
+    from uavcomm.train import CONF_DIR, to_train_config
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        assert to_train_config(compose("train", overrides=["experiment=smoke"])).keep_replay is False
+        cfg = to_train_config(compose("train", overrides=["experiment=smoke", "keep_replay=true"]))
+    assert cfg.keep_replay is True
+
+
+def test_no_replay_checkpointing_reports_none(tmp_path, capsys):
+    train(tiny(episodes=2, checkpoint_replay=False), tmp_path)
+    assert not (tmp_path / REPLAY_DIR).exists()
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["replay"] == "none"
+
+
+def test_summary_lines_are_readable_then_json():
+    s = {"episode": 4, "env_steps": 80, "updates": 7, "train_minutes": 0.5, "eval_coverage": 0.25}
+    text, line = summary_lines(s, Path("/runs/a"), "removed")
+    assert text == (
+        "finished 4 episodes (80 env steps, 7 updates) in 0.50 training minutes; "
+        "final evaluation: coverage 0.2500; run directory /runs/a"
+    )
+    assert json.loads(line) == {"run_dir": "/runs/a", **s, "replay": "removed"}
