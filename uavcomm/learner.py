@@ -17,9 +17,12 @@ stored inputs (section 6.1).
 from __future__ import annotations
 
 import math
+import os
+import re
 import shutil
 from collections.abc import Callable, Iterable
 from contextlib import AbstractContextManager, nullcontext
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -29,13 +32,18 @@ from tensordict.nn import InteractionType, set_interaction_type
 from uavcomm import keys as K
 from uavcomm.config import OPTIMIZER_IMPLS, TrainConfig
 from uavcomm.data import SwarmReplayBuffer
-from uavcomm.data.replay import SENDER_MASK
+from uavcomm.data.replay import SENDER_MASK, SUCCESSOR
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.modules import AlgorithmModules, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
-from uavcomm.utils.checkpoint import atomic_replace_dir
+from uavcomm.utils.checkpoint import fault_point, fsync_dir
 
 REPLAY_DIR = "replay"
+#: the replay part of a checkpoint (``ckpt["replay"]``, see :meth:`Learner.save_replay`)
+REPLAY_FORMAT = "uavcomm-replay-segments-v1"
+#: one replay segment: the swarm transitions of write positions [start, stop)
+SEGMENT_NAME = "seg-{start:012d}-{stop:012d}.pt"
+_SEGMENT_RE = re.compile(r"seg-\d{12}-\d{12}\.pt")
 
 
 def make_adam(params: Iterable[torch.nn.Parameter], lr: float, impl: str = "fused") -> torch.optim.Adam:
@@ -116,6 +124,12 @@ class Learner:
             gamma=cfg.gamma,
         )
         self.updates = 0
+        # replay snapshots (save_replay): write position up to which the replay is on disk, and the
+        # segments of the last snapshot
+        self._saved_upto = 0
+        self._segments: tuple[dict, ...] = ()
+        #: whether the last load_replay rebuilt the replay from a snapshot (None: never loaded)
+        self.replay_restored: bool | None = None
         # optional EMA copy of the policy networks (cfg.policy_ema): evaluated and exported
         self.ema_modules: AlgorithmModules | None = None
         if cfg.policy_ema is not None:
@@ -282,20 +296,34 @@ class Learner:
             },
         }
 
-    def load_state_dict(self, state: dict, run_dir: str | Path | None = None) -> None:
+    def load_state_dict(
+        self,
+        state: dict,
+        run_dir: str | Path | None = None,
+        replay: dict | None = None,
+        source: str = "checkpoint",
+    ) -> None:
+        """Restore :meth:`state_dict`; with ``run_dir`` also the replay (``replay``: the checkpoint's
+        ``"replay"`` entry, see :meth:`save_replay`; ``None``: an older checkpoint's ``replay/``).
+
+        Raises:
+            ValueError: weights or optimiser state that do not fit the networks built from the
+                config, naming ``source`` (the file), the network and the offending entry.
+        """
         m = self.modules
-        m.action_net.load_state_dict(state["action_net"])
+        load = self._load_part
+        load(m.action_net, state["action_net"], "action_net", source)
         if m.comm_net is not None:
-            m.comm_net.load_state_dict(state["comm_net"])
-        m.q_net.load_state_dict(state["q_net"])
-        self.action_loss.load_state_dict(state["action_loss"])
+            load(m.comm_net, state["comm_net"], "comm_net", source)
+        load(m.q_net, state["q_net"], "q_net", source)
+        load(self.action_loss, state["action_loss"], "action_loss", source)
         self.target_updater.load_state_dict(state["target_updater"])
-        self.optim_critic.load_state_dict(state["optim_critic"])
-        self.optim_actor.load_state_dict(state["optim_actor"])
+        load(self.optim_critic, state["optim_critic"], "optim_critic", source)
+        load(self.optim_actor, state["optim_actor"], "optim_actor", source)
         if self.optim_comm is not None:
-            self.optim_comm.load_state_dict(state["optim_comm"])
+            load(self.optim_comm, state["optim_comm"], "optim_comm", source)
         if self.aux_loss is not None:
-            self.aux_loss.load_state_dict(state["message_aux"])
+            load(self.aux_loss, state["message_aux"], "message_aux", source)
         self.replay._gen_action.set_state(state["replay_rng"][0])
         self.replay._gen_comm.set_state(state["replay_rng"][1])
         self.updates = int(state["updates"])
@@ -303,42 +331,205 @@ class Learner:
             ema = state.get("policy_ema") or {}
             if "action_net" not in ema:
                 raise ValueError("policy_ema is set but the checkpoint holds no EMA weights")
-            self.ema_modules.action_net.load_state_dict(ema["action_net"])
+            load(self.ema_modules.action_net, ema["action_net"], "policy_ema.action_net", source)
             if self.ema_modules.comm_net is not None:
-                self.ema_modules.comm_net.load_state_dict(ema["comm_net"])
+                load(self.ema_modules.comm_net, ema["comm_net"], "policy_ema.comm_net", source)
         if run_dir is not None:
-            self.load_replay(run_dir)
+            self.load_replay(run_dir, replay)
 
-    def save_replay(self, run_dir: str | Path) -> None:
-        """Write the replay storage to ``<run>/replay`` atomically (when ``checkpoint_replay``)."""
-        if not self.cfg.checkpoint_replay or not self.replay.storage.initialized:
-            return
+    def _load_part(self, part, state: dict, label: str, source: str) -> None:
+        """``part.load_state_dict(state)``; a mismatch becomes a ValueError naming file, network, entry."""
+        try:
+            part.load_state_dict(state)
+        except (RuntimeError, ValueError, KeyError) as e:
+            lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+            detail = " ".join(lines[1:] if len(lines) > 1 else lines)
+            raise ValueError(
+                f"{source}: the '{label}' state does not fit the network/optimiser built from its config "
+                f"(algorithm {self.cfg.algorithm.name!r}; the weights were written by another version of "
+                f"uavcomm or edited): {detail[:600]}{self._size_hint(str(e))}"
+            ) from e
+
+    def _size_hint(self, error: str) -> str:
+        """Config values equal to the model-side sizes of torch's ``size mismatch`` lines."""
+        sizes = set()
+        for ckpt, model in re.findall(
+            r"shape torch\.Size\(\[([\d, ]*)\]\) from checkpoint, the shape in "
+            r"current model is torch\.Size\(\[([\d, ]*)\]\)",
+            error,
+        ):
+            a = [int(x) for x in ckpt.split(",") if x.strip()]
+            b = [int(x) for x in model.split(",") if x.strip()]
+            sizes |= {y for x, y in zip(a, b, strict=False) if x != y} if len(a) == len(b) else set(b)
+        if not sizes:
+            return ""
+        fields = []
+        for prefix, obj in (
+            ("algorithm", asdict(self.cfg.algorithm.resolved())),
+            ("env", asdict(self.cfg.env)),
+        ):
+            for key, value in obj.items():
+                values = value if isinstance(value, (list, tuple)) else [value]
+                for i, v in enumerate(values):
+                    if isinstance(v, int) and not isinstance(v, bool) and v in sizes:
+                        index = f"[{i}]" if isinstance(value, (list, tuple)) else ""
+                        fields.append(f"{prefix}.{key}{index}={v}")
+        return f" (config fields of that size: {', '.join(fields)})" if fields else ""
+
+    # ------------------------------------------------------------------ replay snapshots
+    def save_replay(self, run_dir: str | Path) -> dict | None:
+        """Write the transitions added since the last snapshot as one new segment; return the manifest.
+
+        ``<run>/replay/seg-<start>-<stop>.pt`` holds the swarm transitions of write positions
+        ``[start, stop)`` (append-only: a checkpoint writes only what was collected since the
+        previous one, never the whole buffer).  The segment is written to a temporary file,
+        fsynced and renamed, but **nothing is committed here**: the returned manifest (the
+        segments the current storage is made of, the write count, the held-back step, the
+        n-step links) goes into ``checkpoint.pt``, whose rename is the commit.  A kill before
+        it leaves an unreferenced segment that the resume deletes (:meth:`prune_replay`).
+        ``None`` when ``checkpoint_replay`` is off.
+        """
+        if not self.cfg.checkpoint_replay:
+            return None
+        rb = self.replay
+        total, length, cap = rb.total_written, len(rb.storage), rb.max_transitions
+        live = total - length  # write positions [live, total) are in the storage
+        segments = [seg for seg in self._segments if seg["stop"] > live]
+        start = max(self._saved_upto, live)
+        folder = Path(run_dir) / REPLAY_DIR
+        folder.mkdir(exist_ok=True)
+        if total > start:
+            rows = rb.storage[torch.arange(start, total, device=rb.device) % cap]
+            name = SEGMENT_NAME.format(start=start, stop=total)
+            path = folder / name
+            tmp = path.with_name(name + ".tmp")
+            with open(tmp, "wb") as f:
+                torch.save(
+                    {"format": REPLAY_FORMAT, "start": start, "stop": total, "data": rows.cpu().to_dict()}, f
+                )
+                f.flush()
+                os.fsync(f.fileno())
+            fault_point("replay_segment_tmp_written")
+            os.replace(tmp, path)
+            fsync_dir(folder)
+            fault_point("replay_segment_renamed")
+            segments.append({"name": name, "start": start, "stop": total, "bytes": path.stat().st_size})
+        self._saved_upto, self._segments = total, tuple(segments)
+        succ = rb._leaf(SUCCESSOR) if rb.storage.initialized else None
+        pending = rb._pending
+        return {
+            "format": REPLAY_FORMAT,
+            "written": total,
+            "length": length,
+            "segments": [dict(seg) for seg in segments],
+            # the n-step links change after a transition is written (its successor arrives later)
+            "successor": None if succ is None else succ[:length].cpu().clone(),
+            "last_written": None if rb._last_written is None else rb._last_written.cpu().clone(),
+            "pending": None if pending is None else pending.clone().cpu().to_dict(),
+            "pending_batch": None if pending is None else list(pending.batch_size),
+        }
+
+    def prune_replay(self, run_dir: str | Path, manifest: dict | None) -> None:
+        """Delete what the committed checkpoint (``manifest``) does not need from ``<run>/replay``.
+
+        Segments it does not name (a killed write's, or ones overwritten since), temporary
+        files and an older checkpoint format's ``storage.pt`` / ``pending.pt`` / ``replay.tmp``
+        / ``replay.old``.  Call it only after the checkpoint naming ``manifest`` is renamed
+        into place (or after loading it).
+        """
         run_dir = Path(run_dir)
-        tmp = run_dir / (REPLAY_DIR + ".tmp")
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir()
-        length = len(self.replay.storage)
-        data = self.replay.storage.get(slice(0, length))
-        writer = self.replay.action_buffer._writer
-        torch.save(
-            {"data": data.to_dict(), "length": length, "cursor": int(writer._cursor)},
-            tmp / "storage.pt",
-        )
-        pending = self.replay._pending
-        if pending is not None:
-            torch.save(pending.to_dict(), tmp / "pending.pt")
-        atomic_replace_dir(tmp, run_dir / REPLAY_DIR)
+        for old in (run_dir / (REPLAY_DIR + ".tmp"), run_dir / (REPLAY_DIR + ".old")):
+            if old.exists():
+                shutil.rmtree(old)
+        folder = run_dir / REPLAY_DIR
+        if manifest is None or not folder.is_dir():
+            return
+        keep = {seg["name"] for seg in manifest["segments"]}
+        for path in folder.iterdir():
+            if path.name not in keep and (
+                path.name.endswith(".tmp")
+                or _SEGMENT_RE.fullmatch(path.name)
+                or path.name in ("storage.pt", "pending.pt")
+            ):
+                path.unlink()
 
-    def load_replay(self, run_dir: str | Path) -> None:
+    def load_replay(self, run_dir: str | Path, manifest: dict | None = None) -> None:
+        """Rebuild the replay from the segments ``manifest`` names (or an older ``replay/storage.pt``).
+
+        Raises:
+            ValueError: a segment the checkpoint names is missing, of another size (torn or
+                foreign) or does not cover the write positions it should.
+        """
+        self.replay_restored = False
+        if not self.cfg.checkpoint_replay:
+            return
+        if manifest is None:
+            return self._load_replay_v0(run_dir)
+        if manifest.get("format") != REPLAY_FORMAT:
+            raise ValueError(
+                f"unknown replay format {manifest.get('format')!r} in the checkpoint of {run_dir}"
+            )
+        rb, dev = self.replay, self.cfg.device
+        rb.empty()
+        total, length = int(manifest["written"]), int(manifest["length"])
+        folder = Path(run_dir) / REPLAY_DIR
+        segments = sorted(manifest["segments"], key=lambda seg: seg["start"])
+        if length and not folder.is_dir():  # removed on purpose (a finished run without keep_replay)
+            return
+        pos = total - length  # next write position to restore
+        rb.action_buffer._writer._cursor = pos % rb.max_transitions
+        for seg in segments:
+            path = folder / seg["name"]
+            if not path.is_file():
+                raise ValueError(f"{path}: replay segment named by the checkpoint is missing")
+            if path.stat().st_size != seg["bytes"]:
+                raise ValueError(
+                    f"{path}: replay segment is {path.stat().st_size} bytes, the checkpoint says "
+                    f"{seg['bytes']} (torn or foreign file)"
+                )
+            if seg["stop"] <= pos:
+                continue
+            if seg["start"] > pos:
+                raise ValueError(f"{path}: replay segments leave write positions [{pos}, {seg['start']}) out")
+            saved = torch.load(path, map_location=dev, weights_only=True)
+            start, stop = int(saved["start"]), int(saved["stop"])
+            if (start, stop) != (seg["start"], seg["stop"]):
+                raise ValueError(f"{path}: holds write positions [{start}, {stop}), not {seg['start']}..")
+            rows = TensorDict(saved["data"], batch_size=[stop - start], device=dev)[pos - start :]
+            del saved
+            rb.action_buffer.extend(rows)  # writes slots pos % capacity onwards, like the original writes
+            pos = stop
+        if pos != total:
+            raise ValueError(
+                f"{folder}: replay segments end at write position {pos}, the checkpoint at {total}"
+            )
+        rb.total_written = total
+        rb._leaves = None
+        if manifest["successor"] is not None and length:
+            rb._leaf(SUCCESSOR)[:length].copy_(manifest["successor"].to(dev))
+        last = manifest["last_written"]
+        rb._last_written = None if last is None else last.to(dev)
+        if manifest["pending"] is not None:
+            rb._pending = TensorDict(manifest["pending"], batch_size=manifest["pending_batch"], device=dev)
+        self._saved_upto, self._segments = total, tuple(dict(seg) for seg in segments)
+        self.replay_restored = True
+
+    def _load_replay_v0(self, run_dir: str | Path) -> None:
+        """A checkpoint written before replay segments: ``replay/storage.pt`` (+ ``pending.pt``)."""
         path = Path(run_dir) / REPLAY_DIR / "storage.pt"
-        if not self.cfg.checkpoint_replay or not path.is_file():
+        if not path.is_file():
             return
         saved = torch.load(path, map_location=self.cfg.device, weights_only=True)
         data = TensorDict(saved["data"], batch_size=[saved["length"]])
         self.replay.empty()
         self.replay.action_buffer.extend(data)
         self.replay.action_buffer._writer._cursor = saved["cursor"]
+        length, cap = int(saved["length"]), self.replay.max_transitions
+        # a write count consistent with the ring: slot w % capacity holds write position w
+        self.replay.total_written = length if length < cap else cap + int(saved["cursor"])
+        self._saved_upto = self.replay.total_written - length  # the next checkpoint writes it all
+        self._segments = ()
+        self.replay_restored = True
         pending = Path(run_dir) / REPLAY_DIR / "pending.pt"
         if pending.is_file():
             p = torch.load(pending, map_location=self.cfg.device, weights_only=True)

@@ -52,7 +52,7 @@ from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
 from uavcomm.learner import REPLAY_DIR, Learner
 from uavcomm.modules import AlgorithmConfig, env_overrides
-from uavcomm.utils.checkpoint import atomic_save, load_checkpoint
+from uavcomm.utils.checkpoint import atomic_save, fault_point, load_checkpoint
 from uavcomm.utils.logging import (
     EVAL_CURVE_CSV,
     EpisodeStats,
@@ -62,6 +62,7 @@ from uavcomm.utils.logging import (
     plot_curves,
     truncate_logs,
 )
+from uavcomm.utils.runlock import RunDirLock
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -111,16 +112,22 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     """
     cfg.validate()
     run_dir = Path(run_dir)
+    if cfg.resume is not None and not (run_dir / CHECKPOINT).is_file():  # creates nothing
+        missing = "" if run_dir.is_dir() else " (no such directory)"
+        raise FileNotFoundError(f"resume={cfg.resume}: no checkpoint at {run_dir / CHECKPOINT}{missing}")
     run_dir.mkdir(parents=True, exist_ok=True)
-    log = RunLog(run_dir)
-    try:
-        summary = _train(cfg, run_dir, log)
-        replay = finish_replay(cfg, run_dir, log)
-        for line in summary_lines(summary, run_dir, replay):
-            log(line)
-        return summary
-    finally:
-        log.close()
+    # one writer per run directory: a second process fails here at once, naming the holder's pid;
+    # the kernel releases the lock when this process ends, kill -9 included
+    with RunDirLock(run_dir):
+        log = RunLog(run_dir)
+        try:
+            summary = _train(cfg, run_dir, log)
+            replay = finish_replay(cfg, run_dir, log)
+            for line in summary_lines(summary, run_dir, replay):
+                log(line)
+            return summary
+        finally:
+            log.close()
 
 
 def finish_replay(cfg: TrainConfig, run_dir: Path, log: RunLog) -> str:
@@ -132,7 +139,11 @@ def finish_replay(cfg: TrainConfig, run_dir: Path, log: RunLog) -> str:
         log(f"kept the replay snapshot {path} (keep_replay=true)", console=False)
         return "kept"
     size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
-    shutil.rmtree(path)
+    gone = run_dir / (REPLAY_DIR + ".old")  # renamed away first: a kill mid-removal leaves no torn replay/
+    if gone.exists():
+        shutil.rmtree(gone)
+    os.replace(path, gone)
+    shutil.rmtree(gone)
     for leftover in (REPLAY_DIR + ".tmp", REPLAY_DIR + ".old"):  # of an interrupted snapshot swap
         if (run_dir / leftover).exists():
             shutil.rmtree(run_dir / leftover)
@@ -205,23 +216,29 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
     ckpt_path = run_dir / CHECKPOINT
     if cfg.resume is not None:
         ckpt = load_checkpoint(ckpt_path, config_dict(cfg))
-        learner.load_state_dict(ckpt["learner"], run_dir)
+        # the replay segments ckpt names; what a killed checkpoint write left behind goes
+        learner.load_state_dict(ckpt["learner"], run_dir, replay=ckpt.get("replay"), source=str(ckpt_path))
+        learner.prune_replay(run_dir, ckpt.get("replay"))
+        ckpt_path.with_name(CHECKPOINT + ".tmp").unlink(missing_ok=True)
         env._rng.set_state(ckpt["env_rng"])
         env._comm_rng.set_state(ckpt["env_comm_rng"])
         torch.set_rng_state(ckpt["torch_rng"])
         episode, env_steps = int(ckpt["episode"]), int(ckpt["env_steps"])
         train_seconds = float(ckpt.get("train_seconds", 0.0))
         truncate_logs(run_dir, episode)
-        snapshot = run_dir / REPLAY_DIR
         replay_note = ""
-        if cfg.checkpoint_replay and not (snapshot.is_dir() and any(snapshot.iterdir())):
+        if cfg.checkpoint_replay and not learner.replay_restored:
             replay_note = " without a replay snapshot: the replay refills from empty"
         log(f"resumed {run_dir} at episode {episode} ({env_steps} vectorised steps){replay_note}")
     logger = make_logger(cfg, run_dir)
     eval_log = RunLogger(run_dir, backend=None, filename=EVAL_CURVE_CSV)
 
     def checkpoint() -> None:
-        learner.save_replay(run_dir)
+        # one commit: the replay segment of the episodes since the last checkpoint is written (and
+        # fsynced) first, then checkpoint.pt, which names it, is renamed into place; only then is
+        # what no checkpoint needs any more deleted.  A kill anywhere leaves the old or the new one.
+        fault_point("checkpoint_start")
+        replay = learner.save_replay(run_dir)
         atomic_save(
             {
                 "format": "uavcomm-checkpoint-v1",
@@ -233,9 +250,12 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
                 "episode": episode,
                 "env_steps": env_steps,
                 "train_seconds": train_seconds + time.perf_counter() - start,
+                "replay": replay,
             },
             ckpt_path,
+            fault="checkpoint",
         )
+        learner.prune_replay(run_dir, replay)
 
     # 3. collect and learn
     per_step_updates = cfg.num_envs * cfg.updates_per_env_step
@@ -287,6 +307,7 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
             warned = True
             log(f"warning (episode {episode}): {warning} (printed once per run)")
         logger.log(row, step=episode)
+        fault_point("episode_logged")
         if bar is not None:
             bar.update(cfg.num_envs)
             bar.set_postfix(coverage=f"{row['coverage']:.3f}", reward=f"{row['avg_reward']:.3f}")

@@ -346,6 +346,9 @@ class SwarmReplayBuffer:
             raise ValueError(f"gamma must be a number in [0, 1], got {gamma!r}")
         self.gamma = float(gamma)
         self._last_written: torch.Tensor | None = None  # storage index of each env's newest transition
+        #: swarm transitions written since the buffer was created or emptied (monotone; the write
+        #: position w of a transition lives in storage slot w % max_transitions)
+        self.total_written = 0
         self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *extra_keys))
         self.max_transitions = self.capacity // self.n_agents
         self.storage = LazyTensorStorage(self.max_transitions, device=self.device)
@@ -424,6 +427,7 @@ class SwarmReplayBuffer:
         flat = flat.to(self.device)
         flat.set(SUCCESSOR, torch.full((flat.numel(),), -1, dtype=torch.int64, device=self.device))
         index = torch.as_tensor(self.action_buffer.extend(flat), device=self.device).view(steps, -1)
+        self.total_written += flat.numel()
         succ = self._leaf(SUCCESSOR)
         if succ is None:  # a storage restored from an older checkpoint: no links, one-step returns
             return
@@ -491,6 +495,7 @@ class SwarmReplayBuffer:
         self._pending = None
         self._leaves = None
         self._last_written = None
+        self.total_written = 0
 
     # ------------------------------------------------------------------ sampling
     def sample_action(self, batch_size: int | None = None) -> TensorDict:

@@ -316,7 +316,11 @@ class MultiTargetTrackingEnv(EnvBase):
             raise ValueError(f"('agents', 'message') must have shape {want_m}, got {tuple(message.shape)}")
         # a NaN/inf message would reach the neighbours and break the next policy call deep inside
         # torch.distributions: refuse it here, before any state changes (one reduction per step)
-        if message is not None and message.dtype.is_floating_point and not bool(torch.isfinite(message).all()):
+        if (
+            message is not None
+            and message.dtype.is_floating_point
+            and not bool(torch.isfinite(message).all())
+        ):
             bad = ~torch.isfinite(message)
             where = tuple(int(i) for i in bad.nonzero()[0])
             raise ValueError(

@@ -1,15 +1,26 @@
 """Atomic checkpoints and the compatibility check on resume.
 
-A checkpoint is written to ``<path>.tmp`` and renamed over ``<path>``
-(``os.replace`` is atomic on POSIX), so a kill -9 at any moment leaves either
-the previous checkpoint or the new one, never a half-written file.  Loading
-uses ``torch.load(weights_only=True)``: only tensors and plain containers.
+A checkpoint is written to ``<path>.tmp``, fsynced and renamed over ``<path>``
+(``os.replace`` is atomic on POSIX; the directory is fsynced after it), so a kill -9 at
+any moment leaves either the previous checkpoint or the new one, never a half-written
+file.  The rename of ``checkpoint.pt`` is the one commit point of a checkpoint: the
+replay segments it depends on are written (and fsynced) before it and named in it (see
+:meth:`uavcomm.learner.Learner.save_replay`).  Loading uses
+``torch.load(weights_only=True)``: only tensors and plain containers.
+
+:func:`fault_point` marks the moments of a checkpoint write (and of the train loop) where
+the fault-injection tests kill the process: ``UAVCOMM_TEST_KILL_AT=<point>[@<k>]`` sends
+SIGKILL to the process itself the ``k``-th time (default 1) ``<point>`` is reached;
+``UAVCOMM_TEST_PAUSE_AT=<point>[@<k>]`` sleeps there ``UAVCOMM_TEST_PAUSE_SECONDS`` (60).
+Unset (always, outside the tests) they cost one dictionary lookup.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import signal
+import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -45,15 +56,59 @@ ADDED_FIELDS = {
 }
 
 
-def atomic_save(obj: Any, path: str | os.PathLike) -> None:
-    """``torch.save`` to a temporary file, fsync, then rename over ``path``."""
+_FAULT_COUNTS: dict[str, int] = {}
+
+
+def fault_point(name: str) -> None:
+    """Test hook: kill (``UAVCOMM_TEST_KILL_AT``) or pause (``UAVCOMM_TEST_PAUSE_AT``) here.
+
+    Both take ``<name>[@<k>]``: act the ``k``-th time (1-based, default 1) this process
+    reaches the point ``name``.
+    """
+    kill, pause = os.environ.get("UAVCOMM_TEST_KILL_AT"), os.environ.get("UAVCOMM_TEST_PAUSE_AT")
+    if not kill and not pause:
+        return
+    count = _FAULT_COUNTS[name] = _FAULT_COUNTS.get(name, 0) + 1
+
+    def hit(spec: str | None) -> bool:
+        if not spec:
+            return False
+        point, _, k = spec.partition("@")
+        return point == name and count == (int(k) if k else 1)
+
+    if hit(pause):
+        time.sleep(float(os.environ.get("UAVCOMM_TEST_PAUSE_SECONDS", "60")))
+    if hit(kill):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def fsync_dir(path: str | os.PathLike) -> None:
+    """Make the entries of directory ``path`` (renames, new files) durable."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_save(obj: Any, path: str | os.PathLike, fault: str | None = None) -> None:
+    """``torch.save`` to a temporary file, fsync, then rename over ``path`` (and fsync its directory).
+
+    ``fault`` names the :func:`fault_point` s ``<fault>_tmp_written`` (the temporary file is
+    complete, not yet renamed) and ``<fault>_renamed``.
+    """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
         torch.save(obj, f)
         f.flush()
         os.fsync(f.fileno())
+    if fault:
+        fault_point(fault + "_tmp_written")
     os.replace(tmp, path)
+    fsync_dir(path.parent)
+    if fault:
+        fault_point(fault + "_renamed")
 
 
 def atomic_replace_dir(src: str | os.PathLike, dst: str | os.PathLike) -> None:
