@@ -285,3 +285,10 @@ def test_non_finite_message_is_refused_before_any_state_change(batch_size, bad):
 def test_non_finite_message_accepted_without_validation():
     env = _env(msg_dim=5, validate_actions=False)  # the check lives under validate_actions
     env.step(_td(env, torch.zeros(4, dtype=torch.long), torch.full((4, 5), float("nan"))))
+
+
+def test_huge_finite_messages_are_accepted():
+    """The check sums the message first; a sum that overflows is re-checked exactly."""
+    env = _env(msg_dim=5)
+    assert not torch.isfinite(torch.full((4, 5), 3e38).sum())
+    env.step(_td(env, torch.zeros(4, dtype=torch.long), torch.full((4, 5), 3e38)))
