@@ -100,6 +100,14 @@ def same(a, b, where: str = "") -> None:
         assert a == b, (where, a, b)
 
 
+def without_run_id(replay):
+    """A replay manifest without the run's random id (segment names hold it)."""
+    if not (isinstance(replay, dict) and "run_id" in replay):
+        return replay
+    segments = [{k: v for k, v in seg.items() if k != "name"} for seg in replay["segments"]]
+    return {**{k: v for k, v in replay.items() if k != "run_id"}, "segments": segments}
+
+
 def assert_identical(run: Path, ref: Path) -> None:
     """``run`` (killed and resumed) ends exactly as ``ref`` (uninterrupted)."""
     for name in ("metrics.csv", "eval_curve.csv", "eval.csv"):
@@ -113,7 +121,7 @@ def assert_identical(run: Path, ref: Path) -> None:
         assert (run / "torchrl" / "scalars" / scalars.name).read_text() == scalars.read_text(), scalars.name
     a, b = load_checkpoint(run / CHECKPOINT), load_checkpoint(ref / CHECKPOINT)
     for key in ("learner", "env_rng", "env_comm_rng", "torch_rng", "episode", "env_steps", "replay"):
-        same(a[key], b[key], key)
+        same(without_run_id(a[key]), without_run_id(b[key]), key)
     leftovers = [p.name for p in run.rglob("*") if p.name.endswith((".tmp", ".old"))]
     assert not leftovers, leftovers
 
@@ -363,3 +371,17 @@ def test_checkpoint_of_the_previous_format_resumes_and_migrates(tmp_path):
     again.load_state_dict(learner.state_dict(), tmp_path, replay=manifest)
     same(again.replay.storage._storage.to_dict(), rb.storage._storage.to_dict(), "storage")
     assert again.replay.action_buffer._writer._cursor == cursor
+
+
+def test_a_fresh_run_never_overwrites_segments_another_checkpoint_names(tmp_path):
+    cfg = tiny()
+    first, second = (Learner(cfg, make_env(cfg)) for _ in range(2))
+    for learner in (first, second):
+        fill(learner, make_env(cfg), 6)
+    kept = first.save_replay(tmp_path)  # committed by first's checkpoint
+    second.save_replay(tmp_path)  # a fresh run in the same directory, killed before its first commit
+    again = Learner(cfg, make_env(cfg))
+    again.load_replay(tmp_path, kept)
+    n = len(first.replay.storage)
+    assert len(again.replay.storage) == n
+    same(again.replay.storage.get(slice(0, n)).to_dict(), first.replay.storage.get(slice(0, n)).to_dict(), "")

@@ -41,9 +41,11 @@ from uavcomm.utils.checkpoint import fault_point, fsync_dir
 REPLAY_DIR = "replay"
 #: the replay part of a checkpoint (``ckpt["replay"]``, see :meth:`Learner.save_replay`)
 REPLAY_FORMAT = "uavcomm-replay-segments-v1"
-#: one replay segment: the swarm transitions of write positions [start, stop)
-SEGMENT_NAME = "seg-{start:012d}-{stop:012d}.pt"
-_SEGMENT_RE = re.compile(r"seg-\d{12}-\d{12}\.pt")
+#: one replay segment: the swarm transitions of write positions [start, stop) of the run ``run``
+#: (a random id drawn when the run starts, kept by its resumes: a fresh run in a directory that
+#: still holds another run's checkpoint never overwrites a segment that checkpoint names)
+SEGMENT_NAME = "seg-{run}-{start:012d}-{stop:012d}.pt"
+_SEGMENT_RE = re.compile(r"seg-[0-9a-f]+-\d{12}-\d{12}\.pt")
 
 
 def make_adam(params: Iterable[torch.nn.Parameter], lr: float, impl: str = "fused") -> torch.optim.Adam:
@@ -128,6 +130,7 @@ class Learner:
         # segments of the last snapshot
         self._saved_upto = 0
         self._segments: tuple[dict, ...] = ()
+        self._run_id = os.urandom(4).hex()  # not torch's RNG: the run's random numbers stay as they are
         #: whether the last load_replay rebuilt the replay from a snapshot (None: never loaded)
         self.replay_restored: bool | None = None
         # optional EMA copy of the policy networks (cfg.policy_ema): evaluated and exported
@@ -400,7 +403,7 @@ class Learner:
         folder.mkdir(exist_ok=True)
         if total > start:
             rows = rb.storage[torch.arange(start, total, device=rb.device) % cap]
-            name = SEGMENT_NAME.format(start=start, stop=total)
+            name = SEGMENT_NAME.format(run=self._run_id, start=start, stop=total)
             path = folder / name
             tmp = path.with_name(name + ".tmp")
             with open(tmp, "wb") as f:
@@ -419,6 +422,7 @@ class Learner:
         pending = rb._pending
         return {
             "format": REPLAY_FORMAT,
+            "run_id": self._run_id,
             "written": total,
             "length": length,
             "segments": [dict(seg) for seg in segments],
@@ -512,6 +516,7 @@ class Learner:
         if manifest["pending"] is not None:
             rb._pending = TensorDict(manifest["pending"], batch_size=manifest["pending_batch"], device=dev)
         self._saved_upto, self._segments = total, tuple(dict(seg) for seg in segments)
+        self._run_id = manifest["run_id"]
         self.replay_restored = True
 
     def _load_replay_v0(self, run_dir: str | Path) -> None:
