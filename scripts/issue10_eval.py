@@ -45,6 +45,25 @@ def probe_messages(policy, action_net, cfg: TrackingConfig, seed: int) -> dict[s
     return out
 
 
+def reward_terms(policy, cfg: TrackingConfig, seed: int, swarms: int = 50) -> dict[str, float]:
+    """Eq. 9's three terms per UAV-step (Eq. 6 tracking, Eq. 7 repeated, Eq. 8 boundary), argmax,
+    and the fraction of UAV-steps with no target in view: where the reward goes."""
+    env = MultiTargetTrackingEnv(cfg, batch_size=(swarms,), seed=seed)
+    td = env.reset()
+    acc = {"trk": 0.0, "rep": 0.0, "bnd": 0.0, "idle": 0.0}
+    steps = cfg.max_steps
+    with torch.no_grad(), set_interaction_type(InteractionType.DETERMINISTIC):
+        for _ in range(steps):
+            td, nxt = env.step_and_maybe_reset(policy(td))
+            s = td["next"]
+            acc["trk"] += s.get(K.TRACKING_REWARD).mean().item() / steps
+            acc["rep"] += s.get(K.REPEATED_PENALTY).mean().item() / steps
+            acc["bnd"] += s.get(K.BOUNDARY_PENALTY).mean().item() / steps
+            acc["idle"] += (~s.get(K.OBS_TARGETS_MASK).any(-1)).float().mean().item() / steps
+            td = nxt
+    return {f"reward_{k}" if k != "idle" else "idle_fraction": round(v, 4) for k, v in acc.items()}
+
+
 def curve_summary(run: Path) -> dict[str, float]:
     """From a run directory's eval_curve.csv: the updates made, and the mean coverage of the
     periodic evaluations in the last third of training (less noisy than the final policy alone:
@@ -86,6 +105,7 @@ def main() -> None:
                 gap = channel_gap(policy, env, args.episodes, args.seed, det, coverage_p0=m["coverage"])
                 row[f"coverage_p1_{mode}"] = round(gap["coverage_p1"], 4)
                 row[f"channel_gap_{mode}"] = round(gap["channel_gap"], 4)
+        row.update(reward_terms(policy, cfg, args.seed))
         if cfg.msg_dim > 0 and loaded.kind == "network":
             probe = probe_messages(policy, loaded.modules.action_net, cfg, args.seed)
             row.update({f"msg_{k}": round(v, 4) for k, v in probe.items()})

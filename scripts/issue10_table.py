@@ -2,9 +2,11 @@
 
     python scripts/issue10_table.py [runs/issue10/eval.jsonl]
 
-One row per policy (the last evaluation of each), columns: coverage (argmax / sampled), the
+One row per policy (the last evaluation of each), columns: coverage (argmax; the mean of the
+periodic evaluations in the last third of training, "late"; sampled), the
 channel gap in both modes, the neighbours' influence on pi_a (total variation, argmax changes)
-and the message saturation / per-dimension spread; then, per configuration (run name without
+the message saturation / per-dimension spread, Eq. 6 and Eq. 7 per UAV-step and the fraction
+of UAV-steps with nothing in view; then, per configuration (run name without
 its ``_s<seed>`` suffix), the mean over seeds.
 """
 
@@ -29,6 +31,7 @@ def main() -> None:
             rows[d["policy"]] = d
     cols = [
         ("coverage_argmax", "coverage (argmax)"),
+        ("late_coverage", "late (argmax)"),
         ("coverage_sample", "coverage (sampled)"),
         ("channel_gap_argmax", "gap (argmax)"),
         ("channel_gap_sample", "gap (sampled)"),
@@ -36,6 +39,9 @@ def main() -> None:
         ("msg_influence_argmax_changed", "argmax changed"),
         ("msg_saturation", "saturated"),
         ("msg_dim_std", "per-dim std"),
+        ("reward_trk", "Eq. 6"),
+        ("reward_rep", "Eq. 7"),
+        ("idle_fraction", "idle"),
     ]
     print("| policy | " + " | ".join(c[1] for c in cols) + " |")
     print("| --- " * (len(cols) + 1) + "|")
@@ -45,13 +51,14 @@ def main() -> None:
         print(f"| `{short}` | " + " | ".join(fmt(d.get(k)) for k, _ in cols) + " |")
         groups[re.sub(r"_s\d+$", "", short)].append(d)
     print()
-    print("| configuration | seeds | " + " | ".join(c[1] for c in cols[:4]) + " |")
-    print("| --- " * 6 + "|")
+    agg = cols[:5]
+    print("| configuration | seeds | " + " | ".join(c[1] for c in agg) + " |")
+    print("| --- " * (len(agg) + 2) + "|")
     for g, ds in groups.items():
         if len(ds) < 2:
             continue
         means = []
-        for k, _ in cols[:4]:
+        for k, _ in agg:
             vals = [d[k] for d in ds if d.get(k) is not None]
             means.append(sum(vals) / len(vals) if vals else None)
         print(f"| `{g}` | {len(ds)} | " + " | ".join(fmt(m) for m in means) + " |")

@@ -2,7 +2,7 @@
 
 The schema lives in Hydra's ConfigStore, so ``uavcomm-train lr_actor=abc`` or a
 misspelt key fails at start with a message naming the field.  Every group has
-YAML twins under ``conf/``: ``env/`` (scenarios, schema
+YAML twins under ``uavcomm/conf/`` (shipped in the package): ``env/`` (scenarios, schema
 :class:`uavcomm.envs.TrackingConfig`), ``algorithm/`` (the four algorithms,
 schema :class:`uavcomm.modules.AlgorithmConfig`), ``logger/`` and
 ``experiment/`` (budgets such as ``quickstart``).
@@ -132,6 +132,9 @@ class TrainConfig:
     checkpoint_every: int = 50
     #: also checkpoint the replay buffer, so that a resumed run continues exactly.
     checkpoint_replay: bool = True
+    #: keep the replay snapshot ``<run>/replay/`` when the run finishes; by default a finished run
+    #: removes it (only a resume reads it; the README main job's is ~660 MB).  A killed run keeps it.
+    keep_replay: bool = False
     #: a run directory to continue from (kill -9 safe).
     resume: str | None = None
     #: deterministic evaluation episodes at the end, and at every periodic evaluation (0 = none).
@@ -172,6 +175,8 @@ class TrainConfig:
             integer("comm_batch_size", 1)
         integer("eval_episodes", 0)
         integer("eval_every", 0)
+        if not isinstance(self.keep_replay, bool):
+            raise ValueError(f"keep_replay must be true or false, got {self.keep_replay!r}")
         if not isinstance(self.eval_channel_gap, bool):
             raise ValueError(f"eval_channel_gap must be true or false, got {self.eval_channel_gap!r}")
         if self.target_coverage is not None:

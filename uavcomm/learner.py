@@ -97,15 +97,15 @@ class Learner:
             CommunicationLoss.from_modules(
                 m, next_action=cfg.comm_next_action, score_baseline=cfg.comm_score_baseline
             )
-            if m.comm_net is not None
-            else None
+            if m.comm_net is not None and cfg.algorithm.message_source == "learned"
+            else None  # a fixed message (message_source="observation") is not trained
         )
         self.optim_critic = make_adam(m.q_net.parameters(), cfg.lr_critic, cfg.optimizer_impl)
         self.optim_actor = make_adam(m.action_net.parameters(), cfg.lr_actor, cfg.optimizer_impl)
         # optional positive-signalling loss of pi_c (comm_aux_coeff > 0): its decoder trains with pi_c
         self.aux_loss = (
             MessageReconstructionLoss(m.comm_net.msg_dim).to(device)
-            if m.comm_net is not None and cfg.comm_aux_coeff > 0
+            if self.comm_loss is not None and cfg.comm_aux_coeff > 0
             else None
         )
         comm_params = [] if m.comm_net is None else list(m.comm_net.parameters())

@@ -92,6 +92,10 @@ class AlgorithmConfig:
     #: geometry of the neighbours within d_c (uavcomm.keys.PEERS; the env emits it with
     #: env.peers=true, set by uavcomm-train).  The policies pi_a and pi_c never see it.
     critic_peers: bool = False
+    #: what pi_c says (att_message only): "learned" (Eq. 15, the paper) or "observation", a
+    #: diagnostic: a fixed summary of the sender's own observation (modules.networks.
+    #: observation_message), no pi_c learning (Eq. 22 is skipped): can receivers use good messages?
+    message_source: str = "learned"
     #: append log(1 + number of neighbour messages received) to the aggregate of pi_a, pi_c and Q
     #: (beyond the paper; not for no_comm): the normalised attention / mean cannot count senders.
     received_count: bool = False
@@ -200,6 +204,12 @@ class AlgorithmConfig:
             raise ValueError(f"algorithm.encoder must be one of {sorted(ENCODERS)}, got {self.encoder!r}")
         if not isinstance(self.critic_peers, bool):
             raise ValueError(f"algorithm.critic_peers must be true or false, got {self.critic_peers!r}")
+        if self.message_source not in ("learned", "observation"):
+            raise ValueError(
+                f"algorithm.message_source must be one of ('learned', 'observation'), got {self.message_source!r}"
+            )
+        if self.message_source != "learned" and not self.has_communicator:
+            raise ValueError(f"algorithm.message_source={self.message_source!r} is for att_message only")
         if not isinstance(self.received_count, bool):
             raise ValueError(f"algorithm.received_count must be true or false, got {self.received_count!r}")
         if self.received_count and self.name == "no_comm":

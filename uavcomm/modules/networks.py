@@ -34,7 +34,7 @@ from torch import Tensor, nn
 from uavcomm.modules.config import MESSAGE_NORMS  # normalisation before the bound (see CommNet)
 from uavcomm.modules.layers import ConcatLinear, make_activation, mlp
 
-__all__ = ["ActionNet", "AgentNet", "CommNet", "QNet", "MESSAGE_BOUNDS", "MESSAGE_NORMS"]
+__all__ = ["ActionNet", "AgentNet", "CommNet", "QNet", "MESSAGE_BOUNDS", "MESSAGE_NORMS", "observation_message"]
 
 #: output squashing of pi_c; "tanh" bounds every component to (-1, 1).
 MESSAGE_BOUNDS = ("tanh", "none")
@@ -279,12 +279,44 @@ class CommNet(AgentNet):
         self.msg_dim = int(msg_dim)
         self.bound = bound
         self.norm = nn.LayerNorm(self.msg_dim, elementwise_affine=False) if norm == "layernorm" else None
+        #: "learned" (Eq. 15) or "observation": a diagnostic, the message is the fixed summary
+        #: s(o) of the sender's own observation (:func:`observation_message`), not learned
+        self.source = "learned"
+
+    def forward(
+        self,
+        boundary: Tensor,
+        targets: Tensor,
+        targets_mask: Tensor,
+        messages: Tensor | None = None,
+        received_mask: Tensor | None = None,
+        neighbours: Tensor | None = None,
+    ) -> Tensor:
+        if self.source == "observation":
+            return observation_message(boundary, targets, targets_mask, self.msg_dim)
+        return super().forward(boundary, targets, targets_mask, messages, received_mask, neighbours)
 
     def head(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
         m = super().head(code, aggregated)
         if self.norm is not None:
             m = self.norm(m)
         return torch.tanh(m) if self.bound == "tanh" else m
+
+
+def observation_message(boundary: Tensor, targets: Tensor, targets_mask: Tensor, msg_dim: int) -> Tensor:
+    """A fixed, hand-chosen message (diagnostic, ``AlgorithmConfig.message_source="observation"``).
+
+    ``[o_B, |T|/K_T, mean o_T]`` (11 values) zero-padded (or cut) to ``msg_dim``: ``[*B, n, d]``.
+    It tells whether the receivers can learn to use informative messages when nobody has to
+    learn what to say: with ``env.boundary_obs_range = map size`` o_B is the sender's position.
+    """
+    mask = targets_mask.unsqueeze(-1).to(targets.dtype)
+    count = mask.sum(-2)
+    mean = torch.where(mask > 0, targets, torch.zeros_like(targets)).sum(-2) / count.clamp_min(1.0)
+    s = torch.cat([boundary, count / max(1, targets_mask.shape[-1]), mean], dim=-1)
+    if s.shape[-1] >= msg_dim:
+        return s[..., :msg_dim]
+    return torch.cat([s, s.new_zeros((*s.shape[:-1], msg_dim - s.shape[-1]))], dim=-1)
 
 
 class QNet(AgentNet):

@@ -42,6 +42,7 @@ RESUME_MAY_DIFFER = (
     "checkpoint_every",
     "threads",
     "logger",
+    "keep_replay",
 )
 
 #: fields added after checkpoints were first written: a checkpoint without one was made with
@@ -51,6 +52,7 @@ ADDED_FIELDS = {
     "comm_aux_coeff": 0.0,
     "algorithm.critic_peers": False,
     "algorithm.received_count": False,
+    "algorithm.message_source": "learned",
     "env.peers": False,
     "n_step": 1,
 }
