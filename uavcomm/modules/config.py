@@ -206,7 +206,8 @@ class AlgorithmConfig:
             raise ValueError(f"algorithm.critic_peers must be true or false, got {self.critic_peers!r}")
         if self.message_source not in ("learned", "observation"):
             raise ValueError(
-                f"algorithm.message_source must be one of ('learned', 'observation'), got {self.message_source!r}"
+                "algorithm.message_source must be one of ('learned', 'observation'), "
+                f"got {self.message_source!r}"
             )
         if self.message_source != "learned" and not self.has_communicator:
             raise ValueError(f"algorithm.message_source={self.message_source!r} is for att_message only")

@@ -34,7 +34,15 @@ from torch import Tensor, nn
 from uavcomm.modules.config import MESSAGE_NORMS  # normalisation before the bound (see CommNet)
 from uavcomm.modules.layers import ConcatLinear, make_activation, mlp
 
-__all__ = ["ActionNet", "AgentNet", "CommNet", "QNet", "MESSAGE_BOUNDS", "MESSAGE_NORMS", "observation_message"]
+__all__ = [
+    "ActionNet",
+    "AgentNet",
+    "CommNet",
+    "QNet",
+    "MESSAGE_BOUNDS",
+    "MESSAGE_NORMS",
+    "observation_message",
+]
 
 #: output squashing of pi_c; "tanh" bounds every component to (-1, 1).
 MESSAGE_BOUNDS = ("tanh", "none")
