@@ -3,7 +3,7 @@
 Every field is validated by :meth:`TrackingConfig.validate` before any tensor
 is allocated; an invalid value raises ``ValueError`` naming the field and its
 valid range.  The same dataclass is the Hydra structured-config schema of the
-``env`` group (``conf/env/*.yaml``).
+``env`` group (``uavcomm/conf/env/*.yaml``).
 """
 
 from __future__ import annotations

@@ -242,7 +242,7 @@ def build_algorithm(
     """Build pi_a, pi_c (att_message only) and Q for one of the four algorithms.
 
     Args:
-        alg_cfg: an :class:`AlgorithmConfig`, a dict or a DictConfig (e.g. ``conf/algorithm/*.yaml``).
+        alg_cfg: an :class:`AlgorithmConfig`, a dict or a DictConfig (e.g. ``uavcomm/conf/algorithm/*.yaml``).
         n_actions: N_a (``TrackingConfig.n_actions``).
         boundary_dim / target_dim: widths of o_B and of one o_T entry.
         max_obs_targets: K_T; only the ``"flat"`` encoder needs it.
