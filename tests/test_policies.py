@@ -187,3 +187,15 @@ def test_builtins_shipped_and_unknown(tmp_path, monkeypatch):
 def test_relative_paths_use_base_dir(tmp_path):
     export_policy(small_modules(), TINY, tmp_path / "rel.pt")
     assert load_policy("rel.pt", base_dir=tmp_path).source == str(tmp_path / "rel.pt")
+
+
+def test_reference_local_drops_only_the_privileged_repulsion():
+    from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+    from uavcomm.evaluation import evaluate_policy
+
+    env = MultiTargetTrackingEnv(TrackingConfig(n_uavs=8, n_targets=8), batch_size=(8,), seed=0)
+    local = load_policy("reference_local").make_policy(env)
+    assert not local.use_privileged_state and load_policy("reference").make_policy(env).use_privileged_state
+    a = evaluate_policy(local, env, 8, seed=3)
+    b = evaluate_policy(load_policy("reference_local").make_policy(env), env, 8, seed=3)
+    assert a == b  # deterministic

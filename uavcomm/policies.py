@@ -18,6 +18,9 @@ object); that is all the section-6 experiments execute.
 
 * ``"random"`` — uniformly random heading levels (and messages);
 * ``"reference"`` — the hand-written controller of :mod:`uavcomm.reference`;
+* ``"reference_local"`` — the same controller without its privileged neighbour repulsion
+  (``use_privileged_state=False``): what decentralised steering without any neighbour
+  information achieves;
 * a policy file (``*.pt`` in the format above);
 * a training checkpoint ``<run>/checkpoint.pt`` (``uavcomm-checkpoint-v1``,
   written by ``uavcomm-train``): its ``config`` gives the env and algorithm,
@@ -64,7 +67,7 @@ POLICY_FORMAT = "uavcomm-policy-v1"
 CHECKPOINT_FORMAT = "uavcomm-checkpoint-v1"
 #: where shipped policy files live (package data, ``uavcomm/policies/*.pt``).
 SHIPPED_DIR = Path(__file__).resolve().parent / "policies"
-BUILTIN_POLICIES = ("random", "reference")
+BUILTIN_POLICIES = ("random", "reference", "reference_local")
 POLICY_FILE = "policy.pt"
 CHECKPOINT_FILE = "checkpoint.pt"
 
@@ -380,10 +383,11 @@ class LoadedPolicy:
             from uavcomm.evaluation import random_policy
 
             return random_policy(env, torch.Generator(device=env.device).manual_seed(int(seed)))
-        if self.kind == "reference":
+        if self.kind in ("reference", "reference_local"):
             from uavcomm.reference import ReferenceController
 
-            return ReferenceController(env.cfg).to(env.device)
+            privileged = self.kind == "reference"
+            return ReferenceController(env.cfg, use_privileged_state=privileged).to(env.device)
         layout = message_layout or ("received" if env.cfg.materialize_received else "sender")
         if layout not in ("sender", "received"):
             raise ValueError(f"message_layout must be 'sender' or 'received', got {layout!r}")
