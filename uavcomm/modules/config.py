@@ -228,7 +228,7 @@ class AlgorithmConfig:
     # ------------------------------------------------------------ construction
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> AlgorithmConfig:
-        """The paper preset of ``name`` (identical to ``uavcomm/conf/algorithm/<name>.yaml``), with overrides."""
+        """The paper preset of ``name`` (as ``uavcomm/conf/algorithm/<name>.yaml``), with overrides."""
         return cls.from_any({"name": name, **overrides})
 
     @classmethod
