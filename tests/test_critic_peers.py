@@ -15,45 +15,22 @@ import math
 import pytest
 import torch
 
-from tests.test_fast_update import assert_same_grads, grads, paired_batches
+from tests.test_fast_update import assert_paths_agree, paired_batches
+from tests.test_fast_update import make as base_make
 from uavcomm import keys as K
 from uavcomm.config import TrainConfig
 from uavcomm.data import SwarmReplayBuffer
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.learner import Learner
-from uavcomm.modules import AlgorithmConfig, build_algorithm, env_overrides
+from uavcomm.modules import AlgorithmConfig, build_algorithm
 from uavcomm.modules.encoders import critic_view
 
 TOL = dict(rtol=1e-4, atol=1e-5)
 
 
 def make(algorithm="att_message", steps=30, **kw) -> Learner:
-    alg = AlgorithmConfig.preset(algorithm)
-    alg.critic_peers = True
-    env_cfg = TrackingConfig(n_uavs=6, n_targets=8, map_size=1000.0, max_steps=12, peers=True)
-    env_cfg = TrackingConfig(**{**env_cfg.__dict__, **env_overrides(alg)})
-    base = dict(
-        env=env_cfg,
-        algorithm=alg,
-        num_envs=3,
-        batch_size=24,
-        comm_batch_size=7,
-        buffer_size=2000,
-        warmup_agent_steps=0,
-        seed=3,
-    )
-    base.update(kw)
-    cfg = TrainConfig(**base).validate()
-    torch.manual_seed(cfg.seed)
-    env = MultiTargetTrackingEnv(env_cfg, batch_size=(cfg.num_envs,), seed=cfg.seed)
-    learner = Learner(cfg, env)
-    td = env.reset()
-    for _ in range(steps):
-        td = learner.act(td)
-        td, nxt = env.step_and_maybe_reset(td)
-        learner.store(td)
-        td = nxt
-    return learner
+    """test_fast_update's learner with the centralised critic (and the env emitting the peers)."""
+    return base_make(algorithm, steps, {"critic_peers": True}, {"peers": True}, **kw)
 
 
 def test_env_peers_are_the_neighbours_in_the_heading_frame():
@@ -121,23 +98,7 @@ def test_replay_without_peers_in_the_env_names_the_switch():
 @pytest.mark.parametrize("algorithm", ["att_message", "no_comm", "local_commnet"])
 def test_central_critic_losses_equal_on_both_paths(algorithm):
     learner = make(algorithm, td_target="mode", actor_objective="expected", entropy_coeff=0.05)
-    td, tb, cd, cb = paired_batches(learner)
-    m = learner.modules
-    for loss, slow_in, fast_in, keys in (
-        (learner.action_loss, td, tb, ("loss_qvalue", "loss_actor")),
-        (learner.comm_loss, cd, cb, ("loss_communication",)),
-    ):
-        if loss is None:
-            continue
-        slow = loss(slow_in)
-        sum(slow[k] for k in keys).backward()
-        g_slow = grads(m)
-        fast = loss.forward_tensors(fast_in)
-        sum(fast[k] for k in keys).backward()
-        g_fast = grads(m)
-        for k in slow.keys():
-            torch.testing.assert_close(fast[k].float(), slow[k].float(), **TOL, msg=k)
-        assert_same_grads(g_slow, g_fast)
+    assert_paths_agree(learner)
 
 
 def test_policies_never_read_the_peers_and_q_does():

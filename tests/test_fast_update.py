@@ -31,9 +31,15 @@ ROOT = Path(__file__).resolve().parents[1]
 TOL = dict(rtol=1e-4, atol=1e-5)
 
 
-def make(algorithm="att_message", steps=30, alg_overrides: dict | None = None, **kw) -> Learner:
+def make(
+    algorithm="att_message",
+    steps=30,
+    alg_overrides: dict | None = None,
+    env_overrides_: dict | None = None,
+    **kw,
+) -> Learner:
     """A Learner on a small swarm with a filled replay (paper widths, 6 UAVs on 1 km)."""
-    env_cfg = TrackingConfig(n_uavs=6, n_targets=8, map_size=1000.0, max_steps=12)
+    env_cfg = TrackingConfig(n_uavs=6, n_targets=8, map_size=1000.0, max_steps=12, **(env_overrides_ or {}))
     alg = AlgorithmConfig.preset(algorithm, **(alg_overrides or {}))
     env_cfg = TrackingConfig(**{**env_cfg.__dict__, **env_overrides(alg)})
     base = dict(
@@ -129,7 +135,11 @@ def paired_batches(learner: Learner):
     ],
 )
 def test_fast_losses_equal_the_tensordict_losses(algorithm, switches):
-    learner = make(algorithm, **switches)
+    assert_paths_agree(make(algorithm, **switches))
+
+
+def assert_paths_agree(learner: Learner) -> None:
+    """Both losses: the same values and gradients on the TensorDict and the plain-tensor batch."""
     td, tb, cd, cb = paired_batches(learner)
     m = learner.modules
     for loss, slow_in, fast_in, keys in (

@@ -12,7 +12,7 @@ import math
 import pytest
 import torch
 
-from tests.test_fast_update import assert_same_grads, grads, make, paired_batches
+from tests.test_fast_update import assert_paths_agree, make
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 
@@ -67,23 +67,7 @@ def test_losses_with_the_count_equal_on_both_paths(algorithm):
         algorithm, alg_overrides={"received_count": True}, td_target="mode", actor_objective="expected"
     )
     assert learner.modules.q_net.received_count and learner.modules.action_net.received_count
-    td, tb, cd, cb = paired_batches(learner)
-    m = learner.modules
-    for loss, slow_in, fast_in, keys in (
-        (learner.action_loss, td, tb, ("loss_qvalue", "loss_actor")),
-        (learner.comm_loss, cd, cb, ("loss_communication",)),
-    ):
-        if loss is None:
-            continue
-        slow = loss(slow_in)
-        sum(slow[k] for k in keys).backward()
-        g_slow = grads(m)
-        fast = loss.forward_tensors(fast_in)
-        sum(fast[k] for k in keys).backward()
-        g_fast = grads(m)
-        for k in slow.keys():
-            torch.testing.assert_close(fast[k].float(), slow[k].float(), rtol=1e-4, atol=1e-5, msg=k)
-        assert_same_grads(g_slow, g_fast)
+    assert_paths_agree(learner)
 
 
 def test_bad_received_count_names_the_field():
