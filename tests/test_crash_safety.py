@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from tests.test_train import tiny as train_tiny
 from uavcomm.config import LoggerConfig, TrainConfig
 from uavcomm.envs import TrackingConfig
 from uavcomm.learner import REPLAY_DIR, Learner
@@ -234,29 +235,13 @@ def test_lock_is_exclusive_and_released_on_exit(tmp_path):
 
 
 def tiny(**kw) -> TrainConfig:
-    base = dict(
-        env=TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=10),
-        algorithm=AlgorithmConfig(
-            name="att_message",
-            hidden_sizes=[32, 16],
-            encoder_hidden_sizes=[16],
-            code_dim=16,
-            gat_dim=16,
-            critic_hidden_sizes=[32],
-        ),
-        logger=LoggerConfig(kind="none"),
-        num_envs=2,
-        episodes=4,
-        buffer_size=120,  # 30 swarm transitions: the ring wraps
-        batch_size=8,
-        warmup_agent_steps=16,
-        checkpoint_every=2,
-        eval_episodes=1,
-        progress=False,
-        n_step=2,
+    """test_train's tiny config: no logger, one evaluation episode, a 30-transition ring that
+    wraps and 2-step returns."""
+    alg = kw.pop("algorithm", None)  # an AlgorithmConfig (train_tiny takes the name)
+    cfg = train_tiny(
+        **{"logger": LoggerConfig(kind="none"), "eval_episodes": 1, "buffer_size": 120, "n_step": 2, **kw}
     )
-    base.update(kw)
-    return TrainConfig(**base).validate()
+    return cfg if alg is None else dataclasses.replace(cfg, algorithm=alg).validate()
 
 
 def fill(learner: Learner, env, steps: int, td=None):

@@ -4,6 +4,7 @@ lines, and the last two lines of ``uavcomm-train`` are a readable summary and a 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -11,10 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from tests.test_train import tiny as train_tiny
 from uavcomm.config import LoggerConfig, TrainConfig
-from uavcomm.envs import TrackingConfig
 from uavcomm.learner import REPLAY_DIR, Learner
-from uavcomm.modules import AlgorithmConfig
 from uavcomm.train import summary_lines, train
 from uavcomm.utils.logging import TRAIN_LOG
 
@@ -25,28 +25,10 @@ needs_keep_replay = pytest.mark.skipif(
 
 
 def tiny(**kw) -> TrainConfig:
-    base = dict(
-        env=TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=10),
-        algorithm=AlgorithmConfig(
-            name="att_message",
-            hidden_sizes=[32, 16],
-            encoder_hidden_sizes=[16],
-            code_dim=16,
-            gat_dim=16,
-            critic_hidden_sizes=[32],
-        ),
-        logger=LoggerConfig(kind="none"),
-        num_envs=2,
-        episodes=4,
-        buffer_size=400,
-        batch_size=8,
-        warmup_agent_steps=16,
-        checkpoint_every=2,
-        eval_episodes=1,
-        progress=False,
-    )
-    base.update(kw)
-    return TrainConfig(**base).validate()
+    """test_train's tiny config, with no logger and one evaluation episode."""
+    alg = kw.pop("algorithm", None)  # an AlgorithmConfig (train_tiny takes the name)
+    cfg = train_tiny(**{"logger": LoggerConfig(kind="none"), "eval_episodes": 1, **kw})
+    return cfg if alg is None else dataclasses.replace(cfg, algorithm=alg).validate()
 
 
 def test_cli_finished_run_removes_replay_logs_and_ends_with_summary_and_json(tmp_path):
