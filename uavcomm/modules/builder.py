@@ -298,8 +298,8 @@ def build_algorithm(
                 bound=cfg.message_bound,
                 norm=cfg.message_norm,
                 received_count=cfg.received_count,
+                source=cfg.message_source,
             )
-            comm_net.source = cfg.message_source
         q_net = QNet(
             encoder(target_dim + 1 if cfg.critic_peers else target_dim),  # + the entity type column
             _make_aggregator(kind, msg_dim, cfg.resolved_critic_gat_dim(), cfg),

@@ -278,6 +278,7 @@ class CommNet(AgentNet):
         bound: str = "tanh",
         norm: str = "none",
         received_count: bool = False,
+        source: str = "learned",
     ) -> None:
         if bound not in MESSAGE_BOUNDS:
             raise ValueError(f"message bound must be one of {MESSAGE_BOUNDS}, got {bound!r}")
@@ -287,22 +288,17 @@ class CommNet(AgentNet):
         self.msg_dim = int(msg_dim)
         self.bound = bound
         self.norm = nn.LayerNorm(self.msg_dim, elementwise_affine=False) if norm == "layernorm" else None
+        if source not in ("learned", "observation"):
+            raise ValueError(f"message source must be 'learned' or 'observation', got {source!r}")
         #: "learned" (Eq. 15) or "observation": a diagnostic, the message is the fixed summary
         #: s(o) of the sender's own observation (:func:`observation_message`), not learned
-        self.source = "learned"
+        self.source = source
 
-    def forward(
-        self,
-        boundary: Tensor,
-        targets: Tensor,
-        targets_mask: Tensor,
-        messages: Tensor | None = None,
-        received_mask: Tensor | None = None,
-        neighbours: Tensor | None = None,
-    ) -> Tensor:
+    def forward(self, boundary: Tensor, targets: Tensor, targets_mask: Tensor, *received: Tensor) -> Tensor:
+        """Eq. 15 (``received`` as in :meth:`AgentNet.forward`), or the fixed observation message."""
         if self.source == "observation":
             return observation_message(boundary, targets, targets_mask, self.msg_dim)
-        return super().forward(boundary, targets, targets_mask, messages, received_mask, neighbours)
+        return super().forward(boundary, targets, targets_mask, *received)
 
     def head(self, code: Tensor, aggregated: Tensor | None) -> Tensor:
         m = super().head(code, aggregated)

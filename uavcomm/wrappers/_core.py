@@ -18,6 +18,12 @@ from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 MESSAGE_LOW, MESSAGE_HIGH = -1.0, 1.0
 
 
+def check_render_mode(render_mode: str | None) -> None:
+    """The front doors render nothing: any ``render_mode`` but None is refused, naming the field."""
+    if render_mode is not None:
+        raise ValueError(f"render_mode must be None (no rendering in this front door), got {render_mode!r}")
+
+
 def make_env(
     scenario: str | None,
     overrides: dict[str, Any],

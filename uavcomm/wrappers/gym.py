@@ -124,10 +124,7 @@ class MultiTargetTrackingGymEnv(gymnasium.Env):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
-        if render_mode is not None:
-            raise ValueError(
-                f"render_mode must be None (no rendering in this front door), got {render_mode!r}"
-            )
+        _core.check_render_mode(render_mode)
         self.env = _core.make_env(scenario, env_kwargs, (), seed, device, default_msg_dim=0)
         self.observation_space = observation_space(self.env)
         self.action_space = action_space(self.env)
@@ -191,10 +188,7 @@ class MultiTargetTrackingVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if render_mode is not None:
-            raise ValueError(
-                f"render_mode must be None (no rendering in this front door), got {render_mode!r}"
-            )
+        _core.check_render_mode(render_mode)
         self.env = _core.make_env(scenario, env_kwargs, (num_envs,), seed, device, default_msg_dim=0)
         self.num_envs = num_envs
         self.render_mode = None

@@ -66,10 +66,7 @@ class MultiTargetTrackingParallelEnv(ParallelEnv):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
-        if render_mode is not None:
-            raise ValueError(
-                f"render_mode must be None (no rendering in this front door), got {render_mode!r}"
-            )
+        _core.check_render_mode(render_mode)
         self.env = _core.make_env(scenario, env_kwargs, (), seed, device)
         e = self.env
         self.render_mode = None
