@@ -5,11 +5,11 @@
 # gap (coverage at message loss p = 0 minus p = 1).  Runs land in runs/issue10/<name>.
 #   scripts/issue10_ablation.sh MINUTES name1 "overrides1" name2 "overrides2"
 # MINUTES may also be e<EPISODES> (e.g. e1100): a fixed number of training episodes (so a fixed
-# number of updates, whatever the machine's load), with a 30-minute safety limit.
+# number of updates, whatever the machine's load), with a safety limit of $MAX_MINUTES (default 30).
 set -euo pipefail
 budget=$1; shift
 if [[ $budget == e* ]]; then
-  limits="episodes=${budget#e} max_minutes=30"
+  limits="episodes=${budget#e} max_minutes=${MAX_MINUTES:-30}"
 else
   limits="episodes=100000 max_minutes=$budget"
 fi
