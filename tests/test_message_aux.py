@@ -74,3 +74,36 @@ def test_aux_loss_off_by_default_and_bad_values_refused():
         TrainConfig(comm_aux_coeff=-1.0).validate()
     with pytest.raises(ValueError, match="comm_aux_coeff"):
         TrainConfig(comm_aux_coeff=float("nan")).validate()
+
+
+def test_identity_decoder_reads_the_first_components_and_has_no_parameters():
+    loss = MessageReconstructionLoss(msg_dim=16, decoder="identity")
+    assert list(loss.parameters()) == []
+    boundary = torch.rand(2, 3, 6)
+    targets = torch.rand(2, 3, 4, 4)
+    tmask = torch.rand(2, 3, 4) > 0.5
+    s = observation_summary(boundary, targets, tmask)
+    exact = torch.cat([s, torch.randn(2, 3, 5)], dim=-1)  # the free components do not count
+    assert float(loss(exact, boundary, targets, tmask)) == pytest.approx(0.0, abs=1e-12)
+    off = exact.clone()
+    off[..., 0] += 0.5
+    assert float(loss(off, boundary, targets, tmask)) == pytest.approx(0.25)
+    with pytest.raises(ValueError, match="msg_dim >= 11"):
+        MessageReconstructionLoss(msg_dim=8, decoder="identity")
+    with pytest.raises(ValueError, match="comm_aux_decoder"):
+        MessageReconstructionLoss(msg_dim=16, decoder="mlp")
+    with pytest.raises(ValueError, match="comm_aux_decoder"):
+        TrainConfig(comm_aux_decoder="mlp").validate()
+
+
+def test_identity_decoder_trains_pi_c_towards_s_o():
+    learner = make(comm_aux_coeff=1.0, comm_aux_decoder="identity")
+    assert learner.aux_loss.decoder is None
+    comm = [p.detach().clone() for p in learner.modules.comm_net.parameters()]
+    out = learner.update()
+    assert out["loss_message_aux"] > 0
+    assert any(
+        not torch.equal(a, b) for a, b in zip(comm, learner.modules.comm_net.parameters(), strict=True)
+    )
+    other = make(comm_aux_coeff=1.0, comm_aux_decoder="identity")
+    other.load_state_dict(learner.state_dict())

@@ -22,6 +22,7 @@ from hydra.core.config_store import ConfigStore
 from uavcomm.envs.config import TrackingConfig
 from uavcomm.modules.config import AlgorithmConfig
 from uavcomm.objectives.action import TARGETS as TD_TARGETS
+from uavcomm.objectives.message_aux import AUX_DECODERS
 
 LOGGERS = ("csv", "tensorboard", "wandb", "none")
 UPDATE_PATHS = ("tensors", "tensordict")
@@ -115,6 +116,9 @@ class TrainConfig:
     #: must recover a summary of the sender's observation from its message
     #: (``uavcomm.objectives.message_aux``); training only, never used when acting.
     comm_aux_coeff: float = 0.0
+    #: its decoder: "linear" (learned) or "identity" (the message's first 11 components are
+    #: pulled onto s(o) itself, a fixed basis; ``uavcomm.objectives.message_aux``).
+    comm_aux_decoder: str = "linear"
     #: if set, also keep an exponential moving average of π_a's (and π_c's) weights,
     #: φ̄ ← d·φ̄ + (1 − d)·φ after every update with this decay d, and evaluate and export that
     #: averaged policy (None = the paper: the trained weights themselves).
@@ -237,6 +241,8 @@ class TrainConfig:
             self.comm_aux_coeff < 0
         ):
             raise ValueError(f"comm_aux_coeff must be a finite number >= 0, got {self.comm_aux_coeff!r}")
+        if self.comm_aux_decoder not in AUX_DECODERS:
+            raise ValueError(f"comm_aux_decoder must be one of {AUX_DECODERS}, got {self.comm_aux_decoder!r}")
         if not self.entropy_coeff >= 0:
             raise ValueError(f"entropy_coeff must be >= 0, got {self.entropy_coeff!r}")
         if self.comm_next_action not in ("stored", "sample"):

@@ -104,7 +104,7 @@ class Learner:
         self.optim_actor = make_adam(m.action_net.parameters(), cfg.lr_actor, cfg.optimizer_impl)
         # optional positive-signalling loss of pi_c (comm_aux_coeff > 0): its decoder trains with pi_c
         self.aux_loss = (
-            MessageReconstructionLoss(m.comm_net.msg_dim).to(device)
+            MessageReconstructionLoss(m.comm_net.msg_dim, decoder=cfg.comm_aux_decoder).to(device)
             if self.comm_loss is not None and cfg.comm_aux_coeff > 0
             else None
         )

@@ -14,41 +14,68 @@ observation from its message,
     s(o) = \big[o_B,\ \tfrac{|T|}{K_T},\ \overline{o_T}\big]
 
 (o_B; the fraction of target slots in view; the mean of the observed targets' features,
-zero when none), added to -J_c with weight ``comm_aux_coeff``.  It is a training signal
-only: D is never used when acting, so execution stays decentralised (a UAV still sends
-pi_c(o, c) and reads its received set).
+zero when none: :func:`uavcomm.modules.networks.observation_summary`), added to -J_c with weight
+``comm_aux_coeff``.  It is a training signal only: D is never used when acting, so execution
+stays decentralised (a UAV still sends pi_c(o, c) and reads its received set).
+
+``decoder`` (``TrainConfig.comm_aux_decoder``) chooses D:
+
+* ``"linear"`` (default): a learned linear map, so s(o) must be linearly decodable from m, in
+  any basis, and the basis may drift as pi_c trains;
+* ``"identity"``: no parameters, D(m) = m[:11], so the first 11 components of the message are
+  pulled onto s(o) itself, in a fixed basis, and the other d - 11 are left to Eq. 22 alone.
+  Issue 10 found that receivers learn to use the fixed message s(o) (``message_source=
+  observation``) but not a learned pi_c under the linear decoder; the identity decoder asks
+  whether a learned pi_c whose target is stationary and grounded does as well.
 """
 
 from __future__ import annotations
 
-import torch
 from torch import Tensor, nn
 
-__all__ = ["MessageReconstructionLoss", "observation_summary"]
+from uavcomm.modules.networks import observation_summary
 
+__all__ = ["AUX_DECODERS", "MessageReconstructionLoss", "observation_summary"]
 
-def observation_summary(boundary: Tensor, targets: Tensor, targets_mask: Tensor) -> Tensor:
-    """s(o): ``[*B, 6], [*B, K_T, 4], [*B, K_T] -> [*B, 6 + 1 + 4]``."""
-    mask = targets_mask.unsqueeze(-1).to(targets.dtype)
-    count = mask.sum(-2)  # [*B, 1]
-    mean = (torch.where(mask > 0, targets, torch.zeros_like(targets))).sum(-2) / count.clamp_min(1.0)
-    return torch.cat([boundary, count / max(1, targets_mask.shape[-1]), mean], dim=-1)
+#: the decoders D of L_aux (``TrainConfig.comm_aux_decoder``).
+AUX_DECODERS = ("linear", "identity")
+
+#: width of s(o) for o_B of 6 and o_T entries of 4.
+SUMMARY_DIM = 6 + 1 + 4
 
 
 class MessageReconstructionLoss(nn.Module):
-    """``L_aux``: MSE of a linear decoder from the message to :func:`observation_summary`.
+    """``L_aux``: MSE of a decoder from the message to :func:`observation_summary`.
 
     Args:
         msg_dim: d, the message width.
         boundary_dim / target_dim: widths of o_B and one o_T entry.
+        decoder: ``"linear"`` (learned) or ``"identity"`` (the first entries of m), see above.
 
     ``forward(messages [*B, n, d], boundary, targets, targets_mask) -> loss []``; the sender
     mask ``[*B, n]`` (optional) restricts the mean to the sampled senders.
     """
 
-    def __init__(self, msg_dim: int, boundary_dim: int = 6, target_dim: int = 4) -> None:
+    def __init__(
+        self, msg_dim: int, boundary_dim: int = 6, target_dim: int = 4, decoder: str = "linear"
+    ) -> None:
         super().__init__()
-        self.decoder = nn.Linear(msg_dim, boundary_dim + 1 + target_dim)
+        if decoder not in AUX_DECODERS:
+            raise ValueError(f"comm_aux_decoder must be one of {AUX_DECODERS}, got {decoder!r}")
+        self.summary_dim = boundary_dim + 1 + target_dim
+        if decoder == "identity" and msg_dim < self.summary_dim:
+            raise ValueError(
+                f"comm_aux_decoder='identity' needs algorithm.msg_dim >= {self.summary_dim} "
+                f"(the width of s(o)), got {msg_dim}"
+            )
+        self.decoder_kind = decoder
+        self.decoder = nn.Linear(msg_dim, self.summary_dim) if decoder == "linear" else None
+
+    def decode(self, messages: Tensor) -> Tensor:
+        """D(m): ``[*B, n, d] -> [*B, n, 11]``."""
+        if self.decoder is None:
+            return messages[..., : self.summary_dim]
+        return self.decoder(messages)
 
     def forward(
         self,
@@ -59,7 +86,7 @@ class MessageReconstructionLoss(nn.Module):
         sender_mask: Tensor | None = None,
     ) -> Tensor:
         target = observation_summary(boundary, targets, targets_mask)
-        err = (self.decoder(messages) - target).pow(2).sum(-1)  # [*B, n]
+        err = (self.decode(messages) - target).pow(2).sum(-1)  # [*B, n]
         if sender_mask is None:
             return err.mean()
         w = sender_mask.to(err.dtype)
