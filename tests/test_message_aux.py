@@ -107,3 +107,20 @@ def test_identity_decoder_trains_pi_c_towards_s_o():
     )
     other = make(comm_aux_coeff=1.0, comm_aux_decoder="identity")
     other.load_state_dict(learner.state_dict())
+
+
+def test_padded_decoder_pulls_the_whole_message_onto_the_fixed_message():
+    from uavcomm.modules.networks import observation_message
+
+    loss = MessageReconstructionLoss(msg_dim=16, decoder="padded")
+    assert list(loss.parameters()) == []
+    boundary = torch.rand(2, 3, 6)
+    targets = torch.rand(2, 3, 4, 4)
+    tmask = torch.rand(2, 3, 4) > 0.5
+    fixed = observation_message(boundary, targets, tmask, 16)
+    assert float(loss(fixed, boundary, targets, tmask)) == pytest.approx(0.0, abs=1e-12)
+    off = fixed.clone()
+    off[..., 15] += 0.5  # a free component counts, unlike with "identity"
+    assert float(loss(off, boundary, targets, tmask)) == pytest.approx(0.25)
+    with pytest.raises(ValueError, match="msg_dim >= 11"):
+        MessageReconstructionLoss(msg_dim=8, decoder="padded")

@@ -116,8 +116,9 @@ class TrainConfig:
     #: must recover a summary of the sender's observation from its message
     #: (``uavcomm.objectives.message_aux``); training only, never used when acting.
     comm_aux_coeff: float = 0.0
-    #: its decoder: "linear" (learned) or "identity" (the message's first 11 components are
-    #: pulled onto s(o) itself, a fixed basis; ``uavcomm.objectives.message_aux``).
+    #: its decoder: "linear" (learned), "identity" (the message's first 11 components are
+    #: pulled onto s(o) itself, a fixed basis) or "padded" (the whole message onto s(o)
+    #: zero-padded, the fixed diagnostic message); ``uavcomm.objectives.message_aux``.
     comm_aux_decoder: str = "linear"
     #: if set, also keep an exponential moving average of π_a's (and π_c's) weights,
     #: φ̄ ← d·φ̄ + (1 − d)·φ after every update with this decay d, and evaluate and export that

@@ -26,7 +26,13 @@ stays decentralised (a UAV still sends pi_c(o, c) and reads its received set).
   pulled onto s(o) itself, in a fixed basis, and the other d - 11 are left to Eq. 22 alone.
   Issue 10 found that receivers learn to use the fixed message s(o) (``message_source=
   observation``) but not a learned pi_c under the linear decoder; the identity decoder asks
-  whether a learned pi_c whose target is stationary and grounded does as well.
+  whether a learned pi_c whose target is stationary and grounded does as well;
+* ``"padded"``: no parameters, the whole message is pulled onto s(o) zero-padded to d (the
+  fixed diagnostic message, :func:`uavcomm.modules.networks.observation_message`): Eq. 22 then
+  moves pi_c away from that grounded message only where it pays.  Use it with
+  ``algorithm.message_norm=none``: a layer norm forces unit variance over the d components, so
+  the message cannot be near a zero-padded s(o), and with ``"identity"`` it makes the d - 11
+  free components large.
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ from uavcomm.modules.networks import observation_summary
 __all__ = ["AUX_DECODERS", "MessageReconstructionLoss", "observation_summary"]
 
 #: the decoders D of L_aux (``TrainConfig.comm_aux_decoder``).
-AUX_DECODERS = ("linear", "identity")
+AUX_DECODERS = ("linear", "identity", "padded")
 
 #: width of s(o) for o_B of 6 and o_T entries of 4.
 SUMMARY_DIM = 6 + 1 + 4
@@ -50,7 +56,8 @@ class MessageReconstructionLoss(nn.Module):
     Args:
         msg_dim: d, the message width.
         boundary_dim / target_dim: widths of o_B and one o_T entry.
-        decoder: ``"linear"`` (learned) or ``"identity"`` (the first entries of m), see above.
+        decoder: ``"linear"`` (learned), ``"identity"`` (the first entries of m) or ``"padded"``
+            (all of m against s(o) zero-padded), see above.
 
     ``forward(messages [*B, n, d], boundary, targets, targets_mask) -> loss []``; the sender
     mask ``[*B, n]`` (optional) restricts the mean to the sampled senders.
@@ -63,9 +70,9 @@ class MessageReconstructionLoss(nn.Module):
         if decoder not in AUX_DECODERS:
             raise ValueError(f"comm_aux_decoder must be one of {AUX_DECODERS}, got {decoder!r}")
         self.summary_dim = boundary_dim + 1 + target_dim
-        if decoder == "identity" and msg_dim < self.summary_dim:
+        if decoder != "linear" and msg_dim < self.summary_dim:
             raise ValueError(
-                f"comm_aux_decoder='identity' needs algorithm.msg_dim >= {self.summary_dim} "
+                f"comm_aux_decoder={decoder!r} needs algorithm.msg_dim >= {self.summary_dim} "
                 f"(the width of s(o)), got {msg_dim}"
             )
         self.decoder_kind = decoder
@@ -86,7 +93,11 @@ class MessageReconstructionLoss(nn.Module):
         sender_mask: Tensor | None = None,
     ) -> Tensor:
         target = observation_summary(boundary, targets, targets_mask)
-        err = (self.decode(messages) - target).pow(2).sum(-1)  # [*B, n]
+        if self.decoder_kind == "padded":
+            err = (messages[..., : self.summary_dim] - target).pow(2).sum(-1)
+            err = err + messages[..., self.summary_dim :].pow(2).sum(-1)  # [*B, n]
+        else:
+            err = (self.decode(messages) - target).pow(2).sum(-1)  # [*B, n]
         if sender_mask is None:
             return err.mean()
         w = sender_mask.to(err.dtype)
