@@ -199,3 +199,15 @@ def test_reference_local_drops_only_the_privileged_repulsion():
     a = evaluate_policy(local, env, 8, seed=3)
     b = evaluate_policy(load_policy("reference_local").make_policy(env), env, 8, seed=3)
     assert a == b  # deterministic
+
+
+def test_the_observation_scale_of_o_b_travels_with_the_policy(tmp_path):
+    mods = small_modules("att_message")
+    trained_on = TrackingConfig(**{**asdict(TINY), "boundary_obs_range": 2000.0})
+    loaded = load_policy(export_policy(mods, trained_on, tmp_path / "p.pt", {"name": "pos"}))
+    over = loaded.env_overrides()
+    assert over["boundary_obs_range"] == 2000.0
+    env = MultiTargetTrackingEnv(TINY, batch_size=(2,), seed=0, **over)
+    loaded.make_policy(env)  # the scenario (map size, swarm) may differ, the observation model not
+    with pytest.raises(ValueError, match="boundary_obs_range"):
+        loaded.make_policy(MultiTargetTrackingEnv(TINY, batch_size=(2,), seed=0, msg_dim=8))

@@ -296,8 +296,9 @@ class LoadedPolicy:
         return self.algorithm is not None and self.algorithm.aggregator_kind != "none"
 
     def env_overrides(self, message_layout: str | None = None) -> dict[str, Any]:
-        """Env config fields the policy needs: ``msg_dim``, ``n_actions`` (and
-        ``materialize_received`` for the received layout, ``max_obs_targets`` for the flat encoder).
+        """Env config fields the policy needs: ``msg_dim``, ``n_actions``, ``boundary_obs_range``
+        (o_B as the policy was trained to read it) and ``materialize_received`` for the received
+        layout, ``max_obs_targets`` for the flat encoder.
 
         Built-ins need no messages (``msg_dim=0``) and work with any ``n_actions``.
         """
@@ -310,6 +311,9 @@ class LoadedPolicy:
         alg = AlgorithmConfig.from_any({**self.algorithm.to_dict(), "message_layout": layout})
         out = algorithm_env_overrides(alg)
         out["n_actions"] = self.env.n_actions
+        # o_B's scale is part of the observation model: a policy trained on unclipped edge
+        # distances (issue 10) must read them on every map it is evaluated on (Table 3)
+        out["boundary_obs_range"] = self.env.boundary_obs_range
         if alg.encoder == "flat":
             out["max_obs_targets"] = min(self.env.max_obs_targets, self.env.n_targets)
         return out
