@@ -4,21 +4,19 @@ The environment below, ``CoverEnv``, is a tiny batched ``EnvBase`` written for
 this example (MPE-"simple spread"-like): ``n`` agents on the unit square,
 ``m`` landmarks, 5 discrete moves, a shared coverage reward.  Its observation
 is a flat MPE-style vector ``[own x, own y, (landmark - own) * m]`` and it
-knows nothing about messages.
+knows nothing about messages or neighbours.
 
-The example shows the three things needed to reuse :mod:`uavcomm.modules`:
+The composability kit (:mod:`uavcomm.kit`) supplies the rest, as three transforms:
 
-1. map the foreign observation into the entity + mask layout (own features
-   ``[B, n, 4]`` instead of o_B, landmarks within a sensing radius as the
-   "targets" ``[B, n, K_T, 2]`` + mask): :func:`to_entity_layout`;
-2. build the single-hop neighbour graph from agent positions (radius graph,
-   nearest K first, slot 0 = self, padding = own index):
-   :func:`radius_knn_graph`;
-3. relay the messages: what the policy writes at step t is the sender-layout
+1. :class:`~uavcomm.kit.EntityView`: the flat observation as own features ``[B, n, 2]`` and
+   the landmarks as the observed entity set ``[B, n, m, 2]`` + mask (o_B / o_T's roles);
+2. :class:`~uavcomm.kit.NeighbourGraph`: the single-hop graph within a radius from x, y
+   (slot 0 = self, nearest first beyond the cap, padding = own index);
+3. :class:`~uavcomm.kit.MessageRelay`: what the policy writes at step t is the sender-layout
    ``messages`` at step t+1 (zeros at reset).
 
-The uavcomm networks read and write the foreign tensordict directly through
-custom :class:`~uavcomm.modules.ModuleKeys`.
+``build_algorithm`` reads N_a = 5 from the env's action spec.  Training on such an env:
+``examples/att_message_vmas.py`` (its ``train`` takes any env composed this way).
 
 Run:  ``python examples/att_message_on_foreign_env.py`` (about a second on CPU).
 """
@@ -32,10 +30,13 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType, set_interaction_type
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
-from torchrl.envs.utils import check_env_specs, step_mdp
+from torchrl.envs import Compose, EnvBase, TransformedEnv
+from torchrl.envs.utils import check_env_specs
 
-from uavcomm.modules import AlgorithmConfig, ModuleKeys, build_algorithm
+from uavcomm.kit import VIEW_KEYS, EntityView, MessageRelay, NeighbourGraph, module_dims
+from uavcomm.modules import AlgorithmConfig, build_algorithm
+
+OBS = ("agents", "observation")
 
 MOVES = torch.tensor([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
@@ -117,102 +118,40 @@ class CoverEnv(EnvBase):
         )
 
 
-# ----------------------------------------------------------------------------- adapters
-def to_entity_layout(obs: torch.Tensor, n_landmarks: int, sense_radius: float, k_targets: int):
-    """Flat obs ``[B, n, 2 + 2m]`` -> (own ``[B, n, 4]``, landmarks ``[B, n, K_T, 2]``, mask ``[B, n, K_T]``).
-
-    Own features: distances to the W, E, S, N edges (the analogue of o_B).  The
-    landmarks within ``sense_radius`` become the observed entities, nearest
-    first, relative position / radius, zero-padded with mask False.
-    """
-    pos = obs[..., :2]
-    rel = obs[..., 2:].unflatten(-1, (n_landmarks, 2))  # [B, n, m, 2]
-    dist = rel.norm(dim=-1)
-    k = min(k_targets, n_landmarks)
-    near_d, near_i = dist.topk(k, dim=-1, largest=False)  # nearest first
-    targets = rel.gather(-2, near_i.unsqueeze(-1).expand(*near_i.shape, 2)) / sense_radius
-    mask = near_d <= sense_radius
-    targets = torch.where(mask.unsqueeze(-1), targets, torch.zeros(()))
-    own = torch.cat([pos, 1.0 - pos], dim=-1)[..., [0, 2, 1, 3]]  # W, E, S, N
-    return own, targets, mask
-
-
-def radius_knn_graph(pos: torch.Tensor, radius: float, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Single-hop graph: ``pos [B, n, 2]`` -> ``neighbours [B, n, 1 + k]`` int64 and ``mask`` bool.
-
-    Slot 0 is the agent itself (always True); then up to ``k`` agents within
-    ``radius``, nearest first; padded slots hold the agent's own index.
-    """
-    b, n, _ = pos.shape
-    d = torch.cdist(pos, pos)  # [B, n, n]
-    eye = torch.eye(n, dtype=torch.bool)
-    d = d.masked_fill(eye, float("inf"))
-    kk = min(k, n - 1)
-    own = torch.arange(n).expand(b, n).unsqueeze(-1)
-    if kk == 0:
-        return own, torch.ones(b, n, 1, dtype=torch.bool)
-    near_d, near_i = d.topk(kk, dim=-1, largest=False)
-    ok = near_d <= radius
-    nb = torch.where(ok, near_i, own)
-    neighbours = torch.cat([own, nb], dim=-1)
-    mask = torch.cat([torch.ones(b, n, 1, dtype=torch.bool), ok], dim=-1)
-    return neighbours, mask
-
-
 # ----------------------------------------------------------------------------- run
+def make_env(
+    n_agents: int = 8, n_landmarks: int = 6, batch: int = 4, max_steps: int = 50, msg_dim: int = 16, seed=0
+):
+    """``CoverEnv`` with the kit: landmarks as the observed entities, graph from x, y, message relay."""
+    base = CoverEnv(n_agents=n_agents, n_landmarks=n_landmarks, batch=batch, max_steps=max_steps, seed=seed)
+    view = EntityView(OBS, own=(0, 2), entities=(2, 2 + 2 * n_landmarks), entity_dim=2, mask="all")
+    graph = NeighbourGraph(OBS, columns=(0, 2), radius=0.4, max_neighbours=4)  # x, y are columns 0, 1
+    return TransformedEnv(base, Compose(view, graph, MessageRelay(msg_dim)))
+
+
 def main(steps: int = 50, n_agents: int = 8, batch: int = 4, seed: int = 0) -> dict:
     torch.manual_seed(seed)
-    env = CoverEnv(n_agents=n_agents, n_landmarks=6, batch=batch, max_steps=steps, seed=seed)
-    check_env_specs(env)  # a well-formed TorchRL env, independent of uavcomm
-    sense_radius, comm_radius, k_nb, k_targets = 0.3, 0.4, 4, 4
-
-    # the uavcomm modules read/write the foreign tensordict under these keys
-    keys = ModuleKeys(
-        boundary=("agents", "own"),
-        targets=("agents", "landmarks"),
-        targets_mask=("agents", "landmarks_mask"),
-        messages=("agents", "comm", "messages"),
-        neighbours=("agents", "comm", "neighbours"),
-        received_mask=("agents", "comm", "mask"),
-        message=("agents", "comm", "out"),
-    )
+    env = make_env(n_agents=n_agents, batch=batch, max_steps=steps, seed=seed)
+    check_env_specs(env)  # a well-formed TorchRL env, with the kit's keys in its specs
     cfg = AlgorithmConfig.preset("att_message", msg_dim=16, hidden_sizes=[64, 32], code_dim=32, gat_dim=16)
-    mods = build_algorithm(cfg, n_actions=len(MOVES), boundary_dim=4, target_dim=2, keys=keys, seed=seed)
-
-    td = env.reset()
-    messages = torch.zeros(batch, n_agents, mods.msg_dim)  # nothing was sent before t = 0
-    total_reward = torch.zeros(batch)
+    mods = build_algorithm(
+        cfg, action_spec=env.full_action_spec, keys=VIEW_KEYS, seed=seed, **module_dims(env)
+    )
     start = time.perf_counter()
     with torch.no_grad(), set_interaction_type(InteractionType.RANDOM):
-        for _ in range(steps):
-            obs = td["agents", "observation"]
-            own, lm, lm_mask = to_entity_layout(obs, env.m, sense_radius, k_targets)
-            nb, nb_mask = radius_knn_graph(obs[..., :2], comm_radius, k_nb)
-            td.update(
-                {
-                    keys.boundary: own,
-                    keys.targets: lm,
-                    keys.targets_mask: lm_mask,
-                    keys.messages: messages,
-                    keys.neighbours: nb,
-                    keys.received_mask: nb_mask,
-                }
-            )
-            td = mods.policy(td)  # writes ("agents","action") and the message under keys.message
-            messages = td.get(keys.message)  # broadcast: delivered to the neighbours at t + 1
-            td = env.step(td)
-            total_reward += td["next", "agents", "reward"][:, 0, 0]
-            td = step_mdp(td)
+        td = env.rollout(steps, mods.policy)  # [batch, steps]: the policy writes action and message
     elapsed = time.perf_counter() - start
     result = {
-        "steps": steps,
-        "mean_return": float(total_reward.mean()),
-        "message_abs_max": float(messages.abs().max()),
+        "steps": td.shape[-1],
+        "n_actions": mods.action_net.n_actions,
+        "mean_return": float(td["next", "agents", "reward"][..., 0, 0].sum(-1).mean()),
+        "message_abs_max": float(td["agents", "message"].abs().max()),
         "seconds": elapsed,
     }
     print(
         f"Att-Message on CoverEnv: {batch} envs x {n_agents} agents x {steps} steps in {elapsed:.2f} s, "
-        f"mean return {result['mean_return']:.3f}, |message| <= {result['message_abs_max']:.3f}"
+        f"N_a = {result['n_actions']}, mean return {result['mean_return']:.3f}, "
+        f"|message| <= {result['message_abs_max']:.3f}"
     )
     return result
 

@@ -14,6 +14,7 @@ Keys written by the modules (not emitted by the environment):
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Iterator, Mapping
 from contextlib import nullcontext
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ import torch
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
 from tensordict.utils import NestedKey
 from torch import nn
+from torchrl.data import Categorical, Composite, OneHot
 from torchrl.modules import ProbabilisticActor
 
 from uavcomm import keys as K
@@ -38,7 +40,9 @@ __all__ = [
     "CHOSEN_ACTION_VALUE",
     "AlgorithmModules",
     "ChosenActionValue",
+    "DEFAULT_N_ACTIONS",
     "ModuleKeys",
+    "action_spec_n",
     "build_algorithm",
     "make_actor",
     "make_chosen_qvalue",
@@ -211,6 +215,11 @@ class AlgorithmModules:
             yield self.comm_net
         yield self.q_net
 
+    def parameters(self) -> Iterator[nn.Parameter]:
+        """Every parameter of pi_a, pi_c (if any) and Q (each once), e.g. for one optimiser."""
+        for net in self.nets():
+            yield from net.parameters()
+
     def to(self, device: torch.device | str) -> AlgorithmModules:
         """Move every network (and so every wrapper) to ``device`` in place; returns ``self``."""
         for net in self.nets():
@@ -227,9 +236,42 @@ def _make_aggregator(kind: str, msg_dim: int, gat_dim: int, cfg: AlgorithmConfig
     return GATAggregator(msg_dim, gat_dim, include_self=cfg.resolved_include_self(), scale=scale)
 
 
+#: N_a when neither ``n_actions`` nor ``action_spec`` gives it (Table 1).
+DEFAULT_N_ACTIONS = 7
+
+
+def action_spec_n(action_spec: Any, key: NestedKey = K.ACTION) -> tuple[int, Any]:
+    """``(N_a, leaf spec)`` of a ``Categorical`` action spec (or of ``key`` in a ``Composite``).
+
+    ``ValueError`` naming the field for anything pi_a cannot emit (it writes an int64 index
+    ``[*B, n]`` in ``[0, N_a)``): one-hot, multi-categorical, continuous specs.
+    """
+    spec = action_spec
+    if isinstance(spec, Composite):
+        leaf = spec.get(key, None)
+        if leaf is None:
+            raise ValueError(
+                f"build_algorithm: action_spec has no entry {key!r} (keys.action); its leaves are "
+                f"{sorted(map(str, spec.keys(True, True)))}"
+            )
+        spec = leaf
+    if isinstance(spec, OneHot):
+        raise ValueError(
+            f"build_algorithm: action_spec[{key!r}] is one-hot ({type(spec).__name__}, n={spec.space.n}); "
+            "pi_a emits a categorical index: build the env with categorical actions "
+            "(e.g. VmasEnv(..., categorical_actions=True))"
+        )
+    if type(spec) is not Categorical:
+        raise ValueError(
+            f"build_algorithm: action_spec[{key!r}] must be a torchrl.data.Categorical (one discrete "
+            f"action per agent, N_a = its n), got {type(spec).__name__}"
+        )
+    return int(spec.space.n), spec
+
+
 def build_algorithm(
     alg_cfg: AlgorithmConfig | Mapping[str, Any],
-    n_actions: int = 7,
+    n_actions: int | None = None,
     *,
     boundary_dim: int = 6,
     target_dim: int = 4,
@@ -243,7 +285,8 @@ def build_algorithm(
 
     Args:
         alg_cfg: an :class:`AlgorithmConfig`, a dict or a DictConfig (e.g. ``uavcomm/conf/algorithm/*.yaml``).
-        n_actions: N_a (``TrackingConfig.n_actions``).
+        n_actions: N_a (``TrackingConfig.n_actions``); default: ``action_spec``'s ``n``, else 7
+            (Table 1).  Given together with ``action_spec``, both must agree (``ValueError``).
         boundary_dim / target_dim: widths of o_B and of one o_T entry.
         max_obs_targets: K_T; only the ``"flat"`` encoder needs it.
         device: where the parameters go (initialised on CPU first, so the numbers
@@ -251,13 +294,28 @@ def build_algorithm(
         keys: tensordict keys (default: :mod:`uavcomm.keys`).
         seed: if given, parameters are initialised under ``torch.manual_seed(seed)``
             without touching the global RNG state.
-        action_spec: optional spec passed to the ``ProbabilisticActor``.
+        action_spec: optional ``Categorical`` action spec (or a ``Composite`` holding one at
+            ``keys.action``, e.g. ``env.full_action_spec``); N_a is its ``n`` and the leaf is
+            passed to the ``ProbabilisticActor``.
 
     The environment must be built with ``msg_dim = result.msg_dim`` (see
     :func:`uavcomm.modules.config.env_msg_dim`).
     """
     cfg = AlgorithmConfig.from_any(alg_cfg)
     keys = keys or ModuleKeys()
+    if action_spec is not None:
+        spec_n, action_spec = action_spec_n(action_spec, keys.action)
+        if n_actions is not None and n_actions != spec_n:
+            raise ValueError(
+                f"build_algorithm: n_actions={n_actions} does not match action_spec[{keys.action!r}] "
+                f"(Categorical n={spec_n}); pass one of them, or make them agree"
+            )
+        n_actions = spec_n
+    if n_actions is None:
+        n_actions = DEFAULT_N_ACTIONS
+    if isinstance(n_actions, bool) or not isinstance(n_actions, numbers.Integral) or n_actions < 1:
+        raise ValueError(f"build_algorithm: n_actions must be an integer >= 1, got {n_actions!r}")
+    n_actions = int(n_actions)
     msg_dim = cfg.resolved_msg_dim()
     layout = cfg.message_layout
     kind = cfg.aggregator_kind

@@ -39,7 +39,13 @@ Design decisions
   phi_Q (their ``.grad`` stays untouched).  Q is the current critic phi_Q, not the target.
 * **a_{t+1}^j.**  ``next_action="stored"``: the action in the data at t+1 (D2 stores
   a^{j'}, Algorithm 1 line 11); ``"sample"``: a fresh sample from pi_a under the modified
-  set, one per (j, k) (Eq. 21's conditioning ``a_{t+1}^j ~ pi(a | o, (c^{j/i}, m^i))``).
+  set, one per (j, k) (Eq. 21's conditioning ``a_{t+1}^j ~ pi(a | o, (c^{j/i}, m^i))``);
+  ``"rollout"``: the data is a rollout ``[*B, T]`` (a collector batch, ``env.rollout``, whole
+  trajectories from a replay buffer) and a_{t+1} is the root action of step t+1 along its
+  time dimension (:meth:`CommunicationLoss.rollout_next_action`): the stored action without a
+  stored ``("next", action)``.  Step t counts only when step t+1 continues its episode: the
+  last step ``T - 1`` and the steps with ``("next", done)`` are left out as senders (like
+  ``next_action_valid`` False).
 * **Score baseline (switch, off = the paper).**  With ``score_baseline=True`` the
   score-function term uses the advantage ``Q(a) - sum_b pi_a(b) Q(b)`` instead of ``Q(a)``:
   the same expected gradient with far less variance.  With raw Q (mostly of one sign)
@@ -80,7 +86,9 @@ from uavcomm.objectives.utils import (
 
 __all__ = ["CommunicationLoss", "NEXT_ACTIONS"]
 
-NEXT_ACTIONS = ("stored", "sample")
+NEXT_ACTIONS = ("stored", "sample", "rollout")
+#: next-action modes that read a_{t+1} from the data (the others sample it).
+_READS_ACTION = ("stored", "rollout")
 
 
 @dataclass
@@ -157,7 +165,9 @@ class CommunicationLoss(LazyInKeys, LossModule):
             aggregate messages (have ``forward_slot_variants``).
 
     Keyword Args:
-        next_action: ``"stored"`` (default, a_{t+1}^j from the data) or ``"sample"``.
+        next_action: ``"stored"`` (default, a_{t+1}^j from ``("next", action)``), ``"sample"``
+            (drawn from pi_a) or ``"rollout"`` (from the root ``action`` of the next time step of a
+            rollout ``[*B, T]``, see :meth:`rollout_next_action`).
         generator: optional ``torch.Generator`` for ``next_action="sample"``.
 
     Input keys (``tensor_keys``), for a batch ``[*B]`` of swarm transitions with ``n`` agents:
@@ -170,6 +180,11 @@ class CommunicationLoss(LazyInKeys, LossModule):
     * optional ``sender_mask [*B, n]`` bool: the sampled sender experiences (default: every
       agent); optional ``next_action_valid [*B, 1]``: with ``"stored"``, transitions
       whose a_{t+1} is unknown (episode end) are left out.
+
+    With ``next_action="rollout"`` the batch is ``[*B, T]`` (time last, or the dim named
+    ``"time"``), so every key above is ``[*B, T, n, ...]``; instead of ``("next", action)`` it
+    reads the root ``action [*B, T, n]`` and ``("next", done) [*B, T, 1]`` (optional); the
+    senders of step ``T - 1`` and of steps whose ``("next", done)`` is set are not counted.
 
     Output: a TensorDict ``[]`` with ``loss_communication`` (= -J_c) and the detached
     diagnostics ``objective`` (J_c), ``pathwise_objective`` (the Q part),
@@ -192,6 +207,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
         action: NestedKey = K.ACTION
         sender_mask: NestedKey = SENDER_MASK
         next_action_valid: NestedKey = NEXT_ACTION_VALID
+        done: NestedKey = "done"
 
     tensor_keys: _AcceptedKeys
     default_keys = _AcceptedKeys
@@ -261,9 +277,47 @@ class CommunicationLoss(LazyInKeys, LossModule):
             keys += [next_key(K.PEERS), next_key(K.PEERS_MASK)]
         if self.next_action == "stored":
             keys.append(next_key(k.action))
+        elif self.next_action == "rollout":
+            keys += [k.action, next_key(k.done)]
         self._in_keys = sorted(set(keys), key=str)
 
     # ------------------------------------------------------------------ maths
+    def rollout_next_action(self, tensordict: TensorDictBase) -> tuple[Tensor, Tensor]:
+        """a_{t+1} from a rollout's time dimension: ``(next_action [*B, T, n], valid [*B, T])``.
+
+        ``tensordict`` is ``[*B, T]``: time is the dim named ``"time"`` (torchrl rollouts and
+        collectors name it) or else the last batch dim.  ``next_action[..., t, :]`` is the root
+        ``action`` at ``t + 1``; the last step repeats its own action and is not ``valid``, nor is
+        a step whose ``("next", done)`` is set (the next root then starts a new episode).
+        """
+        k = self.tensor_keys
+        if tensordict.batch_dims < 1:
+            raise ValueError(
+                "CommunicationLoss(next_action='rollout') needs a rollout with a time dimension, "
+                f"batch [*B, T]; got batch_size {list(tensordict.batch_size)}"
+            )
+        dim = tensordict.batch_dims - 1
+        try:
+            names = list(tensordict.names)
+        except (AttributeError, RuntimeError, ValueError):  # a tensordict type without dim names
+            names = []
+        if "time" in names:
+            dim = names.index("time")
+        steps = tensordict.batch_size[dim]
+        action = get_key(tensordict, k.action, "the actions a_t of the rollout [*B, T, n]")
+        if steps > 1:
+            later = action.narrow(dim, 1, steps - 1)
+            next_action = torch.cat([later, action.narrow(dim, steps - 1, 1)], dim)
+        else:
+            next_action = action
+        shape = tensordict.batch_size
+        index = torch.arange(steps, device=action.device).view(steps, *([1] * (len(shape) - dim - 1)))
+        valid = (index < steps - 1).expand(shape).clone()
+        done = tensordict.get(next_key(k.done), None)
+        if done is not None:
+            valid &= ~done.bool().reshape(*shape, -1).any(-1)
+        return next_action, valid
+
     def new_messages(self, tensordict: TensorDictBase) -> Tensor:
         """Eq. 15: m_t = pi_c(o_t, c_t; theta_c) for every sender, with gradient: ``[*B, n, d]``."""
         with self.comm_network_params.to_module(self.comm_network):
@@ -291,6 +345,13 @@ class CommunicationLoss(LazyInKeys, LossModule):
         nb = get_key(nxt, k.neighbours, "the neighbour indices at t+1")  # [*B, n, K]
         selected = tensordict.get(k.sender_mask, None)
         ok = tensordict.get(k.next_action_valid, None)
+        if self.next_action == "rollout":
+            next_action, valid = self.rollout_next_action(tensordict)
+            ok = valid if ok is None else valid & ok.bool().reshape(valid.shape)
+        elif self.next_action == "stored":
+            next_action = get_key(nxt, k.action, "the stored next action a_{t+1}")
+        else:
+            next_action = None
         x = _SlotInputs(
             obs=(
                 get_key(nxt, k.boundary, "o_B at t+1"),
@@ -311,9 +372,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
             ),
             neighbours=nb,
             mask=get_key(nxt, k.received_mask, "the received-message mask at t+1"),
-            next_action=get_key(nxt, k.action, "the stored next action a_{t+1}")
-            if self.next_action == "stored"
-            else None,
+            next_action=next_action,
             next_action_valid=None if ok is None else ok.bool().reshape(nb.shape[:-2]),
             sender_mask=selected,
         )
@@ -322,7 +381,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
         def full(v: Tensor) -> Tensor:  # [R] -> [*B, n, K], zero where no weight
             return torch.zeros(nb.shape, dtype=v.dtype, device=v.device).index_put(r.rows, v)
 
-        if self.next_action == "stored":
+        if self.next_action in _READS_ACTION:
             a_all = x.next_action.unsqueeze(-1).expand(nb.shape)
         else:
             a_all = full(r.action)
@@ -362,7 +421,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
             torch.ones(nb.shape[:-1], dtype=torch.bool, device=nb.device) if selected is None else selected
         )
         selected = selected.bool()
-        if self.next_action == "stored" and x.next_action_valid is not None:
+        if self.next_action in _READS_ACTION and x.next_action_valid is not None:
             selected = selected & x.next_action_valid.reshape(*batch, 1)
 
         offsets = (torch.arange(p, device=nb.device) * n).view(p, 1, 1)
@@ -402,7 +461,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
 
         logits = variant_outputs(actor)
         q_all = variant_outputs(critic)
-        if self.next_action == "stored":
+        if self.next_action in _READS_ACTION:
             a_next = x.next_action.unsqueeze(-1).expand(nb.shape)[rows]
         else:
             a_next = sample_categorical(logits, self.generator)

@@ -1,0 +1,76 @@
+"""The composability kit: Att-Message (paper Eq. 12-22) on any TorchRL multi-agent env.
+
+Three transforms turn a TorchRL env (e.g. ``torchrl.envs.VmasEnv``) into the layout the
+uavcomm modules and losses read; :func:`use_module_keys` points a loss at the modules' keys.
+
+* :class:`NeighbourGraph` -- ``neighbours``, ``neighbours_mask`` (and ``received_mask``, with
+  message loss) from any agent-position entry, the env's own O(n*K) grid search (section 4.2, 6.5);
+* :class:`MessageRelay` -- each step's ``("agents","message")`` becomes the next step's
+  ``("agents","messages")``, zeros at reset (section 5.1);
+* :class:`EntityView` -- a flat per-agent observation as own features + an entity set
+  (:data:`VIEW_KEYS` reads it).
+
+With :func:`uavcomm.modules.build_algorithm` (N_a from the env's action spec) and
+``CommunicationLoss(next_action="rollout")`` (a_{t+1} from the rollout's time dimension)
+that is all the glue.  Walk-through: ``docs/kit.md``; a full training script on VMAS:
+``examples/att_message_vmas.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Any, TypeVar
+
+from uavcomm.kit.graph import SEARCHES, NeighbourGraph, neighbour_graph
+from uavcomm.kit.transforms import (
+    VIEW_ENTITIES,
+    VIEW_ENTITIES_MASK,
+    VIEW_KEYS,
+    VIEW_OWN,
+    EntityView,
+    MessageRelay,
+)
+from uavcomm.modules.builder import ModuleKeys
+
+__all__ = [
+    "EntityView",
+    "MessageRelay",
+    "NeighbourGraph",
+    "SEARCHES",
+    "VIEW_ENTITIES",
+    "VIEW_ENTITIES_MASK",
+    "VIEW_KEYS",
+    "VIEW_OWN",
+    "module_dims",
+    "neighbour_graph",
+    "use_module_keys",
+]
+
+L = TypeVar("L")
+
+
+def use_module_keys(loss: L, keys: ModuleKeys) -> L:
+    """``loss.set_keys(...)`` with every key of ``keys`` that the loss reads; returns ``loss``.
+
+    The uavcomm losses (:class:`~uavcomm.objectives.ActionValueLoss`,
+    :class:`~uavcomm.objectives.CommunicationLoss`) name their keys as
+    :class:`~uavcomm.modules.ModuleKeys` does (``boundary``, ``targets``, ``messages``, ...), so
+    ``use_module_keys(loss, modules.keys)`` makes a loss read what ``build_algorithm(keys=...)``'s
+    modules read.
+    """
+    accepted = {f.name for f in fields(loss.tensor_keys)}
+    loss.set_keys(**{f.name: getattr(keys, f.name) for f in fields(keys) if f.name in accepted})
+    return loss
+
+
+def module_dims(env: Any, keys: ModuleKeys = VIEW_KEYS) -> dict[str, int]:
+    """``{"boundary_dim": F_own, "target_dim": f}`` for :func:`~uavcomm.modules.build_algorithm`, read from
+    ``env.observation_spec`` at ``keys.boundary [*B, n, F_own]`` and ``keys.targets [*B, n, K_T, f]``."""
+    spec = env.observation_spec
+    out = {}
+    for name, key in (("boundary_dim", keys.boundary), ("target_dim", keys.targets)):
+        leaf = spec.get(key, None)
+        if leaf is None:
+            raise KeyError(f"module_dims: the env's observation spec has no {key!r} (keys.{name[:-4]})")
+        out[name] = int(leaf.shape[-1])
+    return out
