@@ -1,8 +1,9 @@
 """Train Att-Message (pi_a + pi_c, Eq. 12-22) on torchrl's ``VmasEnv("navigation")`` with the uavcomm kit.
 
-The user's code is the two functions below (17 lines beyond imports): ``make_env`` composes the
-VMAS task with three kit transforms, ``train`` builds the networks from the env's action spec
-(N_a = 9 here) and trains both losses on rollouts from a torchrl ``Collector``:
+The user's code is the two functions below (22 lines beyond imports, with the two option dicts):
+``make_env`` (4 lines) composes the VMAS task with three kit transforms, ``train`` (16 lines)
+builds the networks from the env's action spec (N_a = 9 here) and trains both losses on
+rollouts from a torchrl ``Collector``:
 
 * :class:`~uavcomm.kit.EntityView`: VMAS's flat observation ``[pos 2, vel 2, pos - goal 2,
   lidar 12]`` as own features (all 18) plus one observed entity, the goal offset;
@@ -14,7 +15,9 @@ VMAS task with three kit transforms, ``train`` builds the networks from the env'
 (Eq. 21-22) trains pi_c with a_{t+1} read from the rollout's time dimension.
 
 Run:  ``pip install 'uavcomm[vmas]' && python examples/att_message_vmas.py`` (300 updates, about
-a minute on 2 CPU cores; ``--updates 24`` for a smoke run).
+30 s on one CPU thread; ``--updates 20`` for a smoke run).  Seed 0: reward per agent-step
+-0.006 -> +0.249 over training, deterministic evaluation +0.298 against -0.035 for random actions
+(docs/kit.md).
 """
 
 from __future__ import annotations
@@ -39,12 +42,14 @@ QUIET = dict(auto_register_policy_transforms=False)  # torchrl 0.15's collector 
 
 
 # ----------------------------------------------------------------------------- the user's code
+#: categorical actions (N_a = 9); the distance shaping x10 so it outweighs the collision penalty (-1)
+SCENARIO = dict(continuous_actions=False, pos_shaping_factor=10.0)
 #: switches beyond the paper (README, "Switches beyond the paper") that let a few hundred updates learn
-LOSS = dict(target="expected", actor_objective="expected", entropy_coeff=0.01, target_update_interval=1)
+LOSS = dict(target="expected", actor_objective="expected", entropy_coeff=0.001, target_update_interval=1)
 
 
 def make_env(num_envs: int = 32, n_agents: int = 4, max_steps: int = 50, msg_dim: int = 16, seed: int = 0):
-    base = VmasEnv("navigation", num_envs=num_envs, n_agents=n_agents, continuous_actions=False, seed=seed)
+    base = VmasEnv("navigation", num_envs=num_envs, n_agents=n_agents, seed=seed, **SCENARIO)
     own_and_goal = EntityView(OBS, entities=(4, 6), entity_dim=2, mask="all")  # own: all 18 columns
     graph = NeighbourGraph(OBS, columns=(0, 2), radius=0.5, max_neighbours=3)  # x, y: columns 0 and 1
     return TransformedEnv(base, Compose(StepCounter(max_steps), own_and_goal, graph, MessageRelay(msg_dim)))
