@@ -169,7 +169,8 @@ class NeighbourGraph(Transform):
         search / extent / min_cell: see :func:`neighbour_graph`.
         loss_prob: probability in ``[0, 1]`` that a neighbour link loses its message this step
             (section 6.5); lost links are masked out of ``received_mask`` only.
-        seed: seed of the loss generator (default: drawn from torch's global generator).
+        seed: seed of the loss generator (default: drawn from torch's global generator when
+            ``loss_prob > 0``).
         neighbours_key / neighbours_mask_key / received_mask_key: output keys (defaults:
             :mod:`uavcomm.keys`); ``received_mask_key=None`` skips it.
 
@@ -227,7 +228,9 @@ class NeighbourGraph(Transform):
         ):
             raise ValueError(f"NeighbourGraph: loss_prob must be a probability in [0, 1], got {loss_prob!r}")
         self.loss_prob = float(loss_prob)
-        self.seed = int(torch.empty((), dtype=torch.int64).random_()) if seed is None else int(seed)
+        if seed is None:  # drawn only when there is something to draw (no global RNG use otherwise)
+            seed = int(torch.empty((), dtype=torch.int64).random_()) if self.loss_prob > 0 else 0
+        self.seed = int(seed)
         self.position_key = unravel_key(position_key)
         out = [unravel_key(neighbours_key), unravel_key(neighbours_mask_key)]
         if received_mask_key is not None:
