@@ -1,0 +1,92 @@
+"""Behaviour fixtures: same seed, same numbers across refactors (issue 12).
+
+* a short seeded training run (``tests.test_train.tiny``) writes a ``metrics.csv`` and an
+  ``eval.csv`` identical to the ones recorded under ``tests/fixtures/`` (wall-clock columns
+  excluded), for the update paths ``tensors`` (Att-Message) and ``tensordict`` (Local-CommNet);
+* every shipped policy file (``uavcomm/policies/*.pt``) still loads and gives the recorded
+  deterministic actions ``[T, B, n]`` (and messages) on a fixed seeded episode.
+
+``UAVCOMM_RECORD_FIXTURES=1 python -m pytest tests/test_behaviour_fixture.py`` rewrites the
+fixtures (only when a change of numbers is intended).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import asdict
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict.nn import InteractionType, set_interaction_type
+
+from tests.test_train import tiny
+from uavcomm import keys as K
+from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.policies import load_policy, shipped_policies
+from uavcomm.train import train
+
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+RECORD = os.environ.get("UAVCOMM_RECORD_FIXTURES") == "1"
+#: columns that depend on the wall clock, not on the seed
+WALL_CLOCK = {"agent_steps_per_s", "updates_per_s", "wall_minutes"}
+RUNS = {
+    "att_message_tensors": dict(algorithm="att_message"),
+    "local_commnet_tensordict": dict(algorithm="local_commnet", update_path="tensordict"),
+}
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return [{k: v for k, v in r.items() if k not in WALL_CLOCK} for r in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize("run", sorted(RUNS))
+def test_seeded_training_run_gives_the_recorded_metrics(tmp_path, run):
+    train(tiny(**RUNS[run]), tmp_path)
+    for name in ("metrics.csv", "eval.csv"):
+        fixture = FIXTURES / f"{run}_{name}"
+        if RECORD:
+            FIXTURES.mkdir(exist_ok=True)
+            fixture.write_bytes((tmp_path / name).read_bytes())
+        assert _rows(tmp_path / name) == _rows(fixture), f"{name} of {run} differs from {fixture}"
+
+
+def _episode_actions(name: str, steps: int = 5) -> dict[str, torch.Tensor]:
+    """Deterministic actions ``[T, 2, n]`` and messages of a shipped policy on its scenario.
+
+    Messages: their first 8 components and their sum, ``[T, 2, n, 9]`` (``[T, 0]`` without);
+    2 swarms seeded 11.
+    """
+    loaded = load_policy(name)
+    cfg = TrackingConfig(**{**asdict(loaded.env), **loaded.env_overrides(), "max_steps": steps})
+    env = MultiTargetTrackingEnv(cfg, batch_size=(2,), seed=11)
+    policy = loaded.make_policy(env)
+    td = env.reset()
+    actions, messages = [], []
+    with torch.no_grad(), set_interaction_type(InteractionType.DETERMINISTIC):
+        for _ in range(steps):
+            td = policy(td)
+            actions.append(td.get(K.ACTION).clone())
+            message = td.get(K.MESSAGE, None)  # No-Comm writes none
+            if message is not None:  # the first 8 components and the sum over all d
+                message = torch.cat([message[..., :8], message.sum(-1, keepdim=True)], -1)
+            messages.append(torch.zeros(0) if message is None else message.clone())
+            td = env.step_and_maybe_reset(td)[1]
+    return {"actions": torch.stack(actions), "messages": torch.stack(messages)}
+
+
+def test_shipped_policies_load_and_give_the_recorded_actions():
+    names = shipped_policies()
+    assert len(names) == 12
+    got = {name: _episode_actions(name) for name in names}
+    fixture = FIXTURES / "shipped_policy_actions.pt"
+    if RECORD:
+        FIXTURES.mkdir(exist_ok=True)
+        torch.save(got, fixture)
+    want = torch.load(fixture, weights_only=True)
+    assert sorted(want) == names
+    for name in names:
+        assert torch.equal(got[name]["actions"], want[name]["actions"]), name
+        torch.testing.assert_close(got[name]["messages"], want[name]["messages"], rtol=1e-5, atol=1e-6)
