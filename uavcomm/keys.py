@@ -1,10 +1,12 @@
-"""TensorDict keys shared by the environment, the modules and the losses.
+"""TensorDict keys shared by the environment, the modules, the replay and the losses.
 
-The environment never imports network code; modules and losses import these
-names so that every part of uavcomm spells a key the same way.  Shapes use
+The one home of every key: the environment writes its specs and outputs with these
+names, the modules read and write them, the replay stores and adds them and the losses
+read them, so that every part of uavcomm spells a key the same way.  The environment
+never imports network code.  Shapes use
 ``*B`` for the environment batch, ``n`` for the UAVs (agents), ``K`` for the
 received-message slots (slot 0 is the UAV itself, then up to
-``max_neighbours`` neighbours, nearest first), ``K_T`` for the observed-target
+``max_neighbours`` neighbours), ``K_T`` for the observed-target
 slots and ``d`` for the message dimension.
 
 Observation (root of a step TensorDict, and under ``"next"``):
@@ -12,8 +14,11 @@ Observation (root of a step TensorDict, and under ``"next"``):
 * ``OBS_BOUNDARY``      ``[*B, n, 6]``  o_B: distances to the W, E, S, N edges
   divided by ``boundary_obs_range`` and clipped to 1, then cos/sin of heading.
 * ``OBS_TARGETS``       ``[*B, n, K_T, 4]`` o_T^{i,k} in the UAV's heading frame:
-  relative position / d_o and relative velocity / v_U, nearest first, zeros
-  where padded.
+  relative position / d_o and relative velocity / v_U, zeros where padded.  Slot
+  order (:func:`uavcomm.envs.geometry.select_within`): target index order (each target
+  its own slot when K_T = m, else the targets in view packed to the front); only where
+  more than K_T are in view, the K_T nearest, nearest first.  The same holds for the
+  neighbour slots 1..K-1.
 * ``OBS_TARGETS_MASK``  ``[*B, n, K_T]`` bool, True for a real target.
 * ``NEIGHBOURS``        ``[*B, n, K]`` int64 agent indices (slot 0 = self);
   padded slots hold the UAV's own index (always a valid index).
@@ -36,11 +41,31 @@ Privileged, for a centralised critic only (``TrackingConfig.peers=True``; never 
 
 Action: ``ACTION`` ``[*B, n]`` int64 in ``[0, N_a)``; ``MESSAGE`` ``[*B, n, d]``.
 Reward: ``REWARD`` ``[*B, n, 1]`` (Eq. 9).  Per-term diagnostics under
-``INFO``.  Global state under ``"state"`` and metrics (Eq. 27-30, per step)
-under ``"metrics"``.
+``INFO``.  Global state under ``STATE`` and metrics (Eq. 27-30, per step)
+under ``METRICS``; ``DONE`` / ``TERMINATED`` / ``TRUNCATED`` ``[*B, 1]`` at the root.
+
+Written by the modules (:mod:`uavcomm.modules.builder`): ``LOGITS`` ``[*B, n, N_a]``,
+``ACTION_LOG_PROB`` ``[*B, n]``, ``ACTION_VALUE`` ``[*B, n, N_a]``,
+``CHOSEN_ACTION_VALUE`` ``[*B, n, 1]``.
+
+Added by the replay (:mod:`uavcomm.data.replay`) and read by the losses: ``AGENT_INDEX``
+``[B, 1]``, ``SENDER_MASK`` ``[S, n]``, ``NEXT_ACTION`` ``[.., n]``, ``NEXT_ACTION_VALID``
+``[.., 1]``, ``SUCCESSOR`` ``[..]``.
+
+:class:`NetworkKeys` groups the keys a uavcomm network reads (and the action it takes): the
+modules' :class:`~uavcomm.modules.ModuleKeys` and the losses' ``_AcceptedKeys`` extend it.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from tensordict.utils import NestedKey
+
+NEXT = "next"
+DONE = "done"
+TERMINATED = "terminated"
+TRUNCATED = "truncated"
 
 AGENTS = "agents"
 
@@ -60,6 +85,10 @@ PEERS = (AGENTS, "critic", "peers")
 PEERS_MASK = (AGENTS, "critic", "peers_mask")
 
 ACTION = (AGENTS, "action")
+LOGITS = (AGENTS, "logits")
+ACTION_LOG_PROB = (AGENTS, "action_log_prob")
+ACTION_VALUE = (AGENTS, "action_value")
+CHOSEN_ACTION_VALUE = (AGENTS, "chosen_action_value")
 MESSAGE = (AGENTS, "message")
 REWARD = (AGENTS, "reward")
 
@@ -70,15 +99,53 @@ BOUNDARY_PENALTY = (AGENTS, "info", "boundary_penalty")
 N_TRACKED = (AGENTS, "info", "n_tracked")
 
 STATE = "state"
-UAV_POS = ("state", "uav_pos")
-UAV_HEADING = ("state", "uav_heading")
-TARGET_POS = ("state", "target_pos")
-TARGET_HEADING = ("state", "target_heading")
-STEP_COUNT = ("state", "step_count")
+UAV_POS = (STATE, "uav_pos")
+UAV_HEADING = (STATE, "uav_heading")
+TARGET_POS = (STATE, "target_pos")
+TARGET_HEADING = (STATE, "target_heading")
+STEP_COUNT = (STATE, "step_count")
 
 METRICS = "metrics"
-AVG_REWARD = ("metrics", "avg_reward")
-AVG_TARGET = ("metrics", "avg_target")
-COLLECTIVE_TARGET = ("metrics", "collective_target")
-COVERAGE = ("metrics", "coverage")
+AVG_REWARD = (METRICS, "avg_reward")
+AVG_TARGET = (METRICS, "avg_target")
+COLLECTIVE_TARGET = (METRICS, "collective_target")
+COVERAGE = (METRICS, "coverage")
 METRIC_KEYS = (AVG_REWARD, AVG_TARGET, COLLECTIVE_TARGET, COVERAGE)
+
+# --- added by the replay (section 5.2.3), read by the losses
+#: D1 rows: index of the agent inside its swarm, ``[B, 1]`` int64.
+AGENT_INDEX = (AGENTS, "agent_index")
+#: D2 rows: the sampled senders, ``[S, n]`` bool.
+SENDER_MASK = (AGENTS, "sender_mask")
+#: a_{t+1}, ``[.., n]`` int64 (0 where unknown).
+NEXT_ACTION = (NEXT, AGENTS, "action")
+#: whether a_{t+1} is known, ``[.., 1]`` bool.
+NEXT_ACTION_VALID = (NEXT, "action_valid")
+#: storage index of the same swarm's next transition, ``[..]`` int64 (-1: not stored yet, or a
+#: chain break); the links of n-step returns (``n_step``), written by the buffer itself.
+SUCCESSOR = "successor"
+
+
+@dataclass
+class NetworkKeys:
+    """The keys a uavcomm network reads, and the action it takes (defaults: the constants above).
+
+    Extended by :class:`uavcomm.modules.ModuleKeys` (what the modules also write) and by the
+    losses' ``_AcceptedKeys`` (what only the losses read: reward, terminated, the replay's
+    marks), so a loss built ``from_modules`` reads the keys its modules were built with.
+    """
+
+    boundary: NestedKey = OBS_BOUNDARY
+    targets: NestedKey = OBS_TARGETS
+    targets_mask: NestedKey = OBS_TARGETS_MASK
+    peers: NestedKey = PEERS
+    peers_mask: NestedKey = PEERS_MASK
+    messages: NestedKey = MESSAGES
+    neighbours: NestedKey = NEIGHBOURS
+    received_mask: NestedKey = RECEIVED_MASK
+    received_messages: NestedKey = RECEIVED_MESSAGES
+    action: NestedKey = ACTION
+
+    def network_keys(self) -> dict[str, NestedKey]:
+        """The :class:`NetworkKeys` fields of ``self`` (for ``loss.set_keys(**...)``)."""
+        return {f.name: getattr(self, f.name) for f in fields(NetworkKeys)}

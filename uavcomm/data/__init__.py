@@ -1,6 +1,5 @@
 """Experience replay of section 5.2.3: D1 (action) and D2 (communication) on one swarm-transition storage."""
 
-from uavcomm.data.batches import ActionBatch, CommBatch, Observation
 from uavcomm.data.replay import (
     AGENT_INDEX,
     NEXT_ACTION,
@@ -12,6 +11,7 @@ from uavcomm.data.replay import (
     agent_rows,
     with_next_messages,
 )
+from uavcomm.objectives.batches import ActionBatch, CommBatch, Observation
 
 __all__ = [
     "AGENT_INDEX",

@@ -77,7 +77,7 @@ from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.data.replay_buffers.storages import Storage
 
 from uavcomm import keys as K
-from uavcomm.data.batches import ActionBatch, CommBatch, Observation
+from uavcomm.objectives.batches import ActionBatch, CommBatch, Observation
 
 __all__ = [
     "AGENT_INDEX",
@@ -89,17 +89,12 @@ __all__ = [
     "SwarmReplayBuffer",
 ]
 
-#: D1 rows: index of the agent inside its swarm, ``[B, 1]`` int64.
-AGENT_INDEX = (K.AGENTS, "agent_index")
-#: D2 rows: the sampled senders, ``[S, n]`` bool.
-SENDER_MASK = (K.AGENTS, "sender_mask")
-#: a_{t+1}, ``[.., n]`` int64 (0 where unknown).
-NEXT_ACTION = ("next", K.AGENTS, "action")
-#: whether a_{t+1} is known, ``[.., 1]`` bool.
-NEXT_ACTION_VALID = ("next", "action_valid")
-#: storage index of the same swarm's next transition, ``[..]`` int64 (-1: not stored yet, or a
-#: chain break); the links of n-step returns (``n_step``), written by the buffer itself.
-SUCCESSOR = "successor"
+# the keys the replay adds (their home is uavcomm.keys; re-exported here)
+AGENT_INDEX = K.AGENT_INDEX
+SENDER_MASK = K.SENDER_MASK
+NEXT_ACTION = K.NEXT_ACTION
+NEXT_ACTION_VALID = K.NEXT_ACTION_VALID
+SUCCESSOR = K.SUCCESSOR
 
 _OBS = (K.OBS_BOUNDARY, K.OBS_TARGETS, K.OBS_TARGETS_MASK)
 _GRAPH = (K.NEIGHBOURS, K.RECEIVED_MASK)
@@ -112,11 +107,11 @@ STORED_KEYS: tuple[NestedKey, ...] = (
     K.MESSAGES,
     K.ACTION,
     K.MESSAGE,
-    *(("next", *k) for k in _OBS + _GRAPH),
-    ("next", *K.REWARD),
-    ("next", "done"),
-    ("next", "terminated"),
-    ("next", "truncated"),
+    *((K.NEXT, *k) for k in _OBS + _GRAPH),
+    (K.NEXT, *K.REWARD),
+    (K.NEXT, K.DONE),
+    (K.NEXT, K.TERMINATED),
+    (K.NEXT, K.TRUNCATED),
 )
 
 COMM_SAMPLING = ("pairs", "swarms")
@@ -240,26 +235,26 @@ def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
         return agents.apply(lambda x: x[rows, agent], batch_size=[b]).unsqueeze(1)  # [B, 1]
 
     root = per_agent(swarm, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.ACTION))  # peers: only when stored
-    nxt = swarm.get("next")
-    nxt_agents = per_agent(nxt, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.REWARD, (K.AGENTS, "action")))
+    nxt = swarm.get(K.NEXT)
+    nxt_agents = per_agent(nxt, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.REWARD, K.ACTION))
     nb = swarm.get(K.NEIGHBOURS)[rows, agent]  # [B, K]
     mask = swarm.get(K.RECEIVED_MASK)[rows, agent]
     nb_next = nxt.get(K.NEIGHBOURS)[rows, agent]
     mask_next = nxt.get(K.RECEIVED_MASK)[rows, agent]
     messages = swarm.get(K.MESSAGES, None)
     if messages is not None:
-        root.set("received_messages", _gather_received(messages, nb, mask).unsqueeze(1))
+        root.set(K.RECEIVED_MESSAGES[-1], _gather_received(messages, nb, mask).unsqueeze(1))
         sent = swarm.get(K.MESSAGE, None)
         if sent is None:  # msg_dim = 0 envs may omit the action message
             sent = messages.new_zeros(messages.shape)
-        nxt_agents.set("received_messages", _gather_received(sent, nb_next, mask_next).unsqueeze(1))
-    root.set("agent_index", agent.unsqueeze(1))
+        nxt_agents.set(K.RECEIVED_MESSAGES[-1], _gather_received(sent, nb_next, mask_next).unsqueeze(1))
+    root.set(K.AGENT_INDEX[-1], agent.unsqueeze(1))
     out.set(K.AGENTS, root)
-    out.set(("next", K.AGENTS), nxt_agents)
-    for key in ("done", "terminated", "truncated", "action_valid"):
+    out.set((K.NEXT, K.AGENTS), nxt_agents)
+    for key in (K.DONE, K.TERMINATED, K.TRUNCATED, K.NEXT_ACTION_VALID[-1]):
         value = nxt.get(key, None)
         if value is not None:
-            out.set(("next", key), value)
+            out.set((K.NEXT, key), value)
     for key in ("index",):
         if key in swarm.keys():
             out.set(key, swarm.get(key))
@@ -274,7 +269,7 @@ def with_next_messages(swarm: TensorDictBase) -> TensorDictBase:
         if messages is None:
             return swarm
         sent = messages.new_zeros(messages.shape)
-    swarm.set(("next", *K.MESSAGES), sent)
+    swarm.set((K.NEXT, *K.MESSAGES), sent)
     return swarm
 
 
@@ -339,7 +334,7 @@ class SwarmReplayBuffer:
             raise ValueError(f"comm_sampling must be one of {COMM_SAMPLING}, got {comm_sampling!r}")
         self.comm_sampling = comm_sampling
         self.device = torch.device(device)
-        peers = (*_PEERS, *(("next", *k) for k in _PEERS)) if store_peers else ()
+        peers = (*_PEERS, *((K.NEXT, *k) for k in _PEERS)) if store_peers else ()
         self.store_peers = bool(store_peers)
         self.n_step = _check_int("n_step", n_step)
         if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0.0 <= gamma <= 1.0:
@@ -401,7 +396,7 @@ class SwarmReplayBuffer:
     # ------------------------------------------------------------------ writing
     def _select(self, td: TensorDictBase) -> TensorDictBase:
         out = td.select(*self.keys, strict=False)
-        need = (K.ACTION, ("next", *K.REWARD), ("next", "done")) + ((K.PEERS,) if self.store_peers else ())
+        need = (K.ACTION, (K.NEXT, *K.REWARD), (K.NEXT, K.DONE)) + ((K.PEERS,) if self.store_peers else ())
         missing = [k for k in need if k not in out.keys(True)]
         if missing:
             raise KeyError(
@@ -465,7 +460,7 @@ class SwarmReplayBuffer:
             seq = torch.cat([self._pending.unsqueeze(-1).to(seq.device), seq], dim=-1)
         if seq.shape[-1] > 1:
             head, follow = seq[..., :-1], seq[..., 1:]
-            valid = ~head.get(("next", "done")).bool()  # [*B, T-1, 1]
+            valid = ~head.get((K.NEXT, K.DONE)).bool()  # [*B, T-1, 1]
             a_next = follow.get(K.ACTION)
             head = head.clone(False)
             head.set(NEXT_ACTION, torch.where(valid, a_next, torch.zeros_like(a_next)))
@@ -485,7 +480,7 @@ class SwarmReplayBuffer:
         self._pending = None
         a = last.get(K.ACTION)
         last.set(NEXT_ACTION, torch.zeros_like(a))
-        last.set(NEXT_ACTION_VALID, torch.zeros_like(last.get(("next", "done")), dtype=torch.bool))
+        last.set(NEXT_ACTION_VALID, torch.zeros_like(last.get((K.NEXT, K.DONE)), dtype=torch.bool))
         self._write(last.unsqueeze(-1), chain=False)
         return last.numel()
 
@@ -577,7 +572,7 @@ class SwarmReplayBuffer:
         r"""D1 as plain tensors: the experiences :meth:`sample_action` would draw from the same state.
 
         Only the sampled agent's rows are gathered (one index computation per key, no
-        TensorDict); see :class:`~uavcomm.data.batches.ActionBatch`.
+        TensorDict); see :class:`~uavcomm.objectives.batches.ActionBatch`.
 
         With ``n_step = N > 1`` each row follows its swarm's :data:`SUCCESSOR` links for up to
         N transitions, stopping at an episode end (``next/done``) or at the newest stored
@@ -595,7 +590,7 @@ class SwarmReplayBuffer:
         length = len(self.storage)
         index, agent = self._action_sampler.draw(length, b, n, self._gen_action, device=self.device)
         flat = index * n + agent
-        reward = self._rows(("next", *K.REWARD), flat).reshape(b)
+        reward = self._rows((K.NEXT, *K.REWARD), flat).reshape(b)
         last, discount = index, None
         if self.n_step > 1 and self._leaf(SUCCESSOR) is not None:
             last, reward, discount = self._n_step_chain(index, agent, reward)
@@ -607,16 +602,16 @@ class SwarmReplayBuffer:
             keys = _OBS + (_PEERS if peers else ())
             return Observation(*(self._rows((*prefix, *key), rows) for key in keys))
 
-        nb, nb_next = self._rows(K.NEIGHBOURS, flat), self._rows(("next", *K.NEIGHBOURS), flat_last)
+        nb, nb_next = self._rows(K.NEIGHBOURS, flat), self._rows((K.NEXT, *K.NEIGHBOURS), flat_last)
         mask = self._rows(K.RECEIVED_MASK, flat)
-        mask_next = self._rows(("next", *K.RECEIVED_MASK), flat_last)
+        mask_next = self._rows((K.NEXT, *K.RECEIVED_MASK), flat_last)
         received = self._received(K.MESSAGES, index, nb, mask)
         received_next = None
         if received is not None:
             received_next = self._received(K.MESSAGE, last, nb_next, mask_next)
             if received_next is None:  # msg_dim = 0 envs may omit the action message
                 received_next = torch.zeros_like(received)
-        terminated = self._leaf(("next", "terminated")).index_select(0, last).reshape(b).bool()
+        terminated = self._leaf((K.NEXT, K.TERMINATED)).index_select(0, last).reshape(b).bool()
         return ActionBatch(
             obs=obs((), flat),
             received_messages=received,
@@ -624,7 +619,7 @@ class SwarmReplayBuffer:
             action=self._rows(K.ACTION, flat),
             reward=reward,
             terminated=terminated,
-            next_obs=obs(("next",), flat_last),
+            next_obs=obs((K.NEXT,), flat_last),
             next_received_messages=received_next,
             next_received_mask=mask_next if received is not None else None,
             discount=discount,
@@ -638,14 +633,14 @@ class SwarmReplayBuffer:
         A loop over the N - 1 further steps (N is small), batched over the B rows.
         """
         succ = self._leaf(SUCCESSOR)
-        done = self._leaf(("next", "done")).reshape(-1).bool()
+        done = self._leaf((K.NEXT, K.DONE)).reshape(-1).bool()
         n, g = self.n_agents, self.gamma
         last = index
         discount = torch.full_like(reward, g)
         ended = done[last] | (succ[last] < 0)
         for _ in range(self.n_step - 1):
             nxt = torch.where(ended, last, succ[last].clamp_min(0))
-            r = self._rows(("next", *K.REWARD), nxt * n + agent).reshape(-1)
+            r = self._rows((K.NEXT, *K.REWARD), nxt * n + agent).reshape(-1)
             reward = reward + torch.where(ended, torch.zeros_like(r), discount * r)
             discount = torch.where(ended, discount, discount * g)
             last = nxt
@@ -684,10 +679,10 @@ class SwarmReplayBuffer:
             messages=messages,
             neighbours=get(K.NEIGHBOURS),
             received_mask=get(K.RECEIVED_MASK),
-            next_obs=obs(("next",)),
+            next_obs=obs((K.NEXT,)),
             next_messages=torch.zeros_like(messages) if sent is None else sent.index_select(0, index),
-            next_neighbours=get(("next", *K.NEIGHBOURS)),
-            next_received_mask=get(("next", *K.RECEIVED_MASK)),
+            next_neighbours=get((K.NEXT, *K.NEIGHBOURS)),
+            next_received_mask=get((K.NEXT, *K.RECEIVED_MASK)),
             next_action=get(NEXT_ACTION),
             next_action_valid=get(NEXT_ACTION_VALID).reshape(-1).bool(),
             sender_mask=mask,

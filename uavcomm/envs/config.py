@@ -11,6 +11,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+#: what happens at the map edge (``uav_boundary``, ``target_boundary``).
+BOUNDARY_MODES = ("clamp", "reflect")
+#: neighbour / target search (``neighbour_search``).
+NEIGHBOUR_SEARCHES = ("auto", "dense", "grid")
+#: initial UAV positions (``uav_start``).
+UAV_STARTS = ("uniform", "center")
+
 
 @dataclass
 class TrackingConfig:
@@ -82,11 +89,6 @@ class TrackingConfig:
 
     def validate(self) -> TrackingConfig:
         """Raise ``ValueError`` naming the first invalid field and its range."""
-        names = {f.name for f in fields(self)}
-        for f in fields(self):
-            if f.name not in names:  # pragma: no cover - defensive
-                raise ValueError(f"unknown field {f.name}")
-
         def positive(name: str, integer: bool = False) -> None:
             v = getattr(self, name)
             if integer:
@@ -118,10 +120,10 @@ class TrackingConfig:
                 "(erroneous messages are delivered through ('agents', 'received_messages'))"
             )
         for name, allowed in (
-            ("uav_boundary", ("clamp", "reflect")),
-            ("target_boundary", ("clamp", "reflect")),
-            ("neighbour_search", ("auto", "dense", "grid")),
-            ("uav_start", ("uniform", "center")),
+            ("uav_boundary", BOUNDARY_MODES),
+            ("target_boundary", BOUNDARY_MODES),
+            ("neighbour_search", NEIGHBOUR_SEARCHES),
+            ("uav_start", UAV_STARTS),
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"env.{name} must be one of {allowed}, got {getattr(self, name)!r}")

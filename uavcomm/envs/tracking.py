@@ -27,7 +27,8 @@ from dataclasses import asdict
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from tensordict.utils import NestedKey
+from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
 from uavcomm import keys as K
@@ -58,14 +59,6 @@ def heading_rates(n_actions: int, max_rate: float) -> torch.Tensor:
 def wrap_angle(theta: torch.Tensor) -> torch.Tensor:
     """Wrap to ``[-π, π)``."""
     return torch.remainder(theta + math.pi, 2 * math.pi) - math.pi
-
-
-def tracking_reward(dist: torch.Tensor, r_o: float) -> torch.Tensor:
-    """Eq. 6 summed over targets: ``Σ_k 1 + (r_o − d)/r_o`` for ``d ≤ r_o``.
-
-    ``dist [..., C]`` (``FAR`` where padded) → ``[...]``.
-    """
-    return (indicator(r_o - dist) * (2.0 - dist / r_o)).sum(-1)
 
 
 def repeated_penalty(dist: torch.Tensor, r_o: float) -> torch.Tensor:
@@ -104,6 +97,38 @@ def _keep_in_area(
     heading = torch.where(flip[:, 0], math.pi - heading, heading)
     heading = torch.where(flip[:, 1], -heading, heading)
     return pos, wrap_angle(heading)
+
+
+def _composite(
+    leaves: dict[NestedKey, TensorSpec], device: torch.device, group_shape: tuple[int, ...] = ()
+) -> Composite:
+    """A nested :class:`Composite` from its leaf specs by key (in this order).
+
+    The sub-composites are made when a leaf first needs them, with the (per-env) shape
+    ``group_shape`` under :data:`uavcomm.keys.AGENTS` (the agent dimension ``(n,)``) and
+    ``()`` elsewhere.
+    """
+    spec = Composite(device=device)
+    for key, leaf in leaves.items():
+        key = (key,) if isinstance(key, str) else key
+        for depth in range(1, len(key)):
+            if key[:depth] not in spec.keys(include_nested=True):
+                shape = group_shape if key[0] == K.AGENTS else ()
+                spec[key[:depth]] = Composite(shape=shape, device=device)
+        spec[key] = leaf
+    return spec
+
+
+def _nested(flat: dict[NestedKey, torch.Tensor]) -> dict:
+    """``{("a", "b"): x, "c": y}`` → ``{"a": {"b": x}, "c": y}`` (insertion order kept)."""
+    out: dict = {}
+    for key, value in flat.items():
+        *parents, leaf = (key,) if isinstance(key, str) else key
+        node = out
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return out
 
 
 class MultiTargetTrackingEnv(EnvBase):
@@ -175,77 +200,57 @@ class MultiTargetTrackingEnv(EnvBase):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
+        """The specs, every key from :mod:`uavcomm.keys` (per-env shapes; ``*B`` is prepended)."""
         c, n, m, k, kt, d = self.cfg, self.n, self.m, self.n_slots, self.n_obs, self.cfg.msg_dim
         dev = self.device
         boolean = {"n": 2, "dtype": torch.bool, "device": dev}
-        info = Composite(
-            tracking_reward=Unbounded((n, 1), device=dev),
-            repeated_penalty=Unbounded((n, 1), device=dev),
-            boundary_penalty=Unbounded((n, 1), device=dev),
-            n_tracked=Unbounded((n, 1), device=dev),
-            shape=(n,),
-            device=dev,
+        obs = _composite(
+            {
+                K.OBS_BOUNDARY: Unbounded((n, 6), device=dev),
+                K.OBS_TARGETS: Unbounded((n, kt, 4), device=dev),
+                K.OBS_TARGETS_MASK: Categorical(shape=(n, kt), **boolean),
+                K.NEIGHBOURS: Bounded(0, n - 1, shape=(n, k), dtype=torch.int64, device=dev),
+                K.NEIGHBOURS_MASK: Categorical(shape=(n, k), **boolean),
+                K.RECEIVED_MASK: Categorical(shape=(n, k), **boolean),
+                K.MESSAGES: Unbounded((n, d), device=dev),
+                K.TRACKING_REWARD: Unbounded((n, 1), device=dev),
+                K.REPEATED_PENALTY: Unbounded((n, 1), device=dev),
+                K.BOUNDARY_PENALTY: Unbounded((n, 1), device=dev),
+                K.N_TRACKED: Unbounded((n, 1), device=dev),
+                **({K.RECEIVED_MESSAGES: Unbounded((n, k, d), device=dev)} if c.materialize_received else {}),
+                **(
+                    {
+                        K.PEERS: Unbounded((n, k - 1, 4), device=dev),
+                        K.PEERS_MASK: Categorical(shape=(n, k - 1), **boolean),
+                    }
+                    if c.peers
+                    else {}
+                ),
+                K.UAV_POS: Bounded(0.0, c.map_size, shape=(n, 2), device=dev),
+                K.UAV_HEADING: Bounded(-math.pi, math.pi, shape=(n,), device=dev),
+                K.TARGET_POS: Bounded(0.0, c.map_size, shape=(m, 2), device=dev),
+                K.TARGET_HEADING: Bounded(-math.pi, math.pi, shape=(m,), device=dev),
+                K.STEP_COUNT: Bounded(0, c.max_steps, shape=(1,), dtype=torch.int64, device=dev),
+                K.AVG_REWARD: Unbounded((), device=dev),
+                K.AVG_TARGET: Unbounded((), device=dev),
+                K.COLLECTIVE_TARGET: Unbounded((), device=dev),
+                K.COVERAGE: Bounded(0.0, 1.0, shape=(), device=dev),
+            },
+            dev,
+            (n,),
         )
-        agents = Composite(
-            observation=Composite(
-                boundary=Unbounded((n, 6), device=dev),
-                targets=Unbounded((n, kt, 4), device=dev),
-                targets_mask=Categorical(shape=(n, kt), **boolean),
-                shape=(n,),
-                device=dev,
-            ),
-            neighbours=Bounded(0, n - 1, shape=(n, k), dtype=torch.int64, device=dev),
-            neighbours_mask=Categorical(shape=(n, k), **boolean),
-            received_mask=Categorical(shape=(n, k), **boolean),
-            messages=Unbounded((n, d), device=dev),
-            info=info,
-            shape=(n,),
-            device=dev,
+        self.full_observation_spec_unbatched = obs
+        self.full_action_spec_unbatched = _composite(
+            {
+                K.ACTION: Categorical(c.n_actions, shape=(n,), dtype=torch.int64, device=dev),
+                K.MESSAGE: Unbounded((n, d), device=dev),
+            },
+            dev,
+            (n,),
         )
-        if c.materialize_received:
-            agents["received_messages"] = Unbounded((n, k, d), device=dev)
-        if c.peers:
-            agents["critic"] = Composite(
-                peers=Unbounded((n, k - 1, 4), device=dev),
-                peers_mask=Categorical(shape=(n, k - 1), **boolean),
-                shape=(n,),
-                device=dev,
-            )
-        state = Composite(
-            uav_pos=Bounded(0.0, c.map_size, shape=(n, 2), device=dev),
-            uav_heading=Bounded(-math.pi, math.pi, shape=(n,), device=dev),
-            target_pos=Bounded(0.0, c.map_size, shape=(m, 2), device=dev),
-            target_heading=Bounded(-math.pi, math.pi, shape=(m,), device=dev),
-            step_count=Bounded(0, c.max_steps, shape=(1,), dtype=torch.int64, device=dev),
-            device=dev,
-        )
-        metrics = Composite(
-            avg_reward=Unbounded((), device=dev),
-            avg_target=Unbounded((), device=dev),
-            collective_target=Unbounded((), device=dev),
-            coverage=Bounded(0.0, 1.0, shape=(), device=dev),
-            device=dev,
-        )
-        self.full_observation_spec_unbatched = Composite(
-            agents=agents, state=state, metrics=metrics, device=dev
-        )
-        self.full_action_spec_unbatched = Composite(
-            agents=Composite(
-                action=Categorical(c.n_actions, shape=(n,), dtype=torch.int64, device=dev),
-                message=Unbounded((n, d), device=dev),
-                shape=(n,),
-                device=dev,
-            ),
-            device=dev,
-        )
-        self.full_reward_spec_unbatched = Composite(
-            agents=Composite(reward=Unbounded((n, 1), device=dev), shape=(n,), device=dev), device=dev
-        )
-        self.full_done_spec_unbatched = Composite(
-            done=Categorical(shape=(1,), **boolean),
-            terminated=Categorical(shape=(1,), **boolean),
-            truncated=Categorical(shape=(1,), **boolean),
-            device=dev,
+        self.full_reward_spec_unbatched = _composite({K.REWARD: Unbounded((n, 1), device=dev)}, dev, (n,))
+        self.full_done_spec_unbatched = _composite(
+            {key: Categorical(shape=(1,), **boolean) for key in (K.DONE, K.TERMINATED, K.TRUNCATED)}, dev
         )
 
     # ------------------------------------------------------------------ seeding
@@ -390,7 +395,7 @@ class MultiTargetTrackingEnv(EnvBase):
         tc = self._candidates(uav_pos, t_pos, False, self.n_obs)
         in_view = indicator(r_o - tc.dist)  # [Bf, n, C_T] float 0/1
         n_tracked = in_view.sum(-1)  # [Bf, n]
-        r_tar = (in_view * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6 summed over k
+        r_tar = (in_view * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6 summed over k: Σ_k 1 + (r_o − d)/r_o
         if self._grid is None:
             seen = in_view.amax(1).sum(-1)  # [Bf]
         else:
@@ -445,22 +450,19 @@ class MultiTargetTrackingEnv(EnvBase):
         r = r_tar + r_rt + r_bound  # Eq. 9, [Bf, n]
         shape = self.batch_size
         kk, kt = self.n_slots, self.n_obs
-        agents = {
-            "observation": {
-                "boundary": boundary.view(*shape, n, 6),
-                "targets": targets.view(*shape, n, kt, 4),
-                "targets_mask": sel.mask.reshape(*shape, n, kt),
-            },
-            "neighbours": neighbours.view(*shape, n, kk),
-            "neighbours_mask": neighbours_mask.view(*shape, n, kk),
-            "received_mask": received_mask.view(*shape, n, kk),
-            "messages": s["messages"].view(*shape, n, c.msg_dim),
-            "info": {
-                "tracking_reward": r_tar.view(*shape, n, 1),
-                "repeated_penalty": r_rt.view(*shape, n, 1),
-                "boundary_penalty": r_bound.view(*shape, n, 1),
-                "n_tracked": n_tracked.view(*shape, n, 1),
-            },
+        truncated = (s["step_count"] >= c.max_steps).view(*shape, 1)
+        out = {
+            K.OBS_BOUNDARY: boundary.view(*shape, n, 6),
+            K.OBS_TARGETS: targets.view(*shape, n, kt, 4),
+            K.OBS_TARGETS_MASK: sel.mask.reshape(*shape, n, kt),
+            K.NEIGHBOURS: neighbours.view(*shape, n, kk),
+            K.NEIGHBOURS_MASK: neighbours_mask.view(*shape, n, kk),
+            K.RECEIVED_MASK: received_mask.view(*shape, n, kk),
+            K.MESSAGES: s["messages"].view(*shape, n, c.msg_dim),
+            K.TRACKING_REWARD: r_tar.view(*shape, n, 1),
+            K.REPEATED_PENALTY: r_rt.view(*shape, n, 1),
+            K.BOUNDARY_PENALTY: r_bound.view(*shape, n, 1),
+            K.N_TRACKED: n_tracked.view(*shape, n, 1),
         }
         if c.peers:  # privileged neighbour geometry for a centralised critic (keys.PEERS)
             pdx, pdy = nsel.take(uc.dx), nsel.take(uc.dy)  # [Bf, n, K-1], neighbour minus self
@@ -477,32 +479,29 @@ class MultiTargetTrackingEnv(EnvBase):
                 ],
                 -1,
             )
-            agents["critic"] = {
-                "peers": peers.view(*shape, n, kk - 1, 4),
-                "peers_mask": nsel.mask.reshape(*shape, n, kk - 1),
-            }
+            out[K.PEERS] = peers.view(*shape, n, kk - 1, 4)
+            out[K.PEERS_MASK] = nsel.mask.reshape(*shape, n, kk - 1)
         if received_messages is not None:
-            agents["received_messages"] = received_messages.view(*shape, n, kk, c.msg_dim)
+            out[K.RECEIVED_MESSAGES] = received_messages.view(*shape, n, kk, c.msg_dim)
         if reward:
-            agents["reward"] = r.view(*shape, n, 1)
-        truncated = (s["step_count"] >= c.max_steps).view(*shape, 1)
-        out = {
-            "agents": TensorDict(agents, batch_size=(*shape, n), device=dev),
-            "state": {
-                "uav_pos": uav_pos.transpose(1, 2).reshape(*shape, n, 2),
-                "uav_heading": heading.view(*shape, n),
-                "target_pos": t_pos.transpose(1, 2).reshape(*shape, m, 2),
-                "target_heading": t_heading.view(*shape, m),
-                "step_count": s["step_count"].view(*shape, 1),
-            },
-            "metrics": {  # Eq. 27-30 for this step
-                "avg_reward": r.mean(-1).view(shape),
-                "avg_target": n_tracked.mean(-1).view(shape),
-                "collective_target": seen.view(shape),
-                "coverage": (seen / m).view(shape),
-            },
-            "done": truncated,
-            "terminated": torch.zeros_like(truncated),
-            "truncated": truncated,
-        }
-        return TensorDict(out, batch_size=shape, device=dev)
+            out[K.REWARD] = r.view(*shape, n, 1)
+        out.update(
+            {
+                K.UAV_POS: uav_pos.transpose(1, 2).reshape(*shape, n, 2),
+                K.UAV_HEADING: heading.view(*shape, n),
+                K.TARGET_POS: t_pos.transpose(1, 2).reshape(*shape, m, 2),
+                K.TARGET_HEADING: t_heading.view(*shape, m),
+                K.STEP_COUNT: s["step_count"].view(*shape, 1),
+                # Eq. 27-30 for this step
+                K.AVG_REWARD: r.mean(-1).view(shape),
+                K.AVG_TARGET: n_tracked.mean(-1).view(shape),
+                K.COLLECTIVE_TARGET: seen.view(shape),
+                K.COVERAGE: (seen / m).view(shape),
+                K.DONE: truncated,
+                K.TERMINATED: torch.zeros_like(truncated),
+                K.TRUNCATED: truncated,
+            }
+        )
+        tree = _nested(out)
+        tree[K.AGENTS] = TensorDict(tree[K.AGENTS], batch_size=(*shape, n), device=dev)
+        return TensorDict(tree, batch_size=shape, device=dev)

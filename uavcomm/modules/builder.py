@@ -50,31 +50,21 @@ __all__ = [
     "make_qvalue",
 ]
 
-ACTION_LOGITS = (K.AGENTS, "logits")
-ACTION_LOG_PROB = (K.AGENTS, "action_log_prob")
-ACTION_VALUE = (K.AGENTS, "action_value")
-CHOSEN_ACTION_VALUE = (K.AGENTS, "chosen_action_value")
+ACTION_LOGITS = K.LOGITS
+ACTION_LOG_PROB = K.ACTION_LOG_PROB
+ACTION_VALUE = K.ACTION_VALUE
+CHOSEN_ACTION_VALUE = K.CHOSEN_ACTION_VALUE
 
 
-@dataclass(frozen=True)
-class ModuleKeys:
-    """Every tensordict key the modules read or write."""
+@dataclass
+class ModuleKeys(K.NetworkKeys):
+    """Every tensordict key the modules read (:class:`uavcomm.keys.NetworkKeys`) or write."""
 
-    boundary: NestedKey = K.OBS_BOUNDARY
-    targets: NestedKey = K.OBS_TARGETS
-    targets_mask: NestedKey = K.OBS_TARGETS_MASK
-    peers: NestedKey = K.PEERS
-    peers_mask: NestedKey = K.PEERS_MASK
-    messages: NestedKey = K.MESSAGES
-    neighbours: NestedKey = K.NEIGHBOURS
-    received_mask: NestedKey = K.RECEIVED_MASK
-    received_messages: NestedKey = K.RECEIVED_MESSAGES
-    action: NestedKey = K.ACTION
     message: NestedKey = K.MESSAGE
-    logits: NestedKey = ACTION_LOGITS
-    log_prob: NestedKey = ACTION_LOG_PROB
-    action_value: NestedKey = ACTION_VALUE
-    chosen_action_value: NestedKey = CHOSEN_ACTION_VALUE
+    logits: NestedKey = K.LOGITS
+    log_prob: NestedKey = K.ACTION_LOG_PROB
+    action_value: NestedKey = K.ACTION_VALUE
+    chosen_action_value: NestedKey = K.CHOSEN_ACTION_VALUE
 
     def observation_keys(self) -> list[NestedKey]:
         """``[boundary, targets, targets_mask]``."""

@@ -48,7 +48,7 @@ from torchrl.objectives.common import LossModule
 from torchrl.objectives.utils import ValueEstimators
 
 from uavcomm import keys as K
-from uavcomm.data.batches import ActionBatch
+from uavcomm.objectives.batches import ActionBatch
 from uavcomm.objectives.utils import (
     LAYOUTS,
     IntervalSoftUpdate,
@@ -58,6 +58,7 @@ from uavcomm.objectives.utils import (
     check_probability,
     get_key,
     next_key,
+    read_module_keys,
     reduce_loss,
     run_network,
     sample_categorical,
@@ -149,23 +150,16 @@ class ActionValueLoss(LazyInKeys, LossModule):
     """
 
     @dataclass
-    class _AcceptedKeys:
+    class _AcceptedKeys(K.NetworkKeys):
         """Tensordict keys read by the loss (set with ``set_keys(name=key)``).
 
-        Observation / message keys are read at the root (step t) and under ``"next"``
-        (step t+1).  Defaults are :mod:`uavcomm.keys`.
+        The network inputs and the action (:class:`uavcomm.keys.NetworkKeys`; :meth:`from_modules`
+        takes them from the modules) are read at the root (step t) and under ``"next"`` (step
+        t+1); the modules do not know the reward and the terminated flag.
         """
 
-        boundary: NestedKey = K.OBS_BOUNDARY
-        targets: NestedKey = K.OBS_TARGETS
-        targets_mask: NestedKey = K.OBS_TARGETS_MASK
-        messages: NestedKey = K.MESSAGES
-        neighbours: NestedKey = K.NEIGHBOURS
-        received_mask: NestedKey = K.RECEIVED_MASK
-        received_messages: NestedKey = K.RECEIVED_MESSAGES
-        action: NestedKey = K.ACTION
         reward: NestedKey = K.REWARD
-        terminated: NestedKey = "terminated"
+        terminated: NestedKey = K.TERMINATED
 
     tensor_keys: _AcceptedKeys
     default_keys = _AcceptedKeys
@@ -225,8 +219,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
 
     @classmethod
     def from_modules(cls, modules, **kwargs) -> ActionValueLoss:
-        """From :func:`uavcomm.modules.build_algorithm`'s ``AlgorithmModules`` (uses its raw nets)."""
-        return cls(modules.action_net, modules.q_net, **kwargs)
+        """From :func:`uavcomm.modules.build_algorithm`'s ``AlgorithmModules`` (uses its raw nets and
+        reads the keys they were built with)."""
+        return read_module_keys(cls(modules.action_net, modules.q_net, **kwargs), modules)
 
     # ------------------------------------------------------------------ torchrl plumbing
     def make_value_estimator(
@@ -258,7 +253,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
         ):
             step += [k.received_mask, k.messages, k.neighbours]
         if getattr(self.qvalue_network, "reads_peers", False):
-            step += [K.PEERS, K.PEERS_MASK]
+            step += [k.peers, k.peers_mask]
         keys = step + [k.action] + [next_key(x) for x in step + [k.reward, k.terminated]]
         self._in_keys = sorted(set(keys), key=str)
 
@@ -280,7 +275,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
         that is evaluated) or max_a' Q^- (``"max"``: Q-learning).
         """
         k = self.tensor_keys
-        nxt = get_key(tensordict, "next", "the next step t+1")
+        nxt = get_key(tensordict, K.NEXT, "the next step t+1")
         logits = self._actor(nxt, self.actor_network_params)  # [*B, n, N_a]
         q_next = self._qvalue(nxt, self.target_qvalue_network_params)  # [*B, n, N_a]
         reward = get_key(tensordict, next_key(k.reward), "the reward r")

@@ -71,15 +71,15 @@ from torch import Tensor, nn
 from torchrl.objectives.common import LossModule
 
 from uavcomm import keys as K
-from uavcomm.data.batches import CommBatch
-from uavcomm.data.replay import NEXT_ACTION_VALID, SENDER_MASK
 from uavcomm.modules.encoders import critic_view
+from uavcomm.objectives.batches import CommBatch
 from uavcomm.objectives.utils import (
     LazyInKeys,
     check_choice,
     frozen,
     get_key,
     next_key,
+    read_module_keys,
     run_network,
     sample_categorical,
 )
@@ -194,20 +194,14 @@ class CommunicationLoss(LazyInKeys, LossModule):
     """
 
     @dataclass
-    class _AcceptedKeys:
-        """Tensordict keys read by the loss (set with ``set_keys(name=key)``)."""
+    class _AcceptedKeys(K.NetworkKeys):
+        """Tensordict keys read by the loss (set with ``set_keys(name=key)``): the network inputs
+        (:class:`uavcomm.keys.NetworkKeys`, from the modules with :meth:`from_modules`) and the
+        replay's marks the modules do not know."""
 
-        boundary: NestedKey = K.OBS_BOUNDARY
-        targets: NestedKey = K.OBS_TARGETS
-        targets_mask: NestedKey = K.OBS_TARGETS_MASK
-        messages: NestedKey = K.MESSAGES
-        neighbours: NestedKey = K.NEIGHBOURS
-        received_mask: NestedKey = K.RECEIVED_MASK
-        received_messages: NestedKey = K.RECEIVED_MESSAGES
-        action: NestedKey = K.ACTION
-        sender_mask: NestedKey = SENDER_MASK
-        next_action_valid: NestedKey = NEXT_ACTION_VALID
-        done: NestedKey = "done"
+        sender_mask: NestedKey = K.SENDER_MASK
+        next_action_valid: NestedKey = K.NEXT_ACTION_VALID
+        done: NestedKey = K.DONE
 
     tensor_keys: _AcceptedKeys
     default_keys = _AcceptedKeys
@@ -264,7 +258,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
                 f"CommunicationLoss needs a communication policy pi_c, which algorithm "
                 f"{modules.config.name!r} does not have (only att_message does)"
             )
-        return cls(modules.comm_net, modules.action_net, modules.q_net, **kwargs)
+        return read_module_keys(cls(modules.comm_net, modules.action_net, modules.q_net, **kwargs), modules)
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         self._set_in_keys()

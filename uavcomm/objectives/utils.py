@@ -36,6 +36,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey, unravel_key
 from torch import Tensor, nn
+from torchrl.objectives.common import LossModule
 from torchrl.objectives.utils import TargetNetUpdater
 
 from uavcomm import keys as K
@@ -86,7 +87,7 @@ def check_choice(name: str, value: Any, allowed: Sequence[Any]) -> Any:
 
 def next_key(key: NestedKey) -> NestedKey:
     """``("next", *key)``."""
-    return unravel_key(("next", key))
+    return unravel_key((K.NEXT, key))
 
 
 # --------------------------------------------------------------------------- networks
@@ -95,6 +96,14 @@ def frozen(net: nn.Module, params: TensorDictBase):
     """Run ``net`` with ``params`` detached: gradients reach its inputs, never its parameters."""
     with params.detach().to_module(net):
         yield net
+
+
+def read_module_keys(loss: LossModule, modules: Any) -> LossModule:
+    """Make ``loss`` read the keys its modules were built with (``modules.keys``, a
+    :class:`~uavcomm.modules.ModuleKeys`), as TorchRL's losses read their modules' ``in_keys``;
+    returns ``loss``."""
+    loss.set_keys(**modules.keys.network_keys())
+    return loss
 
 
 def get_key(td: TensorDictBase, key: NestedKey, what: str) -> Tensor:

@@ -23,10 +23,10 @@ K = 1 + min(max_neighbours, n - 1) neighbour slots, slot 0 the UAV itself; see
   (clipped to 1), cos and sin of the heading;
 * ``targets``         ``Box(-high, high, (n, K_T, 4))``: the observed targets in the UAV's heading
   frame (relative position / d_o, within ±1; relative velocity / v_U, within ±(1 + v_T / v_U);
-  ``high`` adds 1e-4 of float slack), nearest first, zeros where padded;
+  ``high`` adds 1e-4 of float slack), zeros where padded (slot order: :data:`uavcomm.keys.OBS_TARGETS`);
 * ``targets_mask``    ``MultiBinary((n, K_T))``: 1 for a real target slot;
 * ``neighbours``      ``Box(0, n - 1, (n, K), int64)``: UAV indices of the single-hop neighbours
-  within d_c, nearest first (padded with the UAV's own index);
+  within d_c, in the slot order of the targets (padded with the UAV's own index);
 * ``neighbours_mask`` ``MultiBinary((n, K))`` and ``received_mask`` ``MultiBinary((n, K))`` (the
   links whose message arrived this step; equal without message loss);
 * ``messages``        ``Box(-1, 1, (n, d))`` (``msg_dim > 0`` only): the message each UAV sent at

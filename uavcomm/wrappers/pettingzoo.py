@@ -19,8 +19,8 @@ K neighbour slots, slot 0 the agent itself):
 * ``boundary``        ``Box(-1, 1, (6,))``, ``targets`` ``Box(-high, high, (K_T, 4))``,
   ``targets_mask`` ``MultiBinary(K_T)``: the agent's own observation (as in the Gymnasium env);
 * ``neighbours``      ``Box(0, n - 1, (K,), int64)``, ``neighbours_mask`` ``MultiBinary(K)``,
-  ``received_mask`` ``MultiBinary(K)``: its single-hop neighbours (UAV indices, nearest first) and
-  the links whose message arrived;
+  ``received_mask`` ``MultiBinary(K)``: its single-hop neighbours (UAV indices, slot order of
+  :data:`uavcomm.keys.OBS_TARGETS`) and the links whose message arrived;
 * ``messages``        ``Box(-1, 1, (K, d))`` (``msg_dim > 0``): the messages it received this step,
   in neighbour-slot order (slot 0 its own previous message), zeros where ``received_mask`` is 0
   (``Box(-inf, inf)`` with message errors, ``msg_error_prob > 0``, which replace a message by noise).
