@@ -19,9 +19,12 @@ from dataclasses import dataclass, field
 
 from hydra.core.config_store import ConfigStore
 
+from uavcomm.data.replay import COMM_SAMPLING
 from uavcomm.envs.config import TrackingConfig
 from uavcomm.modules.config import AlgorithmConfig
+from uavcomm.objectives.action import ACTOR_OBJECTIVES
 from uavcomm.objectives.action import TARGETS as TD_TARGETS
+from uavcomm.objectives.communication import NEXT_ACTIONS
 from uavcomm.objectives.message_aux import AUX_DECODERS
 
 LOGGERS = ("csv", "tensorboard", "wandb", "none")
@@ -210,9 +213,9 @@ class TrainConfig:
             raise ValueError(f"max_minutes must be > 0 or null, got {self.max_minutes!r}")
         if self.td_target not in TD_TARGETS:
             raise ValueError(f"td_target must be one of {TD_TARGETS}, got {self.td_target!r}")
-        if self.actor_objective not in ("td_error", "expected"):
+        if self.actor_objective not in ACTOR_OBJECTIVES:
             raise ValueError(
-                f"actor_objective must be one of ('td_error', 'expected'), got {self.actor_objective!r}"
+                f"actor_objective must be one of {ACTOR_OBJECTIVES}, got {self.actor_objective!r}"
             )
         if self.update_path not in UPDATE_PATHS:
             raise ValueError(f"update_path must be one of {UPDATE_PATHS}, got {self.update_path!r}")
@@ -225,8 +228,8 @@ class TrainConfig:
             )
         if self.optimizer_impl not in OPTIMIZER_IMPLS:
             raise ValueError(f"optimizer_impl must be one of {OPTIMIZER_IMPLS}, got {self.optimizer_impl!r}")
-        if self.comm_sampling not in ("pairs", "swarms"):
-            raise ValueError(f"comm_sampling must be one of ('pairs', 'swarms'), got {self.comm_sampling!r}")
+        if self.comm_sampling not in COMM_SAMPLING:
+            raise ValueError(f"comm_sampling must be one of {COMM_SAMPLING}, got {self.comm_sampling!r}")
         integer("entropy_decay_updates", 1)
         if self.policy_ema is not None and not (
             isinstance(self.policy_ema, (int, float)) and 0.0 < self.policy_ema < 1.0
@@ -246,10 +249,8 @@ class TrainConfig:
             raise ValueError(f"comm_aux_decoder must be one of {AUX_DECODERS}, got {self.comm_aux_decoder!r}")
         if not self.entropy_coeff >= 0:
             raise ValueError(f"entropy_coeff must be >= 0, got {self.entropy_coeff!r}")
-        if self.comm_next_action not in ("stored", "sample"):
-            raise ValueError(
-                f"comm_next_action must be one of ('stored', 'sample'), got {self.comm_next_action!r}"
-            )
+        if self.comm_next_action not in NEXT_ACTIONS:
+            raise ValueError(f"comm_next_action must be one of {NEXT_ACTIONS}, got {self.comm_next_action!r}")
         if self.logger.kind not in LOGGERS:
             raise ValueError(f"logger.kind must be one of {LOGGERS}, got {self.logger.kind!r}")
         if self.logger.log_every < 1:

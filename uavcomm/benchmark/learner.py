@@ -246,6 +246,11 @@ def run_learner_benchmark(
 
 def add_arguments(p) -> None:
     """The ``learner`` sub-command's options (also used when run as a script)."""
+    from uavcomm.config import OPTIMIZER_IMPLS, UPDATE_PATHS
+    from uavcomm.data.replay import COMM_SAMPLING
+    from uavcomm.objectives.action import ACTOR_OBJECTIVES
+    from uavcomm.objectives.action import TARGETS as TD_TARGETS
+
     p.add_argument("--algorithm", default="att_message")
     p.add_argument("--batch-size", type=int, default=512, help="B_1 (default: the quickstart preset's)")
     p.add_argument("--comm-batch-size", type=int, default=128, help="B_2")
@@ -253,11 +258,11 @@ def add_arguments(p) -> None:
     p.add_argument("--warmup-updates", type=int, default=10)
     p.add_argument("--num-envs", type=int, default=16, help="swarms that fill the replay")
     p.add_argument("--fill-steps", type=int, default=200, help="vectorised steps that fill the replay")
-    p.add_argument("--comm-sampling", default="swarms", choices=["pairs", "swarms"])
-    p.add_argument("--td-target", default="mode", choices=["sample", "expected", "mode", "max"])
-    p.add_argument("--actor-objective", default="expected", choices=["td_error", "expected"])
-    p.add_argument("--update-path", default="tensors", choices=["tensors", "tensordict"])
-    p.add_argument("--optimizer-impl", default="fused", choices=["fused", "foreach", "loop"])
+    p.add_argument("--comm-sampling", default="swarms", choices=COMM_SAMPLING)
+    p.add_argument("--td-target", default="mode", choices=TD_TARGETS)
+    p.add_argument("--actor-objective", default="expected", choices=ACTOR_OBJECTIVES)
+    p.add_argument("--update-path", default="tensors", choices=UPDATE_PATHS)
+    p.add_argument("--optimizer-impl", default="fused", choices=OPTIMIZER_IMPLS)
     p.add_argument("--policy-ema", type=float, default=None)
     p.add_argument("--n-uavs", type=int, default=None, help="scenario override (default Table 1: 10)")
     p.add_argument("--n-targets", type=int, default=None, help="scenario override (default Table 1: 10)")
