@@ -1,7 +1,7 @@
 """Crash-safe training (issue 11): one atomic commit per checkpoint, one writer per run directory.
 
 The fault-injection tests run real ``python -m uavcomm.train`` processes and kill them with
-SIGKILL at named moments (``UAVCOMM_TEST_KILL_AT``, see :func:`uavcomm.utils.checkpoint.fault_point`),
+SIGKILL at named moments (``UAVCOMM_TEST_KILL_AT``, see :func:`uavcomm.utils.files.fault_point`),
 among them every step of a checkpoint write, then resume them with ``resume=<dir>``: the logs,
 the evaluation curve and every tensor of the final checkpoint are bit-identical to an
 uninterrupted run with the same seed (timing columns aside), with every row exactly once.
@@ -27,7 +27,7 @@ from uavcomm.envs import TrackingConfig
 from uavcomm.learner import REPLAY_DIR, Learner
 from uavcomm.modules import AlgorithmConfig
 from uavcomm.train import CHECKPOINT, make_env, train
-from uavcomm.utils.checkpoint import load_checkpoint
+from uavcomm.training.checkpoint import load_checkpoint
 from uavcomm.utils.runlock import LOCK_FILE, RunDirInUseError, RunDirLock
 
 #: a tiny job: 4 checkpoints (one per episode batch), an evaluation at each, a replay that wraps

@@ -17,7 +17,7 @@ from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm, env_overrides
 from uavcomm.train import train
-from uavcomm.utils.checkpoint import config_differences
+from uavcomm.training.checkpoint import config_differences
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_train import tiny as train_tiny  # noqa: E402

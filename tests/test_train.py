@@ -18,7 +18,7 @@ from uavcomm.envs import TrackingConfig
 from uavcomm.learner import Learner, NonFiniteLossError
 from uavcomm.modules import AlgorithmConfig
 from uavcomm.train import CHECKPOINT, config_dict, make_env, train
-from uavcomm.utils.checkpoint import load_checkpoint
+from uavcomm.training.checkpoint import load_checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
 ALGORITHMS = ("no_comm", "local_commnet", "att_hidden", "att_message")

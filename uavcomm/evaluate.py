@@ -36,6 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from uavcomm.conf import CONF_DIR, CONFIG_PATH  # noqa: F401  (CONF_DIR: for initialize_config_dir)
 from uavcomm.experiments import EXPERIMENTS, FAILURE_KINDS, P_GRID, TABLE3_SCENARIOS, EvalSettings
+from uavcomm.utils.files import atomic_write_text
 
 __all__ = [
     "CommFailureConfig",
@@ -252,7 +253,7 @@ def run_experiment(
             base_dir=base_dir,
         )
     seconds = time.perf_counter() - t0
-    (out / "eval_config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(asdict(cfg))))
+    atomic_write_text(out / "eval_config.yaml", OmegaConf.to_yaml(OmegaConf.create(asdict(cfg))))
     files = sorted(p.name for p in out.iterdir() if p.is_file())
     return {"experiment": name, "out_dir": str(out), "files": files, "seconds": seconds}
 

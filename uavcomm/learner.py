@@ -32,20 +32,12 @@ from tensordict.nn import InteractionType, set_interaction_type
 from uavcomm import keys as K
 from uavcomm.config import OPTIMIZER_IMPLS, TrainConfig
 from uavcomm.data import SwarmReplayBuffer
-from uavcomm.data.replay import SENDER_MASK, SUCCESSOR
+from uavcomm.data.replay import SENDER_MASK
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.modules import AlgorithmModules, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
-from uavcomm.utils.checkpoint import fault_point, fsync_dir
-
-REPLAY_DIR = "replay"
-#: the replay part of a checkpoint (``ckpt["replay"]``, see :meth:`Learner.save_replay`)
-REPLAY_FORMAT = "uavcomm-replay-segments-v1"
-#: one replay segment: the swarm transitions of write positions [start, stop) of the run ``run``
-#: (a random id drawn when the run starts, kept by its resumes: a fresh run in a directory that
-#: still holds another run's checkpoint never overwrites a segment that checkpoint names)
-SEGMENT_NAME = "seg-{run}-{start:012d}-{stop:012d}.pt"
-_SEGMENT_RE = re.compile(r"seg-[0-9a-f]+-\d{12}-\d{12}\.pt")
+from uavcomm.training.checkpoint import REPLAY_DIR, REPLAY_FORMAT, SEGMENT_NAME, SEGMENT_RE
+from uavcomm.utils.files import atomic_save
 
 
 def make_adam(params: Iterable[torch.nn.Parameter], lr: float, impl: str = "fused") -> torch.optim.Adam:
@@ -287,7 +279,7 @@ class Learner:
             "optim_actor": self.optim_actor.state_dict(),
             "optim_comm": self.optim_comm.state_dict() if self.optim_comm is not None else {},
             "message_aux": self.aux_loss.state_dict() if self.aux_loss is not None else {},
-            "replay_rng": [self.replay._gen_action.get_state(), self.replay._gen_comm.get_state()],
+            "replay_rng": self.replay.sampler_state_dict(),
             "updates": self.updates,
             "policy_ema": {}
             if self.ema_modules is None
@@ -327,8 +319,7 @@ class Learner:
             load(self.optim_comm, state["optim_comm"], "optim_comm", source)
         if self.aux_loss is not None:
             load(self.aux_loss, state["message_aux"], "message_aux", source)
-        self.replay._gen_action.set_state(state["replay_rng"][0])
-        self.replay._gen_comm.set_state(state["replay_rng"][1])
+        self.replay.load_sampler_state_dict(state["replay_rng"])
         self.updates = int(state["updates"])
         if self.ema_modules is not None:
             ema = state.get("policy_ema") or {}
@@ -395,42 +386,28 @@ class Learner:
         if not self.cfg.checkpoint_replay:
             return None
         rb = self.replay
-        total, length, cap = rb.total_written, len(rb.storage), rb.max_transitions
+        total, length = rb.total_written, len(rb.storage)
         live = total - length  # write positions [live, total) are in the storage
         segments = [seg for seg in self._segments if seg["stop"] > live]
         start = max(self._saved_upto, live)
         folder = Path(run_dir) / REPLAY_DIR
         folder.mkdir(exist_ok=True)
         if total > start:
-            rows = rb.storage[torch.arange(start, total, device=rb.device) % cap]
+            rows = rb.rows(start, total)
             name = SEGMENT_NAME.format(run=self._run_id, start=start, stop=total)
             path = folder / name
-            tmp = path.with_name(name + ".tmp")
-            with open(tmp, "wb") as f:
-                torch.save(
-                    {"format": REPLAY_FORMAT, "start": start, "stop": total, "data": rows.cpu().to_dict()}, f
-                )
-                f.flush()
-                os.fsync(f.fileno())
-            fault_point("replay_segment_tmp_written")
-            os.replace(tmp, path)
-            fsync_dir(folder)
-            fault_point("replay_segment_renamed")
+            payload = {"format": REPLAY_FORMAT, "start": start, "stop": total, "data": rows.cpu().to_dict()}
+            atomic_save(payload, path, fault="replay_segment")
             segments.append({"name": name, "start": start, "stop": total, "bytes": path.stat().st_size})
         self._saved_upto, self._segments = total, tuple(segments)
-        succ = rb._leaf(SUCCESSOR) if rb.storage.initialized else None
-        pending = rb._pending
+        state = rb.state_dict()  # the n-step links change after a transition is written
         return {
             "format": REPLAY_FORMAT,
             "run_id": self._run_id,
             "written": total,
             "length": length,
             "segments": [dict(seg) for seg in segments],
-            # the n-step links change after a transition is written (its successor arrives later)
-            "successor": None if succ is None else succ[:length].cpu().clone(),
-            "last_written": None if rb._last_written is None else rb._last_written.cpu().clone(),
-            "pending": None if pending is None else pending.clone().cpu().to_dict(),
-            "pending_batch": None if pending is None else list(pending.batch_size),
+            **{k: state[k] for k in ("successor", "last_written", "pending", "pending_batch")},
         }
 
     def prune_replay(self, run_dir: str | Path, manifest: dict | None) -> None:
@@ -452,7 +429,7 @@ class Learner:
         for path in folder.iterdir():
             if path.name not in keep and (
                 path.name.endswith(".tmp")
-                or _SEGMENT_RE.fullmatch(path.name)
+                or SEGMENT_RE.fullmatch(path.name)
                 or path.name in ("storage.pt", "pending.pt")
             ):
                 path.unlink()
@@ -481,7 +458,7 @@ class Learner:
         if length and not folder.is_dir():  # removed on purpose (a finished run without keep_replay)
             return
         pos = total - length  # next write position to restore
-        rb.action_buffer._writer._cursor = pos % rb.max_transitions
+        rb.set_write_position(pos)
         for seg in segments:
             path = folder / seg["name"]
             if not path.is_file():
@@ -501,20 +478,13 @@ class Learner:
                 raise ValueError(f"{path}: holds write positions [{start}, {stop}), not {seg['start']}..")
             rows = TensorDict(saved["data"], batch_size=[stop - start], device=dev)[pos - start :]
             del saved
-            rb.action_buffer.extend(rows)  # writes slots pos % capacity onwards, like the original writes
+            rb.write_rows(rows, pos)  # slots pos % capacity onwards, like the original writes
             pos = stop
         if pos != total:
             raise ValueError(
                 f"{folder}: replay segments end at write position {pos}, the checkpoint at {total}"
             )
-        rb.total_written = total
-        rb._leaves = None
-        if manifest["successor"] is not None and length:
-            rb._leaf(SUCCESSOR)[:length].copy_(manifest["successor"].to(dev))
-        last = manifest["last_written"]
-        rb._last_written = None if last is None else last.to(dev)
-        if manifest["pending"] is not None:
-            rb._pending = TensorDict(manifest["pending"], batch_size=manifest["pending_batch"], device=dev)
+        rb.load_state_dict(manifest)
         self._saved_upto, self._segments = total, tuple(dict(seg) for seg in segments)
         self._run_id = manifest["run_id"]
         self.replay_restored = True
@@ -527,15 +497,18 @@ class Learner:
         saved = torch.load(path, map_location=self.cfg.device, weights_only=True)
         data = TensorDict(saved["data"], batch_size=[saved["length"]])
         self.replay.empty()
-        self.replay.action_buffer.extend(data)
-        self.replay.action_buffer._writer._cursor = saved["cursor"]
+        self.replay.write_rows(data, 0)
         length, cap = int(saved["length"]), self.replay.max_transitions
         # a write count consistent with the ring: slot w % capacity holds write position w
-        self.replay.total_written = length if length < cap else cap + int(saved["cursor"])
-        self._saved_upto = self.replay.total_written - length  # the next checkpoint writes it all
+        written = length if length < cap else cap + int(saved["cursor"])
+        self.replay.load_state_dict({"written": written})
+        self.replay.set_write_position(int(saved["cursor"]))
+        self._saved_upto = written - length  # the next checkpoint writes it all
         self._segments = ()
         self.replay_restored = True
         pending = Path(run_dir) / REPLAY_DIR / "pending.pt"
         if pending.is_file():
             p = torch.load(pending, map_location=self.cfg.device, weights_only=True)
-            self.replay._pending = TensorDict(p, batch_size=[self.cfg.num_envs])
+            self.replay.load_state_dict(
+                {"written": written, "pending": p, "pending_batch": [self.cfg.num_envs]}
+            )

@@ -1,7 +1,7 @@
 """Policy files, and loading any policy by name: a file, a checkpoint, a run, a shipped policy, or a built-in.
 
 **Policy file** (``uavcomm-policy-v1``), written by :func:`export_policy` with
-``torch.save`` (atomically: temporary file, then ``os.replace``) and read with
+``torch.save`` (atomically: :func:`uavcomm.utils.files.atomic_save`) and read with
 ``torch.load(weights_only=True)`` (tensors and plain containers only)::
 
     {"format": "uavcomm-policy-v1",
@@ -23,8 +23,9 @@ object); that is all the section-6 experiments execute.
   information achieves;
 * a policy file (``*.pt`` in the format above);
 * a training checkpoint ``<run>/checkpoint.pt`` (``uavcomm-checkpoint-v1``,
-  written by ``uavcomm-train``): its ``config`` gives the env and algorithm,
-  its ``learner`` the ``action_net`` / ``comm_net`` weights;
+  written by ``uavcomm-train``; format and to-policy in :mod:`uavcomm.training.checkpoint`):
+  its ``config`` gives the env and algorithm, its ``learner`` the ``action_net`` /
+  ``comm_net`` weights;
 * a run directory (its ``policy.pt`` if present, else its ``checkpoint.pt``);
 * the name of a shipped policy, a file under ``uavcomm/policies/``
   (:func:`shipped_policies` lists them), with or without ``.pt``.
@@ -49,6 +50,8 @@ from tensordict.nn import TensorDictSequential
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm, make_actor, make_communicator
 from uavcomm.modules import env_overrides as algorithm_env_overrides
+from uavcomm.training.checkpoint import CHECKPOINT_FILE, CHECKPOINT_FORMAT, policy_entries
+from uavcomm.utils.files import atomic_save
 
 __all__ = [
     "BUILTIN_POLICIES",
@@ -64,12 +67,10 @@ __all__ = [
 ]
 
 POLICY_FORMAT = "uavcomm-policy-v1"
-CHECKPOINT_FORMAT = "uavcomm-checkpoint-v1"
 #: where shipped policy files live (package data, ``uavcomm/policies/*.pt``).
 SHIPPED_DIR = Path(__file__).resolve().parent / "policies"
 BUILTIN_POLICIES = ("random", "reference", "reference_local")
 POLICY_FILE = "policy.pt"
-CHECKPOINT_FILE = "checkpoint.pt"
 
 PolicyFn = Callable[[TensorDictBase], TensorDictBase]
 
@@ -167,16 +168,7 @@ def export_policy(
         "comm_net": _cpu_state(modules.comm_net),
         "meta": _plain(dict(meta or {})),
     }
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    atomic_save(payload, path, unique=True)  # several processes may export the same file
     return path
 
 
@@ -233,27 +225,7 @@ def read_policy_file(path: str | os.PathLike) -> dict[str, Any]:
 
 def _from_checkpoint(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
     """A ``uavcomm-checkpoint-v1`` dict → the entries of a policy file."""
-    config, learner = ckpt.get("config"), ckpt.get("learner")
-    if not isinstance(config, Mapping) or "env" not in config or "algorithm" not in config:
-        raise PolicyFileError(f"{path}: checkpoint 'config' must be a dict with 'env' and 'algorithm'")
-    if not isinstance(learner, Mapping) or "action_net" not in learner:
-        raise PolicyFileError(f"{path}: checkpoint 'learner' must be a dict with an 'action_net' state dict")
-    meta = {k: config[k] for k in ("seed", "episodes", "num_envs") if k in config}
-    meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
-    meta["source"] = str(path)
-    nets = learner
-    ema = learner.get("policy_ema")
-    if isinstance(ema, Mapping) and "action_net" in ema:  # trained with policy_ema: that is the policy
-        nets = ema
-        meta["policy_ema"] = config.get("policy_ema")
-    return {
-        "format": POLICY_FORMAT,
-        "algorithm": config["algorithm"],
-        "env": config["env"],
-        "action_net": nets["action_net"],
-        "comm_net": nets.get("comm_net"),
-        "meta": meta,
-    }
+    return {"format": POLICY_FORMAT, **policy_entries(path, ckpt, error=PolicyFileError)}
 
 
 def shipped_policies() -> list[str]:

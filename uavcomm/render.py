@@ -34,6 +34,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import METRIC_NAMES
+from uavcomm.utils.files import atomic_savefig
 
 __all__ = ["Trajectory", "record_episode", "render_animation", "render_panels", "render_snapshot"]
 
@@ -220,7 +221,7 @@ def render_snapshot(
     if path is None:
         raise ValueError("render_snapshot needs a path when no axes is given")
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
+    atomic_savefig(fig, path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -249,7 +250,7 @@ def render_panels(
         ax.axis("off")
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
+    atomic_savefig(fig, path, dpi=dpi)
     plt.close(fig)
     return path
 

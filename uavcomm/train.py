@@ -50,9 +50,16 @@ from uavcomm.config import TrainConfig, register_configs
 from uavcomm.diagnostics import MessageStats, channel_gap, message_warning
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
-from uavcomm.learner import REPLAY_DIR, Learner
+from uavcomm.learner import Learner
 from uavcomm.modules import AlgorithmConfig, env_overrides
-from uavcomm.utils.checkpoint import atomic_save, fault_point, load_checkpoint
+from uavcomm.training.checkpoint import (
+    CHECKPOINT_FILE,
+    REPLAY_DIR,
+    load_checkpoint,
+    restore_rng_states,
+    save_checkpoint,
+)
+from uavcomm.utils.files import atomic_write, fault_point, remove_dir
 from uavcomm.utils.logging import (
     EVAL_CURVE_CSV,
     EpisodeStats,
@@ -64,7 +71,7 @@ from uavcomm.utils.logging import (
 )
 from uavcomm.utils.runlock import RunDirLock
 
-CHECKPOINT = "checkpoint.pt"
+CHECKPOINT = CHECKPOINT_FILE
 
 
 def to_train_config(cfg: DictConfig | TrainConfig) -> TrainConfig:
@@ -139,11 +146,7 @@ def finish_replay(cfg: TrainConfig, run_dir: Path, log: RunLog) -> str:
         log(f"kept the replay snapshot {path} (keep_replay=true)", console=False)
         return "kept"
     size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
-    gone = run_dir / (REPLAY_DIR + ".old")  # renamed away first: a kill mid-removal leaves no torn replay/
-    if gone.exists():
-        shutil.rmtree(gone)
-    os.replace(path, gone)
-    shutil.rmtree(gone)
+    remove_dir(path)  # renamed away first: a kill mid-removal leaves no torn replay/
     for leftover in (REPLAY_DIR + ".tmp", REPLAY_DIR + ".old"):  # of an interrupted snapshot swap
         if (run_dir / leftover).exists():
             shutil.rmtree(run_dir / leftover)
@@ -220,9 +223,7 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
         learner.load_state_dict(ckpt["learner"], run_dir, replay=ckpt.get("replay"), source=str(ckpt_path))
         learner.prune_replay(run_dir, ckpt.get("replay"))
         ckpt_path.with_name(CHECKPOINT + ".tmp").unlink(missing_ok=True)
-        env._rng.set_state(ckpt["env_rng"])
-        env._comm_rng.set_state(ckpt["env_comm_rng"])
-        torch.set_rng_state(ckpt["torch_rng"])
+        restore_rng_states(ckpt, env)
         episode, env_steps = int(ckpt["episode"]), int(ckpt["env_steps"])
         train_seconds = float(ckpt.get("train_seconds", 0.0))
         truncate_logs(run_dir, episode)
@@ -239,21 +240,15 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
         # what no checkpoint needs any more deleted.  A kill anywhere leaves the old or the new one.
         fault_point("checkpoint_start")
         replay = learner.save_replay(run_dir)
-        atomic_save(
-            {
-                "format": "uavcomm-checkpoint-v1",
-                "config": config_dict(cfg),
-                "learner": learner.state_dict(),
-                "env_rng": env._rng.get_state(),
-                "env_comm_rng": env._comm_rng.get_state(),
-                "torch_rng": torch.get_rng_state(),
-                "episode": episode,
-                "env_steps": env_steps,
-                "train_seconds": train_seconds + time.perf_counter() - start,
-                "replay": replay,
-            },
+        save_checkpoint(
             ckpt_path,
-            fault="checkpoint",
+            config=config_dict(cfg),
+            learner=learner,
+            env=env,
+            episode=episode,
+            env_steps=env_steps,
+            train_seconds=train_seconds + time.perf_counter() - start,
+            replay=replay,
         )
         learner.prune_replay(run_dir, replay)
 
@@ -358,7 +353,7 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
     if cfg.eval_episodes > 0:
         metrics = evaluate()
         summary.update({f"eval_{k}": v for k, v in metrics.items()})
-        with open(run_dir / "eval.csv", "w", newline="") as f:
+        with atomic_write(run_dir / "eval.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(metrics))
             w.writeheader()
             w.writerow(metrics)

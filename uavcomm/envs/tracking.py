@@ -260,6 +260,16 @@ class MultiTargetTrackingEnv(EnvBase):
         self._rng.manual_seed(int(seed))
         self._comm_rng.manual_seed(int(seed) ^ 0x5DEECE66D)
 
+    def rng_state_dict(self) -> dict[str, torch.Tensor]:
+        """The states of the env's generators: ``rng`` (starts, target turns) and ``comm_rng`` (the
+        message channel, 6.5); :meth:`load_rng_state_dict` puts them back (a resumed run continues)."""
+        return {"rng": self._rng.get_state(), "comm_rng": self._comm_rng.get_state()}
+
+    def load_rng_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore :meth:`rng_state_dict`."""
+        self._rng.set_state(state["rng"])
+        self._comm_rng.set_state(state["comm_rng"])
+
     def set_comm_failure(self, loss_prob: float | None = None, error_prob: float | None = None) -> None:
         """Change message loss / error probabilities without rebuilding the env (6.5)."""
         self.channel.set_failure(loss_prob=loss_prob, error_prob=error_prob)

@@ -45,6 +45,7 @@ from uavcomm.experiments.common import (
     write_csv,
 )
 from uavcomm.policies import LoadedPolicy
+from uavcomm.utils.files import atomic_savefig, atomic_write_text
 
 #: the four panels of Figs. 5, 7 and 8 (Eq. 27–30).
 PANELS = ("avg_reward", "avg_target", "collective_target", "coverage")
@@ -137,7 +138,7 @@ def run_comm_failure(
         "figures": [str(x.name) for x in pngs],
         "seconds": time.perf_counter() - t_start,
     }
-    (out / "comm_failure.json").write_text(json.dumps(meta, indent=2))
+    atomic_write_text(out / "comm_failure.json", json.dumps(meta, indent=2))
     return rows
 
 
@@ -216,6 +217,6 @@ def plot_comm_failure(rows: Sequence[Mapping[str, Any]], kind: str, path: str | 
     fig.suptitle(f"{_FIGURE.get(kind, kind)} ({scenario}; mean ± 95 % CI over episodes)")
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
     return path

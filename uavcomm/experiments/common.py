@@ -39,6 +39,7 @@ from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.evaluation import METRIC_NAMES, run_episodes
 from uavcomm.policies import LoadedPolicy, load_policy
 from uavcomm.rollout import load_scenario
+from uavcomm.utils.files import atomic_write
 
 __all__ = [
     "METRIC_LABELS",
@@ -412,14 +413,12 @@ class PendingRun:
 
 
 def write_csv(path: str | os.PathLike, rows: Sequence[Mapping[str, Any]], fieldnames: Sequence[str]) -> Path:
-    """Write ``rows`` (atomically: temporary file then rename); floats with full precision."""
+    """Write ``rows`` (atomically, :func:`uavcomm.utils.files.atomic_write`); floats with full precision."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
+    with atomic_write(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(fieldnames))
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in fieldnames})
-    os.replace(tmp, path)
     return path

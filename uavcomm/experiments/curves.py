@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from uavcomm.experiments.common import METRIC_LABELS, METRIC_NAMES, write_csv
+from uavcomm.utils.files import atomic_savefig, atomic_write_text
 from uavcomm.utils.logging import METRICS_CSV, read_metrics
 
 #: the four panels of Figs. 5, 7 and 8 (Eq. 27–30).
@@ -179,7 +180,7 @@ def plot_curves(
     fig.suptitle(f"Training curves (Fig. 5 layout; mean, band: {what})")
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -227,5 +228,5 @@ def run_curves(
     write_csv(out / "curves.csv", rows, FIELDS)
     plot_curves(curves, out / "curves.png", band=band)
     meta = {"experiment": "curves", "smooth": smooth, "band": band, "runs": members}
-    (out / "curves.json").write_text(json.dumps(meta, indent=2))
+    atomic_write_text(out / "curves.json", json.dumps(meta, indent=2))
     return rows

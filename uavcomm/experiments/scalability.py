@@ -39,6 +39,7 @@ from uavcomm.experiments.common import (
     write_csv,
 )
 from uavcomm.policies import LoadedPolicy
+from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["SUMMARY_FIELDS", "format_table", "run_scalability"]
 
@@ -192,7 +193,7 @@ def run_scalability(
         f"{'deterministic' if settings.deterministic else 'sampled'} actions; mean ± 95 % CI "
         "(1.96·s/√N over episodes).\n\n"
     )
-    (out / "scalability.md").write_text(header + table)
+    atomic_write_text(out / "scalability.md", header + table)
     meta = {
         "experiment": "scalability",
         "settings": asdict(settings),
@@ -202,5 +203,5 @@ def run_scalability(
         "seconds": seconds,
         "torch_threads": torch.get_num_threads(),
     }
-    (out / "scalability.json").write_text(json.dumps(meta, indent=2))
+    atomic_write_text(out / "scalability.json", json.dumps(meta, indent=2))
     return rows

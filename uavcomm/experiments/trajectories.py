@@ -22,6 +22,7 @@ from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.experiments.common import METRIC_NAMES, load_policies, make_progress, scenario_config, write_csv
 from uavcomm.policies import LoadedPolicy
 from uavcomm.render import record_episode, render_animation, render_panels, render_snapshot
+from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["run_trajectories", "safe_name"]
 
@@ -110,5 +111,5 @@ def run_trajectories(
         "policies": {p.name: p.source for p in loaded},
         "episode_means": {t.name: {m: float(t.metrics[m].mean()) for m in METRIC_NAMES} for t in trajs},
     }
-    (out / "trajectories.json").write_text(json.dumps(meta, indent=2))
+    atomic_write_text(out / "trajectories.json", json.dumps(meta, indent=2))
     return files

@@ -23,6 +23,7 @@ import torch
 from tensordict import TensorDictBase
 
 from uavcomm import keys as K
+from uavcomm.utils.files import atomic_savefig, atomic_write, atomic_write_text
 
 METRICS_CSV = "metrics.csv"
 #: the run's log lines (start, resume, warnings, checkpoints, evaluations, the summary)
@@ -182,9 +183,7 @@ def truncate_logs(run_dir: Path, episode: int) -> None:
             lines = [
                 ln for ln in file.read_text().splitlines() if ln and int(float(ln.split(",")[0])) <= episode
             ]
-            tmp = file.with_name(file.name + ".tmp")
-            tmp.write_text("".join(ln + "\n" for ln in lines))
-            os.replace(tmp, file)
+            atomic_write_text(file, "".join(ln + "\n" for ln in lines))
 
 
 def _truncate_csv(path: Path, episode: int) -> None:
@@ -202,10 +201,8 @@ def _truncate_csv(path: Path, episode: int) -> None:
                     return False
 
             keep = [rows[0]] + [r for r in rows[1:] if kept(r)]
-            tmp = path.with_name(path.name + ".tmp")
-            with open(tmp, "w", newline="") as f:
+            with atomic_write(path, "w", newline="") as f:
                 csv.writer(f).writerows(keep)
-            os.replace(tmp, path)
 
 
 def _step_of(line: str) -> int | None:
@@ -247,6 +244,6 @@ def plot_curves(run_dir: Path, out: Path) -> Path | None:
         ax.set_xlabel("episode")
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out, dpi=100)
+    atomic_savefig(fig, out, dpi=100)
     plt.close(fig)
     return Path(out)

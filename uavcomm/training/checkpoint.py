@@ -1,0 +1,223 @@
+"""The checkpoint format: one home for its file names, format strings, save, load and to-policy.
+
+A run directory holds ``checkpoint.pt`` (:data:`CHECKPOINT_FORMAT`, read with
+``torch.load(weights_only=True)``: only tensors and plain containers)::
+
+    {"format": "uavcomm-checkpoint-v1",
+     "config": TrainConfig as plain containers,
+     "learner": Learner.state_dict() (networks, optimisers, target updater, replay RNGs, ...),
+     "env_rng": ..., "env_comm_rng": ...   (MultiTargetTrackingEnv.rng_state_dict()),
+     "torch_rng": torch.get_rng_state(),
+     "episode": finished episodes, "env_steps": vectorised steps, "train_seconds": ...,
+     "replay": the replay manifest (REPLAY_FORMAT, see Learner.save_replay) or None}
+
+and ``replay/seg-<run>-<start>-<stop>.pt`` (:data:`SEGMENT_NAME`): the swarm transitions of
+write positions ``[start, stop)``.  :func:`save_checkpoint` writes ``checkpoint.pt``
+atomically (:func:`uavcomm.utils.files.atomic_save`); its rename is the one commit point of a
+checkpoint (the segments it names are written and fsynced before it).  :func:`load_checkpoint`
+refuses a foreign file or an incompatible config; :func:`policy_entries` turns a checkpoint
+into the entries of a policy file (:mod:`uavcomm.policies`).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from uavcomm.utils.files import atomic_save
+
+__all__ = [
+    "ADDED_FIELDS",
+    "CHECKPOINT_FILE",
+    "CHECKPOINT_FORMAT",
+    "REPLAY_DIR",
+    "REPLAY_FORMAT",
+    "RESUME_MAY_DIFFER",
+    "SEGMENT_NAME",
+    "config_differences",
+    "flatten",
+    "load_checkpoint",
+    "policy_entries",
+    "restore_rng_states",
+    "save_checkpoint",
+]
+
+CHECKPOINT_FILE = "checkpoint.pt"
+CHECKPOINT_FORMAT = "uavcomm-checkpoint-v1"
+#: the replay snapshot folder of a run directory
+REPLAY_DIR = "replay"
+#: the replay part of a checkpoint (``ckpt["replay"]``, see :meth:`uavcomm.learner.Learner.save_replay`)
+REPLAY_FORMAT = "uavcomm-replay-segments-v1"
+#: one replay segment: the swarm transitions of write positions [start, stop) of the run ``run``
+#: (a random id drawn when the run starts, kept by its resumes: a fresh run in a directory that
+#: still holds another run's checkpoint never overwrites a segment that checkpoint names)
+SEGMENT_NAME = "seg-{run}-{start:012d}-{stop:012d}.pt"
+SEGMENT_RE = re.compile(r"seg-[0-9a-f]+-\d{12}-\d{12}\.pt")
+
+#: config fields that may differ between a checkpoint and the run that resumes it.
+RESUME_MAY_DIFFER = (
+    "resume",
+    "episodes",
+    "max_minutes",
+    "progress",
+    "eval_episodes",
+    "eval_every",
+    "eval_channel_gap",
+    "update_path",
+    "optimizer_impl",
+    "target_coverage",
+    "checkpoint_every",
+    "threads",
+    "logger",
+    "keep_replay",
+)
+
+#: fields added after checkpoints were first written: a checkpoint without one was made with
+#: this value (so an old run resumes while the field is at that value).
+ADDED_FIELDS = {
+    "algorithm.message_norm": "none",
+    "comm_aux_coeff": 0.0,
+    "algorithm.critic_peers": False,
+    "algorithm.received_count": False,
+    "algorithm.message_source": "learned",
+    "env.peers": False,
+    "n_step": 1,
+}
+
+
+def save_checkpoint(
+    path: str | os.PathLike,
+    *,
+    config: Mapping[str, Any],
+    learner: Any,
+    env: Any,
+    episode: int,
+    env_steps: int,
+    train_seconds: float,
+    replay: dict | None,
+) -> None:
+    """Write ``checkpoint.pt`` (the format of the module docstring) atomically: the commit point.
+
+    ``learner``: a :class:`~uavcomm.learner.Learner`; ``env``: the training
+    :class:`~uavcomm.envs.MultiTargetTrackingEnv`; ``replay``: the manifest
+    :meth:`~uavcomm.learner.Learner.save_replay` returned (written before this call).
+    """
+    rng = env.rng_state_dict()
+    atomic_save(
+        {
+            "format": CHECKPOINT_FORMAT,
+            "config": dict(config),
+            "learner": learner.state_dict(),
+            "env_rng": rng["rng"],
+            "env_comm_rng": rng["comm_rng"],
+            "torch_rng": torch.get_rng_state(),
+            "episode": episode,
+            "env_steps": env_steps,
+            "train_seconds": train_seconds,
+            "replay": replay,
+        },
+        path,
+        fault="checkpoint",
+    )
+
+
+def restore_rng_states(ckpt: Mapping[str, Any], env: Any) -> None:
+    """Put the env's generators and torch's global one back to where ``ckpt`` left them."""
+    env.load_rng_state_dict({"rng": ckpt["env_rng"], "comm_rng": ckpt["env_comm_rng"]})
+    torch.set_rng_state(ckpt["torch_rng"])
+
+
+def flatten(cfg: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"a": {"b": 1}} -> {"a.b": 1}``; lists become tuples."""
+    out: dict[str, Any] = {}
+    for k, v in cfg.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = tuple(v) if isinstance(v, (list, tuple)) else v
+    return out
+
+
+def config_differences(
+    saved: Mapping[str, Any], current: Mapping[str, Any], ignore: Iterable[str] = RESUME_MAY_DIFFER
+) -> list[str]:
+    """Human-readable list of fields that differ, ignoring the prefixes in ``ignore``."""
+    a, b = flatten(saved), flatten(current)
+    a = {**{k: v for k, v in ADDED_FIELDS.items() if k in b}, **a}
+    ignore = tuple(ignore)
+
+    def ignored(key: str) -> bool:
+        return any(key == p or key.startswith(p + ".") for p in ignore)
+
+    diffs = []
+    for key in sorted(set(a) | set(b)):
+        if ignored(key):
+            continue
+        if a.get(key, "<missing>") != b.get(key, "<missing>"):
+            diffs.append(
+                f"{key}: checkpoint has {a.get(key, '<missing>')!r}, this run has {b.get(key, '<missing>')!r}"
+            )
+    return diffs
+
+
+def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] | None = None) -> dict:
+    """Load a checkpoint safely; refuse one whose config is incompatible.
+
+    Raises:
+        FileNotFoundError: no checkpoint at ``path``.
+        ValueError: the file is not a uavcomm checkpoint, or its config differs
+            in a field that must match (the message names the field).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # corrupt or foreign file
+        raise ValueError(f"{path} is not a readable uavcomm checkpoint: {e}") from e
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT or "config" not in ckpt:
+        raise ValueError(f"{path} is not a uavcomm checkpoint (missing format/config entries)")
+    if current_config is not None:
+        diffs = config_differences(ckpt["config"], current_config)
+        if diffs:
+            raise ValueError(
+                f"checkpoint {path} was made with an incompatible config:\n  " + "\n  ".join(diffs)
+            )
+    return ckpt
+
+
+def policy_entries(
+    path: Path, ckpt: Mapping[str, Any], error: type[Exception] = ValueError
+) -> dict[str, Any]:
+    """A checkpoint dict → the entries of a policy file (``algorithm``, ``env``, ``action_net``,
+    ``comm_net``, ``meta``); the EMA weights when the run kept them (``policy_ema``).
+
+    Raises:
+        ``error`` (the policy loader's ``PolicyFileError``): ``config`` / ``learner`` malformed.
+    """
+    config, learner = ckpt.get("config"), ckpt.get("learner")
+    if not isinstance(config, Mapping) or "env" not in config or "algorithm" not in config:
+        raise error(f"{path}: checkpoint 'config' must be a dict with 'env' and 'algorithm'")
+    if not isinstance(learner, Mapping) or "action_net" not in learner:
+        raise error(f"{path}: checkpoint 'learner' must be a dict with an 'action_net' state dict")
+    meta = {k: config[k] for k in ("seed", "episodes", "num_envs") if k in config}
+    meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
+    meta["source"] = str(path)
+    nets = learner
+    ema = learner.get("policy_ema")
+    if isinstance(ema, Mapping) and "action_net" in ema:  # trained with policy_ema: that is the policy
+        nets = ema
+        meta["policy_ema"] = config.get("policy_ema")
+    return {
+        "algorithm": config["algorithm"],
+        "env": config["env"],
+        "action_net": nets["action_net"],
+        "comm_net": nets.get("comm_net"),
+        "meta": meta,
+    }
