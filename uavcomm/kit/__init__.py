@@ -18,8 +18,7 @@ that is all the glue.  Walk-through: ``docs/kit.md``; a full training script on 
 
 from __future__ import annotations
 
-from dataclasses import fields
-from typing import Any, TypeVar
+from typing import Any
 
 from uavcomm.kit.graph import SEARCHES, NeighbourGraph, neighbour_graph
 from uavcomm.kit.transforms import (
@@ -31,6 +30,7 @@ from uavcomm.kit.transforms import (
     MessageRelay,
 )
 from uavcomm.modules.builder import ModuleKeys
+from uavcomm.objectives.utils import use_module_keys
 
 __all__ = [
     "EntityView",
@@ -45,22 +45,6 @@ __all__ = [
     "neighbour_graph",
     "use_module_keys",
 ]
-
-L = TypeVar("L")
-
-
-def use_module_keys(loss: L, keys: ModuleKeys) -> L:
-    """``loss.set_keys(...)`` with every key of ``keys`` that the loss reads; returns ``loss``.
-
-    The uavcomm losses (:class:`~uavcomm.objectives.ActionValueLoss`,
-    :class:`~uavcomm.objectives.CommunicationLoss`) name their keys as
-    :class:`~uavcomm.modules.ModuleKeys` does (``boundary``, ``targets``, ``messages``, ...), so
-    ``use_module_keys(loss, modules.keys)`` makes a loss read what ``build_algorithm(keys=...)``'s
-    modules read.
-    """
-    accepted = {f.name for f in fields(loss.tensor_keys)}
-    loss.set_keys(**{f.name: getattr(keys, f.name) for f in fields(keys) if f.name in accepted})
-    return loss
 
 
 def module_dims(env: Any, keys: ModuleKeys = VIEW_KEYS) -> dict[str, int]:

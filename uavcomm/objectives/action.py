@@ -58,10 +58,10 @@ from uavcomm.objectives.utils import (
     check_probability,
     get_key,
     next_key,
-    read_module_keys,
     reduce_loss,
     run_network,
     sample_categorical,
+    use_module_keys,
 )
 
 __all__ = ["ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE"]
@@ -221,7 +221,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
     def from_modules(cls, modules, **kwargs) -> ActionValueLoss:
         """From :func:`uavcomm.modules.build_algorithm`'s ``AlgorithmModules`` (uses its raw nets and
         reads the keys they were built with)."""
-        return read_module_keys(cls(modules.action_net, modules.q_net, **kwargs), modules)
+        return use_module_keys(cls(modules.action_net, modules.q_net, **kwargs), modules.keys)
 
     # ------------------------------------------------------------------ torchrl plumbing
     def make_value_estimator(

@@ -79,9 +79,9 @@ from uavcomm.objectives.utils import (
     frozen,
     get_key,
     next_key,
-    read_module_keys,
     run_network,
     sample_categorical,
+    use_module_keys,
 )
 
 __all__ = ["CommunicationLoss", "NEXT_ACTIONS"]
@@ -258,7 +258,9 @@ class CommunicationLoss(LazyInKeys, LossModule):
                 f"CommunicationLoss needs a communication policy pi_c, which algorithm "
                 f"{modules.config.name!r} does not have (only att_message does)"
             )
-        return read_module_keys(cls(modules.comm_net, modules.action_net, modules.q_net, **kwargs), modules)
+        return use_module_keys(
+            cls(modules.comm_net, modules.action_net, modules.q_net, **kwargs), modules.keys
+        )
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         self._set_in_keys()

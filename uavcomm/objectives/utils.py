@@ -30,13 +30,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from contextlib import contextmanager
-from typing import Any
+from dataclasses import fields
+from typing import Any, TypeVar
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey, unravel_key
 from torch import Tensor, nn
-from torchrl.objectives.common import LossModule
 from torchrl.objectives.utils import TargetNetUpdater
 
 from uavcomm import keys as K
@@ -56,6 +56,8 @@ __all__ = [
 ]
 
 #: message layouts accepted by :func:`run_network`.
+L = TypeVar("L")
+
 LAYOUTS = ("auto", "sender", "received")
 
 
@@ -98,11 +100,17 @@ def frozen(net: nn.Module, params: TensorDictBase):
         yield net
 
 
-def read_module_keys(loss: LossModule, modules: Any) -> LossModule:
-    """Make ``loss`` read the keys its modules were built with (``modules.keys``, a
-    :class:`~uavcomm.modules.ModuleKeys`), as TorchRL's losses read their modules' ``in_keys``;
-    returns ``loss``."""
-    loss.set_keys(**modules.keys.network_keys())
+def use_module_keys(loss: L, keys: Any) -> L:
+    """``loss.set_keys(...)`` with every key of ``keys`` (a :class:`~uavcomm.modules.ModuleKeys`)
+    that the loss reads; returns ``loss``.
+
+    The losses name their keys as :class:`uavcomm.keys.NetworkKeys` does (``boundary``,
+    ``targets``, ``messages``, ...), so ``use_module_keys(loss, modules.keys)`` makes a loss read
+    what ``build_algorithm(keys=...)``'s modules read, as TorchRL's losses read their modules'
+    ``in_keys`` (the losses' ``from_modules`` does it).
+    """
+    accepted = {f.name for f in fields(loss.tensor_keys)}
+    loss.set_keys(**{f.name: getattr(keys, f.name) for f in fields(keys) if f.name in accepted})
     return loss
 
 
