@@ -24,8 +24,8 @@ from tensordict.nn import InteractionType, set_interaction_type
 from tests.test_train import tiny
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.policies import load_policy, shipped_policies
-from uavcomm.train import train
+from uavcomm.evaluation.policy_loading import load_policy, shipped_policies
+from uavcomm.training.loop import train
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 RECORD = os.environ.get("UAVCOMM_RECORD_FIXTURES") == "1"

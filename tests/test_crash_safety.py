@@ -22,12 +22,12 @@ import pytest
 import torch
 
 from tests.test_train import tiny as train_tiny
-from uavcomm.config import LoggerConfig, TrainConfig
 from uavcomm.envs import TrackingConfig
-from uavcomm.learner import REPLAY_DIR, Learner
 from uavcomm.modules import AlgorithmConfig
-from uavcomm.train import CHECKPOINT, make_env, train
 from uavcomm.training.checkpoint import load_checkpoint
+from uavcomm.training.config import LoggerConfig, TrainConfig
+from uavcomm.training.learner import REPLAY_DIR, Learner
+from uavcomm.training.loop import CHECKPOINT, make_env, train
 from uavcomm.utils.runlock import LOCK_FILE, RunDirInUseError, RunDirLock
 
 #: a tiny job: 4 checkpoints (one per episode batch), an evaluation at each, a replay that wraps

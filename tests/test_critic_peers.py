@@ -18,12 +18,12 @@ import torch
 from tests.test_fast_update import assert_paths_agree, paired_batches
 from tests.test_fast_update import make as base_make
 from uavcomm import keys as K
-from uavcomm.config import TrainConfig
 from uavcomm.data import SwarmReplayBuffer
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.learner import Learner
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 from uavcomm.modules.encoders import critic_view
+from uavcomm.training.config import TrainConfig
+from uavcomm.training.learner import Learner
 
 TOL = dict(rtol=1e-4, atol=1e-5)
 
@@ -135,7 +135,7 @@ def test_bad_critic_peers_config_names_the_field():
 
 
 def test_train_builds_the_env_with_peers(tmp_path):
-    from uavcomm.train import make_env
+    from uavcomm.training.loop import make_env
 
     alg = AlgorithmConfig.preset("att_message")
     alg.critic_peers = True

@@ -11,13 +11,13 @@ import pytest
 import torch
 
 from uavcomm import keys as K
-from uavcomm.config import LoggerConfig, TrainConfig
 from uavcomm.diagnostics import MessageStats, channel_gap, message_stats, message_warning
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.evaluation import evaluate_policy
+from uavcomm.evaluation.episodes import evaluate_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm, env_overrides
-from uavcomm.train import train
 from uavcomm.training.checkpoint import config_differences
+from uavcomm.training.config import LoggerConfig, TrainConfig
+from uavcomm.training.loop import train
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_train import tiny as train_tiny  # noqa: E402
@@ -132,7 +132,7 @@ def test_old_configs_without_message_norm_still_load_and_resume():
 
 
 def test_shipped_policy_without_the_field_loads():
-    from uavcomm.policies import load_policy
+    from uavcomm.evaluation.policy_loading import load_policy
 
     p = load_policy("att_message_s0")
     assert p.algorithm.message_norm == "none" and p.modules.comm_net.norm is None
@@ -201,7 +201,7 @@ def test_training_without_messages_or_gap_logs_no_message_columns(tmp_path):
 
 
 def test_saturated_messages_warn_once(tmp_path, capsys, monkeypatch):
-    import uavcomm.train as tr
+    import uavcomm.training.loop as tr
 
     class Strict(tr.MessageStats):  # threshold 0: every entry counts as saturated
         def __init__(self, *args, **kwargs):

@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from uavcomm.envs import TrackingConfig
+from uavcomm.evaluation.policy_loading import export_policy
 from uavcomm.experiments import (
     P_GRID,
     TABLE3_SCENARIOS,
@@ -27,7 +28,6 @@ from uavcomm.experiments import (
     run_trajectories,
 )
 from uavcomm.modules import AlgorithmConfig, build_algorithm
-from uavcomm.policies import export_policy
 from uavcomm.rollout import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -211,9 +211,9 @@ def test_comm_failure_grid_files_and_flat_lines(tmp_path, att_policy):
 def test_message_error_reaches_the_policy(att_policy):
     """Error runs use materialised envs and the received layout, so the noise is what the policy reads."""
     from uavcomm import keys as K
+    from uavcomm.evaluation.policy_loading import load_policy
     from uavcomm.experiments import ScenarioRunner
     from uavcomm.modules import ACTION_LOGITS, gather_senders
-    from uavcomm.policies import load_policy
 
     loaded = load_policy(att_policy)
     runner = ScenarioRunner(
@@ -299,8 +299,8 @@ def test_trajectories_png_and_gif(tmp_path, att_policy):
 
 def test_render_large_swarm_snapshot(tmp_path):
     from uavcomm.envs import MultiTargetTrackingEnv
-    from uavcomm.policies import load_policy
-    from uavcomm.render import record_episode, render_snapshot
+    from uavcomm.evaluation.policy_loading import load_policy
+    from uavcomm.evaluation.render import record_episode, render_snapshot
 
     env = MultiTargetTrackingEnv(seed=0, msg_dim=0, n_uavs=300, n_targets=300, map_size=5000.0, max_steps=3)
     traj = record_episode(load_policy("reference").make_policy(env), env, name="ref")

@@ -20,12 +20,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from uavcomm.config import TrainConfig
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.learner import Learner
 from uavcomm.modules import ALGORITHMS, AlgorithmConfig, build_algorithm, env_overrides
 from uavcomm.modules.encoders import SetEncoder
 from uavcomm.modules.gat import GATAggregator
+from uavcomm.training.config import TrainConfig
+from uavcomm.training.learner import Learner
 
 ROOT = Path(__file__).resolve().parents[1]
 TOL = dict(rtol=1e-4, atol=1e-5)

@@ -9,11 +9,11 @@ the quickstart switches seeds 0, 1 and 2 all clear it.
 
 from __future__ import annotations
 
-from uavcomm.config import LoggerConfig, TrainConfig
 from uavcomm.envs import TrackingConfig
-from uavcomm.evaluation import evaluate_policy
+from uavcomm.evaluation.episodes import evaluate_policy
 from uavcomm.modules import AlgorithmConfig
-from uavcomm.train import make_env, train
+from uavcomm.training.config import LoggerConfig, TrainConfig
+from uavcomm.training.loop import make_env, train
 
 
 def test_att_message_learns_to_beat_random(tmp_path):

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from uavcomm.config import TrainConfig
 from uavcomm.objectives.message_aux import MessageReconstructionLoss, observation_summary
+from uavcomm.training.config import TrainConfig
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_fast_update import make  # noqa: E402

@@ -14,9 +14,9 @@ import pytest
 import torch
 
 from tests.test_fast_update import make
-from uavcomm.config import TrainConfig
 from uavcomm.data import SwarmReplayBuffer
 from uavcomm.data.replay import SUCCESSOR
+from uavcomm.training.config import TrainConfig
 
 
 @pytest.mark.parametrize("n_step", [2, 4])

@@ -10,8 +10,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.modules import AlgorithmConfig, build_algorithm
-from uavcomm.policies import (
+from uavcomm.evaluation.policy_loading import (
     CHECKPOINT_FORMAT,
     POLICY_FORMAT,
     LoadedPolicy,
@@ -21,6 +20,7 @@ from uavcomm.policies import (
     read_policy_file,
     shipped_policies,
 )
+from uavcomm.modules import AlgorithmConfig, build_algorithm
 from uavcomm.rollout import load_scenario
 
 SMALL = dict(
@@ -170,7 +170,7 @@ def test_builtins_shipped_and_unknown(tmp_path, monkeypatch):
         env = MultiTargetTrackingEnv(TINY, batch_size=(2,), seed=0, msg_dim=0)
         td = p.make_policy(env)(env.reset())
         assert td.get(K.ACTION).shape == (2, TINY.n_uavs)
-    import uavcomm.policies as P
+    import uavcomm.evaluation.policy_loading as P
 
     monkeypatch.setattr(P, "SHIPPED_DIR", tmp_path / "shipped")
     assert shipped_policies() == []
@@ -191,7 +191,7 @@ def test_relative_paths_use_base_dir(tmp_path):
 
 def test_reference_local_drops_only_the_privileged_repulsion():
     from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-    from uavcomm.evaluation import evaluate_policy
+    from uavcomm.evaluation.episodes import evaluate_policy
 
     env = MultiTargetTrackingEnv(TrackingConfig(n_uavs=8, n_targets=8), batch_size=(8,), seed=0)
     local = load_policy("reference_local").make_policy(env)

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from tests.test_train import tiny as train_tiny
-from uavcomm.config import LoggerConfig, TrainConfig
-from uavcomm.learner import REPLAY_DIR, Learner
-from uavcomm.train import summary_lines, train
+from uavcomm.training.config import LoggerConfig, TrainConfig
+from uavcomm.training.learner import REPLAY_DIR, Learner
+from uavcomm.training.loop import summary_lines, train
 from uavcomm.utils.logging import TRAIN_LOG
 
 HAS_KEEP_REPLAY = "keep_replay" in TrainConfig.__dataclass_fields__

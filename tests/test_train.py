@@ -13,12 +13,12 @@ import pytest
 import torch
 
 from uavcomm.conf import group_dir
-from uavcomm.config import LoggerConfig, TrainConfig
 from uavcomm.envs import TrackingConfig
-from uavcomm.learner import Learner, NonFiniteLossError
 from uavcomm.modules import AlgorithmConfig
-from uavcomm.train import CHECKPOINT, config_dict, make_env, train
 from uavcomm.training.checkpoint import load_checkpoint
+from uavcomm.training.config import LoggerConfig, TrainConfig
+from uavcomm.training.learner import Learner, NonFiniteLossError
+from uavcomm.training.loop import CHECKPOINT, config_dict, make_env, train
 
 ROOT = Path(__file__).resolve().parent.parent
 ALGORITHMS = ("no_comm", "local_commnet", "att_hidden", "att_message")
@@ -361,8 +361,8 @@ def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp
         torch.equal(v, ckpt["learner"]["action_net"][k])
         for k, v in fresh.ema_modules.action_net.state_dict().items()
     )
-    from uavcomm.evaluation import evaluate_policy
-    from uavcomm.policies import load_policy
+    from uavcomm.evaluation.episodes import evaluate_policy
+    from uavcomm.evaluation.policy_loading import load_policy
 
     eval_env = make_env(cfg, num_envs=cfg.eval_episodes)
     again = evaluate_policy(fresh.eval_policy, eval_env, cfg.eval_episodes, seed=cfg.seed + 10_000)

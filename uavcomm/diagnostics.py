@@ -145,7 +145,7 @@ def channel_gap(
     """Coverage at message loss p = 0 minus at p = 1, on the same ``episodes`` fixed-seed episodes.
 
     Args:
-        policy: a TensorDict policy (as for :func:`uavcomm.evaluation.evaluate_policy`).
+        policy: a TensorDict policy (as for :func:`uavcomm.evaluation.episodes.evaluate_policy`).
         env: a :class:`~uavcomm.envs.MultiTargetTrackingEnv` with messages (``msg_dim > 0``).
             Its message loss / error probabilities are set to (0, 0) and (1, 0) for the two
             evaluations and restored afterwards.  Loss never touches slot 0 (the own message).
@@ -157,7 +157,7 @@ def channel_gap(
     Returns:
         ``{"coverage_p0", "coverage_p1", "channel_gap"}``.
     """
-    from uavcomm.evaluation import evaluate_policy
+    from uavcomm.evaluation.episodes import evaluate_policy
 
     if env.cfg.msg_dim < 1:
         raise ValueError("channel_gap needs an env with messages (msg_dim >= 1)")

@@ -1,6 +1,6 @@
 """Learner throughput: complete Algorithm 1 updates (lines 13-19) against their compute floor.
 
-:func:`run_learner_benchmark` builds a :class:`~uavcomm.learner.Learner` for the paper
+:func:`run_learner_benchmark` builds a :class:`~uavcomm.training.learner.Learner` for the paper
 scenario (Table 1), fills its replay with real transitions (the fresh policy acting on
 ``num_envs`` swarms, not timed), then times ``updates`` complete updates: sampling D1
 and D2, Eq. 17-20 (forward and backward), the optimiser steps and the target update of
@@ -69,10 +69,10 @@ def build_learner(
 ):
     """A Learner of ``algorithm`` on the paper scenario (``scenario`` overrides Table 1 fields);
     returns ``(learner, env, dropped_fields)``."""
-    from uavcomm.config import TrainConfig
     from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-    from uavcomm.learner import Learner
     from uavcomm.modules import AlgorithmConfig, env_overrides
+    from uavcomm.training.config import TrainConfig
+    from uavcomm.training.learner import Learner
 
     known = {f.name for f in fields(TrainConfig)}
     dropped = sorted(k for k in overrides if k not in known)
@@ -246,10 +246,10 @@ def run_learner_benchmark(
 
 def add_arguments(p) -> None:
     """The ``learner`` sub-command's options (also used when run as a script)."""
-    from uavcomm.config import OPTIMIZER_IMPLS, UPDATE_PATHS
     from uavcomm.data.replay import COMM_SAMPLING
     from uavcomm.objectives.action import ACTOR_OBJECTIVES
     from uavcomm.objectives.action import TARGETS as TD_TARGETS
+    from uavcomm.training.config import OPTIMIZER_IMPLS, UPDATE_PATHS
 
     p.add_argument("--algorithm", default="att_message")
     p.add_argument("--batch-size", type=int, default=512, help="B_1 (default: the quickstart preset's)")

@@ -1,5 +1,5 @@
 # Primary config of `uavcomm-train`. The schema (types, defaults = Table 2) is
-# uavcomm.config.TrainConfig, registered in Hydra's ConfigStore as `train_schema`.
+# uavcomm.training.config.TrainConfig, registered in Hydra's ConfigStore as `train_schema`.
 defaults:
   - train_schema
   - env: paper

@@ -31,6 +31,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from uavcomm.evaluation.policy_loading import LoadedPolicy
 from uavcomm.experiments.common import (
     METRIC_LABELS,
     METRIC_NAMES,
@@ -44,7 +45,6 @@ from uavcomm.experiments.common import (
     worker_pool,
     write_csv,
 )
-from uavcomm.policies import LoadedPolicy
 from uavcomm.utils.files import atomic_savefig, atomic_write_text
 
 #: the four panels of Figs. 5, 7 and 8 (Eq. 27–30).

@@ -36,8 +36,8 @@ from typing import Any
 import torch
 
 from uavcomm.envs import MultiTargetTrackingEnv
-from uavcomm.evaluation import METRIC_NAMES, run_episodes
-from uavcomm.policies import LoadedPolicy, load_policy
+from uavcomm.evaluation.episodes import METRIC_NAMES, run_episodes
+from uavcomm.evaluation.policy_loading import LoadedPolicy, load_policy
 from uavcomm.rollout import load_scenario
 from uavcomm.utils.files import atomic_write
 
@@ -170,7 +170,7 @@ def load_policies(
     device: str = "cpu",
     base_dir: str | os.PathLike | None = None,
 ) -> list[LoadedPolicy]:
-    """Load every spec (see :func:`uavcomm.policies.load_policy`; loaded policies pass through).
+    """Load every spec (:func:`uavcomm.evaluation.policy_loading.load_policy`; loaded policies pass through).
 
     Repeated names get ``#2``, ``#3``... so that every column / line is distinct.
     """

@@ -25,6 +25,7 @@ from typing import Any
 
 import torch
 
+from uavcomm.evaluation.policy_loading import LoadedPolicy
 from uavcomm.experiments.common import (
     METRIC_LABELS,
     METRIC_NAMES,
@@ -38,7 +39,6 @@ from uavcomm.experiments.common import (
     worker_pool,
     write_csv,
 )
-from uavcomm.policies import LoadedPolicy
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["SUMMARY_FIELDS", "format_table", "run_scalability"]
@@ -130,7 +130,7 @@ def run_scalability(
     """Run Table 3: every policy on every scenario; write the CSVs, the markdown table and the JSON.
 
     Args:
-        policies: policy specs (see :func:`uavcomm.policies.load_policy`) or loaded policies.
+        policies: policy specs (see :func:`uavcomm.evaluation.policy_loading.load_policy`) or loaded policies.
         out_dir: output directory (created).
         scenarios: ``uavcomm/conf/env`` names (default: the eight Table 3 scenarios) or field dicts.
         settings: episodes, steps, seed, device, memory budget, progress.

@@ -2,7 +2,7 @@
 
 * :mod:`uavcomm.training.checkpoint`: ``checkpoint.pt`` (``uavcomm-checkpoint-v1``) and the
   replay segments: file names, format strings, save, load, resume checks, to-policy;
-* :mod:`uavcomm.learner` (``Learner``: networks, losses, optimisers, replay, one update) and
+* :mod:`uavcomm.training.learner` (``Learner``: networks, losses, optimisers, replay, one update) and
   :mod:`uavcomm.train` (the run loop, ``uavcomm-train``).
 
 Nothing is imported eagerly here, so that the evaluation layer can read checkpoints without

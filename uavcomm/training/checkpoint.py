@@ -16,7 +16,7 @@ write positions ``[start, stop)``.  :func:`save_checkpoint` writes ``checkpoint.
 atomically (:func:`uavcomm.utils.files.atomic_save`); its rename is the one commit point of a
 checkpoint (the segments it names are written and fsynced before it).  :func:`load_checkpoint`
 refuses a foreign file or an incompatible config; :func:`policy_entries` turns a checkpoint
-into the entries of a policy file (:mod:`uavcomm.policies`).
+into the entries of a policy file (:mod:`uavcomm.evaluation.policy_loading`).
 """
 
 from __future__ import annotations
@@ -51,7 +51,8 @@ CHECKPOINT_FILE = "checkpoint.pt"
 CHECKPOINT_FORMAT = "uavcomm-checkpoint-v1"
 #: the replay snapshot folder of a run directory
 REPLAY_DIR = "replay"
-#: the replay part of a checkpoint (``ckpt["replay"]``, see :meth:`uavcomm.learner.Learner.save_replay`)
+#: the replay part of a checkpoint (``ckpt["replay"]``, see
+#: :meth:`uavcomm.training.learner.Learner.save_replay`)
 REPLAY_FORMAT = "uavcomm-replay-segments-v1"
 #: one replay segment: the swarm transitions of write positions [start, stop) of the run ``run``
 #: (a random id drawn when the run starts, kept by its resumes: a fresh run in a directory that
@@ -103,9 +104,9 @@ def save_checkpoint(
 ) -> None:
     """Write ``checkpoint.pt`` (the format of the module docstring) atomically: the commit point.
 
-    ``learner``: a :class:`~uavcomm.learner.Learner`; ``env``: the training
+    ``learner``: a :class:`~uavcomm.training.learner.Learner`; ``env``: the training
     :class:`~uavcomm.envs.MultiTargetTrackingEnv`; ``replay``: the manifest
-    :meth:`~uavcomm.learner.Learner.save_replay` returned (written before this call).
+    :meth:`~uavcomm.training.learner.Learner.save_replay` returned (written before this call).
     """
     rng = env.rng_state_dict()
     atomic_save(

@@ -30,13 +30,13 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
-from uavcomm.config import OPTIMIZER_IMPLS, TrainConfig
 from uavcomm.data import SwarmReplayBuffer
 from uavcomm.data.replay import SENDER_MASK
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.modules import AlgorithmModules, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
 from uavcomm.training.checkpoint import REPLAY_DIR, REPLAY_FORMAT, SEGMENT_NAME, SEGMENT_RE
+from uavcomm.training.config import OPTIMIZER_IMPLS, TrainConfig
 from uavcomm.utils.files import atomic_save
 
 

@@ -29,7 +29,7 @@ from uavcomm.objectives.message_aux import AUX_DECODERS
 
 LOGGERS = ("csv", "tensorboard", "wandb", "none")
 UPDATE_PATHS = ("tensors", "tensordict")
-#: Adam implementations (see ``uavcomm.learner.make_adam``).
+#: Adam implementations (see ``uavcomm.training.learner.make_adam``).
 OPTIMIZER_IMPLS = ("fused", "foreach", "loop")
 
 

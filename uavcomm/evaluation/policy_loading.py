@@ -1,0 +1,490 @@
+"""Policy files, and loading any policy by name: a file, a checkpoint, a run, a shipped policy, or a built-in.
+
+**Policy file** (``uavcomm-policy-v1``), written by :func:`export_policy` with
+``torch.save`` (atomically: :func:`uavcomm.utils.files.atomic_save`) and read with
+``torch.load(weights_only=True)`` (tensors and plain containers only)::
+
+    {"format": "uavcomm-policy-v1",
+     "algorithm": AlgorithmConfig as a dict,
+     "env": the TrackingConfig dict it was trained on,
+     "action_net": state_dict of pi_a,
+     "comm_net": state_dict of pi_c, or None (every algorithm but att_message),
+     "meta": {"name": ..., "seed": ..., "episodes": ..., ...}}
+
+Only the two policy networks are stored (the critic Q is a training-time
+object); that is all the section-6 experiments execute.
+
+**Policy specs** accepted by :func:`load_policy`:
+
+* ``"random"`` — uniformly random heading levels (and messages);
+* ``"reference"`` — the hand-written controller of :mod:`uavcomm.evaluation.reference`;
+* ``"reference_local"`` — the same controller without its privileged neighbour repulsion
+  (``use_privileged_state=False``): what decentralised steering without any neighbour
+  information achieves;
+* a policy file (``*.pt`` in the format above);
+* a training checkpoint ``<run>/checkpoint.pt`` (``uavcomm-checkpoint-v1``,
+  written by ``uavcomm-train``; format and to-policy in :mod:`uavcomm.training.checkpoint`):
+  its ``config`` gives the env and algorithm, its ``learner`` the ``action_net`` /
+  ``comm_net`` weights;
+* a run directory (its ``policy.pt`` if present, else its ``checkpoint.pt``);
+* the name of a shipped policy, a file under ``uavcomm/policies/``
+  (:func:`shipped_policies` lists them), with or without ``.pt``.
+
+A wrong or corrupt file raises :class:`PolicyFileError` (a ``ValueError``)
+naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
+
+from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm, make_actor, make_communicator
+from uavcomm.modules import env_overrides as algorithm_env_overrides
+from uavcomm.training.checkpoint import CHECKPOINT_FILE, CHECKPOINT_FORMAT, policy_entries
+from uavcomm.utils.files import atomic_save
+
+__all__ = [
+    "BUILTIN_POLICIES",
+    "CHECKPOINT_FORMAT",
+    "POLICY_FORMAT",
+    "SHIPPED_DIR",
+    "LoadedPolicy",
+    "PolicyFileError",
+    "export_policy",
+    "load_policy",
+    "read_policy_file",
+    "shipped_policies",
+]
+
+POLICY_FORMAT = "uavcomm-policy-v1"
+#: where shipped policy files live (package data, ``uavcomm/policies/*.pt``).
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "policies"
+BUILTIN_POLICIES = ("random", "reference", "reference_local")
+POLICY_FILE = "policy.pt"
+
+PolicyFn = Callable[[TensorDictBase], TensorDictBase]
+
+
+class PolicyFileError(ValueError):
+    """A policy file or checkpoint that cannot be used; the message names the file and the problem."""
+
+
+# --------------------------------------------------------------------------- helpers
+def _plain(obj: Any) -> Any:
+    """Dataclasses / DictConfigs / tuples → plain JSON-like containers (weights_only-loadable)."""
+    if is_dataclass(obj) and not isinstance(obj, type):
+        obj = asdict(obj)
+    try:
+        from omegaconf import DictConfig, ListConfig, OmegaConf
+
+        if isinstance(obj, (DictConfig, ListConfig)):
+            obj = OmegaConf.to_container(obj, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return json.loads(json.dumps(obj, default=str))
+
+
+def _cpu_state(net: torch.nn.Module | None) -> dict[str, torch.Tensor] | None:
+    if net is None:
+        return None
+    return {k: v.detach().to("cpu").clone() for k, v in net.state_dict().items()}
+
+
+def _check_state_dict(path: Path, name: str, sd: Any) -> None:
+    if not isinstance(sd, Mapping) or not sd:
+        raise PolicyFileError(f"{path}: '{name}' must be a non-empty state dict, got {type(sd).__name__}")
+    bad = [k for k, v in sd.items() if not isinstance(k, str) or not isinstance(v, torch.Tensor)]
+    if bad:
+        raise PolicyFileError(f"{path}: '{name}' is not a state dict of tensors (bad entries {bad[:3]})")
+
+
+def _torch_load(path: Path, what: str) -> Any:
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # truncated, corrupt, foreign pickle, not a torch file...
+        raise PolicyFileError(
+            f"{path} is not a readable {what} (torch.load(weights_only=True) failed: "
+            f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
+        ) from e
+
+
+def _env_config(path: Path, env: Any) -> TrackingConfig:
+    if not isinstance(env, Mapping):
+        raise PolicyFileError(f"{path}: 'env' must be a TrackingConfig dict, got {type(env).__name__}")
+    known = {f.name for f in fields(TrackingConfig)}
+    try:  # fields added to TrackingConfig after the file was written keep their defaults
+        return TrackingConfig.from_kwargs(**{k: v for k, v in env.items() if k in known})
+    except (TypeError, ValueError) as e:
+        raise PolicyFileError(f"{path}: invalid 'env' config: {e}") from e
+
+
+def _algorithm_config(path: Path, alg: Any) -> AlgorithmConfig:
+    if not isinstance(alg, Mapping):
+        raise PolicyFileError(
+            f"{path}: 'algorithm' must be an AlgorithmConfig dict, got {type(alg).__name__}"
+        )
+    try:
+        return AlgorithmConfig.from_any(dict(alg))
+    except (TypeError, ValueError) as e:
+        raise PolicyFileError(f"{path}: invalid 'algorithm' config: {e}") from e
+
+
+# --------------------------------------------------------------------------- files
+def export_policy(
+    modules: AlgorithmModules,
+    env_cfg: TrackingConfig | Mapping[str, Any],
+    path: str | os.PathLike,
+    meta: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write π_a (and π_c) of ``modules`` to a ``uavcomm-policy-v1`` file, atomically.
+
+    Args:
+        modules: what :func:`~uavcomm.modules.build_algorithm` returned (trained or not).
+        env_cfg: the :class:`TrackingConfig` (or its dict) the policy was trained on.
+        path: destination (parent directories are created).
+        meta: free-form plain data (settings, seed, episodes, ...); stored as JSON-like containers.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    env = _plain(env_cfg)
+    payload = {
+        "format": POLICY_FORMAT,
+        "algorithm": _plain(modules.config),
+        "env": env,
+        "action_net": _cpu_state(modules.action_net),
+        "comm_net": _cpu_state(modules.comm_net),
+        "meta": _plain(dict(meta or {})),
+    }
+    atomic_save(payload, path, unique=True)  # several processes may export the same file
+    return path
+
+
+def read_policy_file(path: str | os.PathLike) -> dict[str, Any]:
+    """Load and check a policy file or a training checkpoint; returns a policy-file dict.
+
+    Raises:
+        FileNotFoundError: nothing at ``path``.
+        PolicyFileError: unreadable, wrong format, or inconsistent content.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no policy file at {path}")
+    data = _torch_load(path, "uavcomm policy file")
+    if not isinstance(data, Mapping):
+        raise PolicyFileError(f"{path}: expected a dict with a 'format' entry, got {type(data).__name__}")
+    fmt = data.get("format")
+    if fmt == CHECKPOINT_FORMAT:
+        data = _from_checkpoint(path, data)
+    elif fmt != POLICY_FORMAT:
+        raise PolicyFileError(
+            f"{path}: unknown format {fmt!r}; expected {POLICY_FORMAT!r} (policy file) "
+            f"or {CHECKPOINT_FORMAT!r} (training checkpoint)"
+        )
+    missing = [k for k in ("algorithm", "env", "action_net") if k not in data]
+    if missing:
+        raise PolicyFileError(f"{path}: missing entries {missing}")
+    alg = _algorithm_config(path, data["algorithm"])
+    env = _env_config(path, data["env"])
+    _check_state_dict(path, "action_net", data["action_net"])
+    comm = data.get("comm_net") or None  # checkpoints store {} when there is no pi_c
+    if alg.has_communicator:
+        if comm is None:
+            raise PolicyFileError(
+                f"{path}: algorithm {alg.name!r} needs 'comm_net' weights, the file has none"
+            )
+        _check_state_dict(path, "comm_net", comm)
+    elif comm is not None:
+        raise PolicyFileError(
+            f"{path}: algorithm {alg.name!r} has no communication network, but 'comm_net' is set"
+        )
+    meta = data.get("meta") or {}
+    if not isinstance(meta, Mapping):
+        raise PolicyFileError(f"{path}: 'meta' must be a dict, got {type(meta).__name__}")
+    return {
+        "format": POLICY_FORMAT,
+        "algorithm": alg,
+        "env": env,
+        "action_net": dict(data["action_net"]),
+        "comm_net": None if comm is None else dict(comm),
+        "meta": dict(meta),
+    }
+
+
+def _from_checkpoint(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
+    """A ``uavcomm-checkpoint-v1`` dict → the entries of a policy file."""
+    return {"format": POLICY_FORMAT, **policy_entries(path, ckpt, error=PolicyFileError)}
+
+
+def shipped_policies() -> list[str]:
+    """Names of the policy files shipped under ``uavcomm/policies/`` (without ``.pt``)."""
+    if not SHIPPED_DIR.is_dir():
+        return []
+    return sorted(p.stem for p in SHIPPED_DIR.glob("*.pt") if p.is_file())
+
+
+# --------------------------------------------------------------------------- loaded policies
+@dataclass
+class LoadedPolicy:
+    """A policy ready to drive :class:`~uavcomm.envs.MultiTargetTrackingEnv` batches.
+
+    Attributes:
+        name: display name (file stem, run directory name, or built-in name).
+        kind: ``"network"``, ``"random"`` or ``"reference"``.
+        algorithm: the :class:`AlgorithmConfig` (None for built-ins).
+        env: the :class:`TrackingConfig` the policy was trained on (None for built-ins).
+        meta: the file's ``meta`` entries.
+        source: where it came from (path or built-in name).
+        device: where the networks live.
+    """
+
+    name: str
+    kind: str
+    algorithm: AlgorithmConfig | None = None
+    env: TrackingConfig | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+    device: torch.device = field(default_factory=lambda: torch.device("cpu"))
+    action_state: dict[str, torch.Tensor] | None = field(default=None, repr=False)
+    comm_state: dict[str, torch.Tensor] | None = field(default=None, repr=False)
+    _modules: AlgorithmModules | None = field(default=None, repr=False)
+
+    # ----------------------------------------------------------------- env requirements
+    @property
+    def uses_messages(self) -> bool:
+        """Whether the policy reads received messages (so message loss / error can affect it)."""
+        return self.algorithm is not None and self.algorithm.aggregator_kind != "none"
+
+    def env_overrides(self, message_layout: str | None = None) -> dict[str, Any]:
+        """Env config fields the policy needs: ``msg_dim``, ``n_actions``, ``boundary_obs_range``
+        (o_B as the policy was trained to read it) and ``materialize_received`` for the received
+        layout, ``max_obs_targets`` for the flat encoder.
+
+        Built-ins need no messages (``msg_dim=0``) and work with any ``n_actions``.
+        """
+        if self.algorithm is None:
+            out: dict[str, Any] = {"msg_dim": 0}
+            if message_layout == "received":
+                out["materialize_received"] = True
+            return out
+        layout = message_layout or self.algorithm.message_layout
+        alg = AlgorithmConfig.from_any({**self.algorithm.to_dict(), "message_layout": layout})
+        out = algorithm_env_overrides(alg)
+        out["n_actions"] = self.env.n_actions
+        # o_B's scale is part of the observation model: a policy trained on unclipped edge
+        # distances (issue 10) must read them on every map it is evaluated on (Table 3)
+        out["boundary_obs_range"] = self.env.boundary_obs_range
+        if alg.encoder == "flat":
+            out["max_obs_targets"] = min(self.env.max_obs_targets, self.env.n_targets)
+        return out
+
+    # ----------------------------------------------------------------- networks
+    @property
+    def modules(self) -> AlgorithmModules:
+        """The rebuilt networks with the stored weights (network policies only; built once)."""
+        if self.kind != "network":
+            raise AttributeError(f"policy {self.name!r} ({self.kind}) has no networks")
+        if self._modules is None:
+            env = self.env
+            modules = build_algorithm(
+                self.algorithm,
+                n_actions=env.n_actions,
+                max_obs_targets=min(env.max_obs_targets, env.n_targets),
+                seed=0,
+            )
+            where = f"policy {self.name!r} ({self.source})"
+            for net, state, label in (
+                (modules.action_net, self.action_state, "action_net"),
+                (modules.comm_net, self.comm_state, "comm_net"),
+            ):
+                if net is None:
+                    continue
+                try:
+                    net.load_state_dict(state, strict=True)
+                except RuntimeError as e:
+                    detail = " ".join(line.strip() for line in str(e).splitlines()[1:])
+                    raise PolicyFileError(
+                        f"{where}: '{label}' weights do not fit the network of algorithm "
+                        f"{self.algorithm.name!r} (written by another version of uavcomm.modules, or "
+                        f"corrupt): {detail[:400]}"
+                    ) from e
+            modules.to(self.device)
+            for net in modules.nets():
+                net.eval()
+                net.requires_grad_(False)
+            self._modules = modules
+        return self._modules
+
+    def _check_env(self, env: MultiTargetTrackingEnv, layout: str) -> None:
+        need = self.env_overrides(layout)
+        have = env.cfg
+        bad = [f"{k}={getattr(have, k)!r} (needs {v!r})" for k, v in need.items() if getattr(have, k) != v]
+        if bad:
+            raise ValueError(
+                f"policy {self.name!r} cannot drive this env: "
+                + ", ".join(bad)
+                + "; build the env with LoadedPolicy.env_overrides()"
+            )
+
+    def make_policy(
+        self,
+        env: MultiTargetTrackingEnv,
+        *,
+        message_layout: str | None = None,
+        seed: int = 0,
+    ) -> PolicyFn:
+        """A TensorDict callable writing ``("agents","action")`` (and the message) for ``env``.
+
+        Args:
+            env: the env it will drive (any batch size); its config must contain
+                :meth:`env_overrides`.
+            message_layout: ``"sender"`` or ``"received"``; default: ``"received"`` when
+                the env materialises the received set (so message *error*, section 6.5,
+                reaches the policy), else ``"sender"``.  The weights are the same.
+            seed: seed of the random policy's generator (the others ignore it).
+        """
+        if self.kind == "random":
+            from uavcomm.evaluation.episodes import random_policy
+
+            return random_policy(env, torch.Generator(device=env.device).manual_seed(int(seed)))
+        if self.kind in ("reference", "reference_local"):
+            from uavcomm.evaluation.reference import ReferenceController
+
+            privileged = self.kind == "reference"
+            return ReferenceController(env.cfg, use_privileged_state=privileged).to(env.device)
+        layout = message_layout or ("received" if env.cfg.materialize_received else "sender")
+        if layout not in ("sender", "received"):
+            raise ValueError(f"message_layout must be 'sender' or 'received', got {layout!r}")
+        self._check_env(env, layout)
+        modules = self.modules
+        if torch.device(env.device) != self.device:
+            modules.to(env.device)
+            self.device = torch.device(env.device)
+        if layout == modules.config.message_layout:
+            return modules.policy
+        actor = make_actor(
+            modules.action_net,
+            layout=layout,
+            keys=modules.keys,
+            default_interaction=modules.config.default_interaction,
+        )
+        if modules.comm_net is None:
+            return TensorDictSequential(actor)
+        comm = make_communicator(modules.comm_net, layout=layout, keys=modules.keys)
+        return TensorDictSequential(comm, actor)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle without the built networks (rebuilt on use, e.g. in a worker process)."""
+        state = dict(self.__dict__)
+        state["_modules"] = None
+        return state
+
+    def save(self, path: str | os.PathLike, meta: Mapping[str, Any] | None = None) -> Path:
+        """Write this (network) policy as a ``uavcomm-policy-v1`` file (e.g. to ship a checkpoint)."""
+        return export_policy(self.modules, self.env, path, {**self.meta, **(meta or {})})
+
+
+def _builtin(name: str) -> LoadedPolicy:
+    return LoadedPolicy(name=name, kind=name, source=name)
+
+
+def _from_file(path: Path, name: str | None, device: torch.device) -> LoadedPolicy:
+    data = read_policy_file(path)
+    meta = data["meta"]
+    if name is None:
+        name = str(meta.get("name") or (path.parent.name if path.name == CHECKPOINT_FILE else path.stem))
+    loaded = LoadedPolicy(
+        name=name,
+        kind="network",
+        algorithm=data["algorithm"],
+        env=data["env"],
+        meta=meta,
+        source=str(path),
+        device=device,
+        action_state=data["action_net"],
+        comm_state=data["comm_net"],
+    )
+    loaded.modules  # noqa: B018 - build now, so a weight/config mismatch fails at load time
+    return loaded
+
+
+def load_policy(
+    spec: str | os.PathLike,
+    device: str | torch.device = "cpu",
+    *,
+    base_dir: str | os.PathLike | None = None,
+) -> LoadedPolicy:
+    """Resolve a policy spec (see the module docstring) to a :class:`LoadedPolicy`.
+
+    Args:
+        spec: ``"random"``, ``"reference"``, a policy file, a checkpoint, a run directory,
+            or a shipped policy name.
+        device: device of the networks.
+        base_dir: directory relative paths are taken from (default: the current directory).
+
+    Raises:
+        ValueError: the spec matches nothing (the message lists the built-in and shipped names).
+        PolicyFileError: the file it names is wrong or corrupt.
+    """
+    device = torch.device(device)
+    text = str(spec)
+    if text in BUILTIN_POLICIES:
+        return _builtin(text)
+    path = Path(text).expanduser()
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    if path.is_dir():
+        for candidate in (POLICY_FILE, CHECKPOINT_FILE):
+            if (path / candidate).is_file():
+                return _from_file(path / candidate, path.name, device)
+        raise ValueError(f"run directory {path} has neither {POLICY_FILE} nor {CHECKPOINT_FILE}")
+    if path.is_file():
+        return _from_file(path, None, device)
+    for candidate in (SHIPPED_DIR / text, SHIPPED_DIR / f"{text}.pt"):
+        if "/" not in text and candidate.is_file():
+            return _from_file(candidate, candidate.stem, device)
+    raise ValueError(
+        f"unknown policy {text!r}: not a built-in {list(BUILTIN_POLICIES)}, not a file or run directory "
+        f"(looked at {path}), not a shipped policy {shipped_policies()}"
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m uavcomm.policies list`` / ``export SPEC OUT.pt`` (e.g. a run directory → a file)."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m uavcomm.policies", description=main.__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("list", help="list the built-in and shipped policies")
+    ex = sub.add_parser("export", help="write a policy file from a checkpoint, run directory or policy file")
+    ex.add_argument("spec")
+    ex.add_argument("out")
+    ex.add_argument("--name", default=None, help="meta name (default: the spec's name)")
+    a = p.parse_args(argv)
+    if a.cmd == "list":
+        for name in BUILTIN_POLICIES:
+            print(f"{name}\t(built-in)")
+        for name in shipped_policies():
+            print(f"{name}\t{SHIPPED_DIR / (name + '.pt')}")
+        return
+    loaded = load_policy(a.spec)
+    if loaded.kind != "network":
+        p.error(f"{a.spec!r} is a built-in policy; there is nothing to export")
+    out = loaded.save(a.out, {"name": a.name or loaded.name})
+    print(f"wrote {out} ({loaded.algorithm.name}, from {loaded.source})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,355 @@
+"""The training run loop of Algorithm 1 (and the section-6.1 baselines): :func:`train`.
+
+Read top to bottom, the run is:
+
+1. build the env batch, the networks, the losses and the replay buffers;
+2. (resume) load the checkpoint of the run directory, truncate the logs to it;
+3. for each batch of B parallel episodes: for t = 1..T, act with π_c and π_a,
+   step all swarms, store the swarm transitions, make
+   ``round(B · updates_per_env_step)`` gradient updates (critic, actor, then
+   communicator: Algorithm 1 lines 13–19); log the episode metrics and
+   checkpoint every ``checkpoint_every`` episodes;
+4. every ``eval_every`` episodes (optional) a deterministic evaluation into
+   ``eval_curve.csv`` with the training wall-clock so far, stopping early once
+   ``target_coverage`` is reached;
+5. final checkpoint, deterministic evaluation, training-curve PNG.
+
+With messages (every algorithm but No-Comm) each ``metrics.csv`` row also has
+the saturation and spread of the messages broadcast in that episode batch
+(``msg_saturation``, ``msg_abs_mean``, ``msg_dim_std``; see
+:mod:`uavcomm.diagnostics`), a warning is printed the first time they look
+saturated or constant, and every evaluation logs ``channel_gap`` (coverage at
+message loss p = 0 minus p = 1; ``eval_channel_gap``).
+
+The command line is :mod:`uavcomm.train` (``uavcomm-train``).
+"""
+
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from uavcomm.diagnostics import MessageStats, channel_gap, message_warning
+from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.evaluation.episodes import evaluate_policy
+from uavcomm.modules import AlgorithmConfig, env_overrides
+from uavcomm.training.checkpoint import (
+    CHECKPOINT_FILE,
+    REPLAY_DIR,
+    load_checkpoint,
+    restore_rng_states,
+    save_checkpoint,
+)
+from uavcomm.training.config import TrainConfig
+from uavcomm.training.learner import Learner
+from uavcomm.utils.files import atomic_write, fault_point, remove_dir
+from uavcomm.utils.logging import (
+    EVAL_CURVE_CSV,
+    EpisodeStats,
+    RunLog,
+    RunLogger,
+    make_logger,
+    plot_curves,
+    truncate_logs,
+)
+from uavcomm.utils.runlock import RunDirLock
+
+CHECKPOINT = CHECKPOINT_FILE
+
+
+def to_train_config(cfg: DictConfig | TrainConfig) -> TrainConfig:
+    """Turn the Hydra config into a validated :class:`TrainConfig`."""
+    if isinstance(cfg, TrainConfig):
+        return cfg.validate()
+    data = OmegaConf.to_container(cfg, resolve=True)
+    data.pop("experiment", None)
+    env = TrackingConfig.from_kwargs(**data.pop("env"))
+    algorithm = AlgorithmConfig.from_any(data.pop("algorithm"))
+    from uavcomm.training.config import LoggerConfig
+
+    logger = LoggerConfig(**data.pop("logger"))
+    return TrainConfig(env=env, algorithm=algorithm, logger=logger, **data).validate()
+
+
+def make_env(cfg: TrainConfig, num_envs: int | None = None) -> MultiTargetTrackingEnv:
+    """The B parallel swarms (``num_envs`` overrides B), with the message size the algorithm needs."""
+    env_cfg = asdict(cfg.env)
+    env_cfg.update(env_overrides(cfg.algorithm))
+    if cfg.algorithm.critic_peers:  # a centralised critic learns from the privileged peers
+        env_cfg["peers"] = True
+    batch = cfg.num_envs if num_envs is None else num_envs
+    return MultiTargetTrackingEnv(
+        TrackingConfig(**env_cfg), batch_size=(batch,), device=cfg.device, seed=cfg.seed
+    )
+
+
+#: at most this many evaluation episodes run side by side
+EVAL_BATCH = 100
+
+
+def config_dict(cfg: TrainConfig) -> dict:
+    """The config as plain containers (stored in checkpoints)."""
+    return asdict(cfg)
+
+
+def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
+    """Run one training job into ``run_dir``; returns the final summary.
+
+    The run's log lines go to the console and to ``<run_dir>/train.log``; the last two are a
+    readable summary and the same summary as one JSON object (:func:`summary_lines`).  A run that
+    finishes removes its replay snapshot ``<run_dir>/replay/`` (only a resume reads it) unless
+    ``keep_replay``; a killed or failed run keeps it.
+    """
+    cfg.validate()
+    run_dir = Path(run_dir)
+    if cfg.resume is not None and not (run_dir / CHECKPOINT).is_file():  # creates nothing
+        missing = "" if run_dir.is_dir() else " (no such directory)"
+        raise FileNotFoundError(f"resume={cfg.resume}: no checkpoint at {run_dir / CHECKPOINT}{missing}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    # one writer per run directory: a second process fails here at once, naming the holder's pid;
+    # the kernel releases the lock when this process ends, kill -9 included
+    with RunDirLock(run_dir):
+        log = RunLog(run_dir)
+        try:
+            summary = _train(cfg, run_dir, log)
+            replay = finish_replay(cfg, run_dir, log)
+            for line in summary_lines(summary, run_dir, replay):
+                log(line)
+            return summary
+        finally:
+            log.close()
+
+
+def finish_replay(cfg: TrainConfig, run_dir: Path, log: RunLog) -> str:
+    """Remove the replay snapshot of a finished run unless ``keep_replay``: "removed", "kept" or "none"."""
+    path = run_dir / REPLAY_DIR
+    if not path.exists():
+        return "none"
+    if getattr(cfg, "keep_replay", False):
+        log(f"kept the replay snapshot {path} (keep_replay=true)", console=False)
+        return "kept"
+    size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+    remove_dir(path)  # renamed away first: a kill mid-removal leaves no torn replay/
+    for leftover in (REPLAY_DIR + ".tmp", REPLAY_DIR + ".old"):  # of an interrupted snapshot swap
+        if (run_dir / leftover).exists():
+            shutil.rmtree(run_dir / leftover)
+    mb = size / 1e6
+    log(f"removed the replay snapshot {path} ({mb:.1f} MB) of the finished run; keep_replay=true keeps it")
+    return "removed"
+
+
+#: the evaluation metrics of the readable summary line, in this order
+_SUMMARY_METRICS = ("coverage", "avg_target", "collective_target", "avg_reward", "channel_gap")
+
+
+def summary_lines(summary: dict, run_dir: str | os.PathLike, replay: str | None = None) -> list[str]:
+    """The last two lines of a run: a readable summary, then ``summary`` (+ run_dir, replay) as JSON."""
+    text = (
+        f"finished {summary['episode']} episodes ({summary['env_steps']} env steps, "
+        f"{summary['updates']} updates) in {summary['train_minutes']:.2f} training minutes"
+    )
+    if "minutes_to_target" in summary:
+        text += f", target coverage after {summary['minutes_to_target']:.2f}"
+    evals = [f"{k} {summary['eval_' + k]:.4f}" for k in _SUMMARY_METRICS if "eval_" + k in summary]
+    if evals:
+        text += "; final evaluation: " + ", ".join(evals)
+    text += f"; run directory {run_dir}"
+    data = {"run_dir": str(run_dir), **summary}
+    if replay is not None:
+        data["replay"] = replay
+    return [text, json.dumps(data)]
+
+
+def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
+    """The body of :func:`train` (``log``: the run's log lines)."""
+    if cfg.device == "cpu":
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+
+    # 1. world, networks, losses, replay
+    env = make_env(cfg)
+    learner = Learner(cfg, env)
+    episode = 0  # finished episodes
+    env_steps = 0  # vectorised steps (each is B env steps)
+    train_seconds = 0.0  # wall-clock of collection + updates + checkpoints, evaluations excluded
+    eval_env = None
+    has_messages = env.cfg.msg_dim > 0
+    e = env.cfg
+    log(
+        f"run {run_dir}: {cfg.algorithm.name}, {e.n_uavs} UAVs / {e.n_targets} targets on "
+        f"{e.map_size:g} m, {cfg.episodes} episodes x {e.max_steps} steps, {cfg.num_envs} swarms side by "
+        f"side, seed {cfg.seed}, {cfg.device}",
+        console=False,
+    )
+    warned = False  # the saturated/constant-messages warning is printed once per run
+
+    def evaluate() -> dict[str, float]:
+        """Deterministic evaluation on ``eval_episodes`` fixed-seed episodes (the same every time),
+        plus the channel gap (coverage at message loss p=0 minus p=1) with ``eval_channel_gap``."""
+        nonlocal eval_env
+        if eval_env is None:
+            eval_env = make_env(cfg, num_envs=min(cfg.eval_episodes, EVAL_BATCH))
+        seed = cfg.seed + 10_000
+        metrics = evaluate_policy(learner.eval_policy, eval_env, cfg.eval_episodes, seed=seed)
+        if cfg.eval_channel_gap and has_messages:
+            perfect = cfg.env.msg_loss_prob == 0 and cfg.env.msg_error_prob == 0
+            p0 = metrics["coverage"] if perfect else None  # the regular evaluation is the p=0 one
+            gap = channel_gap(learner.eval_policy, eval_env, cfg.eval_episodes, seed=seed, coverage_p0=p0)
+            metrics["channel_gap"] = gap["channel_gap"]
+        return metrics
+
+    # 2. resume
+    ckpt_path = run_dir / CHECKPOINT
+    if cfg.resume is not None:
+        ckpt = load_checkpoint(ckpt_path, config_dict(cfg))
+        # the replay segments ckpt names; what a killed checkpoint write left behind goes
+        learner.load_state_dict(ckpt["learner"], run_dir, replay=ckpt.get("replay"), source=str(ckpt_path))
+        learner.prune_replay(run_dir, ckpt.get("replay"))
+        ckpt_path.with_name(CHECKPOINT + ".tmp").unlink(missing_ok=True)
+        restore_rng_states(ckpt, env)
+        episode, env_steps = int(ckpt["episode"]), int(ckpt["env_steps"])
+        train_seconds = float(ckpt.get("train_seconds", 0.0))
+        truncate_logs(run_dir, episode)
+        replay_note = ""
+        if cfg.checkpoint_replay and not learner.replay_restored:
+            replay_note = " without a replay snapshot: the replay refills from empty"
+        log(f"resumed {run_dir} at episode {episode} ({env_steps} vectorised steps){replay_note}")
+    logger = make_logger(cfg, run_dir)
+    eval_log = RunLogger(run_dir, backend=None, filename=EVAL_CURVE_CSV)
+
+    def checkpoint() -> None:
+        # one commit: the replay segment of the episodes since the last checkpoint is written (and
+        # fsynced) first, then checkpoint.pt, which names it, is renamed into place; only then is
+        # what no checkpoint needs any more deleted.  A kill anywhere leaves the old or the new one.
+        fault_point("checkpoint_start")
+        replay = learner.save_replay(run_dir)
+        save_checkpoint(
+            ckpt_path,
+            config=config_dict(cfg),
+            learner=learner,
+            env=env,
+            episode=episode,
+            env_steps=env_steps,
+            train_seconds=train_seconds + time.perf_counter() - start,
+            replay=replay,
+        )
+        learner.prune_replay(run_dir, replay)
+
+    # 3. collect and learn
+    per_step_updates = cfg.num_envs * cfg.updates_per_env_step
+    start = time.perf_counter()
+    bar = None
+    if cfg.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.episodes, initial=episode, unit="ep", dynamic_ncols=True, mininterval=2.0)
+        log.write = bar.write  # lines above the progress bar
+    out_of_time = reached = False
+    minutes_to_target = None
+    while episode < cfg.episodes and not out_of_time and not reached:
+        td = env.reset()
+        stats = EpisodeStats()
+        msg_stats = MessageStats(enabled=has_messages)
+        t0 = time.perf_counter()
+        for _ in range(cfg.env.max_steps):
+            td = learner.act(td)
+            td, td_next = env.step_and_maybe_reset(td)
+            learner.store(td)
+            stats.add_step(td.get("next"))
+            msg_stats.add(td)  # the messages broadcast at this step (nothing without messages)
+            env_steps += 1
+            # fractional update rates carry over: updates so far = floor(steps · rate)
+            n_updates = math.floor(env_steps * per_step_updates) - math.floor(
+                (env_steps - 1) * per_step_updates
+            )
+            for _ in range(n_updates):
+                losses = learner.update()  # NonFiniteLossError propagates: no checkpoint after it
+                if losses is not None:
+                    stats.add_losses(losses)
+            td = td_next
+        episode += cfg.num_envs
+        seconds = time.perf_counter() - t0
+        row = stats.summary()
+        row.update(
+            episode=episode,
+            env_steps=env_steps * cfg.num_envs,
+            updates=learner.updates,
+            agent_steps_per_s=cfg.env.max_steps * cfg.num_envs * env.n / seconds,
+            updates_per_s=stats.n_updates / seconds,
+            wall_minutes=(train_seconds + time.perf_counter() - start) / 60.0,  # evaluations excluded
+        )
+        msg = msg_stats.summary()
+        row.update({f"msg_{k}": v for k, v in msg.items()})
+        warning = None if warned else message_warning(msg)
+        if warning is not None:
+            warned = True
+            log(f"warning (episode {episode}): {warning} (printed once per run)")
+        logger.log(row, step=episode)
+        fault_point("episode_logged")
+        if bar is not None:
+            bar.update(cfg.num_envs)
+            bar.set_postfix(coverage=f"{row['coverage']:.3f}", reward=f"{row['avg_reward']:.3f}")
+        train_minutes = (train_seconds + time.perf_counter() - start) / 60.0
+        out_of_time = cfg.max_minutes is not None and train_minutes > cfg.max_minutes
+        if cfg.eval_every and episode % cfg.eval_every < cfg.num_envs and cfg.eval_episodes:
+            paused = time.perf_counter()
+            metrics = evaluate()
+            eval_log.log(
+                {"episode": episode, "updates": learner.updates, "train_minutes": train_minutes, **metrics},
+                step=episode,
+            )
+            reached = cfg.target_coverage is not None and metrics["coverage"] >= cfg.target_coverage
+            if reached:
+                minutes_to_target = train_minutes
+                log(
+                    f"coverage {metrics['coverage']:.4f} >= {cfg.target_coverage} "
+                    f"after {train_minutes:.2f} training minutes"
+                )
+            log(
+                f"evaluation at episode {episode}: "
+                + ", ".join(f"{k} {metrics[k]:.4f}" for k in _SUMMARY_METRICS if k in metrics),
+                console=bar is None,
+            )
+            start += time.perf_counter() - paused  # evaluation time does not count as training time
+        if episode % cfg.checkpoint_every < cfg.num_envs or episode >= cfg.episodes or out_of_time or reached:
+            checkpoint()
+            log(
+                f"episode {episode}/{cfg.episodes}: coverage {row['coverage']:.4f}, avg_reward "
+                f"{row['avg_reward']:.4f}, {learner.updates} updates, {train_minutes:.2f} training minutes"
+                + (" (out of time)" if out_of_time else "")
+                + "; checkpoint written",
+                console=bar is None,
+            )
+    if bar is not None:
+        bar.close()
+        log.write = print
+
+    # 5. evaluate, plot
+    summary = {
+        "episode": episode,
+        "env_steps": env_steps * cfg.num_envs,
+        "updates": learner.updates,
+        "train_minutes": (train_seconds + time.perf_counter() - start) / 60.0,
+    }
+    if minutes_to_target is not None:
+        summary["minutes_to_target"] = minutes_to_target
+    if cfg.eval_episodes > 0:
+        metrics = evaluate()
+        summary.update({f"eval_{k}": v for k, v in metrics.items()})
+        with atomic_write(run_dir / "eval.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(metrics))
+            w.writeheader()
+            w.writerow(metrics)
+    logger.close()
+    plot_curves(run_dir, run_dir / "training_curves.png")
+    return summary
