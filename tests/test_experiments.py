@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from uavcomm.envs import TrackingConfig
+from uavcomm.envs.scenarios import load_scenario
 from uavcomm.evaluation.policy_loading import export_policy
 from uavcomm.experiments import (
     P_GRID,
@@ -28,7 +29,6 @@ from uavcomm.experiments import (
     run_trajectories,
 )
 from uavcomm.modules import AlgorithmConfig, build_algorithm
-from uavcomm.rollout import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS = ["avg_reward", "avg_target", "collective_target", "coverage"]

@@ -10,6 +10,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.envs.scenarios import load_scenario
 from uavcomm.evaluation.policy_loading import (
     CHECKPOINT_FORMAT,
     POLICY_FORMAT,
@@ -21,7 +22,6 @@ from uavcomm.evaluation.policy_loading import (
     shipped_policies,
 )
 from uavcomm.modules import AlgorithmConfig, build_algorithm
-from uavcomm.rollout import load_scenario
 
 SMALL = dict(
     hidden_sizes=[32, 16], encoder_hidden_sizes=[16], code_dim=16, gat_dim=8, critic_hidden_sizes=[16]

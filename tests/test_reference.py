@@ -10,10 +10,10 @@ from tensordict import TensorDict
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.envs.scenarios import load_scenario
 from uavcomm.evaluation.episodes import run_episodes
 from uavcomm.evaluation.policy_loading import load_policy
 from uavcomm.evaluation.reference import ReferenceConfig, ReferenceController
-from uavcomm.rollout import load_scenario
 
 CFG = TrackingConfig(msg_dim=0)  # Table 1: d_o 200 m, d_c 500 m, N_a 7 levels -30..30 deg/s
 STRAIGHT, HARD_LEFT, HARD_RIGHT = 3, 6, 0

@@ -17,7 +17,7 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from uavcomm import keys as K  # noqa: E402
 from uavcomm.envs import MultiTargetTrackingEnv  # noqa: E402
-from uavcomm.rollout import load_scenario  # noqa: E402
+from uavcomm.envs.scenarios import load_scenario  # noqa: E402
 from uavcomm.wrappers import ENV_ID  # noqa: E402
 from uavcomm.wrappers.gym import MultiTargetTrackingGymEnv, MultiTargetTrackingVectorEnv  # noqa: E402
 

@@ -11,40 +11,25 @@ import argparse
 import json
 
 import torch
-import yaml
 
 from uavcomm import keys as K
-from uavcomm.conf import group_dir
 from uavcomm.envs import MultiTargetTrackingEnv
-
-#: the scenarios (``uavcomm/conf/env/*.yaml``, shipped in the package)
-CONF_ENV = group_dir("env")
-
-
-def load_scenario(name: str) -> dict:
-    """Fields of ``uavcomm/conf/env/<name>.yaml``."""
-    path = CONF_ENV / f"{name}.yaml"
-    if not path.is_file():
-        known = sorted(p.stem for p in CONF_ENV.glob("*.yaml"))
-        raise ValueError(f"unknown env scenario {name!r}; known: {known}")
-    return {k: v for k, v in (yaml.safe_load(path.read_text()) or {}).items() if k != "defaults"}
+from uavcomm.envs.scenarios import CONF_ENV, load_scenario  # noqa: F401  (re-exported for old imports)
+from uavcomm.evaluation.episodes import random_policy
 
 
 def random_rollout(env: MultiTargetTrackingEnv, episodes: int, seed: int) -> dict[str, float]:
     """Mean of each metric over ``episodes`` × ``max_steps`` steps (Eq. 27–30)."""
-    g = torch.Generator(device=env.device).manual_seed(seed)
-    shape = (*env.batch_size, env.n)
+    act = random_policy(env, torch.Generator(device=env.device).manual_seed(seed))
     sums = {key[-1]: 0.0 for key in K.METRIC_KEYS}
     count = 0
     td = env.reset()
     batches = -(-episodes // max(1, env.batch_size.numel()))
     for _ in range(batches):
         for _ in range(env.cfg.max_steps):
-            td.set(K.ACTION, torch.randint(0, env.cfg.n_actions, shape, generator=g, device=env.device))
-            td.set(K.MESSAGE, torch.rand((*shape, env.cfg.msg_dim), generator=g, device=env.device) * 2 - 1)
-            td, td_next = env.step_and_maybe_reset(td)
+            td, td_next = env.step_and_maybe_reset(act(td))
             for key in K.METRIC_KEYS:
-                sums[key[-1]] += float(td.get(("next", *key)).float().mean())
+                sums[key[-1]] += float(td.get((K.NEXT, *key)).float().mean())
             count += 1
             td = td_next
     return {k: v / count for k, v in sums.items()}

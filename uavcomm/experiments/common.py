@@ -36,9 +36,9 @@ from typing import Any
 import torch
 
 from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.envs.scenarios import load_scenario
 from uavcomm.evaluation.episodes import METRIC_NAMES, run_episodes
 from uavcomm.evaluation.policy_loading import LoadedPolicy, load_policy
-from uavcomm.rollout import load_scenario
 from uavcomm.utils.files import atomic_write
 
 __all__ = [

@@ -37,7 +37,7 @@ def make_env(
     ``default_msg_dim`` when given)."""
     fields: dict[str, Any] = {}
     if scenario is not None:
-        from uavcomm.rollout import load_scenario
+        from uavcomm.envs.scenarios import load_scenario
 
         fields.update(load_scenario(scenario))
     if default_msg_dim is not None:

@@ -1,0 +1,191 @@
+"""Policy files (``uavcomm-policy-v1``): the format, :func:`export_policy` and :func:`read_policy_file`.
+
+Written by :func:`export_policy` with ``torch.save`` (atomically:
+:func:`uavcomm.utils.files.atomic_save`) and read with ``torch.load(weights_only=True)``
+(tensors and plain containers only)::
+
+    {"format": "uavcomm-policy-v1",
+     "algorithm": AlgorithmConfig as a dict,
+     "env": the TrackingConfig dict it was trained on,
+     "action_net": state_dict of pi_a,
+     "comm_net": state_dict of pi_c, or None (every algorithm but att_message),
+     "meta": {"name": ..., "seed": ..., "episodes": ..., ...}}
+
+Only the two policy networks are stored (the critic Q is a training-time object); that is all
+the section-6 experiments execute.  :func:`read_policy_file` also reads a training checkpoint
+(``uavcomm-checkpoint-v1``, :func:`uavcomm.training.checkpoint.policy_entries`).  A wrong or
+corrupt file raises :class:`PolicyFileError` (a ``ValueError``) naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import asdict, fields, is_dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from uavcomm.envs import TrackingConfig
+from uavcomm.modules import AlgorithmConfig, AlgorithmModules
+from uavcomm.training.checkpoint import CHECKPOINT_FORMAT, policy_entries
+from uavcomm.utils.files import atomic_save
+
+__all__ = ["CHECKPOINT_FORMAT", "POLICY_FORMAT", "PolicyFileError", "export_policy", "read_policy_file"]
+
+POLICY_FORMAT = "uavcomm-policy-v1"
+
+
+class PolicyFileError(ValueError):
+    """A policy file or checkpoint that cannot be used; the message names the file and the problem."""
+
+
+# --------------------------------------------------------------------------- helpers
+def _plain(obj: Any) -> Any:
+    """Dataclasses / DictConfigs / tuples → plain JSON-like containers (weights_only-loadable)."""
+    if is_dataclass(obj) and not isinstance(obj, type):
+        obj = asdict(obj)
+    try:
+        from omegaconf import DictConfig, ListConfig, OmegaConf
+
+        if isinstance(obj, (DictConfig, ListConfig)):
+            obj = OmegaConf.to_container(obj, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return json.loads(json.dumps(obj, default=str))
+
+
+def _cpu_state(net: torch.nn.Module | None) -> dict[str, torch.Tensor] | None:
+    if net is None:
+        return None
+    return {k: v.detach().to("cpu").clone() for k, v in net.state_dict().items()}
+
+
+def _check_state_dict(path: Path, name: str, sd: Any) -> None:
+    if not isinstance(sd, Mapping) or not sd:
+        raise PolicyFileError(f"{path}: '{name}' must be a non-empty state dict, got {type(sd).__name__}")
+    bad = [k for k, v in sd.items() if not isinstance(k, str) or not isinstance(v, torch.Tensor)]
+    if bad:
+        raise PolicyFileError(f"{path}: '{name}' is not a state dict of tensors (bad entries {bad[:3]})")
+
+
+def _torch_load(path: Path, what: str) -> Any:
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # truncated, corrupt, foreign pickle, not a torch file...
+        raise PolicyFileError(
+            f"{path} is not a readable {what} (torch.load(weights_only=True) failed: "
+            f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
+        ) from e
+
+
+def _env_config(path: Path, env: Any) -> TrackingConfig:
+    if not isinstance(env, Mapping):
+        raise PolicyFileError(f"{path}: 'env' must be a TrackingConfig dict, got {type(env).__name__}")
+    known = {f.name for f in fields(TrackingConfig)}
+    try:  # fields added to TrackingConfig after the file was written keep their defaults
+        return TrackingConfig.from_kwargs(**{k: v for k, v in env.items() if k in known})
+    except (TypeError, ValueError) as e:
+        raise PolicyFileError(f"{path}: invalid 'env' config: {e}") from e
+
+
+def _algorithm_config(path: Path, alg: Any) -> AlgorithmConfig:
+    if not isinstance(alg, Mapping):
+        raise PolicyFileError(
+            f"{path}: 'algorithm' must be an AlgorithmConfig dict, got {type(alg).__name__}"
+        )
+    try:
+        return AlgorithmConfig.from_any(dict(alg))
+    except (TypeError, ValueError) as e:
+        raise PolicyFileError(f"{path}: invalid 'algorithm' config: {e}") from e
+
+
+# --------------------------------------------------------------------------- files
+def export_policy(
+    modules: AlgorithmModules,
+    env_cfg: TrackingConfig | Mapping[str, Any],
+    path: str | os.PathLike,
+    meta: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write π_a (and π_c) of ``modules`` to a ``uavcomm-policy-v1`` file, atomically.
+
+    Args:
+        modules: what :func:`~uavcomm.modules.build_algorithm` returned (trained or not).
+        env_cfg: the :class:`TrackingConfig` (or its dict) the policy was trained on.
+        path: destination (parent directories are created).
+        meta: free-form plain data (settings, seed, episodes, ...); stored as JSON-like containers.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    env = _plain(env_cfg)
+    payload = {
+        "format": POLICY_FORMAT,
+        "algorithm": _plain(modules.config),
+        "env": env,
+        "action_net": _cpu_state(modules.action_net),
+        "comm_net": _cpu_state(modules.comm_net),
+        "meta": _plain(dict(meta or {})),
+    }
+    atomic_save(payload, path, unique=True)  # several processes may export the same file
+    return path
+
+
+def read_policy_file(path: str | os.PathLike) -> dict[str, Any]:
+    """Load and check a policy file or a training checkpoint; returns a policy-file dict.
+
+    Raises:
+        FileNotFoundError: nothing at ``path``.
+        PolicyFileError: unreadable, wrong format, or inconsistent content.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no policy file at {path}")
+    data = _torch_load(path, "uavcomm policy file")
+    if not isinstance(data, Mapping):
+        raise PolicyFileError(f"{path}: expected a dict with a 'format' entry, got {type(data).__name__}")
+    fmt = data.get("format")
+    if fmt == CHECKPOINT_FORMAT:
+        data = _from_checkpoint(path, data)
+    elif fmt != POLICY_FORMAT:
+        raise PolicyFileError(
+            f"{path}: unknown format {fmt!r}; expected {POLICY_FORMAT!r} (policy file) "
+            f"or {CHECKPOINT_FORMAT!r} (training checkpoint)"
+        )
+    missing = [k for k in ("algorithm", "env", "action_net") if k not in data]
+    if missing:
+        raise PolicyFileError(f"{path}: missing entries {missing}")
+    alg = _algorithm_config(path, data["algorithm"])
+    env = _env_config(path, data["env"])
+    _check_state_dict(path, "action_net", data["action_net"])
+    comm = data.get("comm_net") or None  # checkpoints store {} when there is no pi_c
+    if alg.has_communicator:
+        if comm is None:
+            raise PolicyFileError(
+                f"{path}: algorithm {alg.name!r} needs 'comm_net' weights, the file has none"
+            )
+        _check_state_dict(path, "comm_net", comm)
+    elif comm is not None:
+        raise PolicyFileError(
+            f"{path}: algorithm {alg.name!r} has no communication network, but 'comm_net' is set"
+        )
+    meta = data.get("meta") or {}
+    if not isinstance(meta, Mapping):
+        raise PolicyFileError(f"{path}: 'meta' must be a dict, got {type(meta).__name__}")
+    return {
+        "format": POLICY_FORMAT,
+        "algorithm": alg,
+        "env": env,
+        "action_net": dict(data["action_net"]),
+        "comm_net": None if comm is None else dict(comm),
+        "meta": dict(meta),
+    }
+
+
+def _from_checkpoint(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
+    """A ``uavcomm-checkpoint-v1`` dict → the entries of a policy file."""
+    return {"format": POLICY_FORMAT, **policy_entries(path, ckpt, error=PolicyFileError)}
