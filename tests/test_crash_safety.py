@@ -24,9 +24,9 @@ import torch
 from tests.test_train import tiny as train_tiny
 from uavcomm.envs import TrackingConfig
 from uavcomm.modules import AlgorithmConfig
-from uavcomm.training.checkpoint import load_checkpoint
+from uavcomm.training.checkpoint import REPLAY_DIR, load_checkpoint
 from uavcomm.training.config import LoggerConfig, TrainConfig
-from uavcomm.training.learner import REPLAY_DIR, Learner
+from uavcomm.training.learner import Learner
 from uavcomm.training.loop import CHECKPOINT, make_env, train
 from uavcomm.utils.runlock import LOCK_FILE, RunDirInUseError, RunDirLock
 

@@ -13,8 +13,9 @@ from pathlib import Path
 import pytest
 
 from tests.test_train import tiny as train_tiny
+from uavcomm.training.checkpoint import REPLAY_DIR
 from uavcomm.training.config import LoggerConfig, TrainConfig
-from uavcomm.training.learner import REPLAY_DIR, Learner
+from uavcomm.training.learner import Learner
 from uavcomm.training.loop import summary_lines, train
 from uavcomm.utils.logging import TRAIN_LOG
 
