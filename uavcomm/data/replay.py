@@ -73,10 +73,14 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey, unravel_key
 from torchrl.data import LazyTensorStorage, RoundRobinWriter, TensorDictReplayBuffer
-from torchrl.data.replay_buffers.samplers import Sampler
-from torchrl.data.replay_buffers.storages import Storage
 
 from uavcomm import keys as K
+from uavcomm.data.sampling import (
+    AgentTransitionSampler,
+    agent_rows,
+    check_int,
+    with_next_messages,
+)
 from uavcomm.objectives.batches import ActionBatch, CommBatch, Observation
 
 __all__ = [
@@ -96,10 +100,10 @@ NEXT_ACTION = K.NEXT_ACTION
 NEXT_ACTION_VALID = K.NEXT_ACTION_VALID
 SUCCESSOR = K.SUCCESSOR
 
-_OBS = (K.OBS_BOUNDARY, K.OBS_TARGETS, K.OBS_TARGETS_MASK)
+_OBS = K.OBS_KEYS
 _GRAPH = (K.NEIGHBOURS, K.RECEIVED_MASK)
 #: the privileged neighbour geometry of a centralised critic (kept when the env emits it).
-_PEERS = (K.PEERS, K.PEERS_MASK)
+_PEERS = K.PEER_KEYS
 #: what a swarm transition keeps (plus NEXT_ACTION / NEXT_ACTION_VALID added by the writer).
 STORED_KEYS: tuple[NestedKey, ...] = (
     *_OBS,
@@ -115,162 +119,6 @@ STORED_KEYS: tuple[NestedKey, ...] = (
 )
 
 COMM_SAMPLING = ("pairs", "swarms")
-
-
-def _check_int(name: str, value: Any, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-# --------------------------------------------------------------------------- sampler
-class AgentTransitionSampler(Sampler):
-    """Uniform (transition, agent) pairs from a storage of swarm transitions.
-
-    ``sample`` returns the transition indices ``[B]`` and ``{"agent_index": [B]}``; every
-    agent transition in the storage has probability ``1 / (len(storage) * n)``.  With
-    ``valid_key`` only transitions whose ``valid_key`` entry is True are drawn.
-
-    Args:
-        n_agents: n, agents per swarm transition.
-        valid_key: optional bool entry ``[1]`` of each stored item restricting the draw.
-    """
-
-    requires_shared_state = False
-
-    def __init__(self, n_agents: int, valid_key: NestedKey | None = None) -> None:
-        self.n_agents = _check_int("n_agents", n_agents)
-        self.valid_key = valid_key
-
-    def _draw(self, storage: Storage, count: int, per_transition: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """``count`` uniform (transition, slot) pairs with ``per_transition`` slots per transition."""
-        length = len(storage)
-        valid = None
-        if self.valid_key is not None and length > 0:
-            valid = storage.get(slice(0, length)).get(self.valid_key).reshape(length)
-        device = getattr(storage, "device", None)
-        device = None if device == "auto" else device
-        return self.draw(length, count, per_transition, self._rng, valid, device)
-
-    def draw(
-        self,
-        length: int,
-        count: int,
-        per_transition: int,
-        generator: torch.Generator | None,
-        valid: torch.Tensor | None = None,
-        device: torch.device | str | None = None,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The draw itself, on ``length`` stored transitions (``valid [length]`` bool with ``valid_key``).
-
-        :meth:`sample` (TorchRL's path) and the plain-tensor samplers of
-        :class:`SwarmReplayBuffer` both call it, so the same generator state gives the same
-        experiences on either path.
-        """
-        if length == 0:
-            raise RuntimeError("cannot sample from an empty replay buffer")
-        if self.valid_key is None:
-            flat = torch.randint(0, length * per_transition, (count,), generator=generator, device=device)
-        else:
-            if not bool(valid.any()):
-                raise RuntimeError(
-                    f"no stored transition has {self.valid_key!r} True yet (D2 needs the next action "
-                    "a_{t+1}; it becomes known one step after a transition is written)"
-                )
-            w = valid.to(torch.float32).repeat_interleave(per_transition)
-            flat = torch.multinomial(w, count, replacement=True, generator=generator)
-        return flat // per_transition, flat % per_transition
-
-    def sample(self, storage: Storage, batch_size: int) -> tuple[torch.Tensor, dict]:
-        index, agent = self._draw(storage, batch_size, self.n_agents)
-        return index, {"agent_index": agent}
-
-    def _empty(self) -> None:
-        pass
-
-    def dumps(self, path) -> None:  # stateless
-        pass
-
-    def loads(self, path) -> None:  # stateless
-        pass
-
-    def state_dict(self) -> dict[str, Any]:
-        return {}
-
-    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        return
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}(n_agents={self.n_agents}, valid_key={self.valid_key!r})"
-
-
-# --------------------------------------------------------------------------- gathering
-def _gather_received(messages: torch.Tensor, neighbours: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """``messages [B, n, d]``, one receiver's ``neighbours [B, K]`` and ``mask [B, K]`` -> ``[B, K, d]``.
-
-    Unreceived slots are zero (as the env's materialised ``received_messages``).
-    """
-    b, n, d = messages.shape
-    flat = (neighbours + torch.arange(b, device=neighbours.device).unsqueeze(-1) * n).reshape(-1)
-    rec = messages.reshape(b * n, d).index_select(0, flat).view(*neighbours.shape, d)
-    return rec * mask.unsqueeze(-1).to(rec.dtype)
-
-
-def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
-    """D1 rows: ``swarm`` transitions ``[B]`` (agents ``[B, n]``) and ``agent [B]`` -> per-agent ``[B]``.
-
-    Output keys (agents ``[B, 1]``, received layout): observation, ``received_mask [B, 1, K]``,
-    ``received_messages [B, 1, K, d]``, ``action [B, 1]``, ``agent_index [B, 1]`` at the
-    root; the same observation / received keys and ``reward [B, 1, 1]`` under ``"next"``
-    (c^{i'} gathered from the stored m_t = ``agents/message``); ``next/{done, terminated,
-    truncated} [B, 1]``.
-    """
-    b = swarm.batch_size[0]
-    rows = torch.arange(b, device=agent.device)
-    out = TensorDict({}, batch_size=[b], device=swarm.device)
-
-    def per_agent(td: TensorDictBase, keys: Sequence[NestedKey]) -> TensorDict:
-        agents = td.get(K.AGENTS).select(*(k[1:] for k in keys), strict=False)
-        # the storage keeps only the transition dim as batch: index the leaves' agent dim explicitly
-        return agents.apply(lambda x: x[rows, agent], batch_size=[b]).unsqueeze(1)  # [B, 1]
-
-    root = per_agent(swarm, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.ACTION))  # peers: only when stored
-    nxt = swarm.get(K.NEXT)
-    nxt_agents = per_agent(nxt, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.REWARD, K.ACTION))
-    nb = swarm.get(K.NEIGHBOURS)[rows, agent]  # [B, K]
-    mask = swarm.get(K.RECEIVED_MASK)[rows, agent]
-    nb_next = nxt.get(K.NEIGHBOURS)[rows, agent]
-    mask_next = nxt.get(K.RECEIVED_MASK)[rows, agent]
-    messages = swarm.get(K.MESSAGES, None)
-    if messages is not None:
-        root.set(K.RECEIVED_MESSAGES[-1], _gather_received(messages, nb, mask).unsqueeze(1))
-        sent = swarm.get(K.MESSAGE, None)
-        if sent is None:  # msg_dim = 0 envs may omit the action message
-            sent = messages.new_zeros(messages.shape)
-        nxt_agents.set(K.RECEIVED_MESSAGES[-1], _gather_received(sent, nb_next, mask_next).unsqueeze(1))
-    root.set(K.AGENT_INDEX[-1], agent.unsqueeze(1))
-    out.set(K.AGENTS, root)
-    out.set((K.NEXT, K.AGENTS), nxt_agents)
-    for key in (K.DONE, K.TERMINATED, K.TRUNCATED, K.NEXT_ACTION_VALID[-1]):
-        value = nxt.get(key, None)
-        if value is not None:
-            out.set((K.NEXT, key), value)
-    for key in ("index",):
-        if key in swarm.keys():
-            out.set(key, swarm.get(key))
-    return out
-
-
-def with_next_messages(swarm: TensorDictBase) -> TensorDictBase:
-    """Rebuild ``next/agents/messages`` (= the transition's ``agents/message``) in place and return it."""
-    sent = swarm.get(K.MESSAGE, None)
-    if sent is None:
-        messages = swarm.get(K.MESSAGES, None)
-        if messages is None:
-            return swarm
-        sent = messages.new_zeros(messages.shape)
-    swarm.set((K.NEXT, *K.MESSAGES), sent)
-    return swarm
 
 
 # --------------------------------------------------------------------------- buffer
@@ -321,22 +169,22 @@ class SwarmReplayBuffer:
         n_step: int = 1,
         gamma: float = 0.95,
     ) -> None:
-        self.n_agents = _check_int("n_agents", n_agents)
-        self.capacity = _check_int("capacity", capacity)
+        self.n_agents = check_int("n_agents", n_agents)
+        self.capacity = check_int("capacity", capacity)
         if self.capacity < self.n_agents:
             raise ValueError(
                 f"capacity (in agent transitions) must be >= n_agents={self.n_agents} to hold one swarm "
                 f"transition, got {capacity!r}"
             )
-        self.batch_size = _check_int("batch_size", batch_size)
-        self.comm_batch_size = _check_int("comm_batch_size", comm_batch_size)
+        self.batch_size = check_int("batch_size", batch_size)
+        self.comm_batch_size = check_int("comm_batch_size", comm_batch_size)
         if comm_sampling not in COMM_SAMPLING:
             raise ValueError(f"comm_sampling must be one of {COMM_SAMPLING}, got {comm_sampling!r}")
         self.comm_sampling = comm_sampling
         self.device = torch.device(device)
         peers = (*_PEERS, *((K.NEXT, *k) for k in _PEERS)) if store_peers else ()
         self.store_peers = bool(store_peers)
-        self.n_step = _check_int("n_step", n_step)
+        self.n_step = check_int("n_step", n_step)
         if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must be a number in [0, 1], got {gamma!r}")
         self.gamma = float(gamma)
@@ -553,7 +401,7 @@ class SwarmReplayBuffer:
 
         Received layout; see :func:`agent_rows` for the keys.
         """
-        b = self.batch_size if batch_size is None else _check_int("batch_size", batch_size)
+        b = self.batch_size if batch_size is None else check_int("batch_size", batch_size)
         swarm, info = self.action_buffer.sample(b, return_info=True)
         agent = torch.as_tensor(info["agent_index"], device=swarm.device)
         return agent_rows(swarm, agent)
@@ -565,7 +413,7 @@ class SwarmReplayBuffer:
         ``agents/sender_mask [S, n]``.  With ``comm_require_next_action`` only transitions
         with a known a_{t+1} are drawn.
         """
-        b = self.comm_batch_size if batch_size is None else _check_int("batch_size", batch_size)
+        b = self.comm_batch_size if batch_size is None else check_int("batch_size", batch_size)
         n = self.n_agents
         if self.comm_sampling == "pairs":
             swarm, info = self.comm_buffer.sample(b, return_info=True)
@@ -640,7 +488,7 @@ class SwarmReplayBuffer:
         terminated flag at t+M in the ``next_*`` fields (M <= N steps actually followed).
         The replayed rewards come from older policies, uncorrected (as in Rainbow / R2D2).
         """
-        b = self.batch_size if batch_size is None else _check_int("batch_size", batch_size)
+        b = self.batch_size if batch_size is None else check_int("batch_size", batch_size)
         n = self.n_agents
         length = len(self.storage)
         index, agent = self._action_sampler.draw(length, b, n, self._gen_action, device=self.device)
@@ -704,7 +552,7 @@ class SwarmReplayBuffer:
 
     def sample_comm_tensors(self, batch_size: int | None = None) -> CommBatch:
         """D2 as plain tensors: the swarms and senders :meth:`sample_comm` would draw from the same state."""
-        b = self.comm_batch_size if batch_size is None else _check_int("batch_size", batch_size)
+        b = self.comm_batch_size if batch_size is None else check_int("batch_size", batch_size)
         n, dev = self.n_agents, self.device
         if self.comm_sampling == "pairs":
             length = len(self.storage)
