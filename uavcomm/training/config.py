@@ -29,6 +29,9 @@ from uavcomm.objectives.message_aux import AUX_DECODERS
 
 LOGGERS = ("csv", "tensorboard", "wandb", "none")
 UPDATE_PATHS = ("tensors", "tensordict")
+#: ``comm_next_action``: the next-action sources the replay's D2 batches can feed (the loss's
+#: ``"rollout"`` needs ``[B, T]`` rollouts, not replayed swarm transitions).
+COMM_NEXT_ACTIONS = tuple(a for a in NEXT_ACTIONS if a != "rollout")
 #: Adam implementations (see ``uavcomm.training.learner.make_adam``).
 OPTIMIZER_IMPLS = ("fused", "foreach", "loop")
 
@@ -249,8 +252,10 @@ class TrainConfig:
             raise ValueError(f"comm_aux_decoder must be one of {AUX_DECODERS}, got {self.comm_aux_decoder!r}")
         if not self.entropy_coeff >= 0:
             raise ValueError(f"entropy_coeff must be >= 0, got {self.entropy_coeff!r}")
-        if self.comm_next_action not in NEXT_ACTIONS:
-            raise ValueError(f"comm_next_action must be one of {NEXT_ACTIONS}, got {self.comm_next_action!r}")
+        if self.comm_next_action not in COMM_NEXT_ACTIONS:
+            raise ValueError(
+                f"comm_next_action must be one of {COMM_NEXT_ACTIONS}, got {self.comm_next_action!r}"
+            )
         if self.logger.kind not in LOGGERS:
             raise ValueError(f"logger.kind must be one of {LOGGERS}, got {self.logger.kind!r}")
         if self.logger.log_every < 1:
