@@ -31,12 +31,12 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey, unravel_key
 from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite
-from torchrl.envs.transforms import Transform
 
 from uavcomm import keys as K
 from uavcomm.envs.channel import MessageChannel
 from uavcomm.envs.geometry import CellGrid, dense_candidates, indicator, pad_candidates, select_within
 from uavcomm.envs.tracking import DENSE_PAIR_LIMIT
+from uavcomm.kit.transforms import StepView
 
 __all__ = ["NeighbourGraph", "SEARCHES", "neighbour_graph"]
 
@@ -150,7 +150,7 @@ def neighbour_graph(
     return neighbours.reshape(*lead, n, k + 1), mask.reshape(*lead, n, k + 1)
 
 
-class NeighbourGraph(Transform):
+class NeighbourGraph(StepView):
     """Writes the neighbour graph of section 4.2 (and the received mask of 6.5) from agent positions.
 
     Works on any TorchRL env whose agent positions sit in one observation entry, e.g.
@@ -297,16 +297,9 @@ class NeighbourGraph(Transform):
             next_tensordict.set(key, out)
         return next_tensordict
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """Fill the graph keys at the root and, when it holds positions, under ``"next"``."""
-        self._call(tensordict)
-        nxt = tensordict.get("next", None)
-        if isinstance(nxt, TensorDictBase) and nxt.get(self.position_key, None) is not None:
-            self._call(nxt)
-        return tensordict
+    @property
+    def source_key(self) -> NestedKey:
+        return self.position_key
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         pos_spec = observation_spec.get(self.position_key, None)

@@ -47,6 +47,29 @@ def _group_shape(spec: Composite, key: NestedKey, who: str) -> torch.Size:
     return node.shape
 
 
+class StepView(Transform):
+    """Base of the kit's stateless transforms: outputs computed from one key of the step itself.
+
+    ``_call`` fills the outputs from ``source_key``; this class runs it at reset and, called as a
+    module on stored data, at the root and (when it holds ``source_key``) under ``"next"``.
+    """
+
+    @property
+    def source_key(self) -> NestedKey:
+        raise NotImplementedError
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The outputs at the root and, when present, under ``"next"``."""
+        self._call(tensordict)
+        nxt = tensordict.get("next", None)
+        if isinstance(nxt, TensorDictBase) and nxt.get(self.source_key, None) is not None:
+            self._call(nxt)
+        return tensordict
+
+
 class MessageRelay(Transform):
     r"""Carries each step's broadcast message into the next step's received messages (section 5.1).
 
@@ -150,7 +173,7 @@ def _columns(name: str, value: Sequence[int] | None) -> tuple[int, int] | None:
     return int(value[0]), int(value[1])
 
 
-class EntityView(Transform):
+class EntityView(StepView):
     r"""A flat per-agent observation as own features + a set of entities, for the uavcomm encoders.
 
     ``own = obs[..., own_start:own_stop]`` ``[*B, n, F_own]`` plays o_B's role;
@@ -232,16 +255,9 @@ class EntityView(Transform):
             next_tensordict.set(key, value)
         return next_tensordict
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """The view at the root and, when present, under ``"next"``."""
-        self._call(tensordict)
-        nxt = tensordict.get("next", None)
-        if isinstance(nxt, TensorDictBase) and nxt.get(self.in_keys[0], None) is not None:
-            self._call(nxt)
-        return tensordict
+    @property
+    def source_key(self) -> NestedKey:
+        return self.in_keys[0]
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         spec = observation_spec.get(self.in_keys[0], None)
