@@ -19,6 +19,7 @@ Examples::
     uavcomm-eval experiment=comm_failure policies=[att_message_s0,reference] comm_failure.kinds=[loss]
     uavcomm-eval experiment=curves curves.runs=[multirun/2026-12-13/20-00-00] curves.band=std
     uavcomm-eval experiment=trajectories policies=[reference,random] trajectories.scenario=t3_2km_20
+    uavcomm-eval experiment=message_probe policies=[att_message_s0,att_hidden_s2] episodes=32
 """
 
 from __future__ import annotations
@@ -35,7 +36,14 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 from uavcomm.conf import CONF_DIR, CONFIG_PATH  # noqa: F401  (CONF_DIR: for initialize_config_dir)
-from uavcomm.experiments import EXPERIMENTS, FAILURE_KINDS, P_GRID, TABLE3_SCENARIOS, EvalSettings
+from uavcomm.experiments import (
+    EXPERIMENTS,
+    FAILURE_KINDS,
+    P_GRID,
+    TABLE3_SCENARIOS,
+    EvalSettings,
+    ProbeSettings,
+)
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = [
@@ -105,7 +113,7 @@ class TrajectoriesConfig:
 class EvalConfig:
     """One ``uavcomm-eval`` invocation."""
 
-    #: which experiment: scalability, comm_failure, curves or trajectories (set by ``experiment=``).
+    #: which experiment: scalability, comm_failure, curves, trajectories or message_probe (``experiment=``).
     experiment_name: str = "scalability"
     #: policy specs: random, reference, a policy file, a checkpoint, a run directory, a shipped name.
     policies: list[str] = field(default_factory=lambda: ["reference", "random"])
@@ -136,6 +144,7 @@ class EvalConfig:
     comm_failure: CommFailureConfig = field(default_factory=CommFailureConfig)
     curves: CurvesConfig = field(default_factory=CurvesConfig)
     trajectories: TrajectoriesConfig = field(default_factory=TrajectoriesConfig)
+    message_probe: ProbeSettings = field(default_factory=ProbeSettings)
 
     def validate(self) -> EvalConfig:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -169,6 +178,7 @@ class EvalConfig:
         t = self.trajectories
         if t.fps < 1 or t.max_frames < 1 or (t.tail is not None and t.tail < 1):
             raise ValueError("trajectories.fps, max_frames and tail must be >= 1")
+        self.message_probe.validate()
         return self
 
     def settings(self) -> EvalSettings:
@@ -208,7 +218,13 @@ def run_experiment(
     Returns:
         ``{"experiment", "out_dir", "files", "seconds"}``.
     """
-    from uavcomm.experiments import run_comm_failure, run_curves, run_scalability, run_trajectories
+    from uavcomm.experiments import (
+        run_comm_failure,
+        run_curves,
+        run_message_probe,
+        run_scalability,
+        run_trajectories,
+    )
 
     cfg.validate()
     out = Path(out_dir)
@@ -232,6 +248,10 @@ def run_experiment(
             settings=cfg.settings(),
             base_dir=base_dir,
             noise_std=c.noise_std,
+        )
+    elif name == "message_probe":
+        run_message_probe(
+            cfg.policies, out, settings=cfg.settings(), probe=cfg.message_probe, base_dir=base_dir
         )
     elif name == "curves":
         run_curves(cfg.curves.runs, out, smooth=cfg.curves.smooth, band=cfg.curves.band, base_dir=base_dir)

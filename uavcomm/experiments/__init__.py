@@ -4,6 +4,7 @@
 * :func:`run_comm_failure`  — Figs. 7–8 (6.5): message loss / error at p = 0, 0.1, ..., 1.
 * :func:`run_curves`        — Fig. 5 (6.3): training curves over seeds, per algorithm.
 * :func:`run_trajectories`  — Fig. 6 (6.3): one rendered episode per policy (PNG + GIF).
+* :func:`run_message_probe` — issue 14: linear / MLP probes from the messages to the sender's state.
 
 All episode batches are vectorised (one env batch per scenario, or chunks
 bounded by :attr:`EvalSettings.max_agents_per_batch`) and seeded.
@@ -23,10 +24,11 @@ from uavcomm.experiments.common import (
     plan_chunks,
 )
 from uavcomm.experiments.curves import run_curves
+from uavcomm.experiments.message_probe import ProbeSettings, run_message_probe
 from uavcomm.experiments.scalability import format_table, run_scalability
 from uavcomm.experiments.trajectories import run_trajectories
 
-EXPERIMENTS = ("scalability", "comm_failure", "curves", "trajectories")
+EXPERIMENTS = ("scalability", "comm_failure", "curves", "trajectories", "message_probe")
 
 __all__ = [
     "EXPERIMENTS",
@@ -36,6 +38,7 @@ __all__ = [
     "P_GRID",
     "TABLE3_SCENARIOS",
     "EvalSettings",
+    "ProbeSettings",
     "ScenarioRunner",
     "chunk_seed",
     "ci95",
@@ -44,6 +47,7 @@ __all__ = [
     "plan_chunks",
     "run_comm_failure",
     "run_curves",
+    "run_message_probe",
     "run_scalability",
     "run_trajectories",
 ]
