@@ -158,3 +158,22 @@ def test_bad_settings_fail_before_work(policy_file, tmp_path):
     with pytest.raises(ValueError, match="too few"):
         run_message_probe([str(policy_file)], tmp_path, settings=EvalSettings(episodes=2, progress=False))
     assert not list(tmp_path.iterdir())
+
+
+def test_preset_composes_and_rejects_typos():
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import ConfigCompositionException
+
+    import uavcomm.evaluate as ev
+
+    with initialize_config_dir(config_dir=ev.CONF_DIR, version_base="1.3"):
+        ec = ev.to_eval_config(
+            compose("eval", overrides=["experiment=message_probe", "message_probe.steps=7"])
+        )
+        assert ec.experiment_name == "message_probe" and ec.episodes == 32 and ec.message_probe.steps == 7
+        with pytest.raises(ConfigCompositionException):
+            compose("eval", overrides=["experiment=message_probe", "message_probe.step=7"])
+        with pytest.raises(ValueError, match="message_probe.val_fraction"):
+            ev.to_eval_config(
+                compose("eval", overrides=["experiment=message_probe", "message_probe.val_fraction=0"])
+            )

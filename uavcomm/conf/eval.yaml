@@ -1,7 +1,7 @@
 # Primary config of `uavcomm-eval` (the section-6 experiments). The schema (types, defaults) is
 # uavcomm.evaluate.EvalConfig, registered in Hydra's ConfigStore as `eval_schema`: a misspelt key
 # or a wrongly typed value fails at start. Pick the experiment with `experiment=<name>`
-# (uavcomm/conf/experiment/{scalability,comm_failure,curves,trajectories}.yaml).
+# (uavcomm/conf/experiment/{scalability,comm_failure,curves,trajectories,message_probe}.yaml).
 defaults:
   - eval_schema
   - experiment: scalability
