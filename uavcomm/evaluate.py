@@ -107,6 +107,8 @@ class TrajectoriesConfig:
     max_frames: int = 100
     #: track length in the GIF frames, in steps (null = whole history).
     tail: int | None = 40
+    #: draw each received link with pi_a's weight on it (Eq. 13; uavcomm/evaluation/attention.py).
+    attention: bool = False
 
 
 @dataclass
@@ -271,6 +273,7 @@ def run_experiment(
             tail=t.tail,
             progress=cfg.progress,
             base_dir=base_dir,
+            attention=t.attention,
         )
     seconds = time.perf_counter() - t0
     atomic_write_text(out / "eval_config.yaml", OmegaConf.to_yaml(OmegaConf.create(asdict(cfg))))

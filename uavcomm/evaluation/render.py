@@ -186,6 +186,8 @@ def render_snapshot(
                 zorder=3,
             )
         )
+    for overlay in traj.extra.get("overlays", ()):  # e.g. uavcomm.evaluation.attention.draw_attention
+        overlay(ax, traj, t)
     seen = (
         ((tgt[:, None, :] - uav[None, :, :]) ** 2).sum(-1).min(1) <= d_o**2 if n else np.zeros(len(tgt), bool)
     )

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.evaluation.attention import AttentionRecorder
 from uavcomm.evaluation.policy_loading import LoadedPolicy
 from uavcomm.evaluation.render import record_episode, render_animation, render_panels, render_snapshot
 from uavcomm.experiments.common import METRIC_NAMES, load_policies, make_progress, scenario_config, write_csv
@@ -47,6 +48,7 @@ def run_trajectories(
     tail: int | None = 40,
     progress: bool = True,
     base_dir: str | os.PathLike | None = None,
+    attention: bool = False,
 ) -> dict[str, list[Path]]:
     """Record and render one episode per policy; returns policy name → files written.
 
@@ -62,6 +64,8 @@ def run_trajectories(
         fps / max_frames / tail: GIF frame rate, frame count cap, track length in the GIF (steps).
         progress: tqdm bar over the policies.
         base_dir: directory relative policy paths are taken from.
+        attention: also draw each received link with pi_a's weight on it (Eq. 13; Eq. 25 for
+            Local-CommNet; :mod:`uavcomm.evaluation.attention`); policies without messages: none.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -78,9 +82,11 @@ def run_trajectories(
             env = MultiTargetTrackingEnv(
                 batch_size=(), device=device, seed=seed, **{**fields, **p.env_overrides()}
             )
-            traj = record_episode(
-                p.make_policy(env, seed=seed), env, seed=seed, deterministic=deterministic, name=p.name
-            )
+            act = p.make_policy(env, seed=seed)
+            recorder = AttentionRecorder.for_policy(p, act) if attention else None
+            traj = record_episode(recorder or act, env, seed=seed, deterministic=deterministic, name=p.name)
+            if recorder is not None:
+                recorder.attach(traj)
             bar.update(max_steps * env.n)
             trajs.append(traj)
             stem = safe_name(p.name)
