@@ -36,6 +36,12 @@ def _learner(sub: argparse._SubParsersAction) -> None:
     add_arguments(sub.add_parser("learner", help="complete Algorithm 1 updates against their compute floor"))
 
 
+def _decision(sub: argparse._SubParsersAction) -> None:
+    from uavcomm.benchmark.decision import add_arguments
+
+    add_arguments(sub.add_parser("decision", help="one UAV's decision: batch-1 latency and swarm throughput"))
+
+
 def _check_positive(args: argparse.Namespace, names: list[str], parser: argparse.ArgumentParser) -> None:
     for name in names:
         v = getattr(args, name, None)
@@ -52,6 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     _env(sub)
     _policy(sub)
     _learner(sub)
+    _decision(sub)
     # allow --device/--threads after the sub-command too
     for sp in sub.choices.values():
         sp.add_argument("--device", dest="device_sub", default=None)
@@ -74,6 +81,9 @@ def main(argv: list[str] | None = None) -> int:
             "comm_batch_size",
             "updates",
             "fill_steps",
+            "calls",
+            "swarm",
+            "swarm_calls",
         ],
         parser,
     )
@@ -81,6 +91,26 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--msg-dim must be >= 0, got {args.msg_dim}")
     if device.startswith("cuda") and not torch.cuda.is_available():
         parser.error(f"--device {device}: CUDA is not available on this machine")
+    if args.what == "decision":
+        from uavcomm.benchmark.decision import run_decision_benchmark
+
+        if device != "cpu":
+            parser.error(f"--device {device}: the decision benchmark is a CPU benchmark (an onboard computer)")
+        if args.warmup < 0:
+            parser.error(f"--warmup must be >= 0, got {args.warmup}")
+        # one UAV's computer: one thread unless --threads is given after the sub-command
+        result = run_decision_benchmark(
+            policy=args.policy,
+            runtime=args.runtime,
+            calls=args.calls,
+            swarm=args.swarm,
+            swarm_calls=args.swarm_calls,
+            warmup=args.warmup,
+            threads=args.threads_sub or 1,
+            seed=args.seed,
+        )
+        print(json.dumps(result))
+        return 0
     torch.set_num_threads(threads)
     if args.what == "env":
         from uavcomm.benchmark.env import run_env_benchmark

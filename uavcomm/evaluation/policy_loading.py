@@ -302,7 +302,8 @@ def load_policy(
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m uavcomm.policies list`` / ``export SPEC OUT.pt`` (e.g. a run directory → a file)."""
+    """``python -m uavcomm.policies list`` / ``export SPEC OUT.pt`` (e.g. a run directory → a file) /
+    ``export --onnx SPEC OUT.onnx`` (one UAV's decision, :mod:`uavcomm.evaluation.onnx_export`)."""
     import argparse
 
     p = argparse.ArgumentParser(prog="python -m uavcomm.policies", description=main.__doc__)
@@ -312,6 +313,7 @@ def main(argv: list[str] | None = None) -> None:
     ex.add_argument("spec")
     ex.add_argument("out")
     ex.add_argument("--name", default=None, help="meta name (default: the spec's name)")
+    ex.add_argument("--onnx", action="store_true", help="write one UAV's decision graph (ONNX) instead")
     a = p.parse_args(argv)
     if a.cmd == "list":
         for name in BUILTIN_POLICIES:
@@ -322,6 +324,12 @@ def main(argv: list[str] | None = None) -> None:
     loaded = load_policy(a.spec)
     if loaded.kind != "network":
         p.error(f"{a.spec!r} is a built-in policy; there is nothing to export")
+    if a.onnx:
+        from uavcomm.evaluation.onnx_export import export_onnx
+
+        out = export_onnx(loaded, a.out, name=a.name)
+        print(f"wrote {out} ({loaded.algorithm.name} decision graph, from {loaded.source})")
+        return
     out = loaded.save(a.out, {"name": a.name or loaded.name})
     print(f"wrote {out} ({loaded.algorithm.name}, from {loaded.source})")
 

@@ -1,0 +1,148 @@
+"""One UAV's decision (π_c and π_a, Eq. 15-16) on a CPU: latency at batch 1 and a swarm's throughput.
+
+``python -m uavcomm.benchmark decision --runtime torch|onnx --policy SPEC`` times the decision graph
+of :mod:`uavcomm.evaluation.onnx_export` (the same dense graph in both runtimes: torch runs the
+:class:`~uavcomm.evaluation.onnx_export.UAVDecision` module under ``inference_mode``, onnx its
+export under onnxruntime):
+
+* ``latency_us_median`` / ``latency_us_p99``: one UAV, batch 1, one thread, ``--calls`` calls each
+  timed on its own (inputs prepared up front, ``K`` = the env's ``max_neighbours + 1`` slots and
+  ``K_T`` target slots, half received / in view: the dense graph's cost does not depend on which);
+* ``decisions_per_s``: ``--swarm`` UAVs decided in one call (median of ``--swarm-calls`` calls),
+  on the same number of threads;
+* the model's cost from the layer shapes (:func:`~uavcomm.benchmark.decision_cost.decision_cost`):
+  ``macs``, ``flops``, ``param_bytes``, ``activation_bytes``, ``bytes_per_decision``, ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+
+from uavcomm.benchmark.decision_cost import decision_cost
+
+__all__ = ["RUNTIMES", "add_arguments", "run_decision_benchmark"]
+
+RUNTIMES = ("torch", "onnx")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--runtime", default="torch", choices=RUNTIMES)
+    p.add_argument("--policy", default="att_message_s0", help="any policy spec load_policy accepts")
+    p.add_argument("--calls", type=int, default=2000, help="timed batch-1 calls")
+    p.add_argument("--swarm", type=int, default=1000, help="UAVs decided in one swarm call")
+    p.add_argument("--swarm-calls", type=int, default=20, help="timed swarm calls")
+    p.add_argument("--warmup", type=int, default=50, help="untimed calls first")
+
+
+def _timed(fn: Callable[[], object], calls: int, warmup: int) -> list[float]:
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(calls):
+        t0 = time.perf_counter_ns()
+        fn()
+        out.append((time.perf_counter_ns() - t0) / 1e3)
+    return out
+
+
+def _p99(xs: list[float]) -> float:
+    s = sorted(xs)
+    return s[min(len(s) - 1, int(round(0.99 * (len(s) - 1))))]
+
+
+def run_decision_benchmark(
+    policy: str = "att_message_s0",
+    runtime: str = "torch",
+    calls: int = 2000,
+    swarm: int = 1000,
+    swarm_calls: int = 20,
+    warmup: int = 50,
+    threads: int = 1,
+    seed: int = 0,
+) -> dict:
+    """Time one UAV's decision on ``runtime`` and return the figures (see the module docstring).
+
+    Raises:
+        ValueError: unknown runtime, a count < 1, or a built-in policy (no network).
+    """
+    from uavcomm.evaluation.onnx_export import UAVDecision, random_decision_inputs
+    from uavcomm.evaluation.policy_loading import load_policy
+
+    if runtime not in RUNTIMES:
+        raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
+    for name, v in (("calls", calls), ("swarm", swarm), ("swarm_calls", swarm_calls), ("threads", threads)):
+        if v < 1:
+            raise ValueError(f"{name} must be >= 1, got {v}")
+    if warmup < 0:
+        raise ValueError(f"warmup must be >= 0, got {warmup}")
+    loaded = load_policy(policy)
+    if loaded.kind != "network":
+        raise ValueError(f"policy {policy!r} is a built-in ({loaded.kind}): there is no network to time")
+    model = UAVDecision(loaded.modules.action_net, loaded.modules.comm_net)
+    env = loaded.env
+    k, kt = env.max_neighbours + 1, min(env.max_obs_targets, env.n_targets)
+    dims = {"msg_dim": loaded.modules.msg_dim, "slots": k, "target_slots": kt, "seed": seed}
+    one = random_decision_inputs(1, **dims)
+    many = random_decision_inputs(swarm, **dims)
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            if runtime == "torch":
+                args1 = tuple(one[n] for n in model.input_names)
+                argsn = tuple(many[n] for n in model.input_names)
+
+                def single() -> object:
+                    with torch.inference_mode():
+                        return model(*args1)
+
+                def batch() -> object:
+                    with torch.inference_mode():
+                        return model(*argsn)
+
+                version = torch.__version__
+            else:
+                import onnxruntime
+
+                from uavcomm.evaluation.onnx_export import OnnxDecision, export_onnx
+
+                graph = OnnxDecision(export_onnx(loaded, Path(tmp) / "decision.onnx"), threads=threads)
+                feeds1, feedsn = graph.feeds(one), graph.feeds(many)
+
+                def single() -> object:
+                    return graph.run_feeds(feeds1)
+
+                def batch() -> object:
+                    return graph.run_feeds(feedsn)
+
+                version = onnxruntime.__version__
+            lat = _timed(single, calls, warmup)
+            swarm_us = _timed(batch, swarm_calls, min(warmup, 3))
+    finally:
+        torch.set_num_threads(old_threads)
+    swarm_s = statistics.median(swarm_us) / 1e6
+    return {
+        "benchmark": "decision",
+        "runtime": runtime,
+        "runtime_version": version,
+        "policy": loaded.name,
+        "algorithm": loaded.algorithm.name,
+        "threads": threads,
+        "calls": calls,
+        "latency_us_median": round(statistics.median(lat), 2),
+        "latency_us_p99": round(_p99(lat), 2),
+        "latency_us_min": round(min(lat), 2),
+        "swarm": swarm,
+        "swarm_calls": swarm_calls,
+        "swarm_ms_median": round(swarm_s * 1e3, 3),
+        "decisions_per_s": round(swarm / swarm_s, 1),
+        "decisions_per_s_batch1": round(1e6 / statistics.median(lat), 1),
+        **decision_cost(model, k, kt),
+    }
