@@ -38,7 +38,9 @@ shapes and no data-dependent ops.  ``onnx`` and ``onnxruntime`` are the optional
 from __future__ import annotations
 
 import copy
+import io
 import os
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -50,6 +52,7 @@ from torch import Tensor, nn
 from uavcomm import keys as K
 from uavcomm.modules.gat import gather_senders
 from uavcomm.modules.networks import ActionNet, CommNet
+from uavcomm.utils.files import atomic_write
 
 __all__ = [
     "DECISION_FORMAT",
@@ -154,12 +157,15 @@ def random_decision_inputs(
     probability ``fill``), ``target_slots`` target slots (filled with probability ``fill``); padded
     entries hold random values (the graph must ignore them).  ``msg_dim=0``: no message inputs."""
     if n < 1 or slots < 1 or target_slots < 1 or not 0.0 <= fill <= 1.0:
-        raise ValueError(f"need n, slots, target_slots >= 1 and 0 <= fill <= 1, got {n}, {slots}, "
-                         f"{target_slots}, {fill}")
+        raise ValueError(
+            f"need n, slots, target_slots >= 1 and 0 <= fill <= 1, got {n}, {slots}, {target_slots}, {fill}"
+        )
     g = torch.Generator().manual_seed(seed)
     heading = torch.rand(n, generator=g) * 2 * torch.pi
     x = {
-        "boundary": torch.cat([torch.rand(n, 4, generator=g), heading.cos()[:, None], heading.sin()[:, None]], -1),
+        "boundary": torch.cat(
+            [torch.rand(n, 4, generator=g), heading.cos()[:, None], heading.sin()[:, None]], -1
+        ),
         "targets": torch.randn(n, target_slots, 4, generator=g),
         "targets_mask": torch.rand(n, target_slots, generator=g) < fill,
     }
@@ -182,7 +188,9 @@ def export_onnx(policy: Any, path: str | os.PathLike, *, name: str | None = None
         ValueError: ``policy`` is a built-in (random / reference): it has no network to export.
     """
     if getattr(policy, "kind", None) != "network":
-        raise ValueError(f"policy {getattr(policy, 'name', policy)!r} is a built-in: it has no network to export")
+        raise ValueError(
+            f"policy {getattr(policy, 'name', policy)!r} is a built-in: it has no network to export"
+        )
     try:
         import onnx
     except ImportError as e:  # pragma: no cover - depends on the extra
@@ -201,17 +209,25 @@ def export_onnx(policy: Any, path: str | os.PathLike, *, name: str | None = None
         axes["received"][1] = axes["received_mask"][1] = "K"
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.onnx.export(
-        model,
-        args,
-        str(path),
-        input_names=list(model.input_names),
-        output_names=list(model.output_names),
-        dynamic_axes=axes,
-        opset_version=opset,
-        dynamo=False,
-    )
-    proto = onnx.load(str(path))
+    buffer = io.BytesIO()
+    with warnings.catch_warnings():
+        # the traced branches test shapes (K_T == 0, matching leading dims), constant for every
+        # N, K, K_T >= 1: the graph is checked on other shapes than the trace's (tests)
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        # torch's TorchScript-based exporter (dynamo=False) needs only ``onnx``; torch >= 2.9 marks
+        # it deprecated in favour of the torch.export one, which needs ``onnxscript`` as well
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(
+            model,
+            args,
+            buffer,
+            input_names=list(model.input_names),
+            output_names=list(model.output_names),
+            dynamic_axes=axes,
+            opset_version=opset,
+            dynamo=False,
+        )
+    proto = onnx.load_from_string(buffer.getvalue())
     meta = {
         "format": DECISION_FORMAT,
         "algorithm": policy.algorithm.name,
@@ -224,7 +240,8 @@ def export_onnx(policy: Any, path: str | os.PathLike, *, name: str | None = None
     }
     onnx.helper.set_model_props(proto, meta)
     onnx.checker.check_model(proto)
-    onnx.save(proto, str(path))
+    with atomic_write(path, unique=True) as f:  # several processes may export the same file
+        f.write(proto.SerializeToString())
     return path
 
 
@@ -240,7 +257,9 @@ class OnnxDecision:
         try:
             import onnxruntime as ort
         except ImportError as e:  # pragma: no cover - depends on the extra
-            raise ImportError("running an ONNX decision needs the 'onnx' extra: pip install 'uavcomm[onnx]'") from e
+            raise ImportError(
+                "running an ONNX decision needs the 'onnx' extra: pip install 'uavcomm[onnx]'"
+            ) from e
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         opts = ort.SessionOptions()
@@ -251,18 +270,52 @@ class OnnxDecision:
         self.output_names = tuple(o.name for o in self.session.get_outputs())
         self.meta = dict(self.session.get_modelmeta().custom_metadata_map)
         if self.meta.get("format") != DECISION_FORMAT:
-            raise ValueError(f"{path}: not a uavcomm decision graph (format {self.meta.get('format')!r}, "
-                             f"expected {DECISION_FORMAT!r})")
+            raise ValueError(
+                f"{path}: not a uavcomm decision graph (format {self.meta.get('format')!r}, "
+                f"expected {DECISION_FORMAT!r})"
+            )
 
     def feeds(self, inputs: Mapping[str, Any]) -> dict[str, Any]:
-        """The numpy feeds of ``inputs`` (tensors or arrays, by input name); missing names raise."""
+        """The numpy feeds of ``inputs`` (tensors or arrays, by input name), checked against the graph.
+
+        Raises:
+            ValueError: a missing input, or one whose dtype or shape does not fit (named, with the
+                expected layout), e.g. float64 instead of float32 or a received set of another ``d``.
+        """
+        import numpy as np
+
         missing = [n for n in self.input_names if n not in inputs]
         if missing:
             raise ValueError(f"decision graph needs the inputs {list(self.input_names)}; missing {missing}")
         out = {}
         for name in self.input_names:
             v = inputs[name]
-            out[name] = v.detach().cpu().numpy() if isinstance(v, Tensor) else v
+            out[name] = v.detach().cpu().numpy() if isinstance(v, Tensor) else np.asarray(v)
+        d = int(self.meta.get("msg_dim", 0))
+        layout = {"boundary": (np.float32, (6,)), "targets": (np.float32, (None, 4)),
+                  "targets_mask": (np.bool_, (None,)), "received": (np.float32, (None, d)),
+                  "received_mask": (np.bool_, (None,))}  # fmt: skip
+        n = out["boundary"].shape[0] if out["boundary"].ndim else None
+        for name, v in out.items():
+            dtype, tail = layout[name]
+            ok = v.dtype == dtype and v.ndim == 1 + len(tail) and v.shape[0] == n and n >= 1
+            ok = ok and all(t is None or t == s for t, s in zip(tail, v.shape[1:], strict=True))
+            if not ok:
+                want = ", ".join(["N"] + [str(t) if t is not None else "*" for t in tail])
+                raise ValueError(
+                    f"decision input {name!r}: expected {np.dtype(dtype).name} [{want}] with the N of "
+                    f"'boundary' ({n}), got {v.dtype.name} {list(v.shape)}"
+                )
+        if "received" in out and out["received"].shape[1] != out["received_mask"].shape[1]:
+            raise ValueError(
+                f"decision inputs 'received' {list(out['received'].shape)} and 'received_mask' "
+                f"{list(out['received_mask'].shape)} must have the same K slots"
+            )
+        if out["targets"].shape[1] != out["targets_mask"].shape[1]:
+            raise ValueError(
+                f"decision inputs 'targets' {list(out['targets'].shape)} and 'targets_mask' "
+                f"{list(out['targets_mask'].shape)} must have the same K_T slots"
+            )
         return out
 
     def run_feeds(self, feeds: Mapping[str, Any]) -> list[Any]:
