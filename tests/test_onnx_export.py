@@ -124,6 +124,29 @@ def test_graph_is_decentralised(graphs, name):
         np.testing.assert_allclose(nan[out], base[out], atol=TOL, rtol=0)
 
 
+def test_compact_inputs_decide_the_same(graphs):
+    """A UAV may feed only what it has: its received slots (own message first) and the targets in view
+    (one masked slot when none): the decision of the env's padded K = 17, K_T = 10 layout."""
+    for name in ("att_message", "local_commnet"):
+        policy, graph = graphs[name]
+        x = random_decision_inputs(12, msg_dim=100, fill=0.3, seed=7)
+        padded = graph.decide(x)
+        for i in range(12):
+            rx, tm = x["received_mask"][i], x["targets_mask"][i]
+            tm = tm if tm.any() else torch.arange(tm.numel()) == 0  # keep one (masked) slot
+            one = {
+                "boundary": x["boundary"][i : i + 1],
+                "targets": x["targets"][i : i + 1, tm],
+                "targets_mask": x["targets_mask"][i : i + 1, tm],
+                "received": x["received"][i : i + 1, rx],
+                "received_mask": x["received_mask"][i : i + 1, rx],
+            }
+            got = graph.decide(one)
+            assert got["action"][0] == padded["action"][i]
+            for out in ("message", "logits"):
+                np.testing.assert_allclose(got[out][0], padded[out][i], atol=TOL, rtol=0)
+
+
 def _rollout_check(policy, graph, steps: int = 6, **env_kw) -> dict[str, float]:
     """Drive an env with the torch policy; at each step the graph decides every UAV from its own inputs."""
     env = MultiTargetTrackingEnv(batch_size=(3,), seed=1, **{**policy.env_overrides(), **env_kw})
@@ -256,6 +279,10 @@ def test_cost_counts_the_layer_shapes(graphs):
 def test_decision_benchmark(runtime):
     r = run_decision_benchmark("local_commnet_s0", runtime, calls=5, swarm=16, swarm_calls=2, warmup=1)
     assert r["benchmark"] == "decision" and r["runtime"] == runtime and r["threads"] == 1
+    assert (r["slots"], r["target_slots"]) == (17, 10)
+    small = run_decision_benchmark("local_commnet_s0", runtime, calls=2, swarm=2, swarm_calls=1, slots=3,
+                                   target_slots=2)  # fmt: skip
+    assert (small["slots"], small["target_slots"]) == (3, 2) and small["macs"] < r["macs"]
     assert 0 < r["latency_us_median"] <= r["latency_us_p99"] and r["decisions_per_s"] > 0
     assert r["macs"] > 0 and r["bytes_per_decision"] > r["param_bytes"] > 0
     with pytest.raises(ValueError, match="runtime"):

@@ -51,7 +51,9 @@ def _check_positive(args: argparse.Namespace, names: list[str], parser: argparse
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m uavcomm.benchmark", description=__doc__)
-    parser.add_argument("--threads", type=int, default=2, help="torch.set_num_threads (default 2)")
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch.set_num_threads (default 2; decision: 1)"
+    )
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
     sub = parser.add_subparsers(dest="what", required=True)
@@ -65,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         sp.add_argument("--threads", dest="threads_sub", type=int, default=None)
     args = parser.parse_args(argv)
     device = args.device_sub or args.device
-    threads = args.threads_sub or args.threads
+    threads = args.threads_sub or args.threads or (1 if args.what == "decision" else 2)
     _check_positive(
         args,
         [
@@ -84,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
             "calls",
             "swarm",
             "swarm_calls",
+            "slots",
+            "target_slots",
         ],
         parser,
     )
@@ -95,10 +99,12 @@ def main(argv: list[str] | None = None) -> int:
         from uavcomm.benchmark.decision import run_decision_benchmark
 
         if device != "cpu":
-            parser.error(f"--device {device}: the decision benchmark is a CPU benchmark (an onboard computer)")
+            parser.error(
+                f"--device {device}: the decision benchmark is a CPU benchmark (an onboard computer)"
+            )
         if args.warmup < 0:
             parser.error(f"--warmup must be >= 0, got {args.warmup}")
-        # one UAV's computer: one thread unless --threads is given after the sub-command
+        # one UAV's computer: one thread unless --threads says otherwise
         result = run_decision_benchmark(
             policy=args.policy,
             runtime=args.runtime,
@@ -106,8 +112,10 @@ def main(argv: list[str] | None = None) -> int:
             swarm=args.swarm,
             swarm_calls=args.swarm_calls,
             warmup=args.warmup,
-            threads=args.threads_sub or 1,
+            threads=threads,
             seed=args.seed,
+            slots=args.slots,
+            target_slots=args.target_slots,
         )
         print(json.dumps(result))
         return 0

@@ -39,6 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--swarm", type=int, default=1000, help="UAVs decided in one swarm call")
     p.add_argument("--swarm-calls", type=int, default=20, help="timed swarm calls")
     p.add_argument("--warmup", type=int, default=50, help="untimed calls first")
+    p.add_argument("--slots", type=int, default=None, help="K received slots fed (default: the env's)")
+    p.add_argument("--target-slots", type=int, default=None, help="K_T target slots fed (default: the env's)")
 
 
 def _timed(fn: Callable[[], object], calls: int, warmup: int) -> list[float]:
@@ -66,8 +68,13 @@ def run_decision_benchmark(
     warmup: int = 50,
     threads: int = 1,
     seed: int = 0,
+    slots: int | None = None,
+    target_slots: int | None = None,
 ) -> dict:
     """Time one UAV's decision on ``runtime`` and return the figures (see the module docstring).
+
+    ``slots`` / ``target_slots``: K and K_T fed to the graph (default: the env's ``max_neighbours + 1``
+    and ``max_obs_targets``); a UAV may feed only the slots it filled (the same decision, fewer MACs).
 
     Raises:
         ValueError: unknown runtime, a count < 1, or a built-in policy (no network).
@@ -77,7 +84,9 @@ def run_decision_benchmark(
 
     if runtime not in RUNTIMES:
         raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
-    for name, v in (("calls", calls), ("swarm", swarm), ("swarm_calls", swarm_calls), ("threads", threads)):
+    counts = {"calls": calls, "swarm": swarm, "swarm_calls": swarm_calls, "threads": threads}
+    counts.update({k: v for k, v in (("slots", slots), ("target_slots", target_slots)) if v is not None})
+    for name, v in counts.items():
         if v < 1:
             raise ValueError(f"{name} must be >= 1, got {v}")
     if warmup < 0:
@@ -87,7 +96,12 @@ def run_decision_benchmark(
         raise ValueError(f"policy {policy!r} is a built-in ({loaded.kind}): there is no network to time")
     model = UAVDecision(loaded.modules.action_net, loaded.modules.comm_net)
     env = loaded.env
-    k, kt = env.max_neighbours + 1, min(env.max_obs_targets, env.n_targets)
+    k = slots or env.max_neighbours + 1
+    kt = target_slots or min(env.max_obs_targets, env.n_targets)
+    if loaded.algorithm.encoder == "flat" and kt != min(env.max_obs_targets, env.n_targets):
+        raise ValueError(
+            f"target_slots: the flat encoder reads exactly K_T = {env.max_obs_targets}, got {kt}"
+        )
     dims = {"msg_dim": loaded.modules.msg_dim, "slots": k, "target_slots": kt, "seed": seed}
     one = random_decision_inputs(1, **dims)
     many = random_decision_inputs(swarm, **dims)
