@@ -6,15 +6,18 @@ reads one UAV's own observation and the message set it received, nothing of the 
 leading dimension ``N`` is the number of UAVs deciding in one call (``N = 1`` on board; rows
 never mix, so a batch of N is N independent decisions).
 
-Inputs (ONNX names; float32 unless noted; ``K_T`` and ``K`` may differ from the env's, the graph
-pools and attends over whatever slots it is given):
+Inputs (ONNX names; float32 unless noted).  ``K_T >= 1`` and ``K >= 1`` may differ from the env's
+padding (``max_obs_targets``, ``max_neighbours + 1``): the graph pools and attends over the slots it
+is given, so a UAV may feed only what it holds (one masked target slot when none is in view) and
+gets the same decision (tested); the ``flat`` encoder alone reads exactly the env's K_T.
 
 * ``boundary``       ``[N, 6]``         o_B (:data:`uavcomm.keys.OBS_BOUNDARY`);
-* ``targets``        ``[N, K_T, 4]``    o_T (padded slots: any finite value, masked out);
+* ``targets``        ``[N, K_T, 4]``    o_T (masked slots: any value, even NaN, never read);
 * ``targets_mask``   ``[N, K_T]`` bool  True for a real target;
 * ``received``       ``[N, K, d]``      c_t^i: slot 0 is the UAV's *own* previous message
   m_{t-1}^i (the GAT query, Eq. 12), slots 1.. the messages it received (padding: any value);
-* ``received_mask``  ``[N, K]`` bool    True where slot k was received (slot 0: True).
+* ``received_mask``  ``[N, K]`` bool    True where slot k was received (slot 0: True, as the env
+  emits it).
 
 Outputs: ``message`` ``[N, d]`` (what the UAV broadcasts, and its own slot 0 at the next step),
 ``logits`` ``[N, N_a]`` (π_a), ``action`` ``[N]`` int64 (the heading-rate level, argmax of the logits).
@@ -29,6 +32,9 @@ att_hidden     π_a's last hidden layer h, Eq. 26      o^i and c_t^i (GAT)
 local_commnet  π_a's last hidden layer h, Eq. 24      o^i and c_t^i (mean, Eq. 25; slot 0 unused)
 no_comm        none (no ``message`` output)           o^i only (no ``received*`` inputs), Eq. 23
 =============  =====================================  ==================================
+
+(Att-Message with ``message_source="observation"``, a diagnostic, exports its fixed observation
+summary as the message.)
 
 The exported graph runs the networks' *dense* paths (``pack=False``: every slot computed, masked
 ones weighted 0), which give the values of the packed paths used in training (tested), with static
