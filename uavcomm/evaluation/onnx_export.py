@@ -79,8 +79,8 @@ OPSET = 17
 
 
 def _dense(net: nn.Module) -> nn.Module:
-    """A copy of ``net`` with every packed path switched off (``pack=False``): static-shape ops only."""
-    net = copy.deepcopy(net).eval().requires_grad_(False)
+    """A CPU copy of ``net`` with every packed path switched off (``pack=False``): static-shape ops only."""
+    net = copy.deepcopy(net).cpu().eval().requires_grad_(False)
     for m in net.modules():
         if hasattr(m, "pack"):
             m.pack = False
