@@ -93,10 +93,13 @@ def main() -> None:
     for spec in args.policies:
         loaded = load_policy(spec)
         base = loaded.env or TrackingConfig()
-        cfg = TrackingConfig(**{**asdict(base), **loaded.env_overrides()})
+        # always on a perfect channel: a policy trained with message loss / error (issue 14, part 3)
+        # is evaluated at p = 0 here, and at every p by `uavcomm-eval experiment=comm_failure`
+        channel = {"msg_loss_prob": 0.0, "msg_error_prob": 0.0}
+        cfg = TrackingConfig(**{**asdict(base), **loaded.env_overrides(), **channel})
         env = MultiTargetTrackingEnv(cfg, batch_size=(min(args.episodes, 100),), seed=args.seed)
         policy = loaded.make_policy(env)
-        row: dict[str, object] = {"policy": spec}
+        row: dict[str, object] = {"policy": spec, "trained_msg_loss_prob": base.msg_loss_prob}
         row.update(curve_summary(Path(spec)))
         for mode, det in (("argmax", True), ("sample", False)):
             m = evaluate_policy(policy, env, args.episodes, seed=args.seed, deterministic=det)
