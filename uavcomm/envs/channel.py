@@ -16,13 +16,67 @@ Without error the channel only produces a mask: the message tensor itself is
 shared in sender layout ``[*B, n, d]``, so a 100-dim message costs no
 ``[*B, n, K, d]`` copy.  With ``materialize`` the received set is gathered to
 ``[*B, n, K, d]`` (the only way to carry per-link noise).
+
+**Message delay** (``msg_delay`` k >= 0, beyond the paper; :class:`DelayLine`): what UAV j
+broadcasts at step t arrives k steps late, so c_t^i holds m_{t-1-k}^j on every link (k = 0:
+the paper's m_{t-1}).  The delay acts on the broadcast, so the sender layout ``[*B, n, d]``
+stays one message per sender: slot 0 (the UAV's own message) is delayed too, and the
+materialised received set is the same as the sender layout's (both layouts give one number).
+Messages "sent" before the episode began are zeros, as the reset message of k = 0: the first
+k + 1 observations of an episode (the reset one included) carry zero messages, per env on a
+partial reset.  Loss and error act on the delivered (delayed) message, drawn at the step it
+arrives along the current graph N_t^i, from the same channel stream as without delay (a
+delayed and an undelayed env with one seed lose the same links).
 """
 
 from __future__ import annotations
 
 import torch
 
-from uavcomm.envs.config import check_probability
+from uavcomm.envs.config import check_delay, check_probability
+
+__all__ = ["DelayLine", "MessageChannel"]
+
+
+class DelayLine:
+    """The broadcasts in flight: a ring of the last k messages sent and not yet delivered.
+
+    With the message delivered this step, these are the last k + 1 broadcasts.  The ring
+    ``pending [Bf, k, n, d]`` lives in the env state (so partial resets zero it per env with the
+    rest of the state); only the write position ``head`` (shared by every env, which all step
+    together) lives here.  Slot ``head`` holds the oldest broadcast, m_{t-k}; k = 0 keeps no ring.
+
+    Args:
+        delay: k, steps a message spends in flight (``env.msg_delay``), ``>= 0``.
+    """
+
+    def __init__(self, delay: int) -> None:
+        check_delay(delay)
+        self.delay = int(delay)
+        self.head = 0
+
+    def initial(self, bf: int, n: int, d: int, device: torch.device) -> torch.Tensor | None:
+        """The empty ring ``[Bf, k, n, d]`` of zeros (nothing sent before t = 0); None for k = 0."""
+        if self.delay == 0:
+            return None
+        return torch.zeros(bf, self.delay, n, d, device=device)
+
+    def latest(self, pending: torch.Tensor) -> torch.Tensor:
+        """The most recent broadcast in flight ``[Bf, n, d]`` (k >= 1)."""
+        return pending[:, (self.head - 1) % self.delay]
+
+    def push(self, pending: torch.Tensor | None, sent: torch.Tensor) -> torch.Tensor:
+        """Send ``sent [Bf, n, d]`` (m_t) and return the broadcast delivered with it, m_{t-k}.
+
+        Batched over envs and UAVs: two ``[Bf, n, d]`` copies per step, whatever k.
+        ``pending`` is updated in place; the returned tensor is a copy (never a view of it).
+        """
+        if self.delay == 0 or pending is None:
+            return sent
+        delivered = pending[:, self.head].clone()
+        pending[:, self.head] = sent
+        self.head = (self.head + 1) % self.delay
+        return delivered
 
 
 class MessageChannel:

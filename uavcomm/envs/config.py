@@ -76,6 +76,10 @@ class TrackingConfig:
     msg_error_prob: float = 0.0
     #: standard deviation of the noise that replaces an erroneous message.
     msg_noise_std: float = 1.0
+    #: k, message delay in steps (beyond the paper): c_t^i holds the neighbours' m_{t-1-k},
+    #: zeros for the first k + 1 observations of an episode; loss / error act on the delivered
+    #: message (``uavcomm.envs.channel``).  0 = the paper's m_{t-1}.  In [0, max_steps - 1].
+    msg_delay: int = 0
     #: emit ("agents", "received_messages") [*B, n, K, d]; needed for message error.
     materialize_received: bool = False
     #: emit the privileged neighbour geometry ("agents", "critic", "peers" / "peers_mask"),
@@ -89,6 +93,7 @@ class TrackingConfig:
 
     def validate(self) -> TrackingConfig:
         """Raise ``ValueError`` naming the first invalid field and its range."""
+
         def positive(name: str, integer: bool = False) -> None:
             v = getattr(self, name)
             if integer:
@@ -114,6 +119,7 @@ class TrackingConfig:
             raise ValueError(f"env.msg_dim must be an integer >= 0, got {self.msg_dim!r}")
         for name in ("msg_loss_prob", "msg_error_prob"):
             check_probability(name, getattr(self, name))
+        check_delay(self.msg_delay, self.max_steps)
         if self.msg_error_prob > 0 and not self.materialize_received:
             raise ValueError(
                 "env.msg_error_prob > 0 needs env.materialize_received=True "
@@ -143,3 +149,13 @@ def check_probability(name: str, value: float) -> None:
     """Raise ``ValueError`` unless ``0 <= value <= 1``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value <= 1.0):
         raise ValueError(f"env.{name} must be a probability in [0, 1], got {value!r}")
+
+
+def check_delay(value: int, max_steps: int | None = None) -> None:
+    """Raise ``ValueError`` unless ``value`` (``msg_delay``) is an integer in ``[0, max_steps - 1]``."""
+    top = "" if max_steps is None else f", <= max_steps - 1 = {max_steps - 1}"
+    bad = isinstance(value, bool) or not isinstance(value, int) or value < 0
+    if bad or (max_steps is not None and value >= max_steps):
+        raise ValueError(
+            f"env.msg_delay must be an integer >= 0{top} (steps a message is in flight), got {value!r}"
+        )

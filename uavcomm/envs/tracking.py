@@ -14,7 +14,8 @@ Step order (one call to ``step``), all envs at once:
 3. targets turn by a uniform random rate in ``[-max, max]`` and advance,
    reflecting at the edges;
 4. observation, reward and metrics are computed on the new state; the
-   messages sent with this action become the next observation's messages.
+   messages sent with this action become the next observation's messages
+   (``msg_delay`` k steps later with a delay: :class:`~uavcomm.envs.channel.DelayLine`).
 
 The environment is stateful (the world lives on ``self``), like VMAS; the
 TensorDicts it returns carry the full state under ``"state"``.
@@ -32,7 +33,7 @@ from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
 from uavcomm import keys as K
-from uavcomm.envs.channel import MessageChannel
+from uavcomm.envs.channel import DelayLine, MessageChannel
 from uavcomm.envs.config import TrackingConfig
 from uavcomm.envs.geometry import (
     Candidates,
@@ -190,6 +191,7 @@ class MultiTargetTrackingEnv(EnvBase):
         self.channel = MessageChannel(
             c.msg_loss_prob, c.msg_error_prob, c.msg_noise_std, c.materialize_received, self._comm_rng
         )
+        self.delay_line = DelayLine(c.msg_delay)  # msg_delay: broadcasts in flight (channel.py)
         self._own = torch.arange(self.n, device=self.device).view(1, self.n, 1)
         self._true = torch.ones(1, 1, 1, dtype=torch.bool, device=self.device)
         self._make_specs()
@@ -286,7 +288,7 @@ class MultiTargetTrackingEnv(EnvBase):
         else:
             half = min(c.comm_range, c.map_size) / 2
             uav_pos = self._uniform(bf, 2, self.n, low=c.map_size / 2 - half, high=c.map_size / 2 + half)
-        return {
+        state = {
             "uav_pos": uav_pos,
             "uav_heading": self._uniform(bf, self.n, low=-math.pi, high=math.pi),
             "target_pos": self._uniform(bf, 2, self.m, high=c.map_size),
@@ -294,6 +296,10 @@ class MultiTargetTrackingEnv(EnvBase):
             "step_count": torch.zeros(bf, 1, dtype=torch.int64, device=self.device),
             "messages": torch.zeros(bf, self.n, c.msg_dim, device=self.device),
         }
+        pending = self.delay_line.initial(bf, self.n, c.msg_dim, self.device)
+        if pending is not None:  # msg_delay > 0: [Bf, k, n, d] broadcasts in flight
+            state["pending"] = pending
+        return state
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         fresh = self._initial_state()
@@ -368,10 +374,12 @@ class MultiTargetTrackingEnv(EnvBase):
         target_pos, target_heading = _keep_in_area(
             s["target_pos"] + t_step, wrap_angle(t_heading + t_rate * dt), c.map_size, c.target_boundary
         )
-        if message is None:
-            messages = s["messages"]
+        pending = s.get("pending")
+        if message is None:  # the UAVs repeat their last broadcast
+            sent = s["messages"] if pending is None else self.delay_line.latest(pending)
         else:
-            messages = message.reshape(bf, self.n, c.msg_dim).to(torch.float32)
+            sent = message.reshape(bf, self.n, c.msg_dim).to(torch.float32)
+        messages = self.delay_line.push(pending, sent)  # m_{t-k}, delivered at t+1 (k = 0: m_t)
         self._state = {
             "uav_pos": uav_pos,
             "uav_heading": uav_heading,
@@ -379,6 +387,7 @@ class MultiTargetTrackingEnv(EnvBase):
             "target_heading": target_heading,
             "step_count": s["step_count"] + 1,
             "messages": messages,
+            **({} if pending is None else {"pending": pending}),
         }
         return self._observe(reward=True)
 
