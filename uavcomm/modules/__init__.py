@@ -4,6 +4,7 @@
 * :mod:`uavcomm.modules.encoders`  permutation-invariant observation encoder (registry).
 * :mod:`uavcomm.modules.networks`  ActionNet (Eq. 16/23), CommNet (Eq. 15), QNet (5.2.1).
 * :mod:`uavcomm.modules.config`    AlgorithmConfig: no_comm / local_commnet / att_hidden / att_message.
+* :mod:`uavcomm.modules.quantize`  quantised messages (b bits per component, straight-through), bits per step.
 * :mod:`uavcomm.modules.builder`   TensorDict wrappers and :func:`build_algorithm`.
 
 Nothing in this package imports :mod:`uavcomm.envs`; the only contract with the
@@ -37,6 +38,7 @@ from uavcomm.modules.gat import (
 )
 from uavcomm.modules.layers import ACTIVATIONS, ConcatLinear, make_activation, mlp
 from uavcomm.modules.networks import ActionNet, AgentNet, CommNet, QNet
+from uavcomm.modules.quantize import MESSAGE_BITS, bits_per_step, message_levels, quantize_message
 
 __all__ = [
     "ACTION_LOGITS",
@@ -54,12 +56,14 @@ __all__ = [
     "ConcatLinear",
     "ENCODERS",
     "FlatEncoder",
+    "MESSAGE_BITS",
     "GATAggregator",
     "MeanAggregator",
     "ModuleKeys",
     "QNet",
     "SetEncoder",
     "aggregate_slot_variants",
+    "bits_per_step",
     "build_algorithm",
     "env_msg_dim",
     "env_overrides",
@@ -73,6 +77,8 @@ __all__ = [
     "masked_attention",
     "masked_mean",
     "mean_slot_variants",
+    "message_levels",
     "mlp",
+    "quantize_message",
     "register_encoder",
 ]

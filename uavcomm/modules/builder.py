@@ -347,6 +347,7 @@ def build_algorithm(
                 norm=cfg.message_norm,
                 received_count=cfg.received_count,
                 source=cfg.message_source,
+                bits=cfg.message_bits,
             )
         q_net = QNet(
             encoder(target_dim + 1 if cfg.critic_peers else target_dim),  # + the entity type column

@@ -81,6 +81,10 @@ class AlgorithmConfig:
     #: every message has zero mean and unit variance over its components before the tanh and
     #: cannot saturate at the bound; adds no parameters).  Must be "none" for the other algorithms.
     message_norm: str = "none"
+    #: b, quantised messages (att_message, beyond the paper): pi_c's tanh message is rounded to
+    #: 2^b uniform levels in [-1, 1], straight-through gradient (uavcomm.modules.quantize).
+    #: null: 32-bit floats.  One of null, 1, 2, 4, 8; see bits_per_uav_step().
+    message_bits: int | None = None
     #: "sender": read ("agents","messages") + ("agents","neighbours"); "received": read
     #: ("agents","received_messages") (env.materialize_received=True, needed for message error).
     message_layout: str = "sender"
@@ -137,6 +141,13 @@ class AlgorithmConfig:
             }[self.name]
             raise ValueError(f"algorithm.msg_dim={self.msg_dim} but {self.name} needs {rule} ({why})")
         return rule
+
+    def bits_per_uav_step(self) -> int:
+        """Bits one UAV broadcasts per step: ``d · message_bits``, or ``32 · d`` for float messages
+        (0 for no_comm); :func:`uavcomm.modules.quantize.bits_per_step`."""
+        from uavcomm.modules.quantize import bits_per_step
+
+        return bits_per_step(self.resolved_msg_dim(), self.message_bits)
 
     def resolved_include_self(self) -> bool:
         return _DEFAULT_INCLUDE_SELF[self.name] if self.include_self is None else bool(self.include_self)
@@ -195,6 +206,17 @@ class AlgorithmConfig:
             )
         from uavcomm.modules.encoders import ENCODERS
         from uavcomm.modules.layers import ACTIVATIONS
+        from uavcomm.modules.quantize import check_bits
+
+        check_bits(self.message_bits)
+        if self.message_bits is not None and not (
+            self.has_communicator and self.message_bound == "tanh" and self.message_source == "learned"
+        ):
+            raise ValueError(
+                f"algorithm.message_bits={self.message_bits} quantises pi_c's tanh message: it needs "
+                f"name='att_message', message_bound='tanh' and message_source='learned' (got "
+                f"{self.name!r}, {self.message_bound!r}, {self.message_source!r}); null for float messages"
+            )
 
         if self.activation not in ACTIVATIONS:
             raise ValueError(

@@ -33,6 +33,7 @@ from torch import Tensor, nn
 
 from uavcomm.modules.config import MESSAGE_NORMS  # normalisation before the bound (see CommNet)
 from uavcomm.modules.layers import ConcatLinear, make_activation, mlp
+from uavcomm.modules.quantize import check_bits, quantize_message
 
 __all__ = [
     "ActionNet",
@@ -267,6 +268,9 @@ class CommNet(AgentNet):
     with ``"none"``) before the bound.  Every message then has zero mean and unit variance over
     its components, so the tanh cannot be pinned at ±1 (issue 10: trained pi_c's messages were
     saturated constants, and tanh' ≈ 0 left Eq. 22 no gradient).  ``"none"`` is the paper.
+
+    ``bits`` (None: float) rounds the bounded message to 2^b levels in [-1, 1] with a
+    straight-through gradient (:func:`uavcomm.modules.quantize.quantize_message`; needs the tanh).
     """
 
     def __init__(
@@ -280,7 +284,11 @@ class CommNet(AgentNet):
         norm: str = "none",
         received_count: bool = False,
         source: str = "learned",
+        bits: int | None = None,
     ) -> None:
+        check_bits(bits)
+        if bits is not None and bound != "tanh":
+            raise ValueError(f"quantised messages (bits={bits}) need the tanh bound, got bound={bound!r}")
         if bound not in MESSAGE_BOUNDS:
             raise ValueError(f"message bound must be one of {MESSAGE_BOUNDS}, got {bound!r}")
         if norm not in MESSAGE_NORMS:
@@ -294,6 +302,8 @@ class CommNet(AgentNet):
         #: "learned" (Eq. 15) or "observation": a diagnostic, the message is the fixed summary
         #: s(o) of the sender's own observation (:func:`observation_message`), not learned
         self.source = source
+        #: b, bits per message component (None: float32); :mod:`uavcomm.modules.quantize`
+        self.bits = bits
 
     def forward(self, boundary: Tensor, targets: Tensor, targets_mask: Tensor, *received: Tensor) -> Tensor:
         """Eq. 15 (``received`` as in :meth:`AgentNet.forward`), or the fixed observation message."""
@@ -305,7 +315,10 @@ class CommNet(AgentNet):
         m = super().head(code, aggregated)
         if self.norm is not None:
             m = self.norm(m)
-        return torch.tanh(m) if self.bound == "tanh" else m
+        if self.bound != "tanh":
+            return m
+        m = torch.tanh(m)
+        return m if self.bits is None else quantize_message(m, self.bits)
 
 
 def observation_summary(boundary: Tensor, targets: Tensor, targets_mask: Tensor) -> Tensor:

@@ -12,6 +12,7 @@ gat_dim: 64                       # h, output of the GAT transform F (unused by 
 scaled_attention: false           # false = plain inner product, Eq. 12
 message_bound: tanh               # squashing of the pi_c output (att_message only)
 message_norm: none                # pi_c pre-activation before the bound: none (the paper) or layernorm (no gain/bias: cannot saturate)
+message_bits: null                # null: float32 messages; 1, 2, 4, 8: 2^b levels in [-1, 1], straight-through gradient
 message_layout: sender            # sender: ("agents","messages")+neighbours; received: ("agents","received_messages")
 aggregator: null                  # null = from name (gat)
 critic_hidden_sizes: [128, 128]
