@@ -19,6 +19,8 @@ Examples::
     uavcomm-eval experiment=comm_failure policies=[att_message_s0,reference] comm_failure.kinds=[loss]
     uavcomm-eval experiment=curves curves.runs=[multirun/2026-12-13/20-00-00] curves.band=std
     uavcomm-eval experiment=trajectories policies=[reference,random] trajectories.scenario=t3_2km_20
+    uavcomm-eval experiment=bandwidth bandwidth.runs=[multirun/2026-12-20/10-00-00,no_comm_s1]
+    uavcomm-eval experiment=comm_failure policies=[att_message_s0] comm_failure.msg_delay=2
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from uavcomm.experiments import EXPERIMENTS, FAILURE_KINDS, P_GRID, TABLE3_SCENA
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = [
+    "BandwidthConfig",
     "CommFailureConfig",
     "CurvesConfig",
     "EvalConfig",
@@ -71,6 +74,22 @@ class CommFailureConfig:
     probabilities: list[float] = field(default_factory=lambda: list(P_GRID))
     #: std of the noise replacing an erroneous message; null = the env's default (1.0).
     noise_std: float | None = None
+    #: env.msg_delay k during the sweep (0 = the paper): loss / error on top of a k-step delay.
+    msg_delay: int = 0
+
+
+@dataclass
+class BandwidthConfig:
+    """Coverage against bits per UAV per step (issue 14; uavcomm.experiments.bandwidth)."""
+
+    #: run directories, multirun directories (their run subdirectories), policy files or names.
+    runs: list[str] = field(default_factory=list)
+    #: the scenario every policy is evaluated on (the same episodes for all).
+    scenario: str = "paper"
+    #: d of the 32-bit-float Att-Message reference line (Table 2: 100).
+    reference_msg_dim: int = 100
+    #: the goal line: this fraction of the reference's coverage.
+    keep_fraction: float = 0.95
 
 
 @dataclass
@@ -136,12 +155,13 @@ class EvalConfig:
     comm_failure: CommFailureConfig = field(default_factory=CommFailureConfig)
     curves: CurvesConfig = field(default_factory=CurvesConfig)
     trajectories: TrajectoriesConfig = field(default_factory=TrajectoriesConfig)
+    bandwidth: BandwidthConfig = field(default_factory=BandwidthConfig)
 
     def validate(self) -> EvalConfig:
         """Raise ``ValueError`` naming the first invalid field."""
         if self.experiment_name not in EXPERIMENTS:
             raise ValueError(f"experiment_name must be one of {EXPERIMENTS}, got {self.experiment_name!r}")
-        if self.experiment_name != "curves" and not self.policies:
+        if self.experiment_name not in ("curves", "bandwidth") and not self.policies:
             raise ValueError(f"{self.experiment_name} needs at least one entry in policies")
         for name in ("episodes", "max_steps", "threads", "max_agents_per_batch", "workers", "worker_threads"):
             v = getattr(self, name)
@@ -166,6 +186,18 @@ class EvalConfig:
             raise ValueError(f"curves.smooth must be >= 1, got {self.curves.smooth}")
         if self.experiment_name == "curves" and not self.curves.runs:
             raise ValueError("experiment=curves needs curves.runs=[<run or multirun directory>, ...]")
+        if self.experiment_name == "bandwidth" and not self.bandwidth.runs:
+            raise ValueError("experiment=bandwidth needs bandwidth.runs=[<run or multirun directory>, ...]")
+        if not 0.0 < self.bandwidth.keep_fraction <= 1.0:
+            raise ValueError(f"bandwidth.keep_fraction must be in (0, 1], got {self.bandwidth.keep_fraction}")
+        if self.bandwidth.reference_msg_dim < 1:
+            raise ValueError(
+                f"bandwidth.reference_msg_dim must be >= 1, got {self.bandwidth.reference_msg_dim}"
+            )
+        if self.comm_failure.msg_delay < 0:
+            raise ValueError(
+                f"comm_failure.msg_delay must be an integer >= 0, got {self.comm_failure.msg_delay}"
+            )
         t = self.trajectories
         if t.fps < 1 or t.max_frames < 1 or (t.tail is not None and t.tail < 1):
             raise ValueError("trajectories.fps, max_frames and tail must be >= 1")
@@ -208,7 +240,14 @@ def run_experiment(
     Returns:
         ``{"experiment", "out_dir", "files", "seconds"}``.
     """
-    from uavcomm.experiments import run_comm_failure, run_curves, run_scalability, run_trajectories
+    from uavcomm.envs.scenarios import load_scenario
+    from uavcomm.experiments import (
+        run_bandwidth,
+        run_comm_failure,
+        run_curves,
+        run_scalability,
+        run_trajectories,
+    )
 
     cfg.validate()
     out = Path(out_dir)
@@ -223,15 +262,33 @@ def run_experiment(
         )
     elif name == "comm_failure":
         c = cfg.comm_failure
+        scenario = c.scenario  # with a delay: the scenario's fields plus env.msg_delay
+        if c.msg_delay:
+            scenario = {
+                **load_scenario(c.scenario),
+                "msg_delay": c.msg_delay,
+                "name": f"{c.scenario}_delay{c.msg_delay}",
+            }
         run_comm_failure(
             cfg.policies,
             out,
-            scenario=c.scenario,
+            scenario=scenario,
             kinds=c.kinds,
             probabilities=c.probabilities,
             settings=cfg.settings(),
             base_dir=base_dir,
             noise_std=c.noise_std,
+        )
+    elif name == "bandwidth":
+        b = cfg.bandwidth
+        run_bandwidth(
+            b.runs,
+            out,
+            scenario=b.scenario,
+            settings=cfg.settings(),
+            base_dir=base_dir,
+            reference_msg_dim=b.reference_msg_dim,
+            keep_fraction=b.keep_fraction,
         )
     elif name == "curves":
         run_curves(cfg.curves.runs, out, smooth=cfg.curves.smooth, band=cfg.curves.band, base_dir=base_dir)

@@ -4,11 +4,13 @@
 * :func:`run_comm_failure`  — Figs. 7–8 (6.5): message loss / error at p = 0, 0.1, ..., 1.
 * :func:`run_curves`        — Fig. 5 (6.3): training curves over seeds, per algorithm.
 * :func:`run_trajectories`  — Fig. 6 (6.3): one rendered episode per policy (PNG + GIF).
+* :func:`run_bandwidth`     — beyond the paper (issue 14): coverage against bits per UAV per step.
 
 All episode batches are vectorised (one env batch per scenario, or chunks
 bounded by :attr:`EvalSettings.max_agents_per_batch`) and seeded.
 """
 
+from uavcomm.experiments.bandwidth import run_bandwidth
 from uavcomm.experiments.comm_failure import FAILURE_KINDS, run_comm_failure
 from uavcomm.experiments.common import (
     METRIC_LABELS,
@@ -26,7 +28,7 @@ from uavcomm.experiments.curves import run_curves
 from uavcomm.experiments.scalability import format_table, run_scalability
 from uavcomm.experiments.trajectories import run_trajectories
 
-EXPERIMENTS = ("scalability", "comm_failure", "curves", "trajectories")
+EXPERIMENTS = ("scalability", "comm_failure", "curves", "trajectories", "bandwidth")
 
 __all__ = [
     "EXPERIMENTS",
@@ -42,6 +44,7 @@ __all__ = [
     "format_table",
     "load_policies",
     "plan_chunks",
+    "run_bandwidth",
     "run_comm_failure",
     "run_curves",
     "run_scalability",

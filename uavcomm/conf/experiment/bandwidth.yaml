@@ -1,0 +1,14 @@
+# @package _global_
+# uavcomm-eval: message length and bandwidth (issue 14, part 1). Every run of bandwidth.runs (run
+# directories, multirun directories, policy files or shipped names) is evaluated on the same fixed
+# episodes; bandwidth.csv + bandwidth.png: coverage (mean ± 95 % interval over seeds) against bits
+# per UAV per step, with No-Comm and the 32-bit-float 100-dim Att-Message as reference lines.
+#   uavcomm-eval experiment=bandwidth bandwidth.runs=[multirun/<date>/<time>,<no_comm run>,<float run>]
+# The runs come from `uavcomm-train -m experiment=bandwidth_sweep` (docs/training.md).
+experiment_name: bandwidth
+episodes: 100
+max_steps: 200
+bandwidth:
+  scenario: paper
+  reference_msg_dim: 100
+  keep_fraction: 0.95

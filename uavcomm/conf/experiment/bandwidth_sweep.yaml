@@ -1,0 +1,25 @@
+# @package _global_
+# Issue 14, part 1: Att-Message on the ctde preset with d in {1, 2, 4, 8, 16, 32, 100} and
+# quantised messages b in {1, 2, 4, 8} bits per component, 2 seeds each: a 56-run multirun
+# (hydra.sweeper.params below). On a Ray cluster (Slurm: hydra/launcher=slurm):
+#   uavcomm-train -m experiment=bandwidth_sweep hydra/launcher=ray_cluster 'hydra.sweep.subdir=${algorithm.name}_d${algorithm.msg_dim}_b${algorithm.message_bits}_s${seed}'
+# The subdir override is needed: train.yaml names sweep runs <algorithm>_s<seed>, which the 28
+# runs of one seed share (a preset cannot override train.yaml's own hydra node).  Without -m it
+# is one run at the defaults below.  The reference lines of `uavcomm-eval experiment=bandwidth`
+# are two more sweeps of the same preset (their default run names are distinct):
+#   uavcomm-train -m experiment=ctde seed=0,1                    # 32-bit-float d=100 Att-Message
+#   uavcomm-train -m experiment=ctde algorithm=no_comm seed=0,1  # No-Comm
+defaults:
+  - ctde
+
+algorithm:
+  name: att_message
+  msg_dim: 100
+  message_bits: 8
+
+hydra:
+  sweeper:
+    params:
+      algorithm.msg_dim: 1,2,4,8,16,32,100
+      algorithm.message_bits: 1,2,4,8
+      seed: 0,1

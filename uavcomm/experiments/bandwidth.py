@@ -1,0 +1,310 @@
+"""Message length and bandwidth (issue 14, part 1; the paper's "Future Works": how to set d).
+
+Every trained policy (run directories, multirun directories, policy files, shipped names) is
+evaluated on the **same** fixed episodes (one seed, so every policy sees the same initial states
+and target motions) and placed at its bits per UAV per step,
+:meth:`~uavcomm.modules.AlgorithmConfig.bits_per_uav_step` (``d · b``; float messages ``32 · d``).
+The policies are grouped by ``(algorithm, d, b)``: a group's members are its seeds, and a group
+reports the mean over seeds of the per-policy episode means, with a 95 % Student-t interval over
+seeds (``t_{0.975, N-1} · s / √N``: with 2 seeds the normal 1.96 would claim far too much).
+
+Roles in the plot (coverage, Eq. 30, against bits per UAV per step, log2 axis):
+
+* quantised Att-Message groups (``message_bits`` b): one line per b over d, mean ± 95 % bars;
+* other float groups (Att-Message with ``d`` below the reference, the hidden-layer baselines):
+  points at ``32 · d``;
+* reference lines: No-Comm (and any built-in policy) and the float Att-Message with
+  ``reference_msg_dim`` (100, Table 2), whose dotted ``keep_fraction`` (95 %) line marks the goal;
+  the smallest group whose mean coverage reaches it is reported in ``bandwidth.json``.
+
+Outputs, in ``out_dir``: ``bandwidth.csv`` (one row per group × metric: mean, ci95 and std over
+seeds), ``bandwidth_runs.csv`` (one row per policy × metric: mean and ci95 over episodes),
+``bandwidth.png`` and ``bandwidth.json`` (settings, groups, the smallest message at the goal).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.experiments.common import (
+    METRIC_NAMES,
+    EvalSettings,
+    ScenarioRunner,
+    ci95,
+    load_policies,
+    make_progress,
+    scenario_config,
+    worker_pool,
+    write_csv,
+)
+from uavcomm.modules.quantize import FLOAT_BITS
+from uavcomm.training.checkpoint import CHECKPOINT_FILE
+from uavcomm.utils.files import atomic_savefig, atomic_write_text
+
+__all__ = ["FIELDS", "RUN_FIELDS", "expand_runs", "group_key", "plot_bandwidth", "run_bandwidth", "t95"]
+
+FIELDS = ("algorithm", "msg_dim", "message_bits", "bits_per_step", "role", "metric", "mean", "ci95", "std")
+FIELDS += ("seeds",)
+RUN_FIELDS = ("policy", "source", "algorithm", "msg_dim", "message_bits", "bits_per_step", "metric", "mean")
+RUN_FIELDS += ("ci95", "episodes")
+#: t_{0.975, df} for df = 1..30 (beyond: the normal 1.96).
+_T975 = (
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
+    2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+    2.045, 2.042,
+)  # fmt: skip
+_POLICY_FILES = ("policy.pt", CHECKPOINT_FILE)
+
+
+def t95(values: Sequence[float]) -> tuple[float, float, float]:
+    """``(mean, half-width, std)`` over seeds: the 95 % Student-t interval (NaN for one value)."""
+    x = torch.as_tensor(list(values), dtype=torch.float64)
+    if x.numel() == 0:
+        raise ValueError("t95 needs at least one value")
+    if x.numel() < 2:
+        return float(x.mean()), math.nan, math.nan
+    df = x.numel() - 1
+    std = float(x.std(unbiased=True))
+    t = _T975[df - 1] if df <= len(_T975) else 1.96
+    return float(x.mean()), t * std / math.sqrt(x.numel()), std
+
+
+def expand_runs(specs: Sequence[str | os.PathLike], base_dir: str | os.PathLike | None = None) -> list[str]:
+    """Policy specs with every multirun directory replaced by its run subdirectories (sorted).
+
+    A directory holding neither ``policy.pt`` nor ``checkpoint.pt`` is a multirun directory: its
+    subdirectories that hold one are the runs.  Anything else passes through unchanged.
+    """
+    out: list[str] = []
+    for spec in specs:
+        p = Path(spec)
+        if base_dir is not None and not p.is_absolute():
+            p = Path(base_dir) / p
+        if p.is_dir() and not any((p / f).is_file() for f in _POLICY_FILES):
+            runs = sorted(
+                d for d in p.iterdir() if d.is_dir() and any((d / f).is_file() for f in _POLICY_FILES)
+            )
+            if not runs:
+                raise ValueError(f"bandwidth: {p} holds no run directory (no policy.pt or {CHECKPOINT_FILE})")
+            out.extend(str(r) for r in runs)
+        else:
+            out.append(str(spec))
+    if not out:
+        raise ValueError("bandwidth needs at least one run, multirun directory or policy")
+    return out
+
+
+def group_key(policy: LoadedPolicy) -> tuple[str, int, int | None, int]:
+    """``(algorithm, d, b, bits per UAV per step)``; built-ins: ``(name, 0, None, 0)``."""
+    if policy.algorithm is None:
+        return policy.kind, 0, None, 0
+    alg = policy.algorithm
+    return alg.name, alg.resolved_msg_dim(), alg.message_bits, alg.bits_per_uav_step()
+
+
+def _role(key: tuple[str, int, int | None, int], reference_msg_dim: int) -> str:
+    name, d, bits, _ = key
+    if name == "att_message" and bits is None and d == reference_msg_dim:
+        return "reference"
+    if d == 0:
+        return "baseline"  # No-Comm and the built-ins: no messages
+    return "quantised" if bits is not None else "float"
+
+
+def run_bandwidth(
+    runs: Sequence[str | os.PathLike | LoadedPolicy],
+    out_dir: str | os.PathLike,
+    *,
+    scenario: str | Mapping[str, Any] = "paper",
+    settings: EvalSettings | None = None,
+    base_dir: str | os.PathLike | None = None,
+    reference_msg_dim: int = 100,
+    keep_fraction: float = 0.95,
+) -> list[dict[str, Any]]:
+    """Evaluate every policy on the same episodes; write the CSVs, the PNG and the JSON.
+
+    Args:
+        runs: run / multirun directories, policy files, shipped names or loaded policies.
+        out_dir: output directory.
+        scenario: where the policies are evaluated (default: the training scenario, Table 1).
+        settings: episodes, steps, seed (the fixed episodes), device, workers.
+        base_dir: directory relative paths are taken from.
+        reference_msg_dim: d of the float Att-Message reference line (Table 2: 100).
+        keep_fraction: the goal line, a fraction of the reference's mean coverage.
+
+    Returns:
+        the rows of ``bandwidth.csv``.
+    """
+    settings = (settings or EvalSettings()).validate()
+    if not 0.0 < float(keep_fraction) <= 1.0:
+        raise ValueError(f"bandwidth.keep_fraction must be in (0, 1], got {keep_fraction!r}")
+    if isinstance(reference_msg_dim, bool) or not isinstance(reference_msg_dim, int) or reference_msg_dim < 1:
+        raise ValueError(f"bandwidth.reference_msg_dim must be an integer >= 1, got {reference_msg_dim!r}")
+    specs = [r for r in runs if isinstance(r, LoadedPolicy)]
+    paths = [r for r in runs if not isinstance(r, LoadedPolicy)]
+    loaded = specs + load_policies(expand_runs(paths, base_dir) if paths else [], settings.device, base_dir)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sc_name, fields = scenario_config(scenario)
+    t_start = time.perf_counter()
+    per_policy: list[dict[str, torch.Tensor]] = []
+    with worker_pool(settings) as pool:
+        runners = [ScenarioRunner(p, fields, settings, pool=pool) for p in loaded]
+        bar = make_progress(sum(r.uav_steps for r in runners), "bandwidth", settings.progress)
+        try:
+            jobs = [r.submit([(0.0, 0.0)], bar=bar) for r in runners]  # all queued: workers stay busy
+            for r, job in zip(runners, jobs, strict=True):
+                per_policy.append(job.result()[0])
+                r.close()
+        finally:
+            bar.close()
+
+    run_rows: list[dict[str, Any]] = []
+    groups: dict[tuple, list[dict[str, float]]] = {}
+    for p, metrics in zip(loaded, per_policy, strict=True):
+        key = group_key(p)
+        means = {}
+        for metric in METRIC_NAMES:
+            mean, half, _ = ci95(metrics[metric])
+            means[metric] = mean
+            run_rows.append(
+                {
+                    "policy": p.name,
+                    "source": p.source,
+                    "algorithm": key[0],
+                    "msg_dim": key[1],
+                    "message_bits": _bits_label(key[2]),
+                    "bits_per_step": key[3],
+                    "metric": metric,
+                    "mean": mean,
+                    "ci95": half,
+                    "episodes": settings.episodes,
+                }
+            )
+        groups.setdefault(key, []).append(means)
+    rows: list[dict[str, Any]] = []
+    for key in sorted(groups, key=lambda k: (k[3], k[0], k[1])):
+        for metric in METRIC_NAMES:
+            mean, half, std = t95([m[metric] for m in groups[key]])
+            rows.append(
+                {
+                    "algorithm": key[0],
+                    "msg_dim": key[1],
+                    "message_bits": _bits_label(key[2]),
+                    "bits_per_step": key[3],
+                    "role": _role(key, reference_msg_dim),
+                    "metric": metric,
+                    "mean": mean,
+                    "ci95": half,
+                    "std": std,
+                    "seeds": len(groups[key]),
+                }
+            )
+    write_csv(out / "bandwidth.csv", rows, FIELDS)
+    write_csv(out / "bandwidth_runs.csv", run_rows, RUN_FIELDS)
+    png = plot_bandwidth(rows, out / "bandwidth.png", keep_fraction=keep_fraction, scenario=sc_name)
+    meta = {
+        "experiment": "bandwidth",
+        "scenario": sc_name,
+        "settings": asdict(settings),
+        "reference_msg_dim": reference_msg_dim,
+        "keep_fraction": keep_fraction,
+        "smallest_at_goal": smallest_at_goal(rows, keep_fraction),
+        "policies": {p.name: p.source for p in loaded},
+        "figures": [png.name],
+        "seconds": time.perf_counter() - t_start,
+    }
+    atomic_write_text(out / "bandwidth.json", json.dumps(meta, indent=2))
+    return rows
+
+
+def _bits_label(bits: int | None) -> str:
+    return f"float{FLOAT_BITS}" if bits is None else str(bits)
+
+
+def smallest_at_goal(rows: Sequence[Mapping[str, Any]], keep_fraction: float) -> dict[str, Any] | None:
+    """The group with the fewest bits per step whose mean coverage is >= keep_fraction × the reference's."""
+    cov = [r for r in rows if r["metric"] == "coverage"]
+    ref = [r for r in cov if r["role"] == "reference"]
+    if not ref:
+        return None
+    goal = keep_fraction * float(ref[0]["mean"])
+    ok = [r for r in cov if r["role"] in ("quantised", "float", "reference") and float(r["mean"]) >= goal]
+    best = min(ok, key=lambda r: (int(r["bits_per_step"]), -float(r["mean"])))
+    keep = ("algorithm", "msg_dim", "message_bits", "bits_per_step", "mean", "ci95", "seeds")
+    return {"goal_coverage": goal, "reference_coverage": float(ref[0]["mean"]), **{k: best[k] for k in keep}}
+
+
+def plot_bandwidth(
+    rows: Sequence[Mapping[str, Any]],
+    path: str | os.PathLike,
+    *,
+    keep_fraction: float = 0.95,
+    scenario: str = "",
+    metric: str = "coverage",
+) -> Path:
+    """Coverage (mean ± 95 % over seeds) against bits per UAV per step, with the reference lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sel = [r for r in rows if r["metric"] == metric]
+    fig, ax = plt.subplots(figsize=(8, 5))
+    series: dict[str, list[Mapping[str, Any]]] = {}
+    for r in sel:
+        if r["role"] == "quantised":
+            series.setdefault(f"{r['algorithm']}, {r['message_bits']} bit", []).append(r)
+        elif r["role"] == "float":
+            series.setdefault(f"{r['algorithm']}, float32", []).append(r)
+    for label, pts in series.items():
+        pts = sorted(pts, key=lambda r: int(r["bits_per_step"]))
+        x = [int(r["bits_per_step"]) for r in pts]
+        y = [float(r["mean"]) for r in pts]
+        h = [0.0 if math.isnan(float(r["ci95"])) else float(r["ci95"]) for r in pts]
+        ax.errorbar(x, y, yerr=h, marker="o", ms=4, capsize=3, label=label)
+        for r, xi, yi in zip(pts, x, y, strict=True):
+            ax.annotate(f"d={r['msg_dim']}", (xi, yi), fontsize=6, xytext=(2, 3), textcoords="offset points")
+    for r in sel:
+        if r["role"] not in ("reference", "baseline"):
+            continue
+        y, h = float(r["mean"]), float(r["ci95"])
+        h = 0.0 if math.isnan(h) else h
+        ref = r["role"] == "reference"
+        name = "No-Comm" if r["algorithm"] == "no_comm" else r["algorithm"]
+        label = f"float32 d={r['msg_dim']} ({r['bits_per_step']} bit)" if ref else name
+        line = ax.axhline(y, ls="--" if ref else "-.", lw=1.2, color="k" if ref else None, label=label)
+        ax.axhspan(y - h, y + h, color=line.get_color(), alpha=0.12, lw=0)
+        if ref:  # also as a point, at its 32 · d bits
+            ax.errorbar([int(r["bits_per_step"])], [y], yerr=[h], marker="*", ms=9, color="k", capsize=3)
+        if ref:
+            ax.axhline(
+                keep_fraction * y,
+                ls=":",
+                lw=1,
+                color="k",
+                label=f"{keep_fraction:.0%} of float32 d={r['msg_dim']}",
+            )
+    ax.set_xscale("log", base=2)
+    if metric == "coverage":
+        ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("bits per UAV per step (d · b; float: 32 · d)")
+    ax.set_ylabel(metric)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title(f"Message bandwidth ({scenario}; mean ± 95 % interval over seeds)")
+    fig.tight_layout()
+    path = Path(path)
+    atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)
+    return path
