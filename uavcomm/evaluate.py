@@ -21,6 +21,7 @@ Examples::
     uavcomm-eval experiment=trajectories policies=[reference,random] trajectories.scenario=t3_2km_20
     uavcomm-eval experiment=bandwidth bandwidth.runs=[multirun/2026-12-20/10-00-00,no_comm_s1]
     uavcomm-eval experiment=comm_failure policies=[att_message_s0] comm_failure.msg_delay=2
+    uavcomm-eval experiment=comm_delay policies=[att_message_s0,no_comm_s1] comm_delay.delays=[0,1,2,4]
 """
 
 from __future__ import annotations
@@ -38,10 +39,13 @@ from omegaconf import DictConfig, OmegaConf
 
 from uavcomm.conf import CONF_DIR, CONFIG_PATH  # noqa: F401  (CONF_DIR: for initialize_config_dir)
 from uavcomm.experiments import EXPERIMENTS, FAILURE_KINDS, P_GRID, TABLE3_SCENARIOS, EvalSettings
+from uavcomm.experiments.bandwidth import BandwidthConfig
+from uavcomm.experiments.comm_delay import CommDelayConfig
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = [
     "BandwidthConfig",
+    "CommDelayConfig",
     "CommFailureConfig",
     "CurvesConfig",
     "EvalConfig",
@@ -76,20 +80,6 @@ class CommFailureConfig:
     noise_std: float | None = None
     #: env.msg_delay k during the sweep (0 = the paper): loss / error on top of a k-step delay.
     msg_delay: int = 0
-
-
-@dataclass
-class BandwidthConfig:
-    """Coverage against bits per UAV per step (issue 14; uavcomm.experiments.bandwidth)."""
-
-    #: run directories, multirun directories (their run subdirectories), policy files or names.
-    runs: list[str] = field(default_factory=list)
-    #: the scenario every policy is evaluated on (the same episodes for all).
-    scenario: str = "paper"
-    #: d of the 32-bit-float Att-Message reference line (Table 2: 100).
-    reference_msg_dim: int = 100
-    #: the goal line: this fraction of the reference's coverage.
-    keep_fraction: float = 0.95
 
 
 @dataclass
@@ -156,6 +146,7 @@ class EvalConfig:
     curves: CurvesConfig = field(default_factory=CurvesConfig)
     trajectories: TrajectoriesConfig = field(default_factory=TrajectoriesConfig)
     bandwidth: BandwidthConfig = field(default_factory=BandwidthConfig)
+    comm_delay: CommDelayConfig = field(default_factory=CommDelayConfig)
 
     def validate(self) -> EvalConfig:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -186,14 +177,9 @@ class EvalConfig:
             raise ValueError(f"curves.smooth must be >= 1, got {self.curves.smooth}")
         if self.experiment_name == "curves" and not self.curves.runs:
             raise ValueError("experiment=curves needs curves.runs=[<run or multirun directory>, ...]")
-        if self.experiment_name == "bandwidth" and not self.bandwidth.runs:
-            raise ValueError("experiment=bandwidth needs bandwidth.runs=[<run or multirun directory>, ...]")
-        if not 0.0 < self.bandwidth.keep_fraction <= 1.0:
-            raise ValueError(f"bandwidth.keep_fraction must be in (0, 1], got {self.bandwidth.keep_fraction}")
-        if self.bandwidth.reference_msg_dim < 1:
-            raise ValueError(
-                f"bandwidth.reference_msg_dim must be >= 1, got {self.bandwidth.reference_msg_dim}"
-            )
+        self.bandwidth.validate(needs_runs=self.experiment_name == "bandwidth")
+        if self.experiment_name == "comm_delay":  # the default delays need max_steps > 8
+            self.comm_delay.validate(self.max_steps)
         if self.comm_failure.msg_delay < 0:
             raise ValueError(
                 f"comm_failure.msg_delay must be an integer >= 0, got {self.comm_failure.msg_delay}"
@@ -243,6 +229,7 @@ def run_experiment(
     from uavcomm.envs.scenarios import load_scenario
     from uavcomm.experiments import (
         run_bandwidth,
+        run_comm_delay,
         run_comm_failure,
         run_curves,
         run_scalability,
@@ -279,17 +266,19 @@ def run_experiment(
             base_dir=base_dir,
             noise_std=c.noise_std,
         )
-    elif name == "bandwidth":
-        b = cfg.bandwidth
-        run_bandwidth(
-            b.runs,
+    elif name == "comm_delay":
+        d = cfg.comm_delay
+        run_comm_delay(
+            cfg.policies,
             out,
-            scenario=b.scenario,
+            scenario=d.scenario,
+            delays=d.delays,
             settings=cfg.settings(),
             base_dir=base_dir,
-            reference_msg_dim=b.reference_msg_dim,
-            keep_fraction=b.keep_fraction,
         )
+    elif name == "bandwidth":
+        b = cfg.bandwidth
+        run_bandwidth(b.runs, out, settings=cfg.settings(), base_dir=base_dir, **b.options())
     elif name == "curves":
         run_curves(cfg.curves.runs, out, smooth=cfg.curves.smooth, band=cfg.curves.band, base_dir=base_dir)
     else:

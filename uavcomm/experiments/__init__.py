@@ -5,12 +5,14 @@
 * :func:`run_curves`        — Fig. 5 (6.3): training curves over seeds, per algorithm.
 * :func:`run_trajectories`  — Fig. 6 (6.3): one rendered episode per policy (PNG + GIF).
 * :func:`run_bandwidth`     — beyond the paper (issue 14): coverage against bits per UAV per step.
+* :func:`run_comm_delay`    — beyond the paper (issue 14): the metrics against the message delay k.
 
 All episode batches are vectorised (one env batch per scenario, or chunks
 bounded by :attr:`EvalSettings.max_agents_per_batch`) and seeded.
 """
 
 from uavcomm.experiments.bandwidth import run_bandwidth
+from uavcomm.experiments.comm_delay import DELAY_GRID, run_comm_delay
 from uavcomm.experiments.comm_failure import FAILURE_KINDS, run_comm_failure
 from uavcomm.experiments.common import (
     METRIC_LABELS,
@@ -28,9 +30,10 @@ from uavcomm.experiments.curves import run_curves
 from uavcomm.experiments.scalability import format_table, run_scalability
 from uavcomm.experiments.trajectories import run_trajectories
 
-EXPERIMENTS = ("scalability", "comm_failure", "curves", "trajectories", "bandwidth")
+EXPERIMENTS = ("scalability", "comm_failure", "curves", "trajectories", "bandwidth", "comm_delay")
 
 __all__ = [
+    "DELAY_GRID",
     "EXPERIMENTS",
     "FAILURE_KINDS",
     "METRIC_LABELS",
@@ -45,6 +48,7 @@ __all__ = [
     "load_policies",
     "plan_chunks",
     "run_bandwidth",
+    "run_comm_delay",
     "run_comm_failure",
     "run_curves",
     "run_scalability",

@@ -29,7 +29,7 @@ import math
 import os
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +51,16 @@ from uavcomm.modules.quantize import FLOAT_BITS
 from uavcomm.training.checkpoint import CHECKPOINT_FILE
 from uavcomm.utils.files import atomic_savefig, atomic_write_text
 
-__all__ = ["FIELDS", "RUN_FIELDS", "expand_runs", "group_key", "plot_bandwidth", "run_bandwidth", "t95"]
+__all__ = [
+    "BandwidthConfig",
+    "FIELDS",
+    "RUN_FIELDS",
+    "expand_runs",
+    "group_key",
+    "plot_bandwidth",
+    "run_bandwidth",
+    "t95",
+]
 
 FIELDS = ("algorithm", "msg_dim", "message_bits", "bits_per_step", "role", "metric", "mean", "ci95", "std")
 FIELDS += ("seeds",)
@@ -64,6 +73,40 @@ _T975 = (
     2.045, 2.042,
 )  # fmt: skip
 _POLICY_FILES = ("policy.pt", CHECKPOINT_FILE)
+
+
+@dataclass
+class BandwidthConfig:
+    """``uavcomm-eval experiment=bandwidth`` (the ``bandwidth`` node of ``EvalConfig``)."""
+
+    #: run directories, multirun directories (their run subdirectories), policy files or names.
+    runs: list[str] = field(default_factory=list)
+    #: the scenario every policy is evaluated on (the same episodes for all).
+    scenario: str = "paper"
+    #: d of the 32-bit-float Att-Message reference line (Table 2: 100).
+    reference_msg_dim: int = 100
+    #: the goal line: this fraction of the reference's coverage.
+    keep_fraction: float = 0.95
+
+    def validate(self, needs_runs: bool = True) -> BandwidthConfig:
+        """Raise ``ValueError`` naming the first invalid field."""
+        if needs_runs and not self.runs:
+            raise ValueError("experiment=bandwidth needs bandwidth.runs=[<run or multirun directory>, ...]")
+        if not 0.0 < self.keep_fraction <= 1.0:
+            raise ValueError(f"bandwidth.keep_fraction must be in (0, 1], got {self.keep_fraction!r}")
+        if isinstance(self.reference_msg_dim, bool) or self.reference_msg_dim < 1:
+            raise ValueError(
+                f"bandwidth.reference_msg_dim must be an integer >= 1, got {self.reference_msg_dim!r}"
+            )
+        return self
+
+    def options(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`run_bandwidth` besides runs and settings."""
+        return {
+            "scenario": self.scenario,
+            "reference_msg_dim": self.reference_msg_dim,
+            "keep_fraction": self.keep_fraction,
+        }
 
 
 def t95(values: Sequence[float]) -> tuple[float, float, float]:
@@ -146,10 +189,9 @@ def run_bandwidth(
         the rows of ``bandwidth.csv``.
     """
     settings = (settings or EvalSettings()).validate()
-    if not 0.0 < float(keep_fraction) <= 1.0:
-        raise ValueError(f"bandwidth.keep_fraction must be in (0, 1], got {keep_fraction!r}")
-    if isinstance(reference_msg_dim, bool) or not isinstance(reference_msg_dim, int) or reference_msg_dim < 1:
-        raise ValueError(f"bandwidth.reference_msg_dim must be an integer >= 1, got {reference_msg_dim!r}")
+    BandwidthConfig(reference_msg_dim=reference_msg_dim, keep_fraction=keep_fraction).validate(
+        needs_runs=False
+    )
     specs = [r for r in runs if isinstance(r, LoadedPolicy)]
     paths = [r for r in runs if not isinstance(r, LoadedPolicy)]
     loaded = specs + load_policies(expand_runs(paths, base_dir) if paths else [], settings.device, base_dir)

@@ -1,0 +1,177 @@
+"""Message delay sweep (issue 14, part 3; beyond the paper's section 6.5): the metrics against k.
+
+The companion of :mod:`uavcomm.experiments.comm_failure` for the third channel failure,
+``env.msg_delay`` k (:class:`~uavcomm.envs.channel.DelayLine`: c_t^i holds the neighbours'
+m_{t-1-k}, zeros for the first k + 1 steps of an episode).  The delay changes the env's state
+layout, so every k gets its own env batch (:class:`ScenarioRunner`); the seeds are the same at
+every k, and the world's generator never depends on the messages, so every k sees the same
+initial states and target motions (common random numbers).  Policies that read no messages give
+flat lines.  Loss or error on top of a delay: ``uavcomm-eval experiment=comm_failure
+comm_failure.msg_delay=k``.
+
+Outputs, in ``out_dir``: ``comm_delay.csv`` (one row per policy × k × metric: mean, 95 % CI
+over episodes, std), ``comm_delay.png`` (four panels, Eq. 27–30 against k) and
+``comm_delay.json`` (settings, seconds).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.experiments.common import (
+    METRIC_LABELS,
+    METRIC_NAMES,
+    EvalSettings,
+    ScenarioRunner,
+    ci95,
+    load_policies,
+    make_progress,
+    scenario_config,
+    worker_pool,
+    write_csv,
+)
+from uavcomm.utils.files import atomic_savefig, atomic_write_text
+
+__all__ = ["CommDelayConfig", "DELAY_GRID", "FIELDS", "plot_comm_delay", "run_comm_delay"]
+
+#: the default delays, in steps.
+DELAY_GRID = (0, 1, 2, 4, 8)
+FIELDS = ("policy", "scenario", "delay", "metric", "mean", "ci95", "std", "episodes")
+PANELS = ("avg_reward", "avg_target", "collective_target", "coverage")
+
+
+@dataclass
+class CommDelayConfig:
+    """``uavcomm-eval experiment=comm_delay`` (the ``comm_delay`` node of ``EvalConfig``)."""
+
+    #: the scenario the policies are executed on.
+    scenario: str = "paper"
+    #: the delays k in steps (env.msg_delay), each in [0, max_steps - 1].
+    delays: list[int] = field(default_factory=lambda: list(DELAY_GRID))
+
+    def validate(self, max_steps: int) -> CommDelayConfig:
+        """Raise ``ValueError`` unless ``delays`` is a non-empty list of integers in [0, max_steps - 1]."""
+        bad = [
+            k for k in self.delays if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < max_steps
+        ]
+        if bad or not self.delays:
+            raise ValueError(
+                "comm_delay.delays must be a non-empty list of integers in "
+                f"[0, max_steps - 1 = {max_steps - 1}], got {list(self.delays)}"
+            )
+        return self
+
+
+def run_comm_delay(
+    policies: Sequence[str | LoadedPolicy],
+    out_dir: str | os.PathLike,
+    *,
+    scenario: str | Mapping[str, Any] = "paper",
+    delays: Sequence[int] = DELAY_GRID,
+    settings: EvalSettings | None = None,
+    base_dir: str | os.PathLike | None = None,
+) -> list[dict[str, Any]]:
+    """Run every policy at every delay k; write the CSV, the PNG and the JSON.
+
+    Args:
+        policies: policy specs or loaded policies.
+        out_dir: output directory.
+        scenario: the scenario (default: the training one, Table 1).
+        delays: the delays k in steps, each in ``[0, max_steps - 1]``.
+        settings: episodes, steps, seed, device, budget, progress.
+        base_dir: directory relative policy paths are taken from.
+
+    Returns:
+        the rows of ``comm_delay.csv``.
+    """
+    settings = (settings or EvalSettings()).validate()
+    ks = list(CommDelayConfig(delays=list(delays)).validate(settings.max_steps).delays)  # before any episode
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    loaded = load_policies(policies, settings.device, base_dir)
+    sc_name, fields = scenario_config(scenario)
+    rows: list[dict[str, Any]] = []
+    t_start = time.perf_counter()
+    with worker_pool(settings) as pool:
+        plan = [
+            (p, k, ScenarioRunner(p, {**fields, "msg_delay": k}, settings, pool=pool))
+            for p in loaded
+            for k in ks
+        ]
+        bar = make_progress(sum(r.uav_steps for *_, r in plan), "comm_delay", settings.progress)
+        try:
+            jobs = [r.submit([(0.0, 0.0)], bar=bar) for *_, r in plan]
+            for (p, k, runner), job in zip(plan, jobs, strict=True):
+                metrics = job.result()[0]
+                for metric in METRIC_NAMES:
+                    mean, half, std = ci95(metrics[metric])
+                    rows.append(
+                        {
+                            "policy": p.name,
+                            "scenario": sc_name,
+                            "delay": k,
+                            "metric": metric,
+                            "mean": mean,
+                            "ci95": half,
+                            "std": std,
+                            "episodes": settings.episodes,
+                        }
+                    )
+                runner.close()
+        finally:
+            bar.close()
+    write_csv(out / "comm_delay.csv", rows, FIELDS)
+    png = plot_comm_delay(rows, out / "comm_delay.png")
+    meta = {
+        "experiment": "comm_delay",
+        "scenario": sc_name,
+        "delays": ks,
+        "settings": asdict(settings),
+        "policies": {p.name: p.source for p in loaded},
+        "figures": [png.name],
+        "seconds": time.perf_counter() - t_start,
+    }
+    atomic_write_text(out / "comm_delay.json", json.dumps(meta, indent=2))
+    return rows
+
+
+def plot_comm_delay(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike) -> Path:
+    """Four panels (Eq. 27–30 against the delay k), one line per policy with its 95 % CI band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
+    for ax, metric in zip(axes.flat, PANELS, strict=True):
+        for name in policies:
+            pts = sorted(
+                (int(r["delay"]), float(r["mean"]), float(r["ci95"]))
+                for r in rows
+                if r["policy"] == name and r["metric"] == metric
+            )
+            x, y, h = zip(*pts, strict=True)
+            h = [0.0 if math.isnan(v) else v for v in h]
+            (line,) = ax.plot(x, y, marker="o", ms=3.5, label=name)
+            lo, hi = [a - b for a, b in zip(y, h, strict=True)], [a + b for a, b in zip(y, h, strict=True)]
+            ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
+        ax.set_title(METRIC_LABELS[metric])
+        ax.set_xlabel("message delay k (steps)")
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    scenario = rows[0]["scenario"] if rows else ""
+    fig.suptitle(f"Message delay ({scenario}; mean ± 95 % CI over episodes)")
+    fig.tight_layout()
+    path = Path(path)
+    atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)
+    return path
