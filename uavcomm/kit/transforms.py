@@ -2,8 +2,9 @@ r"""Transforms that make a TorchRL multi-agent env speak the uavcomm layout: mes
 
 * :class:`MessageRelay` -- the message channel of section 5.1 in sender layout: what the policy
   broadcasts at step t (``("agents", "message") [*B, n, d]``, m_t = pi_c(o_t, c_t), Eq. 15) is
-  the ``("agents", "messages") [*B, n, d]`` observed at t+1; zeros after a reset ("nothing was
-  sent before t = 0"), per env on a partial reset.
+  the ``("agents", "messages") [*B, n, d]`` observed at t+1 (with ``delay=k``: at t+1+k, as the
+  env's ``msg_delay``); zeros after a reset ("nothing was sent before t = 0"), per env on a
+  partial reset.
 * :class:`EntityView` -- splits a flat per-agent observation (MPE / VMAS style
   ``[*B, n, F]``) into the own features (o_B's role) ``[*B, n, F_own]`` and a set of entities
   (o_T's role) ``[*B, n, K_T, f]`` + mask ``[*B, n, K_T]``, the inputs of the permutation-
@@ -81,24 +82,40 @@ class MessageRelay(Transform):
     UAV i then receives c_t^i = ``messages[neighbours[i]]`` under ``received_mask[i]``
     (:class:`~uavcomm.kit.NeighbourGraph`).
 
+    With ``delay=k`` the relay keeps the last k broadcasts in flight (a ring ``[k, *B, n, d]``,
+    as :class:`~uavcomm.envs.channel.DelayLine`): ``("next", messages)`` of step t is m_{t-k},
+    zeros until the episode's first message arrives; a partial reset (the root ``"_reset"``
+    mask) zeroes the reset envs' messages in flight only.
+
     Args:
         msg_dim: d, the message dimension (``AlgorithmModules.msg_dim``), ``>= 1``.
 
     Keyword Args:
+        delay: k, steps a message is in flight (``>= 0``; 0 = the next step, section 5.1).
         message_key: the policy's output (default ``("agents", "message")``).
         messages_key: the observation written (default ``("agents", "messages")``).
     """
 
     def __init__(
-        self, msg_dim: int, *, message_key: NestedKey = K.MESSAGE, messages_key: NestedKey = K.MESSAGES
+        self,
+        msg_dim: int,
+        *,
+        delay: int = 0,
+        message_key: NestedKey = K.MESSAGE,
+        messages_key: NestedKey = K.MESSAGES,
     ) -> None:
         if isinstance(msg_dim, bool) or not isinstance(msg_dim, int) or msg_dim < 1:
             raise ValueError(f"MessageRelay: msg_dim must be an integer >= 1, got {msg_dim!r}")
+        if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+            raise ValueError(f"MessageRelay: delay must be an integer >= 0 (steps in flight), got {delay!r}")
         self.msg_dim = msg_dim
+        self.delay = delay
         self.message_key = unravel_key(message_key)
         self.messages_key = unravel_key(messages_key)
         super().__init__(in_keys=[], out_keys=[self.messages_key])
         self.__dict__["_zero_shape"] = None
+        self.__dict__["_pending"] = None  # [k, *B, n, d] broadcasts in flight (delay > 0)
+        self.__dict__["_head"] = 0
 
     def _check(self, message: Tensor) -> Tensor:
         if message.shape[-1] != self.msg_dim:
@@ -115,7 +132,15 @@ class MessageRelay(Transform):
                 f"MessageRelay: the policy must write {self.message_key!r} [*B, n, {self.msg_dim}] before "
                 f"env.step (Att-Message's pi_c does; AlgorithmModules.policy runs it)"
             )
-        next_tensordict.set(self.messages_key, self._check(message))
+        message = self._check(message)
+        if self.delay > 0:
+            if self._pending is None or self._pending.shape[1:] != message.shape:
+                self.__dict__["_pending"] = message.new_zeros((self.delay, *message.shape))
+            delivered = self._pending[self._head].clone()
+            self._pending[self._head] = message.detach()
+            self.__dict__["_head"] = (self._head + 1) % self.delay
+            message = delivered
+        next_tensordict.set(self.messages_key, message)
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -130,6 +155,12 @@ class MessageRelay(Transform):
                 f"MessageRelay: cannot tell the agent dim of {self.messages_key!r}: the reset data has no "
                 f"per-agent group {group!r} of shape [*B, n]"
             )
+        if self._pending is not None:  # the reset envs' messages in flight never arrive
+            reset = None if tensordict is None else tensordict.get("_reset", None)
+            if reset is None:
+                self._pending.zero_()
+            else:
+                self._pending[:, reset.reshape(self._pending.shape[1:-2])] = 0.0
         zeros = torch.zeros(*shape, self.msg_dim, device=tensordict_reset.device)
         tensordict_reset.set(self.messages_key, zeros)
         return tensordict_reset
@@ -156,7 +187,10 @@ class MessageRelay(Transform):
         return input_spec
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}(msg_dim={self.msg_dim}, {self.message_key} -> {self.messages_key})"
+        delay = f", delay={self.delay}" if self.delay else ""
+        return (
+            f"{type(self).__name__}(msg_dim={self.msg_dim}{delay}, {self.message_key} -> {self.messages_key})"
+        )
 
 
 def _columns(name: str, value: Sequence[int] | None) -> tuple[int, int] | None:
