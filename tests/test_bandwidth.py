@@ -64,7 +64,7 @@ def test_bandwidth_groups_over_seeds_and_writes_csv_plot_json(runs, tmp_path):
         cov[("att_message", 2, "1")]["bits_per_step"] == 2
         and cov[("att_message", 4, "2")]["bits_per_step"] == 8
     )
-    ref, nc = cov[("att_message", 100, "float32")], cov[("no_comm", 0, "float32")]
+    ref, nc = cov[("att_message", 100, "float32")], cov[("no_comm", 0, "none")]
     assert (ref["role"], ref["bits_per_step"]) == ("reference", 3200)
     assert (nc["role"], nc["bits_per_step"]) == ("baseline", 0)
     assert cov[("att_message", 4, "1")]["role"] == "quantised"

@@ -225,7 +225,7 @@ def run_bandwidth(
                     "source": p.source,
                     "algorithm": key[0],
                     "msg_dim": key[1],
-                    "message_bits": _bits_label(key[2]),
+                    "message_bits": _bits_label(key[2], key[1]),
                     "bits_per_step": key[3],
                     "metric": metric,
                     "mean": mean,
@@ -242,7 +242,7 @@ def run_bandwidth(
                 {
                     "algorithm": key[0],
                     "msg_dim": key[1],
-                    "message_bits": _bits_label(key[2]),
+                    "message_bits": _bits_label(key[2], key[1]),
                     "bits_per_step": key[3],
                     "role": _role(key, reference_msg_dim),
                     "metric": metric,
@@ -270,7 +270,9 @@ def run_bandwidth(
     return rows
 
 
-def _bits_label(bits: int | None) -> str:
+def _bits_label(bits: int | None, msg_dim: int) -> str:
+    if msg_dim == 0:
+        return "none"  # No-Comm and the built-ins send nothing
     return f"float{FLOAT_BITS}" if bits is None else str(bits)
 
 
