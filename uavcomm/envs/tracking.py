@@ -1,8 +1,10 @@
 """The multi-target-tracking world of section 4, as a batched TorchRL ``EnvBase``.
 
-One file holds the whole world (VMAS-style): kinematics (Eq. 4–5), target
+This class steps the whole world (VMAS-style): kinematics (Eq. 4–5), target
 observation (4.1.2), reward (Eq. 6–9), the single-hop neighbour graph (4.2),
-the message channel (5.1, failures 6.5) and the metrics (Eq. 27–30).  A batch
+the message channel (5.1, failures 6.5) and the metrics (Eq. 27–30).  Its plain
+formulas live in :mod:`uavcomm.envs.dynamics` (Eq. 4–5, 7–8), its specs and action
+checks in :mod:`uavcomm.envs.specs`, the channel in :mod:`uavcomm.envs.channel`.  A batch
 of ``B`` independent swarms is stepped as one tensor program: there is no
 Python loop over environments, agents or targets.
 
@@ -28,13 +30,12 @@ from dataclasses import asdict
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.utils import NestedKey
-from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
 from uavcomm import keys as K
 from uavcomm.envs.channel import DelayLine, MessageChannel
 from uavcomm.envs.config import TrackingConfig
+from uavcomm.envs.dynamics import boundary_penalty, heading_rates, keep_in_area, repeated_penalty, wrap_angle
 from uavcomm.envs.geometry import (
     Candidates,
     CellGrid,
@@ -43,93 +44,10 @@ from uavcomm.envs.geometry import (
     pad_candidates,
     select_within,
 )
+from uavcomm.envs.specs import check_action, make_specs, nested_dict
 
 #: dense search is used below this many UAV–point pairs per env (``auto``).
 DENSE_PAIR_LIMIT = 4096
-
-
-def heading_rates(n_actions: int, max_rate: float) -> torch.Tensor:
-    """Eq. 5: the ``N_a`` heading-rate levels ``(2 n_a − N_a − 1)/(N_a − 1) · max``.
-
-    ``n_a = 1..N_a`` in the paper is the action index ``a = n_a − 1`` here.
-    """
-    a = torch.arange(n_actions, dtype=torch.float64)
-    return ((2 * (a + 1) - n_actions - 1) / (n_actions - 1) * max_rate).float()
-
-
-def wrap_angle(theta: torch.Tensor) -> torch.Tensor:
-    """Wrap to ``[-π, π)``."""
-    return torch.remainder(theta + math.pi, 2 * math.pi) - math.pi
-
-
-def repeated_penalty(dist: torch.Tensor, r_o: float) -> torch.Tensor:
-    """Eq. 7 summed over other UAVs: ``Σ_j −0.5·exp((2r_o − d)/(2r_o))`` for ``d ≤ 2r_o``.
-
-    ``dist [..., C]`` to the *other* UAVs (``FAR`` for self and padding) → ``[...]``.
-    """
-    term = torch.exp((2 * r_o - dist.clamp(max=2 * r_o)) / (2 * r_o))
-    return (indicator(2 * r_o - dist) * term).sum(-1) * -0.5
-
-
-def boundary_penalty(x: torch.Tensor, y: torch.Tensor, map_size: float, r_o: float) -> torch.Tensor:
-    """Eq. 8: ``−0.5·(r_o − d_bound)/r_o`` when ``d_bound < d_o`` (r_o = d_o), else 0.
-
-    ``x, y [...]`` → ``[...]``; ``d_bound`` is the distance to the nearest edge.
-    """
-    d_bound = torch.minimum(torch.minimum(x, map_size - x), torch.minimum(y, map_size - y))
-    inside = 1.0 - indicator(d_bound - r_o)  # 1 where d_bound < r_o
-    return -0.5 * (r_o - d_bound) / r_o * inside
-
-
-def _keep_in_area(
-    pos: torch.Tensor, heading: torch.Tensor, size: float, mode: str
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Keep ``pos [Bf, 2, N]`` in ``[0, size]²``: clamp (heading kept) or reflect.
-
-    Reflecting mirrors the position about the crossed edge and the heading
-    about that edge's normal.
-    """
-    if mode == "clamp":
-        return pos.clamp(0.0, size), heading
-    over_lo, over_hi = pos < 0, pos > size
-    pos = torch.where(over_lo, -pos, pos)
-    pos = torch.where(over_hi, 2 * size - pos, pos).clamp(0.0, size)
-    flip = over_lo | over_hi  # [Bf, 2, N]
-    heading = torch.where(flip[:, 0], math.pi - heading, heading)
-    heading = torch.where(flip[:, 1], -heading, heading)
-    return pos, wrap_angle(heading)
-
-
-def _composite(
-    leaves: dict[NestedKey, TensorSpec], device: torch.device, group_shape: tuple[int, ...] = ()
-) -> Composite:
-    """A nested :class:`Composite` from its leaf specs by key (in this order).
-
-    The sub-composites are made when a leaf first needs them, with the (per-env) shape
-    ``group_shape`` under :data:`uavcomm.keys.AGENTS` (the agent dimension ``(n,)``) and
-    ``()`` elsewhere.
-    """
-    spec = Composite(device=device)
-    for key, leaf in leaves.items():
-        key = (key,) if isinstance(key, str) else key
-        for depth in range(1, len(key)):
-            if key[:depth] not in spec.keys(include_nested=True):
-                shape = group_shape if key[0] == K.AGENTS else ()
-                spec[key[:depth]] = Composite(shape=shape, device=device)
-        spec[key] = leaf
-    return spec
-
-
-def _nested(flat: dict[NestedKey, torch.Tensor]) -> dict:
-    """``{("a", "b"): x, "c": y}`` → ``{"a": {"b": x}, "c": y}`` (insertion order kept)."""
-    out: dict = {}
-    for key, value in flat.items():
-        *parents, leaf = (key,) if isinstance(key, str) else key
-        node = out
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return out
 
 
 class MultiTargetTrackingEnv(EnvBase):
@@ -202,58 +120,10 @@ class MultiTargetTrackingEnv(EnvBase):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        """The specs, every key from :mod:`uavcomm.keys` (per-env shapes; ``*B`` is prepended)."""
-        c, n, m, k, kt, d = self.cfg, self.n, self.m, self.n_slots, self.n_obs, self.cfg.msg_dim
-        dev = self.device
-        boolean = {"n": 2, "dtype": torch.bool, "device": dev}
-        obs = _composite(
-            {
-                K.OBS_BOUNDARY: Unbounded((n, 6), device=dev),
-                K.OBS_TARGETS: Unbounded((n, kt, 4), device=dev),
-                K.OBS_TARGETS_MASK: Categorical(shape=(n, kt), **boolean),
-                K.NEIGHBOURS: Bounded(0, n - 1, shape=(n, k), dtype=torch.int64, device=dev),
-                K.NEIGHBOURS_MASK: Categorical(shape=(n, k), **boolean),
-                K.RECEIVED_MASK: Categorical(shape=(n, k), **boolean),
-                K.MESSAGES: Unbounded((n, d), device=dev),
-                K.TRACKING_REWARD: Unbounded((n, 1), device=dev),
-                K.REPEATED_PENALTY: Unbounded((n, 1), device=dev),
-                K.BOUNDARY_PENALTY: Unbounded((n, 1), device=dev),
-                K.N_TRACKED: Unbounded((n, 1), device=dev),
-                **({K.RECEIVED_MESSAGES: Unbounded((n, k, d), device=dev)} if c.materialize_received else {}),
-                **(
-                    {
-                        K.PEERS: Unbounded((n, k - 1, 4), device=dev),
-                        K.PEERS_MASK: Categorical(shape=(n, k - 1), **boolean),
-                    }
-                    if c.peers
-                    else {}
-                ),
-                K.UAV_POS: Bounded(0.0, c.map_size, shape=(n, 2), device=dev),
-                K.UAV_HEADING: Bounded(-math.pi, math.pi, shape=(n,), device=dev),
-                K.TARGET_POS: Bounded(0.0, c.map_size, shape=(m, 2), device=dev),
-                K.TARGET_HEADING: Bounded(-math.pi, math.pi, shape=(m,), device=dev),
-                K.STEP_COUNT: Bounded(0, c.max_steps, shape=(1,), dtype=torch.int64, device=dev),
-                K.AVG_REWARD: Unbounded((), device=dev),
-                K.AVG_TARGET: Unbounded((), device=dev),
-                K.COLLECTIVE_TARGET: Unbounded((), device=dev),
-                K.COVERAGE: Bounded(0.0, 1.0, shape=(), device=dev),
-            },
-            dev,
-            (n,),
-        )
-        self.full_observation_spec_unbatched = obs
-        self.full_action_spec_unbatched = _composite(
-            {
-                K.ACTION: Categorical(c.n_actions, shape=(n,), dtype=torch.int64, device=dev),
-                K.MESSAGE: Unbounded((n, d), device=dev),
-            },
-            dev,
-            (n,),
-        )
-        self.full_reward_spec_unbatched = _composite({K.REWARD: Unbounded((n, 1), device=dev)}, dev, (n,))
-        self.full_done_spec_unbatched = _composite(
-            {key: Categorical(shape=(1,), **boolean) for key in (K.DONE, K.TERMINATED, K.TRUNCATED)}, dev
-        )
+        """The specs (:func:`uavcomm.envs.specs.make_specs`)."""
+        specs = make_specs(self.cfg, self.n, self.m, self.n_slots, self.n_obs, self.device)
+        for name, spec in specs.items():
+            setattr(self, name, spec)
 
     # ------------------------------------------------------------------ seeding
     def _set_seed(self, seed: int | None) -> None:
@@ -316,42 +186,6 @@ class MultiTargetTrackingEnv(EnvBase):
             }
         return self._observe(reward=False)
 
-    def _check_action(self, action: torch.Tensor, message: torch.Tensor | None) -> None:
-        n, c = self.n, self.cfg
-        want = (*self.batch_size, n)
-        if tuple(action.shape) != want:
-            raise ValueError(f"('agents', 'action') must have shape {want}, got {tuple(action.shape)}")
-        if action.dtype.is_floating_point or action.dtype == torch.bool:
-            raise ValueError(f"('agents', 'action') must be an integer tensor, got {action.dtype}")
-        lo, hi = torch.aminmax(action)
-        lo, hi = int(lo), int(hi)
-        if lo < 0 or hi >= c.n_actions:
-            raise ValueError(
-                f"('agents', 'action') values must be in [0, {c.n_actions - 1}] (n_actions={c.n_actions}), "
-                f"got values in [{lo}, {hi}]"
-            )
-        want_m = (*self.batch_size, n, c.msg_dim)
-        if c.msg_dim > 0 and message is None:
-            raise ValueError(f"('agents', 'message') of shape {want_m} is required (msg_dim={c.msg_dim})")
-        if message is not None and tuple(message.shape) != want_m:
-            raise ValueError(f"('agents', 'message') must have shape {want_m}, got {tuple(message.shape)}")
-        # a NaN/inf message would reach the neighbours and break the next policy call deep inside
-        # torch.distributions: refuse it here, before any state changes.  One sum per step (a NaN
-        # or inf entry makes it non-finite; 6x cheaper than isfinite().all()); only then the exact test
-        # (a sum of finite values can overflow)
-        if (
-            message is not None
-            and message.dtype.is_floating_point
-            and not bool(torch.isfinite(message.sum()))
-        ):
-            bad = ~torch.isfinite(message)
-            if bool(bad.any()):
-                where = tuple(int(i) for i in bad.nonzero()[0])
-                raise ValueError(
-                    f"('agents', 'message') must be finite, got {int(bad.sum())} NaN/inf entries "
-                    f"(first at index {where}: {float(message[where])})"
-                )
-
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
@@ -359,19 +193,19 @@ class MultiTargetTrackingEnv(EnvBase):
         action = tensordict.get(K.ACTION)
         message = tensordict.get(K.MESSAGE, None)
         if c.validate_actions:
-            self._check_action(action, message)
+            check_action(action, message, self.batch_size, self.n, c)
         rate = self._rates[action.reshape(bf, self.n).long()]
 
         heading = s["uav_heading"]
         step = torch.stack([torch.cos(heading), torch.sin(heading)], 1) * (c.uav_speed * dt)
-        uav_pos, uav_heading = _keep_in_area(
+        uav_pos, uav_heading = keep_in_area(
             s["uav_pos"] + step, wrap_angle(heading + rate * dt), c.map_size, c.uav_boundary
         )
 
         t_heading = s["target_heading"]
         t_step = torch.stack([torch.cos(t_heading), torch.sin(t_heading)], 1) * (c.target_speed * dt)
         t_rate = self._uniform(bf, self.m, low=-self._target_rate, high=self._target_rate)
-        target_pos, target_heading = _keep_in_area(
+        target_pos, target_heading = keep_in_area(
             s["target_pos"] + t_step, wrap_angle(t_heading + t_rate * dt), c.map_size, c.target_boundary
         )
         pending = s.get("pending")
@@ -521,6 +355,6 @@ class MultiTargetTrackingEnv(EnvBase):
                 K.TRUNCATED: truncated,
             }
         )
-        tree = _nested(out)
+        tree = nested_dict(out)
         tree[K.AGENTS] = TensorDict(tree[K.AGENTS], batch_size=(*shape, n), device=dev)
         return TensorDict(tree, batch_size=shape, device=dev)
