@@ -20,6 +20,9 @@ Examples::
     uavcomm-eval experiment=curves curves.runs=[multirun/2026-12-13/20-00-00] curves.band=std
     uavcomm-eval experiment=trajectories policies=[reference,random] trajectories.scenario=t3_2km_20
     uavcomm-eval experiment=message_probe policies=[att_message_s0,att_hidden_s2] episodes=32
+    uavcomm-eval experiment=bandwidth bandwidth.runs=[multirun/2026-12-20/10-00-00,no_comm_s1]
+    uavcomm-eval experiment=comm_failure policies=[att_message_s0] comm_failure.msg_delay=2
+    uavcomm-eval experiment=comm_delay policies=[att_message_s0,no_comm_s1] comm_delay.delays=[0,1,2,4]
 """
 
 from __future__ import annotations
@@ -44,9 +47,13 @@ from uavcomm.experiments import (
     EvalSettings,
     ProbeSettings,
 )
+from uavcomm.experiments.bandwidth import BandwidthConfig
+from uavcomm.experiments.comm_delay import CommDelayConfig
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = [
+    "BandwidthConfig",
+    "CommDelayConfig",
     "CommFailureConfig",
     "CurvesConfig",
     "EvalConfig",
@@ -79,6 +86,8 @@ class CommFailureConfig:
     probabilities: list[float] = field(default_factory=lambda: list(P_GRID))
     #: std of the noise replacing an erroneous message; null = the env's default (1.0).
     noise_std: float | None = None
+    #: env.msg_delay k during the sweep (0 = the paper): loss / error on top of a k-step delay.
+    msg_delay: int = 0
 
 
 @dataclass
@@ -147,12 +156,14 @@ class EvalConfig:
     curves: CurvesConfig = field(default_factory=CurvesConfig)
     trajectories: TrajectoriesConfig = field(default_factory=TrajectoriesConfig)
     message_probe: ProbeSettings = field(default_factory=ProbeSettings)
+    bandwidth: BandwidthConfig = field(default_factory=BandwidthConfig)
+    comm_delay: CommDelayConfig = field(default_factory=CommDelayConfig)
 
     def validate(self) -> EvalConfig:
         """Raise ``ValueError`` naming the first invalid field."""
         if self.experiment_name not in EXPERIMENTS:
             raise ValueError(f"experiment_name must be one of {EXPERIMENTS}, got {self.experiment_name!r}")
-        if self.experiment_name != "curves" and not self.policies:
+        if self.experiment_name not in ("curves", "bandwidth") and not self.policies:
             raise ValueError(f"{self.experiment_name} needs at least one entry in policies")
         for name in ("episodes", "max_steps", "threads", "max_agents_per_batch", "workers", "worker_threads"):
             v = getattr(self, name)
@@ -177,6 +188,13 @@ class EvalConfig:
             raise ValueError(f"curves.smooth must be >= 1, got {self.curves.smooth}")
         if self.experiment_name == "curves" and not self.curves.runs:
             raise ValueError("experiment=curves needs curves.runs=[<run or multirun directory>, ...]")
+        self.bandwidth.validate(needs_runs=self.experiment_name == "bandwidth")
+        if self.experiment_name == "comm_delay":  # the default delays need max_steps > 8
+            self.comm_delay.validate(self.max_steps)
+        if self.comm_failure.msg_delay < 0:
+            raise ValueError(
+                f"comm_failure.msg_delay must be an integer >= 0, got {self.comm_failure.msg_delay}"
+            )
         t = self.trajectories
         if t.fps < 1 or t.max_frames < 1 or (t.tail is not None and t.tail < 1):
             raise ValueError("trajectories.fps, max_frames and tail must be >= 1")
@@ -220,7 +238,10 @@ def run_experiment(
     Returns:
         ``{"experiment", "out_dir", "files", "seconds"}``.
     """
+    from uavcomm.envs.scenarios import load_scenario
     from uavcomm.experiments import (
+        run_bandwidth,
+        run_comm_delay,
         run_comm_failure,
         run_curves,
         run_message_probe,
@@ -241,10 +262,17 @@ def run_experiment(
         )
     elif name == "comm_failure":
         c = cfg.comm_failure
+        scenario = c.scenario  # with a delay: the scenario's fields plus env.msg_delay
+        if c.msg_delay:
+            scenario = {
+                **load_scenario(c.scenario),
+                "msg_delay": c.msg_delay,
+                "name": f"{c.scenario}_delay{c.msg_delay}",
+            }
         run_comm_failure(
             cfg.policies,
             out,
-            scenario=c.scenario,
+            scenario=scenario,
             kinds=c.kinds,
             probabilities=c.probabilities,
             settings=cfg.settings(),
@@ -255,6 +283,19 @@ def run_experiment(
         run_message_probe(
             cfg.policies, out, settings=cfg.settings(), probe=cfg.message_probe, base_dir=base_dir
         )
+    elif name == "comm_delay":
+        d = cfg.comm_delay
+        run_comm_delay(
+            cfg.policies,
+            out,
+            scenario=d.scenario,
+            delays=d.delays,
+            settings=cfg.settings(),
+            base_dir=base_dir,
+        )
+    elif name == "bandwidth":
+        b = cfg.bandwidth
+        run_bandwidth(b.runs, out, settings=cfg.settings(), base_dir=base_dir, **b.options())
     elif name == "curves":
         run_curves(cfg.curves.runs, out, smooth=cfg.curves.smooth, band=cfg.curves.band, base_dir=base_dir)
     else:
