@@ -11,28 +11,31 @@ import argparse
 import json
 
 import torch
+from tensordict import TensorDictBase
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.envs.scenarios import CONF_ENV, load_scenario  # noqa: F401  (re-exported for old imports)
-from uavcomm.evaluation.episodes import random_policy
+from uavcomm.evaluation.episodes import random_policy, run_steps
 
 
 def random_rollout(env: MultiTargetTrackingEnv, episodes: int, seed: int) -> dict[str, float]:
-    """Mean of each metric over ``episodes`` × ``max_steps`` steps (Eq. 27–30)."""
+    """Mean of each metric over ``episodes`` × ``max_steps`` steps (Eq. 27–30).
+
+    One ``env.reset()``, then ``ceil(episodes / B)`` episodes back to back (the truncated swarms
+    are reset by the loop, :func:`~uavcomm.evaluation.episodes.run_steps`).
+    """
     act = random_policy(env, torch.Generator(device=env.device).manual_seed(seed))
     sums = {key[-1]: 0.0 for key in K.METRIC_KEYS}
-    count = 0
-    td = env.reset()
     batches = -(-episodes // max(1, env.batch_size.numel()))
-    for _ in range(batches):
-        for _ in range(env.cfg.max_steps):
-            td, td_next = env.step_and_maybe_reset(act(td))
-            for key in K.METRIC_KEYS:
-                sums[key[-1]] += float(td.get((K.NEXT, *key)).float().mean())
-            count += 1
-            td = td_next
-    return {k: v / count for k, v in sums.items()}
+    steps = batches * env.cfg.max_steps
+
+    def add(step: TensorDictBase) -> None:
+        for key in K.METRIC_KEYS:
+            sums[key[-1]] += float(step.get((K.NEXT, *key)).float().mean())
+
+    run_steps(env, act, steps, on_step=add)
+    return {k: v / steps for k, v in sums.items()}
 
 
 def main(argv: list[str] | None = None) -> None:

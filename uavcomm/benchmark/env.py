@@ -2,7 +2,9 @@
 
 A user-level loop: ``env.reset()`` then ``env.step_and_maybe_reset(td)``
 (which is ``env.step`` + ``step_mdp`` + automatic reset at truncation), with
-random actions and random messages.  The random inputs are drawn up front
+random actions and random messages: the project's episode loop
+:func:`~uavcomm.evaluation.episodes.run_steps` with the pooled
+:class:`~uavcomm.evaluation.episodes.RandomPolicy`.  The random inputs are drawn up front
 into a small pool that is cycled, so that the figure measures the
 environment, not the random-number generator (drawing a fresh
 ``[1024, 10, 100]`` message costs about as much as one env step).
@@ -15,8 +17,8 @@ import time
 
 import torch
 
-from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.evaluation.episodes import random_policy, run_steps
 
 POOL = 8
 
@@ -50,26 +52,14 @@ def run_env_benchmark(
         msg_dim=msg_dim,
         neighbour_search=neighbour_search,
     )
-    shape = (*env.batch_size, n_uavs)
-    g = torch.Generator(device=device).manual_seed(seed)
-    actions = [torch.randint(0, env.cfg.n_actions, shape, generator=g, device=device) for _ in range(POOL)]
-    messages = [torch.rand((*shape, msg_dim), generator=g, device=device) * 2 - 1 for _ in range(POOL)]
-    td = env.reset()
-
-    def one(i: int):
-        nonlocal td
-        td.set(K.ACTION, actions[i % POOL])
-        td.set(K.MESSAGE, messages[i % POOL])
-        _, td = env.step_and_maybe_reset(td)
-
-    for i in range(warmup):
-        one(i)
+    act = random_policy(env, torch.Generator(device=device).manual_seed(seed), pool=POOL)
+    td = run_steps(env, act, warmup)
     if device.startswith("cuda"):
         torch.cuda.synchronize()
         torch.cuda.reset_peak_memory_stats()
+    act.restart()
     t0 = time.perf_counter()
-    for i in range(steps):
-        one(i)
+    run_steps(env, act, steps, td=td)
     if device.startswith("cuda"):
         torch.cuda.synchronize()
     seconds = time.perf_counter() - t0

@@ -86,12 +86,9 @@ def build_learner(
 
 def fill_replay(learner, env, steps: int) -> None:
     """``steps`` vectorised steps of the (fresh) policy into the learner's replay (not timed)."""
-    td = env.reset()
-    for _ in range(steps):
-        td = learner.act(td)
-        td, td_next = env.step_and_maybe_reset(td)
-        learner.store(td)
-        td = td_next
+    from uavcomm.evaluation.episodes import run_steps
+
+    run_steps(env, learner.act, steps, on_step=learner.store)
 
 
 def _bound_pass(learner) -> Callable[[], None] | None:

@@ -1,10 +1,15 @@
-"""Evaluation of a policy on the environment: the metrics of Eq. 27–30 per episode.
+"""The episode loop, the random policy and the metrics of Eq. 27–30 per episode.
 
-Used by training (final evaluation) and by the experiments.  A policy is any
-TensorDict callable that writes ``("agents","action")`` (and
-``("agents","message")`` when the env has messages); ``None`` means uniformly
-random actions and messages.  By default actions are deterministic (argmax of
-π_a), as in the paper's tests.
+:func:`run_steps` is the one episode loop of the project: act, ``env.step_and_maybe_reset``
+(``env.step`` + ``step_mdp`` + reset of the truncated swarms), hand the step to a callback.
+Training collection (:mod:`uavcomm.training.loop`), evaluation (:func:`run_episodes`), random
+rollouts (:mod:`uavcomm.rollout`), rendering (:mod:`uavcomm.evaluation.render`) and the
+benchmarks (:mod:`uavcomm.benchmark`) all step the env through it.
+
+A policy is any TensorDict callable that writes ``("agents","action")`` (and
+``("agents","message")`` when the env has messages); ``None`` means uniformly random actions
+and messages (:class:`RandomPolicy`).  By default evaluation actions are deterministic (argmax
+of π_a), as in the paper's tests.
 """
 
 from __future__ import annotations
@@ -20,24 +25,110 @@ from uavcomm.envs import MultiTargetTrackingEnv
 
 METRIC_NAMES = tuple(key[-1] for key in K.METRIC_KEYS)
 
+Policy = Callable[[TensorDictBase], TensorDictBase]
 
-def random_policy(env: MultiTargetTrackingEnv, generator: torch.Generator) -> Callable:
-    """Uniformly random heading levels and messages in [-1, 1]."""
-    shape = (*env.batch_size, env.n)
 
-    def act(td: TensorDictBase) -> TensorDictBase:
-        td.set(K.ACTION, torch.randint(0, env.cfg.n_actions, shape, generator=generator, device=env.device))
-        td.set(
-            K.MESSAGE, torch.rand((*shape, env.cfg.msg_dim), generator=generator, device=env.device) * 2 - 1
-        )
+def run_steps(
+    env: MultiTargetTrackingEnv,
+    act: Policy,
+    steps: int,
+    *,
+    td: TensorDictBase | None = None,
+    on_step: Callable[[TensorDictBase], None] | None = None,
+    interaction: InteractionType | None = None,
+) -> TensorDictBase:
+    """The episode loop: ``steps`` vectorised steps of ``env`` driven by ``act``.
+
+    Each step is ``td = act(td)``; ``step, td = env.step_and_maybe_reset(td)``;
+    ``on_step(step)``.  A swarm whose episode is truncated (after ``max_steps``) is reset by
+    ``step_and_maybe_reset``, so ``steps`` may cover several episodes.
+
+    Args:
+        env: the env, batch ``[*B]`` swarms of ``n`` UAVs.
+        act: writes ``("agents","action")`` ``[*B, n]`` (and the message ``[*B, n, msg_dim]``).
+        steps: how many vectorised steps (each is ``B`` env steps); 0 returns ``td``.
+        td: the root TensorDict to start from; ``None``: ``env.reset()``.
+        on_step: called with each step's TensorDict (the root with the action, and
+            ``"next"``: state, reward, metrics) before it is discarded, e.g. to read
+            ``("next", *metric)`` or to store the transition.
+        interaction: each ``act`` runs under ``set_interaction_type(interaction)``
+            (``DETERMINISTIC``: argmax of π_a; ``RANDOM``: sampled); ``None`` leaves it to ``act``.
+
+    Returns:
+        The root TensorDict to continue from (the state after the last step).
+    """
+    if steps < 0:
+        raise ValueError(f"steps must be >= 0, got {steps}")
+    if td is None:
+        td = env.reset()
+    for _ in range(steps):
+        if interaction is None:
+            td = act(td)
+        else:
+            with set_interaction_type(interaction):
+                td = act(td)
+        step, td = env.step_and_maybe_reset(td)
+        if on_step is not None:
+            on_step(step)
+    return td
+
+
+class RandomPolicy:
+    """Uniformly random heading levels ``[*B, n]`` and messages ``[*B, n, msg_dim]`` in [-1, 1].
+
+    Args:
+        env: the env it drives (batch ``[*B]``, ``n`` UAVs, ``n_actions`` levels).
+        generator: the generator every draw comes from.
+        pool: ``None`` draws a fresh action, then a fresh message, at every call; ``P`` draws
+            ``P`` actions, then ``P`` messages, up front and cycles through them (the env
+            benchmark: it measures the env, not the random-number generator).
+    """
+
+    def __init__(self, env: MultiTargetTrackingEnv, generator: torch.Generator, pool: int | None = None):
+        if pool is not None and pool < 1:
+            raise ValueError(f"pool must be None or >= 1, got {pool}")
+        self.shape = (*env.batch_size, env.n)
+        self.n_actions, self.msg_dim, self.device = env.cfg.n_actions, env.cfg.msg_dim, env.device
+        self.generator = generator
+        self.pool = None
+        if pool is not None:
+            actions = [self._action() for _ in range(pool)]
+            self.pool = (actions, [self._message() for _ in range(pool)])
+        self.restart()
+
+    def _action(self) -> torch.Tensor:
+        return torch.randint(0, self.n_actions, self.shape, generator=self.generator, device=self.device)
+
+    def _message(self) -> torch.Tensor:
+        shape = (*self.shape, self.msg_dim)
+        return torch.rand(shape, generator=self.generator, device=self.device) * 2 - 1
+
+    def restart(self) -> None:
+        """Start the pool's cycle again from its first entry."""
+        self._i = 0
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        if self.pool is None:
+            td.set(K.ACTION, self._action())
+            td.set(K.MESSAGE, self._message())
+        else:
+            actions, messages = self.pool
+            td.set(K.ACTION, actions[self._i % len(actions)])
+            td.set(K.MESSAGE, messages[self._i % len(messages)])
+            self._i += 1
         return td
 
-    return act
+
+def random_policy(
+    env: MultiTargetTrackingEnv, generator: torch.Generator, pool: int | None = None
+) -> RandomPolicy:
+    """Uniformly random heading levels and messages in [-1, 1] (:class:`RandomPolicy`)."""
+    return RandomPolicy(env, generator, pool)
 
 
 @torch.no_grad()
 def run_episodes(
-    policy: Callable | None,
+    policy: Policy | None,
     env: MultiTargetTrackingEnv,
     episodes: int,
     seed: int = 0,
@@ -64,7 +155,14 @@ def run_episodes(
     return _run_episodes(policy, env, episodes, seed, deterministic, progress)
 
 
-def _run_episodes(policy, env, episodes: int, seed: int, deterministic: bool, progress: bool):
+def _run_episodes(
+    policy: Policy | None,
+    env: MultiTargetTrackingEnv,
+    episodes: int,
+    seed: int,
+    deterministic: bool,
+    progress: bool,
+) -> dict[str, torch.Tensor]:
     env.set_seed(seed)
     g = torch.Generator(device=env.device).manual_seed(seed)
     act = policy if policy is not None else random_policy(env, g)
@@ -78,22 +176,20 @@ def _run_episodes(policy, env, episodes: int, seed: int, deterministic: bool, pr
 
         bar = tqdm(bar, unit="batch", leave=False)
     for _ in bar:
-        td = env.reset()
         sums = {k: torch.zeros(env.batch_size, device=env.device) for k in METRIC_NAMES}
-        for _ in range(env.cfg.max_steps):
-            with set_interaction_type(mode):
-                td = act(td)
-            td, td_next = env.step_and_maybe_reset(td)
+
+        def add(step: TensorDictBase, sums: dict[str, torch.Tensor] = sums) -> None:
             for key in K.METRIC_KEYS:
-                sums[key[-1]] += td.get(("next", *key)).float()
-            td = td_next
+                sums[key[-1]] += step.get(("next", *key)).float()
+
+        run_steps(env, act, env.cfg.max_steps, on_step=add, interaction=mode)  # from env.reset()
         for k in METRIC_NAMES:
             results[k].append((sums[k] / env.cfg.max_steps).reshape(-1).cpu())
     return {k: torch.cat(v)[:episodes] for k, v in results.items()}
 
 
 def evaluate_policy(
-    policy: Callable | None,
+    policy: Policy | None,
     env: MultiTargetTrackingEnv,
     episodes: int,
     seed: int = 0,

@@ -29,11 +29,11 @@ from pathlib import Path
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import InteractionType, set_interaction_type
+from tensordict.nn import InteractionType
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.evaluation.episodes import METRIC_NAMES
+from uavcomm.evaluation.episodes import METRIC_NAMES, run_steps
 from uavcomm.utils.files import atomic_savefig
 
 __all__ = ["Trajectory", "record_episode", "render_animation", "render_panels", "render_snapshot"]
@@ -93,16 +93,15 @@ def record_episode(
 
     frames = [state(td)]
     metrics: dict[str, list[float]] = {k: [] for k in METRIC_NAMES}
-    mode = InteractionType.DETERMINISTIC if deterministic else InteractionType.RANDOM
-    for _ in range(steps):
-        with set_interaction_type(mode):
-            td = policy(td)
-        td, td_next = env.step_and_maybe_reset(td)
-        nxt = td.get("next")
+
+    def record(step: TensorDictBase) -> None:
+        nxt = step.get("next")
         frames.append(state(nxt))
         for key in K.METRIC_KEYS:
             metrics[key[-1]].append(float(nxt.get(key).reshape(-1)[0]))
-        td = td_next
+
+    mode = InteractionType.DETERMINISTIC if deterministic else InteractionType.RANDOM
+    run_steps(env, policy, steps, td=td, on_step=record, interaction=mode)
     up, uh, tp = (np.stack(x) for x in zip(*frames, strict=True))
     return Trajectory(up, uh, tp, {k: np.asarray(v) for k, v in metrics.items()}, env.cfg, name)
 

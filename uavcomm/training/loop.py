@@ -24,7 +24,6 @@ message loss p = 0 minus p = 1; ``eval_channel_gap``).
 The command line is :mod:`uavcomm.train` (``uavcomm-train``).
 """
 
-
 from __future__ import annotations
 
 import csv
@@ -38,10 +37,11 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
 
 from uavcomm.diagnostics import MessageStats, channel_gap, message_warning
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.evaluation.episodes import evaluate_policy
+from uavcomm.evaluation.episodes import evaluate_policy, run_steps
 from uavcomm.modules import AlgorithmConfig, env_overrides
 from uavcomm.training.checkpoint import (
     CHECKPOINT_FILE,
@@ -256,27 +256,27 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
         log.write = bar.write  # lines above the progress bar
     out_of_time = reached = False
     minutes_to_target = None
+
+    def collect(step: TensorDictBase) -> None:
+        """One vectorised step (B transitions) into the replay and this batch's stats, then its updates."""
+        nonlocal env_steps
+        learner.store(step)
+        stats.add_step(step.get("next"))
+        msg_stats.add(step)  # the messages broadcast at this step (nothing without messages)
+        env_steps += 1
+        # fractional update rates carry over: updates so far = floor(steps · rate)
+        n_updates = math.floor(env_steps * per_step_updates) - math.floor((env_steps - 1) * per_step_updates)
+        for _ in range(n_updates):
+            losses = learner.update()  # NonFiniteLossError propagates: no checkpoint after it
+            if losses is not None:
+                stats.add_losses(losses)
+
     while episode < cfg.episodes and not out_of_time and not reached:
         td = env.reset()
         stats = EpisodeStats()
         msg_stats = MessageStats(enabled=has_messages)
         t0 = time.perf_counter()
-        for _ in range(cfg.env.max_steps):
-            td = learner.act(td)
-            td, td_next = env.step_and_maybe_reset(td)
-            learner.store(td)
-            stats.add_step(td.get("next"))
-            msg_stats.add(td)  # the messages broadcast at this step (nothing without messages)
-            env_steps += 1
-            # fractional update rates carry over: updates so far = floor(steps · rate)
-            n_updates = math.floor(env_steps * per_step_updates) - math.floor(
-                (env_steps - 1) * per_step_updates
-            )
-            for _ in range(n_updates):
-                losses = learner.update()  # NonFiniteLossError propagates: no checkpoint after it
-                if losses is not None:
-                    stats.add_losses(losses)
-            td = td_next
+        run_steps(env, learner.act, cfg.env.max_steps, td=td, on_step=collect)
         episode += cfg.num_envs
         seconds = time.perf_counter() - t0
         row = stats.summary()
