@@ -3,7 +3,7 @@
 * a short seeded training run (``tests.test_train.tiny``) writes a ``metrics.csv`` and an
   ``eval.csv`` identical to the ones recorded under ``tests/fixtures/`` (wall-clock columns
   excluded), for the update paths ``tensors`` (Att-Message) and ``tensordict`` (Local-CommNet);
-* every shipped policy file (``uavcomm/policies/*.pt``) still loads and gives the recorded
+* every shipped policy file (``uavcomm/shipped_policies/*.pt``) still loads and gives the recorded
   deterministic actions ``[T, B, n]`` (and messages) on a fixed seeded episode.
 
 ``UAVCOMM_RECORD_FIXTURES=1 python -m pytest tests/test_behaviour_fixture.py`` rewrites the

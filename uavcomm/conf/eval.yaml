@@ -1,5 +1,5 @@
 # Primary config of `uavcomm-eval` (the section-6 experiments). The schema (types, defaults) is
-# uavcomm.evaluate.EvalConfig, registered in Hydra's ConfigStore as `eval_schema`: a misspelt key
+# uavcomm.eval_cli.EvalConfig, registered in Hydra's ConfigStore as `eval_schema`: a misspelt key
 # or a wrongly typed value fails at start. Pick the experiment with `experiment=<name>`
 # (uavcomm/conf/experiment/{scalability,comm_failure,curves,trajectories}.yaml).
 defaults:
@@ -14,5 +14,5 @@ hydra:
     dir: multirun/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${experiment_name}_${hydra.job.num}
   job:
-    # relative paths are resolved against the launch directory in any case (uavcomm.evaluate.main)
+    # relative paths are resolved against the launch directory in any case (uavcomm.eval_cli.main)
     chdir: false

@@ -1,19 +1,27 @@
 """Evaluation: running, loading and looking at policies (section 6).
 
-* :mod:`uavcomm.evaluation.episodes`: the episode runner, the metrics of Eq. 27–30 per episode
+* :mod:`uavcomm.evaluation.episodes`: the one episode loop (:func:`run_steps`, also used by
+  training collection, rendering and the benchmarks), the metrics of Eq. 27–30 per episode
   (:func:`run_episodes`, :func:`evaluate_policy`) and the uniformly random policy;
 * :mod:`uavcomm.evaluation.policy_loading`: policy files (``uavcomm-policy-v1``) and loading
   any policy by name (a file, a checkpoint, a run directory, a shipped policy under
-  ``uavcomm/policies/``, a built-in); CLI ``python -m uavcomm.policies``;
+  ``uavcomm/shipped_policies/``, a built-in); CLI ``python -m uavcomm.policies``;
 * :mod:`uavcomm.evaluation.reference`: the hand-written reference controller;
 * :mod:`uavcomm.evaluation.render`: trajectories, snapshots and animations;
-* the section-6 experiments are :mod:`uavcomm.experiments` (CLI ``uavcomm-eval``,
-  :mod:`uavcomm.evaluate`).
+* :mod:`uavcomm.evaluation.experiments`: the section-6 experiments (runner, settings, statistics;
+  CLI ``uavcomm-eval``, :mod:`uavcomm.eval_cli`).
 
 The episode runner's names are importable from here (``from uavcomm.evaluation import
 evaluate_policy``); the other modules are imported on use.
 """
 
-from uavcomm.evaluation.episodes import METRIC_NAMES, evaluate_policy, random_policy, run_episodes
+from uavcomm.evaluation.episodes import (
+    METRIC_NAMES,
+    RandomPolicy,
+    evaluate_policy,
+    random_policy,
+    run_episodes,
+    run_steps,
+)
 
-__all__ = ["METRIC_NAMES", "evaluate_policy", "random_policy", "run_episodes"]
+__all__ = ["METRIC_NAMES", "RandomPolicy", "evaluate_policy", "random_policy", "run_episodes", "run_steps"]

@@ -16,7 +16,7 @@ Policy files (``uavcomm-policy-v1``: format, export and reading) are
   its ``config`` gives the env and algorithm, its ``learner`` the ``action_net`` /
   ``comm_net`` weights;
 * a run directory (its ``policy.pt`` if present, else its ``checkpoint.pt``);
-* the name of a shipped policy, a file under ``uavcomm/policies/``
+* the name of a shipped policy, a file under ``uavcomm/shipped_policies/``
   (:func:`shipped_policies` lists them), with or without ``.pt``.
 
 A wrong or corrupt file raises :class:`PolicyFileError` (a ``ValueError``)
@@ -60,8 +60,8 @@ __all__ = [
     "shipped_policies",
 ]
 
-#: where shipped policy files live (package data, ``uavcomm/policies/*.pt``).
-SHIPPED_DIR = Path(__file__).resolve().parent.parent / "policies"
+#: where shipped policy files live (package data, ``uavcomm/shipped_policies/*.pt``).
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "shipped_policies"
 BUILTIN_POLICIES = ("random", "reference", "reference_local")
 POLICY_FILE = "policy.pt"
 
@@ -69,7 +69,7 @@ PolicyFn = Callable[[TensorDictBase], TensorDictBase]
 
 
 def shipped_policies() -> list[str]:
-    """Names of the policy files shipped under ``uavcomm/policies/`` (without ``.pt``)."""
+    """Names of the policy files shipped under ``uavcomm/shipped_policies/`` (without ``.pt``)."""
     if not SHIPPED_DIR.is_dir():
         return []
     return sorted(p.stem for p in SHIPPED_DIR.glob("*.pt") if p.is_file())

@@ -1,49 +1,24 @@
-"""The experiments of the paper's section 6, each a plain function (also driven by ``uavcomm-eval``).
+"""Old import path of :mod:`uavcomm.evaluation.experiments` (moved in issue 12), kept as a re-export.
 
-* :func:`run_scalability`   — Table 3 (6.4): policies × the eight Table 3 scenarios.
-* :func:`run_comm_failure`  — Figs. 7–8 (6.5): message loss / error at p = 0, 0.1, ..., 1.
-* :func:`run_curves`        — Fig. 5 (6.3): training curves over seeds, per algorithm.
-* :func:`run_trajectories`  — Fig. 6 (6.3): one rendered episode per policy (PNG + GIF).
-
-All episode batches are vectorised (one env batch per scenario, or chunks
-bounded by :attr:`EvalSettings.max_agents_per_batch`) and seeded.
+``uavcomm.experiments.<module>`` is the same module object as
+``uavcomm.evaluation.experiments.<module>``; ``uavcomm.experiments.common`` re-exports the names
+that file held (now in ``runner``, ``settings`` and ``stats``).
 """
 
-from uavcomm.experiments.comm_failure import FAILURE_KINDS, run_comm_failure
-from uavcomm.experiments.common import (
-    METRIC_LABELS,
-    METRIC_NAMES,
-    P_GRID,
-    TABLE3_SCENARIOS,
-    EvalSettings,
-    ScenarioRunner,
-    chunk_seed,
-    ci95,
-    load_policies,
-    plan_chunks,
+import sys
+
+from uavcomm.evaluation.experiments import *  # noqa: F403
+from uavcomm.evaluation.experiments import (  # noqa: F401
+    EXPERIMENTS,
+    __all__,
+    comm_failure,
+    curves,
+    runner,
+    scalability,
+    settings,
+    stats,
+    trajectories,
 )
-from uavcomm.experiments.curves import run_curves
-from uavcomm.experiments.scalability import format_table, run_scalability
-from uavcomm.experiments.trajectories import run_trajectories
 
-EXPERIMENTS = ("scalability", "comm_failure", "curves", "trajectories")
-
-__all__ = [
-    "EXPERIMENTS",
-    "FAILURE_KINDS",
-    "METRIC_LABELS",
-    "METRIC_NAMES",
-    "P_GRID",
-    "TABLE3_SCENARIOS",
-    "EvalSettings",
-    "ScenarioRunner",
-    "chunk_seed",
-    "ci95",
-    "format_table",
-    "load_policies",
-    "plan_chunks",
-    "run_comm_failure",
-    "run_curves",
-    "run_scalability",
-    "run_trajectories",
-]
+for _module in (comm_failure, curves, runner, scalability, settings, stats, trajectories):
+    sys.modules[f"{__name__}.{_module.__name__.rsplit('.', 1)[-1]}"] = _module

@@ -1,5 +1,5 @@
 # @package _global_
-# The first quickstart preset, kept because the shipped policies (uavcomm/policies/) were trained
+# The first quickstart preset, kept because the shipped policies (uavcomm/shipped_policies/) were trained
 # with it: Att-Message on the paper scenario, 160 episodes; Table 2 settings except the budget and
 # four documented switches (README, "Switches beyond the paper").
 num_envs: 8

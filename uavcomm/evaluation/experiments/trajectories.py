@@ -19,9 +19,10 @@ from pathlib import Path
 from typing import Any
 
 from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.evaluation.experiments.settings import load_policies, make_progress, scenario_config
+from uavcomm.evaluation.experiments.stats import METRIC_NAMES, write_csv
 from uavcomm.evaluation.policy_loading import LoadedPolicy
 from uavcomm.evaluation.render import record_episode, render_animation, render_panels, render_snapshot
-from uavcomm.experiments.common import METRIC_NAMES, load_policies, make_progress, scenario_config, write_csv
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["run_trajectories", "safe_name"]

@@ -31,20 +31,15 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from uavcomm.evaluation.policy_loading import LoadedPolicy
-from uavcomm.experiments.common import (
-    METRIC_LABELS,
-    METRIC_NAMES,
-    P_GRID,
+from uavcomm.evaluation.experiments.runner import ScenarioRunner, worker_pool
+from uavcomm.evaluation.experiments.settings import (
     EvalSettings,
-    ScenarioRunner,
-    ci95,
     load_policies,
     make_progress,
     scenario_config,
-    worker_pool,
-    write_csv,
 )
+from uavcomm.evaluation.experiments.stats import METRIC_LABELS, METRIC_NAMES, P_GRID, ci95, write_csv
+from uavcomm.evaluation.policy_loading import LoadedPolicy
 from uavcomm.utils.files import atomic_savefig, atomic_write_text
 
 #: the four panels of Figs. 5, 7 and 8 (Eq. 27–30).

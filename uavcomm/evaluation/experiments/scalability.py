@@ -25,20 +25,21 @@ from typing import Any
 
 import torch
 
-from uavcomm.evaluation.policy_loading import LoadedPolicy
-from uavcomm.experiments.common import (
-    METRIC_LABELS,
-    METRIC_NAMES,
-    TABLE3_SCENARIOS,
+from uavcomm.evaluation.experiments.runner import ScenarioRunner, worker_pool
+from uavcomm.evaluation.experiments.settings import (
     EvalSettings,
-    ScenarioRunner,
-    ci95,
     load_policies,
     make_progress,
     scenario_config,
-    worker_pool,
+)
+from uavcomm.evaluation.experiments.stats import (
+    METRIC_LABELS,
+    METRIC_NAMES,
+    TABLE3_SCENARIOS,
+    ci95,
     write_csv,
 )
+from uavcomm.evaluation.policy_loading import LoadedPolicy
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["SUMMARY_FIELDS", "format_table", "run_scalability"]

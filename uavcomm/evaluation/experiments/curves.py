@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from uavcomm.experiments.common import METRIC_LABELS, METRIC_NAMES, write_csv
+from uavcomm.evaluation.experiments.stats import METRIC_LABELS, METRIC_NAMES, write_csv
 from uavcomm.utils.files import atomic_savefig, atomic_write_text
 from uavcomm.utils.logging import METRICS_CSV, read_metrics
 

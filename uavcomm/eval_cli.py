@@ -1,0 +1,287 @@
+"""``uavcomm-eval``: the section-6 experiments from the command line (Hydra, ``uavcomm/conf/eval.yaml``).
+
+Pick the experiment with the ``experiment`` group (``uavcomm/conf/experiment/<name>.yaml``,
+``# @package _global_`` presets that set ``experiment_name``); every field of
+:class:`EvalConfig` can be overridden.  The schema is registered in Hydra's
+ConfigStore as ``eval_schema``, so a misspelt key or a wrongly typed value
+fails at start with a message naming it.  Outputs go to the Hydra run
+directory (``outputs/eval/<date>/<time>_<experiment>``, printed at the end)
+or to ``out_dir``.  Relative paths (policy files, run directories,
+``out_dir``) are taken from the directory the command was started in, whatever
+``hydra.job.chdir`` says.
+
+Examples::
+
+    uavcomm-eval experiment=scalability policies=[reference,random] episodes=100
+    uavcomm-eval experiment=scalability policies=[reference] workers=2      # 2 processes x 1 thread
+    uavcomm-eval experiment=scalability policies=[outputs/2026-12-13/20-00-00_att_message_s0] \
+        scalability.scenarios=[t3_1km_5,t3_2km_10]
+    uavcomm-eval experiment=comm_failure policies=[att_message_s0,reference] comm_failure.kinds=[loss]
+    uavcomm-eval experiment=curves curves.runs=[multirun/2026-12-13/20-00-00] curves.band=std
+    uavcomm-eval experiment=trajectories policies=[reference,random] trajectories.scenario=t3_2km_20
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from uavcomm.conf import CONF_DIR, CONFIG_PATH  # noqa: F401  (CONF_DIR: for initialize_config_dir)
+from uavcomm.evaluation.experiments import EXPERIMENTS, FAILURE_KINDS, P_GRID, TABLE3_SCENARIOS, EvalSettings
+from uavcomm.utils.files import atomic_write_text
+
+__all__ = [
+    "CommFailureConfig",
+    "CurvesConfig",
+    "EvalConfig",
+    "ScalabilityConfig",
+    "TrajectoriesConfig",
+    "main",
+    "register_configs",
+    "run_experiment",
+    "to_eval_config",
+]
+
+
+@dataclass
+class ScalabilityConfig:
+    """Table 3 (section 6.4)."""
+
+    #: ``uavcomm/conf/env`` scenario names (default: the eight of Table 3).
+    scenarios: list[str] = field(default_factory=lambda: list(TABLE3_SCENARIOS))
+
+
+@dataclass
+class CommFailureConfig:
+    """Figs. 7–8 (section 6.5)."""
+
+    #: the scenario the policies are executed on (default: the training one, Table 1).
+    scenario: str = "paper"
+    #: "loss" (Fig. 8) and/or "error" (Fig. 7).
+    kinds: list[str] = field(default_factory=lambda: list(FAILURE_KINDS))
+    #: failure probabilities (section 6.5: 0, 0.1, ..., 1.0).
+    probabilities: list[float] = field(default_factory=lambda: list(P_GRID))
+    #: std of the noise replacing an erroneous message; null = the env's default (1.0).
+    noise_std: float | None = None
+
+
+@dataclass
+class CurvesConfig:
+    """Fig. 5 (section 6.3)."""
+
+    #: run directories or multirun directories (subdirectories ``<algorithm>_s<seed>``).
+    runs: list[str] = field(default_factory=list)
+    #: trailing moving average over this many log rows (1 = none).
+    smooth: int = 1
+    #: band over seeds: "minmax", "std" or "none".
+    band: str = "minmax"
+
+
+@dataclass
+class TrajectoriesConfig:
+    """Fig. 6 (section 6.3)."""
+
+    #: the scenario rendered.
+    scenario: str = "paper"
+    #: also write an animated GIF per policy.
+    gif: bool = True
+    #: GIF frames per second.
+    fps: int = 10
+    #: at most this many GIF frames (evenly spaced steps).
+    max_frames: int = 100
+    #: track length in the GIF frames, in steps (null = whole history).
+    tail: int | None = 40
+
+
+@dataclass
+class EvalConfig:
+    """One ``uavcomm-eval`` invocation."""
+
+    #: which experiment: scalability, comm_failure, curves or trajectories (set by ``experiment=``).
+    experiment_name: str = "scalability"
+    #: policy specs: random, reference, a policy file, a checkpoint, a run directory, a shipped name.
+    policies: list[str] = field(default_factory=lambda: ["reference", "random"])
+    #: episodes per cell (section 6.4: 100).
+    episodes: int = 100
+    #: steps per episode (Table 2: 200).
+    max_steps: int = 200
+    #: base seed.
+    seed: int = 0
+    #: argmax actions (the paper's tests) instead of sampling π_a.
+    deterministic: bool = True
+    #: torch device ("cpu", "cuda", "cuda:1").
+    device: str = "cpu"
+    #: torch intra-op threads on CPU.
+    threads: int = 2
+    #: memory budget: UAVs stepped together in one env batch.
+    max_agents_per_batch: int = 2000
+    #: tqdm progress bars.
+    progress: bool = True
+    #: worker processes the episode chunks are spread over (1 = in-process; CPU only).  The
+    #: numbers do not depend on it; on 2 cores, workers=2 (1 thread each) beats threads=2.
+    workers: int = 1
+    #: torch threads of each worker process.
+    worker_threads: int = 1
+    #: output directory; null = the Hydra run directory.
+    out_dir: str | None = None
+    scalability: ScalabilityConfig = field(default_factory=ScalabilityConfig)
+    comm_failure: CommFailureConfig = field(default_factory=CommFailureConfig)
+    curves: CurvesConfig = field(default_factory=CurvesConfig)
+    trajectories: TrajectoriesConfig = field(default_factory=TrajectoriesConfig)
+
+    def validate(self) -> EvalConfig:
+        """Raise ``ValueError`` naming the first invalid field."""
+        if self.experiment_name not in EXPERIMENTS:
+            raise ValueError(f"experiment_name must be one of {EXPERIMENTS}, got {self.experiment_name!r}")
+        if self.experiment_name != "curves" and not self.policies:
+            raise ValueError(f"{self.experiment_name} needs at least one entry in policies")
+        for name in ("episodes", "max_steps", "threads", "max_agents_per_batch", "workers", "worker_threads"):
+            v = getattr(self, name)
+            if v < 1:
+                raise ValueError(f"{name} must be >= 1, got {v!r}")
+        if not (self.device == "cpu" or self.device.startswith("cuda")):
+            raise ValueError(f"device must be 'cpu' or 'cuda[:i]', got {self.device!r}")
+        if self.experiment_name == "scalability" and not self.scalability.scenarios:
+            raise ValueError("scalability.scenarios must not be empty")
+        bad = [k for k in self.comm_failure.kinds if k not in FAILURE_KINDS]
+        if bad or not self.comm_failure.kinds:
+            raise ValueError(f"comm_failure.kinds must be a non-empty subset of {FAILURE_KINDS}, got {bad}")
+        if any(not 0.0 <= p <= 1.0 for p in self.comm_failure.probabilities):
+            raise ValueError(
+                f"comm_failure.probabilities must be in [0, 1], got {self.comm_failure.probabilities}"
+            )
+        if self.curves.band not in ("minmax", "std", "none"):
+            raise ValueError(
+                f"curves.band must be one of ('minmax', 'std', 'none'), got {self.curves.band!r}"
+            )
+        if self.curves.smooth < 1:
+            raise ValueError(f"curves.smooth must be >= 1, got {self.curves.smooth}")
+        if self.experiment_name == "curves" and not self.curves.runs:
+            raise ValueError("experiment=curves needs curves.runs=[<run or multirun directory>, ...]")
+        t = self.trajectories
+        if t.fps < 1 or t.max_frames < 1 or (t.tail is not None and t.tail < 1):
+            raise ValueError("trajectories.fps, max_frames and tail must be >= 1")
+        return self
+
+    def settings(self) -> EvalSettings:
+        return EvalSettings(
+            episodes=self.episodes,
+            max_steps=self.max_steps,
+            seed=self.seed,
+            deterministic=self.deterministic,
+            device=self.device,
+            max_agents_per_batch=self.max_agents_per_batch,
+            progress=self.progress,
+            workers=self.workers,
+            worker_threads=self.worker_threads,
+        ).validate()
+
+
+def register_configs() -> None:
+    """Put the schema into Hydra's ConfigStore as ``eval_schema`` (idempotent)."""
+    ConfigStore.instance().store(name="eval_schema", node=EvalConfig)
+
+
+def to_eval_config(cfg: DictConfig | EvalConfig) -> EvalConfig:
+    """The Hydra config as a validated :class:`EvalConfig`."""
+    if isinstance(cfg, EvalConfig):
+        return cfg.validate()
+    obj = OmegaConf.to_object(cfg)
+    if not isinstance(obj, EvalConfig):  # composed without the schema
+        obj = EvalConfig(**{k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items()})
+    return obj.validate()
+
+
+def run_experiment(
+    cfg: EvalConfig, out_dir: str | os.PathLike, base_dir: str | os.PathLike | None = None
+) -> dict:
+    """Run ``cfg.experiment_name`` into ``out_dir``; relative paths are taken from ``base_dir``.
+
+    Returns:
+        ``{"experiment", "out_dir", "files", "seconds"}``.
+    """
+    from uavcomm.evaluation.experiments import run_comm_failure, run_curves, run_scalability, run_trajectories
+
+    cfg.validate()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if torch.device(cfg.device).type == "cpu":
+        torch.set_num_threads(cfg.threads)
+    t0 = time.perf_counter()
+    name = cfg.experiment_name
+    if name == "scalability":
+        run_scalability(
+            cfg.policies, out, scenarios=cfg.scalability.scenarios, settings=cfg.settings(), base_dir=base_dir
+        )
+    elif name == "comm_failure":
+        c = cfg.comm_failure
+        run_comm_failure(
+            cfg.policies,
+            out,
+            scenario=c.scenario,
+            kinds=c.kinds,
+            probabilities=c.probabilities,
+            settings=cfg.settings(),
+            base_dir=base_dir,
+            noise_std=c.noise_std,
+        )
+    elif name == "curves":
+        run_curves(cfg.curves.runs, out, smooth=cfg.curves.smooth, band=cfg.curves.band, base_dir=base_dir)
+    else:
+        t = cfg.trajectories
+        run_trajectories(
+            cfg.policies,
+            out,
+            scenario=t.scenario,
+            max_steps=cfg.max_steps,
+            seed=cfg.seed,
+            deterministic=cfg.deterministic,
+            device=cfg.device,
+            gif=t.gif,
+            fps=t.fps,
+            max_frames=t.max_frames,
+            tail=t.tail,
+            progress=cfg.progress,
+            base_dir=base_dir,
+        )
+    seconds = time.perf_counter() - t0
+    atomic_write_text(out / "eval_config.yaml", OmegaConf.to_yaml(OmegaConf.create(asdict(cfg))))
+    files = sorted(p.name for p in out.iterdir() if p.is_file())
+    return {"experiment": name, "out_dir": str(out), "files": files, "seconds": seconds}
+
+
+register_configs()
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="eval")
+def main(cfg: DictConfig) -> None:
+    """Hydra entry point (console script ``uavcomm-eval``)."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.utils import get_original_cwd
+
+    try:
+        ec = to_eval_config(cfg)
+        base = Path(get_original_cwd())
+        out_dir = Path(ec.out_dir) if ec.out_dir is not None else Path(HydraConfig.get().runtime.output_dir)
+        if not out_dir.is_absolute():
+            out_dir = base / out_dir
+        result = run_experiment(ec, out_dir, base_dir=base)
+    except (ValueError, FileNotFoundError) as e:  # bad settings / policy spec: no traceback needed
+        print(f"uavcomm-eval: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from e
+    print(
+        f"{result['experiment']}: {len(result['files'])} files in {result['out_dir']} "
+        f"({result['seconds']:.1f} s): {', '.join(result['files'])}"
+    )
+
+
+if __name__ == "__main__":
+    main()
