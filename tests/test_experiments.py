@@ -1,4 +1,4 @@
-"""Tiny versions of the section-6 experiments (uavcomm.experiments), the renderer and ``uavcomm-eval``."""
+"""Tiny versions of the section-6 experiments (``uavcomm.evaluation.experiments``), rendering, the CLI."""
 
 from __future__ import annotations
 
@@ -14,8 +14,7 @@ import torch
 
 from uavcomm.envs import TrackingConfig
 from uavcomm.envs.scenarios import load_scenario
-from uavcomm.evaluation.policy_loading import export_policy
-from uavcomm.experiments import (
+from uavcomm.evaluation.experiments import (
     P_GRID,
     TABLE3_SCENARIOS,
     EvalSettings,
@@ -28,6 +27,7 @@ from uavcomm.experiments import (
     run_scalability,
     run_trajectories,
 )
+from uavcomm.evaluation.policy_loading import export_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -211,8 +211,8 @@ def test_comm_failure_grid_files_and_flat_lines(tmp_path, att_policy):
 def test_message_error_reaches_the_policy(att_policy):
     """Error runs use materialised envs and the received layout, so the noise is what the policy reads."""
     from uavcomm import keys as K
+    from uavcomm.evaluation.experiments import ScenarioRunner
     from uavcomm.evaluation.policy_loading import load_policy
-    from uavcomm.experiments import ScenarioRunner
     from uavcomm.modules import ACTION_LOGITS, gather_senders
 
     loaded = load_policy(att_policy)

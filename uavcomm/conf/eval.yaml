@@ -14,5 +14,7 @@ hydra:
     dir: multirun/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${experiment_name}_${hydra.job.num}
   job:
+    # the job name (the run directory's evaluate.log) of the module's old name uavcomm/evaluate.py
+    name: evaluate
     # relative paths are resolved against the launch directory in any case (uavcomm.eval_cli.main)
     chdir: false

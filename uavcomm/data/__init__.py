@@ -8,9 +8,8 @@ from uavcomm.data.replay import (
     STORED_KEYS,
     AgentTransitionSampler,
     SwarmReplayBuffer,
-    agent_rows,
-    with_next_messages,
 )
+from uavcomm.data.sampling import agent_rows, with_next_messages
 from uavcomm.objectives.batches import ActionBatch, CommBatch, Observation
 
 __all__ = [

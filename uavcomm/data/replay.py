@@ -32,21 +32,9 @@ Capacity is counted in **agent** transitions (Table 2: 5 x 10^5): the storage ho
 
 Sampling
 --------
-* **D1** (:meth:`SwarmReplayBuffer.sample_action`): ``batch_size`` (Table 2: 64) i.i.d.
-  uniform *(transition, agent)* pairs (:class:`AgentTransitionSampler`); each pair is
-  gathered into one per-agent row in the **received layout**, ``[B]`` with agents
-  ``[B, 1]``: o^i, c^i = ``received_messages [B, 1, K, d]`` (unreceived slots zero) and
-  ``received_mask``, a^i, r^i, o^{i'}, c^{i'} (from the stored m_t).  That is
-  e_a^i of Algorithm 1 line 10.
-* **D2** (:meth:`SwarmReplayBuffer.sample_comm`): sender experiences need the whole
-  swarm at t and t+1 (all receivers of i, their received sets and a_{t+1}), so D2
-  returns swarm transitions ``[S]`` (sender layout, agents ``[S, n]``) plus
-  ``agents/sender_mask [S, n]`` marking the sampled senders; ``comm_batch_size`` counts
-  senders (B_2 = 64).  ``comm_sampling="pairs"`` (default) draws B_2 i.i.d. (transition,
-  sender) pairs, one swarm row each (S = B_2, one sender per row, like D1);
-  ``"swarms"`` draws S = ceil(B_2 / n) transitions and B_2 of their S n senders (n times
-  less compute per sender, but senders of one time step are correlated).  With
-  ``comm_require_next_action`` only transitions whose a_{t+1} is known are drawn.
+D1 and D2, in their TensorDict and plain-tensor forms, are :mod:`uavcomm.data.replay_sampling`;
+the checkpoint state (``state_dict``, ``sampler_state_dict``, ``rows``) is
+:mod:`uavcomm.data.replay_state`.
 
 D2's next action
 ----------------
@@ -65,23 +53,17 @@ calls must continue the same envs.  Transitions are written in chronological ord
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from tensordict.utils import NestedKey, unravel_key
 from torchrl.data import LazyTensorStorage, RoundRobinWriter, TensorDictReplayBuffer
 
 from uavcomm import keys as K
-from uavcomm.data.sampling import (
-    AgentTransitionSampler,
-    agent_rows,
-    check_int,
-    with_next_messages,
-)
-from uavcomm.objectives.batches import ActionBatch, CommBatch, Observation
+from uavcomm.data.replay_sampling import ReplaySampling
+from uavcomm.data.replay_state import ReplayState
+from uavcomm.data.sampling import AgentTransitionSampler, check_int
 
 __all__ = [
     "AGENT_INDEX",
@@ -122,7 +104,7 @@ COMM_SAMPLING = ("pairs", "swarms")
 
 
 # --------------------------------------------------------------------------- buffer
-class SwarmReplayBuffer:
+class SwarmReplayBuffer(ReplaySampling, ReplayState):
     """D1 and D2 of Algorithm 1 on one ``LazyTensorStorage`` of swarm transitions (two samplers).
 
     Args:
@@ -340,101 +322,7 @@ class SwarmReplayBuffer:
         self._last_written = None
         self.total_written = 0
 
-    # ------------------------------------------------------------------ state (checkpoints)
-    def sampler_state_dict(self) -> list[torch.Tensor]:
-        """The states of the D1 and D2 sampling generators, ``[action, comm]``."""
-        return [self._gen_action.get_state(), self._gen_comm.get_state()]
-
-    def load_sampler_state_dict(self, state: Sequence[torch.Tensor]) -> None:
-        """Restore :meth:`sampler_state_dict`."""
-        self._gen_action.set_state(state[0])
-        self._gen_comm.set_state(state[1])
-
-    def state_dict(self) -> dict[str, Any]:
-        """Everything but the stored rows and the samplers (on the CPU): the write count
-        ``written``, ``length`` (stored swarm transitions), the n-step links ``successor
-        [length]`` (they change after a transition is written), ``last_written`` and the held-back
-        step ``pending`` (a dict, batch ``pending_batch``)."""
-        succ = self._leaf(SUCCESSOR) if self.storage.initialized else None
-        length, pending = len(self.storage), self._pending
-        return {
-            "written": self.total_written,
-            "length": length,
-            "successor": None if succ is None else succ[:length].cpu().clone(),
-            "last_written": None if self._last_written is None else self._last_written.cpu().clone(),
-            "pending": None if pending is None else pending.clone().cpu().to_dict(),
-            "pending_batch": None if pending is None else list(pending.batch_size),
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict` after the rows are back (:meth:`write_rows`); a missing or
-        ``None`` ``successor`` / ``last_written`` / ``pending`` leaves that part as it is."""
-        dev = self.device
-        self.total_written = int(state["written"])
-        self._leaves = None
-        length = int(state.get("length", len(self.storage)))
-        if state.get("successor") is not None and length:
-            self._leaf(SUCCESSOR)[:length].copy_(state["successor"].to(dev))
-        if "last_written" in state:
-            last = state["last_written"]
-            self._last_written = None if last is None else last.to(dev)
-        if state.get("pending") is not None:
-            self._pending = TensorDict(state["pending"], batch_size=state["pending_batch"], device=dev)
-
-    def rows(self, start: int, stop: int) -> TensorDictBase:
-        """The stored swarm transitions of write positions ``[start, stop)`` (still in the ring)."""
-        return self.storage[torch.arange(start, stop, device=self.device) % self.max_transitions]
-
-    def set_write_position(self, position: int) -> None:
-        """The next write goes to storage slot ``position % max_transitions``."""
-        self.action_buffer._writer._cursor = position % self.max_transitions
-
-    def write_rows(self, rows: TensorDictBase, position: int) -> None:
-        """Write ``rows`` as the transitions of write positions ``position, position + 1, ...`` (the
-        slots ``position % max_transitions`` onwards, as the original writes; no links, no count)."""
-        self.set_write_position(position)
-        self.action_buffer.extend(rows)
-
-    # ------------------------------------------------------------------ sampling
-    def sample_action(self, batch_size: int | None = None) -> TensorDict:
-        """D1: ``batch_size`` i.i.d. (transition, agent) experiences as rows ``[B]`` (agents ``[B, 1]``).
-
-        Received layout; see :func:`agent_rows` for the keys.
-        """
-        b = self.batch_size if batch_size is None else check_int("batch_size", batch_size)
-        swarm, info = self.action_buffer.sample(b, return_info=True)
-        agent = torch.as_tensor(info["agent_index"], device=swarm.device)
-        return agent_rows(swarm, agent)
-
-    def sample_comm(self, batch_size: int | None = None) -> TensorDict:
-        """D2: swarm transitions ``[S]`` (agents ``[S, n]``, sender layout), ``batch_size`` senders marked.
-
-        Adds ``next/agents/messages`` (rebuilt from ``agents/message``) and
-        ``agents/sender_mask [S, n]``.  With ``comm_require_next_action`` only transitions
-        with a known a_{t+1} are drawn.
-        """
-        b = self.comm_batch_size if batch_size is None else check_int("batch_size", batch_size)
-        n = self.n_agents
-        if self.comm_sampling == "pairs":
-            swarm, info = self.comm_buffer.sample(b, return_info=True)
-            sender = torch.as_tensor(info["agent_index"], device=swarm.device)
-            mask = torch.zeros(b, n, dtype=torch.bool, device=swarm.device)
-            mask[torch.arange(b, device=swarm.device), sender] = True
-        else:
-            s = math.ceil(b / n)
-            # whole transitions: one draw per transition (not per agent slot), O(len) not O(n len)
-            index, _ = self._comm_sampler.draw(
-                len(self.storage), s, 1, self._gen_comm, self._valid(), self.device
-            )
-            swarm = self.storage[index]
-            order = torch.randperm(s * n, generator=self._gen_comm, device=self.device)[:b]
-            mask = torch.zeros(s * n, dtype=torch.bool, device=self.device)
-            mask[order] = True
-            mask = mask.view(s, n).to(swarm.device)
-        swarm.set(SENDER_MASK, mask)
-        return with_next_messages(swarm)
-
-    # ------------------------------------------------------------------ plain-tensor sampling
+    # ------------------------------------------------------------------ storage leaves
     def _leaf(self, key: NestedKey) -> torch.Tensor | None:
         """The storage's full-capacity leaf ``[capacity, ...]`` of ``key`` (a view; None if not stored)."""
         if self._leaves is None:
@@ -443,153 +331,6 @@ class SwarmReplayBuffer:
             data = self.storage._storage  # the allocated [max_transitions] TensorDict (no copy)
             self._leaves = {unravel_key(k): v for k, v in data.items(True, True)}
         return self._leaves.get(unravel_key(key))
-
-    def _rows(self, key: NestedKey, flat: torch.Tensor) -> torch.Tensor:
-        """Per-agent rows ``leaf.view(capacity * n, ...)[flat]`` of an agent-level leaf."""
-        leaf = self._leaf(key)
-        return leaf.reshape(leaf.shape[0] * leaf.shape[1], *leaf.shape[2:]).index_select(0, flat)
-
-    def _received(self, key: NestedKey, index: torch.Tensor, nb: torch.Tensor, mask: torch.Tensor):
-        """``leaf[index, nb]`` of a sender-layout leaf ``[capacity, n, d]``: ``[B, K, d]``, 0 unreceived."""
-        leaf = self._leaf(key)
-        if leaf is None:
-            return None
-        cap, n, d = leaf.shape
-        keep = mask.clone()
-        keep[..., 0] = True  # slot 0 (the UAV's own message, the GAT query) is always read
-        slots = keep.reshape(-1).nonzero().squeeze(-1)  # only these rows are gathered
-        flat = (index.unsqueeze(-1) * n + nb).reshape(-1).index_select(0, slots)
-        rec = leaf.new_zeros(nb.numel(), d).index_copy_(
-            0, slots, leaf.reshape(cap * n, d).index_select(0, flat)
-        )
-        rec = rec.view(*nb.shape, d)
-        rec[..., 0, :] *= mask[..., :1].to(rec.dtype)  # an unreceived slot 0 reads as zero, like the others
-        return rec
-
-    def _valid(self) -> torch.Tensor | None:
-        if self._comm_sampler.valid_key is None:
-            return None
-        return self._leaf(self._comm_sampler.valid_key)[: len(self.storage)].reshape(-1)
-
-    def sample_action_tensors(self, batch_size: int | None = None) -> ActionBatch:
-        r"""D1 as plain tensors: the experiences :meth:`sample_action` would draw from the same state.
-
-        Only the sampled agent's rows are gathered (one index computation per key, no
-        TensorDict); see :class:`~uavcomm.objectives.batches.ActionBatch`.
-
-        With ``n_step = N > 1`` each row follows its swarm's :data:`SUCCESSOR` links for up to
-        N transitions, stopping at an episode end (``next/done``) or at the newest stored
-        step, and carries the n-step return (beyond the paper, whose Eq. 17 is one-step)
-
-        .. math:: R = \textstyle\sum_{k<M} \gamma^k r_{t+k}, \qquad
-                  y = R + \gamma^M (1 - \mathrm{terminated}_{t+M})\, V^-(o_{t+M}, c_{t+M})
-
-        as ``reward = R``, ``discount = γ^M`` and the observation, received set and
-        terminated flag at t+M in the ``next_*`` fields (M <= N steps actually followed).
-        The replayed rewards come from older policies, uncorrected (as in Rainbow / R2D2).
-        """
-        b = self.batch_size if batch_size is None else check_int("batch_size", batch_size)
-        n = self.n_agents
-        length = len(self.storage)
-        index, agent = self._action_sampler.draw(length, b, n, self._gen_action, device=self.device)
-        flat = index * n + agent
-        reward = self._rows((K.NEXT, *K.REWARD), flat).reshape(b)
-        last, discount = index, None
-        if self.n_step > 1 and self._leaf(SUCCESSOR) is not None:
-            last, reward, discount = self._n_step_chain(index, agent, reward)
-        flat_last = last * n + agent
-
-        peers = self._leaf(K.PEERS) is not None
-
-        def obs(prefix: tuple, rows: torch.Tensor) -> Observation:
-            keys = _OBS + (_PEERS if peers else ())
-            return Observation(*(self._rows((*prefix, *key), rows) for key in keys))
-
-        nb, nb_next = self._rows(K.NEIGHBOURS, flat), self._rows((K.NEXT, *K.NEIGHBOURS), flat_last)
-        mask = self._rows(K.RECEIVED_MASK, flat)
-        mask_next = self._rows((K.NEXT, *K.RECEIVED_MASK), flat_last)
-        received = self._received(K.MESSAGES, index, nb, mask)
-        received_next = None
-        if received is not None:
-            received_next = self._received(K.MESSAGE, last, nb_next, mask_next)
-            if received_next is None:  # msg_dim = 0 envs may omit the action message
-                received_next = torch.zeros_like(received)
-        terminated = self._leaf((K.NEXT, K.TERMINATED)).index_select(0, last).reshape(b).bool()
-        return ActionBatch(
-            obs=obs((), flat),
-            received_messages=received,
-            received_mask=mask if received is not None else None,
-            action=self._rows(K.ACTION, flat),
-            reward=reward,
-            terminated=terminated,
-            next_obs=obs((K.NEXT,), flat_last),
-            next_received_messages=received_next,
-            next_received_mask=mask_next if received is not None else None,
-            discount=discount,
-        )
-
-    def _n_step_chain(
-        self, index: torch.Tensor, agent: torch.Tensor, reward: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(last [B], R [B], γ^M [B])`` along the SUCCESSOR links (see :meth:`sample_action_tensors`).
-
-        A loop over the N - 1 further steps (N is small), batched over the B rows.
-        """
-        succ = self._leaf(SUCCESSOR)
-        done = self._leaf((K.NEXT, K.DONE)).reshape(-1).bool()
-        n, g = self.n_agents, self.gamma
-        last = index
-        discount = torch.full_like(reward, g)
-        ended = done[last] | (succ[last] < 0)
-        for _ in range(self.n_step - 1):
-            nxt = torch.where(ended, last, succ[last].clamp_min(0))
-            r = self._rows((K.NEXT, *K.REWARD), nxt * n + agent).reshape(-1)
-            reward = reward + torch.where(ended, torch.zeros_like(r), discount * r)
-            discount = torch.where(ended, discount, discount * g)
-            last = nxt
-            ended = ended | done[last] | (succ[last] < 0)
-        return last, reward, discount
-
-    def sample_comm_tensors(self, batch_size: int | None = None) -> CommBatch:
-        """D2 as plain tensors: the swarms and senders :meth:`sample_comm` would draw from the same state."""
-        b = self.comm_batch_size if batch_size is None else check_int("batch_size", batch_size)
-        n, dev = self.n_agents, self.device
-        if self.comm_sampling == "pairs":
-            length = len(self.storage)
-            index, sender = self._comm_sampler.draw(length, b, n, self._gen_comm, self._valid(), dev)
-            mask = torch.zeros(b, n, dtype=torch.bool, device=dev)
-            mask[torch.arange(b, device=dev), sender] = True
-        else:
-            s = math.ceil(b / n)
-            index, _ = self._comm_sampler.draw(len(self.storage), s, 1, self._gen_comm, self._valid(), dev)
-            order = torch.randperm(s * n, generator=self._gen_comm, device=dev)[:b]
-            mask = torch.zeros(s * n, dtype=torch.bool, device=dev)
-            mask[order] = True
-            mask = mask.view(s, n)
-
-        def get(key: NestedKey) -> torch.Tensor:
-            return self._leaf(key).index_select(0, index)
-
-        peers = self._leaf(K.PEERS) is not None
-
-        def obs(prefix: tuple) -> Observation:
-            return Observation(*(get((*prefix, *key)) for key in _OBS + (_PEERS if peers else ())))
-
-        messages = get(K.MESSAGES)
-        sent = self._leaf(K.MESSAGE)
-        return CommBatch(
-            obs=obs(()),
-            messages=messages,
-            neighbours=get(K.NEIGHBOURS),
-            received_mask=get(K.RECEIVED_MASK),
-            next_obs=obs((K.NEXT,)),
-            next_messages=torch.zeros_like(messages) if sent is None else sent.index_select(0, index),
-            next_neighbours=get((K.NEXT, *K.NEIGHBOURS)),
-            next_received_mask=get((K.NEXT, *K.RECEIVED_MASK)),
-            next_action=get(NEXT_ACTION),
-            next_action_valid=get(NEXT_ACTION_VALID).reshape(-1).bool(),
-            sender_mask=mask,
-        )
 
     def __repr__(self) -> str:
         return (
