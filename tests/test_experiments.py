@@ -313,7 +313,7 @@ def test_cli_rejects_typos_at_start():
     from hydra import compose, initialize_config_dir
     from hydra.errors import ConfigCompositionException
 
-    import uavcomm.evaluate as ev
+    import uavcomm.eval_cli as ev
 
     with initialize_config_dir(config_dir=ev.CONF_DIR, version_base="1.3"):
         cfg = compose("eval", overrides=["experiment=comm_failure", "episodes=3"])

@@ -19,6 +19,7 @@ Examples::
     uavcomm-eval experiment=comm_failure policies=[att_message_s0,reference] comm_failure.kinds=[loss]
     uavcomm-eval experiment=curves curves.runs=[multirun/2026-12-13/20-00-00] curves.band=std
     uavcomm-eval experiment=trajectories policies=[reference,random] trajectories.scenario=t3_2km_20
+    uavcomm-eval experiment=message_probe policies=[att_message_s0,att_hidden_s2] episodes=32
 """
 
 from __future__ import annotations
@@ -35,7 +36,14 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 from uavcomm.conf import CONF_DIR, CONFIG_PATH  # noqa: F401  (CONF_DIR: for initialize_config_dir)
-from uavcomm.evaluation.experiments import EXPERIMENTS, FAILURE_KINDS, P_GRID, TABLE3_SCENARIOS, EvalSettings
+from uavcomm.evaluation.experiments import (
+    EXPERIMENTS,
+    FAILURE_KINDS,
+    P_GRID,
+    TABLE3_SCENARIOS,
+    EvalSettings,
+    ProbeSettings,
+)
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = [
@@ -99,13 +107,15 @@ class TrajectoriesConfig:
     max_frames: int = 100
     #: track length in the GIF frames, in steps (null = whole history).
     tail: int | None = 40
+    #: draw each received link with pi_a's weight on it (Eq. 13; uavcomm/evaluation/attention.py).
+    attention: bool = False
 
 
 @dataclass
 class EvalConfig:
     """One ``uavcomm-eval`` invocation."""
 
-    #: which experiment: scalability, comm_failure, curves or trajectories (set by ``experiment=``).
+    #: which experiment: scalability, comm_failure, curves, trajectories or message_probe (``experiment=``).
     experiment_name: str = "scalability"
     #: policy specs: random, reference, a policy file, a checkpoint, a run directory, a shipped name.
     policies: list[str] = field(default_factory=lambda: ["reference", "random"])
@@ -136,6 +146,7 @@ class EvalConfig:
     comm_failure: CommFailureConfig = field(default_factory=CommFailureConfig)
     curves: CurvesConfig = field(default_factory=CurvesConfig)
     trajectories: TrajectoriesConfig = field(default_factory=TrajectoriesConfig)
+    message_probe: ProbeSettings = field(default_factory=ProbeSettings)
 
     def validate(self) -> EvalConfig:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -169,6 +180,7 @@ class EvalConfig:
         t = self.trajectories
         if t.fps < 1 or t.max_frames < 1 or (t.tail is not None and t.tail < 1):
             raise ValueError("trajectories.fps, max_frames and tail must be >= 1")
+        self.message_probe.validate()
         return self
 
     def settings(self) -> EvalSettings:
@@ -208,7 +220,13 @@ def run_experiment(
     Returns:
         ``{"experiment", "out_dir", "files", "seconds"}``.
     """
-    from uavcomm.evaluation.experiments import run_comm_failure, run_curves, run_scalability, run_trajectories
+    from uavcomm.evaluation.experiments import (
+        run_comm_failure,
+        run_curves,
+        run_message_probe,
+        run_scalability,
+        run_trajectories,
+    )
 
     cfg.validate()
     out = Path(out_dir)
@@ -233,6 +251,10 @@ def run_experiment(
             base_dir=base_dir,
             noise_std=c.noise_std,
         )
+    elif name == "message_probe":
+        run_message_probe(
+            cfg.policies, out, settings=cfg.settings(), probe=cfg.message_probe, base_dir=base_dir
+        )
     elif name == "curves":
         run_curves(cfg.curves.runs, out, smooth=cfg.curves.smooth, band=cfg.curves.band, base_dir=base_dir)
     else:
@@ -251,6 +273,7 @@ def run_experiment(
             tail=t.tail,
             progress=cfg.progress,
             base_dir=base_dir,
+            attention=t.attention,
         )
     seconds = time.perf_counter() - t0
     atomic_write_text(out / "eval_config.yaml", OmegaConf.to_yaml(OmegaConf.create(asdict(cfg))))

@@ -36,6 +36,12 @@ def _learner(sub: argparse._SubParsersAction) -> None:
     add_arguments(sub.add_parser("learner", help="complete Algorithm 1 updates against their compute floor"))
 
 
+def _decision(sub: argparse._SubParsersAction) -> None:
+    from uavcomm.benchmark.decision import add_arguments
+
+    add_arguments(sub.add_parser("decision", help="one UAV's decision: batch-1 latency and swarm throughput"))
+
+
 def _check_positive(args: argparse.Namespace, names: list[str], parser: argparse.ArgumentParser) -> None:
     for name in names:
         v = getattr(args, name, None)
@@ -45,20 +51,23 @@ def _check_positive(args: argparse.Namespace, names: list[str], parser: argparse
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m uavcomm.benchmark", description=__doc__)
-    parser.add_argument("--threads", type=int, default=2, help="torch.set_num_threads (default 2)")
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch.set_num_threads (default 2; decision: 1)"
+    )
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
     sub = parser.add_subparsers(dest="what", required=True)
     _env(sub)
     _policy(sub)
     _learner(sub)
+    _decision(sub)
     # allow --device/--threads after the sub-command too
     for sp in sub.choices.values():
         sp.add_argument("--device", dest="device_sub", default=None)
         sp.add_argument("--threads", dest="threads_sub", type=int, default=None)
     args = parser.parse_args(argv)
     device = args.device_sub or args.device
-    threads = args.threads_sub or args.threads
+    threads = args.threads_sub or args.threads or (1 if args.what == "decision" else 2)
     _check_positive(
         args,
         [
@@ -74,6 +83,11 @@ def main(argv: list[str] | None = None) -> int:
             "comm_batch_size",
             "updates",
             "fill_steps",
+            "calls",
+            "swarm",
+            "swarm_calls",
+            "slots",
+            "target_slots",
         ],
         parser,
     )
@@ -81,6 +95,30 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--msg-dim must be >= 0, got {args.msg_dim}")
     if device.startswith("cuda") and not torch.cuda.is_available():
         parser.error(f"--device {device}: CUDA is not available on this machine")
+    if args.what == "decision":
+        from uavcomm.benchmark.decision import run_decision_benchmark
+
+        if device != "cpu":
+            parser.error(
+                f"--device {device}: the decision benchmark is a CPU benchmark (an onboard computer)"
+            )
+        if args.warmup < 0:
+            parser.error(f"--warmup must be >= 0, got {args.warmup}")
+        # one UAV's computer: one thread unless --threads says otherwise
+        result = run_decision_benchmark(
+            policy=args.policy,
+            runtime=args.runtime,
+            calls=args.calls,
+            swarm=args.swarm,
+            swarm_calls=args.swarm_calls,
+            warmup=args.warmup,
+            threads=threads,
+            seed=args.seed,
+            slots=args.slots,
+            target_slots=args.target_slots,
+        )
+        print(json.dumps(result))
+        return 0
     torch.set_num_threads(threads)
     if args.what == "env":
         from uavcomm.benchmark.env import run_env_benchmark

@@ -13,6 +13,7 @@ from uavcomm.evaluation.experiments import (  # noqa: F401
     __all__,
     comm_failure,
     curves,
+    message_probe,
     runner,
     scalability,
     settings,
@@ -20,5 +21,5 @@ from uavcomm.evaluation.experiments import (  # noqa: F401
     trajectories,
 )
 
-for _module in (comm_failure, curves, runner, scalability, settings, stats, trajectories):
+for _module in (comm_failure, curves, message_probe, runner, scalability, settings, stats, trajectories):
     sys.modules[f"{__name__}.{_module.__name__.rsplit('.', 1)[-1]}"] = _module
