@@ -16,9 +16,9 @@ from pathlib import Path
 
 import pytest
 
+from uavcomm.evaluation.experiments import EvalSettings, run_bandwidth
+from uavcomm.evaluation.experiments.bandwidth import expand_runs, t95
 from uavcomm.evaluation.policy_files import export_policy
-from uavcomm.experiments import EvalSettings, run_bandwidth
-from uavcomm.experiments.bandwidth import expand_runs, t95
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 SMALL = dict(hidden_sizes=[16], encoder_hidden_sizes=[8], code_dim=8, gat_dim=8, critic_hidden_sizes=[16])

@@ -11,11 +11,11 @@ import torch
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.envs.scenarios import load_scenario
-from uavcomm.evaluate import EvalConfig, run_experiment
+from uavcomm.eval_cli import EvalConfig, run_experiment
+from uavcomm.evaluation.experiments import EvalSettings, ProbeSettings, run_message_probe
+from uavcomm.evaluation.experiments.message_probe import QUANTITIES, record_messages, sender_state
 from uavcomm.evaluation.policy_loading import export_policy
 from uavcomm.evaluation.probes import ProbeTargets, fit_mlp, fit_ridge, r2_score, standardize
-from uavcomm.experiments import EvalSettings, ProbeSettings, run_message_probe
-from uavcomm.experiments.message_probe import QUANTITIES, record_messages, sender_state
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 
@@ -164,7 +164,7 @@ def test_preset_composes_and_rejects_typos():
     from hydra import compose, initialize_config_dir
     from hydra.errors import ConfigCompositionException
 
-    import uavcomm.evaluate as ev
+    import uavcomm.eval_cli as ev
 
     with initialize_config_dir(config_dir=ev.CONF_DIR, version_base="1.3"):
         ec = ev.to_eval_config(

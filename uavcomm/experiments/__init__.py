@@ -1,68 +1,38 @@
-"""The experiments of the paper's section 6, each a plain function (also driven by ``uavcomm-eval``).
+"""Old import path of :mod:`uavcomm.evaluation.experiments` (moved in issue 12), kept as a re-export.
 
-* :func:`run_scalability`   — Table 3 (6.4): policies × the eight Table 3 scenarios.
-* :func:`run_comm_failure`  — Figs. 7–8 (6.5): message loss / error at p = 0, 0.1, ..., 1.
-* :func:`run_curves`        — Fig. 5 (6.3): training curves over seeds, per algorithm.
-* :func:`run_trajectories`  — Fig. 6 (6.3): one rendered episode per policy (PNG + GIF).
-* :func:`run_message_probe` — issue 14: linear / MLP probes from the messages to the sender's state.
-* :func:`run_bandwidth`     — beyond the paper (issue 14): coverage against bits per UAV per step.
-* :func:`run_comm_delay`    — beyond the paper (issue 14): the metrics against the message delay k.
-
-All episode batches are vectorised (one env batch per scenario, or chunks
-bounded by :attr:`EvalSettings.max_agents_per_batch`) and seeded.
+``uavcomm.experiments.<module>`` is the same module object as
+``uavcomm.evaluation.experiments.<module>``; ``uavcomm.experiments.common`` re-exports the names
+that file held (now in ``runner``, ``settings`` and ``stats``).
 """
 
-from uavcomm.experiments.bandwidth import run_bandwidth
-from uavcomm.experiments.comm_delay import DELAY_GRID, run_comm_delay
-from uavcomm.experiments.comm_failure import FAILURE_KINDS, run_comm_failure
-from uavcomm.experiments.common import (
-    METRIC_LABELS,
-    METRIC_NAMES,
-    P_GRID,
-    TABLE3_SCENARIOS,
-    EvalSettings,
-    ScenarioRunner,
-    chunk_seed,
-    ci95,
-    load_policies,
-    plan_chunks,
-)
-from uavcomm.experiments.curves import run_curves
-from uavcomm.experiments.message_probe import ProbeSettings, run_message_probe
-from uavcomm.experiments.scalability import format_table, run_scalability
-from uavcomm.experiments.trajectories import run_trajectories
+import sys
 
-EXPERIMENTS = (
-    "scalability",
-    "comm_failure",
-    "curves",
-    "trajectories",
-    "message_probe",
-    "bandwidth",
-    "comm_delay",
+from uavcomm.evaluation.experiments import *  # noqa: F403
+from uavcomm.evaluation.experiments import (  # noqa: F401
+    EXPERIMENTS,
+    __all__,
+    bandwidth,
+    comm_delay,
+    comm_failure,
+    curves,
+    message_probe,
+    runner,
+    scalability,
+    settings,
+    stats,
+    trajectories,
 )
 
-__all__ = [
-    "DELAY_GRID",
-    "EXPERIMENTS",
-    "FAILURE_KINDS",
-    "METRIC_LABELS",
-    "METRIC_NAMES",
-    "P_GRID",
-    "TABLE3_SCENARIOS",
-    "EvalSettings",
-    "ProbeSettings",
-    "ScenarioRunner",
-    "chunk_seed",
-    "ci95",
-    "format_table",
-    "load_policies",
-    "plan_chunks",
-    "run_bandwidth",
-    "run_comm_delay",
-    "run_comm_failure",
-    "run_curves",
-    "run_message_probe",
-    "run_scalability",
-    "run_trajectories",
-]
+for _module in (
+    bandwidth,
+    comm_delay,
+    comm_failure,
+    curves,
+    message_probe,
+    runner,
+    scalability,
+    settings,
+    stats,
+    trajectories,
+):
+    sys.modules[f"{__name__}.{_module.__name__.rsplit('.', 1)[-1]}"] = _module

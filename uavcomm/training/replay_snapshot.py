@@ -186,6 +186,4 @@ class ReplaySnapshots:
         pending = Path(run_dir) / REPLAY_DIR / "pending.pt"
         if pending.is_file():
             p = torch.load(pending, map_location=self.device, weights_only=True)
-            self.replay.load_state_dict(
-                {"written": written, "pending": p, "pending_batch": [self.num_envs]}
-            )
+            self.replay.load_state_dict({"written": written, "pending": p, "pending_batch": [self.num_envs]})

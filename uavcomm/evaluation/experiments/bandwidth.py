@@ -35,18 +35,15 @@ from typing import Any
 
 import torch
 
-from uavcomm.evaluation.policy_loading import LoadedPolicy
-from uavcomm.experiments.common import (
-    METRIC_NAMES,
+from uavcomm.evaluation.experiments.runner import ScenarioRunner, worker_pool
+from uavcomm.evaluation.experiments.settings import (
     EvalSettings,
-    ScenarioRunner,
-    ci95,
     load_policies,
     make_progress,
     scenario_config,
-    worker_pool,
-    write_csv,
 )
+from uavcomm.evaluation.experiments.stats import METRIC_NAMES, ci95, write_csv
+from uavcomm.evaluation.policy_loading import LoadedPolicy
 from uavcomm.modules.quantize import FLOAT_BITS
 from uavcomm.training.checkpoint import CHECKPOINT_FILE
 from uavcomm.utils.files import atomic_savefig, atomic_write_text

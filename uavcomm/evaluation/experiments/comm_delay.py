@@ -1,6 +1,6 @@
 """Message delay sweep (issue 14, part 3; beyond the paper's section 6.5): the metrics against k.
 
-The companion of :mod:`uavcomm.experiments.comm_failure` for the third channel failure,
+The companion of :mod:`uavcomm.evaluation.experiments.comm_failure` for the third channel failure,
 ``env.msg_delay`` k (:class:`~uavcomm.envs.channel.DelayLine`: c_t^i holds the neighbours'
 m_{t-1-k}, zeros for the first k + 1 steps of an episode).  The delay changes the env's state
 layout, so every k gets its own env batch (:class:`ScenarioRunner`); the seeds are the same at
@@ -25,19 +25,15 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from uavcomm.evaluation.policy_loading import LoadedPolicy
-from uavcomm.experiments.common import (
-    METRIC_LABELS,
-    METRIC_NAMES,
+from uavcomm.evaluation.experiments.runner import ScenarioRunner, worker_pool
+from uavcomm.evaluation.experiments.settings import (
     EvalSettings,
-    ScenarioRunner,
-    ci95,
     load_policies,
     make_progress,
     scenario_config,
-    worker_pool,
-    write_csv,
 )
+from uavcomm.evaluation.experiments.stats import METRIC_LABELS, METRIC_NAMES, ci95, write_csv
+from uavcomm.evaluation.policy_loading import LoadedPolicy
 from uavcomm.utils.files import atomic_savefig, atomic_write_text
 
 __all__ = ["CommDelayConfig", "DELAY_GRID", "FIELDS", "plot_comm_delay", "run_comm_delay"]

@@ -38,9 +38,12 @@ from torch import Tensor
 from uavcomm import keys as K
 from uavcomm.diagnostics import message_stats
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.evaluation.episodes import run_steps
+from uavcomm.evaluation.experiments.runner import chunk_seed, plan_chunks
+from uavcomm.evaluation.experiments.settings import EvalSettings, load_policies
+from uavcomm.evaluation.experiments.stats import write_csv
 from uavcomm.evaluation.policy_loading import LoadedPolicy
 from uavcomm.evaluation.probes import ProbeTargets, fit_mlp, fit_ridge, r2_score, standardize
-from uavcomm.experiments.common import EvalSettings, chunk_seed, load_policies, plan_chunks, write_csv
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["QUANTITIES", "ProbeSettings", "format_probe_tables", "record_messages", "run_message_probe"]
@@ -140,7 +143,7 @@ def record_messages(
 
     Returns ``(messages [N, d], state name -> (y [N, c], valid [N] | None), episode [N] int64)``
     with ``N = episodes · max_steps · n`` rows ordered by episode.  Chunked and seeded like the
-    other experiments (:func:`~uavcomm.experiments.common.plan_chunks`, :func:`chunk_seed`).
+    other experiments (:func:`~uavcomm.evaluation.experiments.runner.plan_chunks`, :func:`chunk_seed`).
     """
     if policy.kind != "network" or policy.env is None or policy.env.msg_dim < 1 or policy.algorithm is None:
         raise ValueError(f"message_probe needs a trained policy that sends messages, got {policy.name!r}")
@@ -159,18 +162,17 @@ def record_messages(
         devices = [] if torch.device(settings.device).type == "cpu" else [torch.device(settings.device)]
         with torch.random.fork_rng(devices=devices), set_interaction_type(mode):
             torch.manual_seed(seed)
-            td = env.reset()
             steps_m, steps_s = [], []
-            for _ in range(settings.max_steps):
-                td = act(td)
-                steps_m.append(td.get(K.MESSAGE).detach().cpu())
-                steps_s.append(
-                    {
-                        k: (y.cpu(), None if v is None else v.cpu())
-                        for k, (y, v) in sender_state(td, env.cfg).items()
-                    }
-                )
-                td = env.step_and_maybe_reset(td)[1]
+
+            def record(
+                step: TensorDictBase, steps_m: list = steps_m, steps_s: list = steps_s, cfg=env.cfg
+            ) -> None:
+                # the root of the step: the state at t and the message m_t sent from it
+                steps_m.append(step.get(K.MESSAGE).detach().cpu())
+                state = sender_state(step, cfg)
+                steps_s.append({k: (y.cpu(), None if v is None else v.cpu()) for k, (y, v) in state.items()})
+
+            run_steps(env, act, settings.max_steps, on_step=record)  # from env.reset()
         msgs.append(torch.stack(steps_m, 1).flatten(0, 2))  # [size, T, n, d] -> rows by episode
         for k in QUANTITIES:
             states[k].append(torch.stack([s[k][0] for s in steps_s], 1).flatten(0, 2))
