@@ -33,7 +33,6 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.envs import Compose, EnvBase, StepCounter, TransformedEnv, VmasEnv
 
 from uavcomm.kit import VIEW_KEYS, EntityView, MessageRelay, NeighbourGraph, module_dims
-from uavcomm.kit import use_module_keys as use_keys
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss
 
@@ -58,8 +57,8 @@ def make_env(num_envs: int = 32, n_agents: int = 4, max_steps: int = 50, msg_dim
 def train(env: EnvBase, updates: int = 300, per_batch: int = 10, steps: int = 25, msg_dim: int = 16):
     cfg = AlgorithmConfig.preset("att_message", msg_dim=msg_dim, hidden_sizes=[64, 64], code_dim=64)
     mods = build_algorithm(cfg, action_spec=env.full_action_spec, keys=VIEW_KEYS, **module_dims(env))
-    q_loss = use_keys(ActionValueLoss.from_modules(mods, **LOSS), mods.keys)  # Eq. 17-20: pi_a and Q
-    c_loss = use_keys(CommunicationLoss.from_modules(mods, next_action="rollout"), mods.keys)  # Eq. 21-22
+    q_loss = ActionValueLoss(mods.actor, mods.qvalue, **LOSS)  # Eq. 17-20: pi_a and Q, keys from the modules
+    c_loss = CommunicationLoss(mods.communicator, mods.actor, mods.qvalue, next_action="rollout")  # Eq. 21-22
     optim, target_update = torch.optim.Adam(mods.parameters(), lr=1e-3), q_loss.make_target_updater()
     frames, batches, log = env.batch_size.numel() * steps, updates // per_batch, []  # [num_envs, steps]
     collector = Collector(env, mods.policy, frames_per_batch=frames, total_frames=frames * batches, **QUIET)

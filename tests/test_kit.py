@@ -35,7 +35,6 @@ from uavcomm.kit import (
     NeighbourGraph,
     module_dims,
     neighbour_graph,
-    use_module_keys,
 )
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss
@@ -339,13 +338,17 @@ def test_rollout_mode_equals_stored_on_the_shifted_actions():
 
 
 # --------------------------------------------------------------------------- keys and the end-to-end path
-def test_use_module_keys_points_the_losses_at_the_modules_keys():
+def test_the_losses_read_the_modules_keys():
     mods = build_algorithm(AlgorithmConfig.preset("att_message", **SMALL), keys=VIEW_KEYS)
-    q = use_module_keys(ActionValueLoss.from_modules(mods), mods.keys)
-    c = use_module_keys(CommunicationLoss.from_modules(mods, next_action="rollout"), mods.keys)
+    q = ActionValueLoss(mods.actor, mods.qvalue)
+    c = CommunicationLoss(mods.communicator, mods.actor, mods.qvalue, next_action="rollout")
     for loss in (q, c):
-        assert loss.tensor_keys.boundary == VIEW_OWN and loss.tensor_keys.targets == VIEW_ENTITIES
-        assert loss.tensor_keys.messages == K.MESSAGES
+        assert VIEW_OWN in loss.in_keys and VIEW_ENTITIES in loss.in_keys and K.MESSAGES in loss.in_keys
+        assert K.OBS_BOUNDARY not in loss.in_keys and ("next", *VIEW_OWN) in loss.in_keys
+    with pytest.raises(TypeError, match="must be a TensorDictModule"):
+        ActionValueLoss(mods.action_net, mods.qvalue)  # a raw network: wrap it (make_actor)
+    with pytest.raises(ValueError, match="sample the action"):
+        ActionValueLoss(mods.actor.module[0], mods.qvalue)  # logits only, no action
 
 
 def test_foreign_env_example_runs():

@@ -12,7 +12,15 @@ from torch import nn
 from uavcomm import keys as K
 from uavcomm.data import NEXT_ACTION_VALID, SENDER_MASK, SwarmReplayBuffer, with_next_messages
 from uavcomm.envs import MultiTargetTrackingEnv
-from uavcomm.modules import ALGORITHMS, AlgorithmConfig, build_algorithm, env_overrides, gather_senders
+from uavcomm.modules import (
+    ALGORITHMS,
+    AlgorithmConfig,
+    build_algorithm,
+    env_overrides,
+    gather_senders,
+    make_actor,
+    make_qvalue,
+)
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, IntervalSoftUpdate
 
 SMALL = dict(
@@ -26,6 +34,7 @@ class StubActor(nn.Module):
     """pi_a logits = scale * boundary[..., 3:6] (N_a = 3); reads no messages."""
 
     uses_messages = False
+    publish_hidden = False
 
     def __init__(self) -> None:
         super().__init__()
@@ -75,8 +84,13 @@ def stub_batch(next_logits: list[float], terminated=(False, True), truncated=(Fa
     )
 
 
+def stubs():
+    """The stub networks as the TensorDictModules the losses take (``make_actor`` / ``make_qvalue``)."""
+    return make_actor(StubActor()), make_qvalue(StubQ())
+
+
 def stub_loss(**kw) -> ActionValueLoss:
-    loss = ActionValueLoss(StubActor(), StubQ(), gamma=GAMMA, **kw)
+    loss = ActionValueLoss(*stubs(), gamma=GAMMA, **kw)
     loss.updater = loss.make_target_updater()  # (its init copies phi_Q into phi_Q^-)
     loss.qvalue_network_params["w"].data.fill_(2.0)  # phi_Q = 2, the target phi_Q^- stays 1
     return loss
@@ -190,7 +204,7 @@ def test_sampled_target_same_seed_same_numbers():
 
 # --------------------------------------------------------------------------- target network
 def test_target_update_exactly_every_interval_with_the_rate():
-    loss = ActionValueLoss(StubActor(), StubQ(), target_update_rate=0.25, target_update_interval=3)
+    loss = ActionValueLoss(*stubs(), target_update_rate=0.25, target_update_interval=3)
     upd = loss.make_target_updater()
     assert isinstance(upd, IntervalSoftUpdate) and (upd.rate, upd.interval) == (0.25, 3)
     src, tgt = loss.qvalue_network_params["w"], loss.target_qvalue_network_params["w"]
@@ -235,11 +249,11 @@ def test_target_update_exactly_every_interval_with_the_rate():
 )
 def test_action_loss_bad_arguments(kw, match):
     with pytest.raises(ValueError, match=match):
-        ActionValueLoss(StubActor(), StubQ(), **kw)
+        ActionValueLoss(*stubs(), **kw)
 
 
 def test_updater_bad_arguments():
-    loss = ActionValueLoss(StubActor(), StubQ())
+    loss = ActionValueLoss(*stubs())
     with pytest.raises(ValueError, match="target_update_interval"):
         IntervalSoftUpdate(loss, rate=0.1, interval=0)
     with pytest.raises(ValueError, match=r"lr\^-"):
@@ -429,7 +443,7 @@ def test_communication_loss_needs_a_communicator(name):
     with pytest.raises(ValueError, match="only att_message"):
         CommunicationLoss.from_modules(mods)
     with pytest.raises(ValueError, match="pi_c"):
-        CommunicationLoss(None, mods.action_net, mods.q_net)
+        CommunicationLoss(None, mods.actor, mods.qvalue)
 
 
 def test_action_loss_same_on_swarm_and_per_agent_rows():

@@ -52,13 +52,15 @@ Added by the replay (:mod:`uavcomm.data.replay`) and read by the losses: ``AGENT
 ``[B, 1]``, ``SENDER_MASK`` ``[S, n]``, ``NEXT_ACTION`` ``[.., n]``, ``NEXT_ACTION_VALID``
 ``[.., 1]``, ``SUCCESSOR`` ``[..]``.
 
-:class:`NetworkKeys` groups the keys a uavcomm network reads (and the action it takes): the
-modules' :class:`~uavcomm.modules.ModuleKeys` and the losses' ``_AcceptedKeys`` extend it.
+:class:`NetworkKeys` is the one record of the keys the modules read and write (the builder's
+``keys=`` argument; ``uavcomm.modules.ModuleKeys`` is its old name).  The losses take the
+TensorDictModules and read these keys off their ``in_keys`` / ``out_keys``, as TorchRL's losses do.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+from typing import Any
 
 from tensordict.utils import NestedKey
 
@@ -131,11 +133,11 @@ SUCCESSOR = "successor"
 
 @dataclass
 class NetworkKeys:
-    """The keys a uavcomm network reads, and the action it takes (defaults: the constants above).
+    """Every tensordict key the uavcomm modules read or write (defaults: the constants above).
 
-    Extended by :class:`uavcomm.modules.ModuleKeys` (what the modules also write) and by the
-    losses' ``_AcceptedKeys`` (what only the losses read: reward, terminated, the replay's
-    marks), so a loss built ``from_modules`` reads the keys its modules were built with.
+    :func:`uavcomm.modules.build_algorithm` (``keys=``) builds its TensorDictModules with these
+    keys, so the same networks run on another environment by passing other keys; the losses read
+    them back from the modules' ``in_keys`` / ``out_keys``.
     """
 
     boundary: NestedKey = OBS_BOUNDARY
@@ -148,7 +150,29 @@ class NetworkKeys:
     received_mask: NestedKey = RECEIVED_MASK
     received_messages: NestedKey = RECEIVED_MESSAGES
     action: NestedKey = ACTION
+    # written by the modules
+    message: NestedKey = MESSAGE
+    logits: NestedKey = LOGITS
+    log_prob: NestedKey = ACTION_LOG_PROB
+    action_value: NestedKey = ACTION_VALUE
+    chosen_action_value: NestedKey = CHOSEN_ACTION_VALUE
 
-    def network_keys(self) -> dict[str, NestedKey]:
-        """The :class:`NetworkKeys` fields of ``self`` (for ``loss.set_keys(**...)``)."""
-        return {f.name: getattr(self, f.name) for f in fields(NetworkKeys)}
+    def observation_keys(self) -> list[NestedKey]:
+        """``[boundary, targets, targets_mask]``."""
+        return [self.boundary, self.targets, self.targets_mask]
+
+    def message_keys(self, layout: str) -> list[NestedKey]:
+        """Sender layout: ``[messages, received_mask, neighbours]``.
+
+        Received layout: ``[received_messages, received_mask]``.
+        """
+        if layout == "sender":
+            return [self.messages, self.received_mask, self.neighbours]
+        if layout == "received":
+            return [self.received_messages, self.received_mask]
+        raise ValueError(f"layout must be 'sender' or 'received', got {layout!r}")
+
+    def input_keys(self, net: Any, layout: str) -> list[NestedKey]:
+        """The in_keys of ``net``: observation, plus messages when it has an aggregator
+        (``net.uses_messages``)."""
+        return self.observation_keys() + (self.message_keys(layout) if net.uses_messages else [])

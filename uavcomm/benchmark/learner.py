@@ -116,12 +116,12 @@ def _bound_pass(learner) -> Callable[[], None] | None:
         d2 = replay.sample_comm_tensors()
         k = learner.comm_loss
         with torch.no_grad():  # the weighted rows of this batch, prepared once
-            from uavcomm.objectives.communication import _no_grad_params, slot_inputs
+            from uavcomm.objectives.comm_terms import no_grad_params, slot_inputs
 
             x = slot_inputs(d2)
             m_probe = m.comm_net(*d2.obs.as_args(), d2.messages, d2.received_mask, d2.neighbours)
-            rows = k._rows(x, m_probe, _no_grad_params).rows
-        comm = (d2, rows, _no_grad_params)
+            rows = k._rows(x, m_probe, no_grad_params).rows
+        comm = (d2, rows, no_grad_params)
 
     def run() -> None:
         out = first(actor(*root)).sum() + first(critic(*root)).sum()

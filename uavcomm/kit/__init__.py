@@ -1,7 +1,7 @@
 """The composability kit: Att-Message (paper Eq. 12-22) on any TorchRL multi-agent env.
 
 Three transforms turn a TorchRL env (e.g. ``torchrl.envs.VmasEnv``) into the layout the
-uavcomm modules and losses read; :func:`use_module_keys` points a loss at the modules' keys.
+uavcomm modules read; the losses read their keys off the modules (as TorchRL's losses do).
 
 * :class:`NeighbourGraph` -- ``neighbours``, ``neighbours_mask`` (and ``received_mask``, with
   message loss) from any agent-position entry, the env's own O(n*K) grid search (section 4.2, 6.5);
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from uavcomm.keys import NetworkKeys
 from uavcomm.kit.graph import SEARCHES, NeighbourGraph, neighbour_graph
 from uavcomm.kit.transforms import (
     VIEW_ENTITIES,
@@ -29,8 +30,6 @@ from uavcomm.kit.transforms import (
     EntityView,
     MessageRelay,
 )
-from uavcomm.modules.builder import ModuleKeys
-from uavcomm.objectives.utils import use_module_keys
 
 __all__ = [
     "EntityView",
@@ -43,11 +42,10 @@ __all__ = [
     "VIEW_OWN",
     "module_dims",
     "neighbour_graph",
-    "use_module_keys",
 ]
 
 
-def module_dims(env: Any, keys: ModuleKeys = VIEW_KEYS) -> dict[str, int]:
+def module_dims(env: Any, keys: NetworkKeys = VIEW_KEYS) -> dict[str, int]:
     """``{"boundary_dim": F_own, "target_dim": f}`` for :func:`~uavcomm.modules.build_algorithm`, read from
     ``env.observation_spec`` at ``keys.boundary [*B, n, F_own]`` and ``keys.targets [*B, n, K_T, f]``."""
     spec = env.observation_spec

@@ -8,7 +8,7 @@ r"""Transforms that make a TorchRL multi-agent env speak the uavcomm layout: mes
   ``[*B, n, F]``) into the own features (o_B's role) ``[*B, n, F_own]`` and a set of entities
   (o_T's role) ``[*B, n, K_T, f]`` + mask ``[*B, n, K_T]``, the inputs of the permutation-
   invariant encoder (section 5.1).  :data:`VIEW_KEYS` is the matching
-  :class:`~uavcomm.modules.ModuleKeys`.
+  :class:`~uavcomm.keys.NetworkKeys`.
 """
 
 from __future__ import annotations
@@ -23,16 +23,16 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from uavcomm import keys as K
-from uavcomm.modules.builder import ModuleKeys
+from uavcomm.keys import NetworkKeys
 
 __all__ = ["EntityView", "MessageRelay", "VIEW_KEYS", "VIEW_OWN", "VIEW_ENTITIES", "VIEW_ENTITIES_MASK"]
 
 VIEW_OWN = (K.AGENTS, "view", "own")
 VIEW_ENTITIES = (K.AGENTS, "view", "entities")
 VIEW_ENTITIES_MASK = (K.AGENTS, "view", "entities_mask")
-#: :class:`~uavcomm.modules.ModuleKeys` reading :class:`EntityView`'s defaults (graph and message keys:
+#: :class:`~uavcomm.keys.NetworkKeys` reading :class:`EntityView`'s defaults (graph and message keys:
 #: :mod:`uavcomm.keys`, as written by :class:`~uavcomm.kit.NeighbourGraph` and :class:`MessageRelay`).
-VIEW_KEYS = ModuleKeys(boundary=VIEW_OWN, targets=VIEW_ENTITIES, targets_mask=VIEW_ENTITIES_MASK)
+VIEW_KEYS = NetworkKeys(boundary=VIEW_OWN, targets=VIEW_ENTITIES, targets_mask=VIEW_ENTITIES_MASK)
 
 
 def _group_shape(spec: Composite, key: NestedKey, who: str) -> torch.Size:

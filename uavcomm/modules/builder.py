@@ -1,7 +1,7 @@
 """TensorDict wrappers of the networks, and :func:`build_algorithm`, which assembles one algorithm.
 
-Every wrapper takes its keys from a :class:`ModuleKeys` (defaults: :mod:`uavcomm.keys`
-plus the module-only keys below), so the same networks run on another
+Every wrapper takes its keys from a :class:`~uavcomm.keys.NetworkKeys` (defaults: the constants
+of :mod:`uavcomm.keys`), so the same networks run on another
 environment by passing other keys.  Nothing here imports :mod:`uavcomm.envs`.
 
 Keys written by the modules (not emitted by the environment):
@@ -28,10 +28,11 @@ from torchrl.data import Categorical, Composite, OneHot
 from torchrl.modules import ProbabilisticActor
 
 from uavcomm import keys as K
+from uavcomm.keys import NetworkKeys
 from uavcomm.modules.config import AlgorithmConfig
 from uavcomm.modules.encoders import critic_view, make_encoder
 from uavcomm.modules.gat import GATAggregator, MeanAggregator
-from uavcomm.modules.networks import ActionNet, AgentNet, CommNet, QNet
+from uavcomm.modules.networks import ActionNet, CommNet, QNet
 
 __all__ = [
     "ACTION_LOGITS",
@@ -56,41 +57,15 @@ ACTION_VALUE = K.ACTION_VALUE
 CHOSEN_ACTION_VALUE = K.CHOSEN_ACTION_VALUE
 
 
-@dataclass
-class ModuleKeys(K.NetworkKeys):
-    """Every tensordict key the modules read (:class:`uavcomm.keys.NetworkKeys`) or write."""
-
-    message: NestedKey = K.MESSAGE
-    logits: NestedKey = K.LOGITS
-    log_prob: NestedKey = K.ACTION_LOG_PROB
-    action_value: NestedKey = K.ACTION_VALUE
-    chosen_action_value: NestedKey = K.CHOSEN_ACTION_VALUE
-
-    def observation_keys(self) -> list[NestedKey]:
-        """``[boundary, targets, targets_mask]``."""
-        return [self.boundary, self.targets, self.targets_mask]
-
-    def message_keys(self, layout: str) -> list[NestedKey]:
-        """Sender layout: ``[messages, received_mask, neighbours]``.
-
-        Received layout: ``[received_messages, received_mask]``.
-        """
-        if layout == "sender":
-            return [self.messages, self.received_mask, self.neighbours]
-        if layout == "received":
-            return [self.received_messages, self.received_mask]
-        raise ValueError(f"layout must be 'sender' or 'received', got {layout!r}")
-
-    def input_keys(self, net: AgentNet, layout: str) -> list[NestedKey]:
-        """The in_keys of ``net``: observation, plus messages when it has an aggregator."""
-        return self.observation_keys() + (self.message_keys(layout) if net.uses_messages else [])
+#: the old name of :class:`uavcomm.keys.NetworkKeys` (the one record of the modules' keys).
+ModuleKeys = NetworkKeys
 
 
 def make_actor(
     net: ActionNet,
     *,
     layout: str = "sender",
-    keys: ModuleKeys | None = None,
+    keys: NetworkKeys | None = None,
     default_interaction: str = "random",
     spec: Any = None,
 ) -> ProbabilisticActor:
@@ -102,7 +77,7 @@ def make_actor(
     Under ``set_interaction_type(InteractionType.DETERMINISTIC)`` the action is
     the argmax of the logits (Categorical's mode).
     """
-    keys = keys or ModuleKeys()
+    keys = keys or NetworkKeys()
     out_keys = [keys.logits] + ([keys.message] if net.publish_hidden else [])
     module = TensorDictModule(net, in_keys=keys.input_keys(net, layout), out_keys=out_keys)
     return ProbabilisticActor(
@@ -118,10 +93,10 @@ def make_actor(
 
 
 def make_communicator(
-    net: CommNet, *, layout: str = "sender", keys: ModuleKeys | None = None
+    net: CommNet, *, layout: str = "sender", keys: NetworkKeys | None = None
 ) -> TensorDictModule:
     """pi_c (Eq. 15) as a ``TensorDictModule`` writing ``keys.message`` ``[*B, n, d]``."""
-    keys = keys or ModuleKeys()
+    keys = keys or NetworkKeys()
     return TensorDictModule(net, in_keys=keys.input_keys(net, layout), out_keys=[keys.message])
 
 
@@ -140,13 +115,13 @@ class PeersView(nn.Module):
         return self.net(*critic_view(boundary, targets, targets_mask, peers, peers_mask), *messages)
 
 
-def make_qvalue(net: QNet, *, layout: str = "sender", keys: ModuleKeys | None = None) -> TensorDictModule:
+def make_qvalue(net: QNet, *, layout: str = "sender", keys: NetworkKeys | None = None) -> TensorDictModule:
     """Q(o, c, .) as a ``TensorDictModule`` writing ``keys.action_value`` ``[*B, n, N_a]``.
 
     Needs no action; see :func:`make_chosen_qvalue` for Q(o, c, a).  A centralised critic
     (``net.reads_peers``) also reads ``keys.peers`` / ``keys.peers_mask`` (through :class:`PeersView`).
     """
-    keys = keys or ModuleKeys()
+    keys = keys or NetworkKeys()
     if getattr(net, "reads_peers", False):
         obs = keys.observation_keys() + [keys.peers, keys.peers_mask]
         msg = keys.message_keys(layout) if net.uses_messages else []
@@ -161,9 +136,9 @@ class ChosenActionValue(nn.Module):
         return QNet.chosen(action_value, action)
 
 
-def make_chosen_qvalue(qvalue: TensorDictModule, *, keys: ModuleKeys | None = None) -> TensorDictSequential:
+def make_chosen_qvalue(qvalue: TensorDictModule, *, keys: NetworkKeys | None = None) -> TensorDictSequential:
     """``qvalue`` followed by the gather of the taken action: also writes ``keys.chosen_action_value``."""
-    keys = keys or ModuleKeys()
+    keys = keys or NetworkKeys()
     gather = TensorDictModule(
         ChosenActionValue(), in_keys=[keys.action_value, keys.action], out_keys=[keys.chosen_action_value]
     )
@@ -188,7 +163,7 @@ class AlgorithmModules:
     """
 
     config: AlgorithmConfig
-    keys: ModuleKeys
+    keys: NetworkKeys
     msg_dim: int
     actor: ProbabilisticActor
     communicator: TensorDictModule | None
@@ -267,7 +242,7 @@ def build_algorithm(
     target_dim: int = 4,
     max_obs_targets: int | None = None,
     device: torch.device | str | None = None,
-    keys: ModuleKeys | None = None,
+    keys: NetworkKeys | None = None,
     seed: int | None = None,
     action_spec: Any = None,
 ) -> AlgorithmModules:
@@ -292,7 +267,7 @@ def build_algorithm(
     :func:`uavcomm.modules.config.env_msg_dim`).
     """
     cfg = AlgorithmConfig.from_any(alg_cfg)
-    keys = keys or ModuleKeys()
+    keys = keys or NetworkKeys()
     if action_spec is not None:
         spec_n, action_spec = action_spec_n(action_spec, keys.action)
         if n_actions is not None and n_actions != spec_n:

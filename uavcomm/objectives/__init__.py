@@ -6,12 +6,17 @@
   positive-signalling loss for pi_c (beyond the paper, ``comm_aux_coeff``).
 * :class:`IntervalSoftUpdate` (:mod:`uavcomm.objectives.utils`)          phi^- <- lr^- phi + (1 - lr^-) phi^-
   every ``interval`` gradient steps (Algorithm 1 line 15).
+
+The losses take the TensorDictModules of :func:`uavcomm.modules.build_algorithm` and read their
+keys (:mod:`uavcomm.objectives.networks`); their plain-tensor maths is in
+:mod:`uavcomm.objectives.action_terms` and :mod:`uavcomm.objectives.comm_terms`.
 """
 
 from uavcomm.objectives.action import DEFAULT_TARGET_UPDATE_RATE, ActionValueLoss
 from uavcomm.objectives.communication import NEXT_ACTIONS, CommunicationLoss
 from uavcomm.objectives.message_aux import MessageReconstructionLoss
-from uavcomm.objectives.utils import IntervalSoftUpdate, run_network
+from uavcomm.objectives.networks import run_network
+from uavcomm.objectives.utils import IntervalSoftUpdate
 
 __all__ = [
     "ActionValueLoss",

@@ -1,39 +1,10 @@
-r"""Action-value and action-policy loss of section 5.2.1 (Eq. 17-20, Algorithm 1 lines 13-17).
+"""Action-value and action-policy loss of section 5.2.1 (Eq. 17-20, Algorithm 1 lines 13-17).
 
-For every agent experience :math:`e_a^i = (o^i, c^i, a^i, r^i, o^{i'}, c^{i'})`:
-
-.. math::
-
-    y^i &= r^i + \gamma\,(1 - \mathrm{term})\,Q(o^{i'}, c^{i'}, a^{i'}; \phi_Q^-),
-        \qquad a^{i'} \sim \pi_a(\cdot \mid o^{i'}, c^{i'}; \theta_a)          && \text{(Eq. 17)} \\
-    \mathcal{L}_Q(\phi_Q) &= \tfrac{1}{2 B_1} \textstyle\sum_k (y^k - Q(o^k, c^k, a^k; \phi_Q))^2
-        && \text{(Eq. 17, Alg. 1 l. 14)} \\
-    \delta^i &= y^i - Q(o^i, c^i, a^i; \phi_Q), \quad
-        \nabla_{\phi_Q} \mathcal{L}_Q = -\delta\, \nabla_{\phi_Q} Q           && \text{(Eq. 18)} \\
-    \nabla_{\theta_a} J_a &\approx \tfrac{1}{B_1} \textstyle\sum_k
-        \nabla_{\theta_a} \log \pi_a(a^k \mid o^k, c^k; \theta_a)\, \delta^k
-        && \text{(Eq. 19-20, Alg. 1 l. 17)}
-
-so ``loss_actor = -mean(stop_grad(delta) * log pi_a(a | o, c))`` (Eq. 20) and
-``loss_qvalue = mean(0.5 * delta**2)``.
-
-Switches beyond the paper (defaults keep it exact):
-
-* ``actor_objective="expected"``: ``loss_actor = -mean(sum_a pi_a(a|o,c) stop_grad(Q(o,c,a)))``,
-  the all-actions policy gradient.  Eq. 20 applied to *replayed* actions keeps pushing the
-  log-probability of old actions with negative delta towards -inf (seen here: the policy
-  collapses after a few thousand updates); the expectation uses the critic for every action
-  and does not depend on which action the old policy took.
-* ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``.
-
-The target is built without gradient from the target critic :math:`\phi_Q^-` and the
-*current* policy :math:`\theta_a`.
-
-The received messages c, c' are inputs read from the data (also for Local-CommNet /
-Att-Hidden, whose messages are pi_a's hidden layers, paper 6.1); no gradient flows into
-them, so the communication policy is frozen here (section 5.2: "when one network is
-updated, the other one is frozen").
+:class:`ActionValueLoss` takes pi_a and Q as TensorDictModules and reads their keys, as TorchRL's
+``DDPGLoss`` does; its plain-tensor maths (the target y, the losses) is
+:mod:`uavcomm.objectives.action_terms`.
 """
+
 
 from __future__ import annotations
 
@@ -42,68 +13,87 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torch import Tensor, nn
 from torchrl.objectives.common import LossModule
 from torchrl.objectives.utils import ValueEstimators
 
 from uavcomm import keys as K
+from uavcomm.objectives.action_terms import (
+    ACTOR_OBJECTIVES,
+    DEFAULT_TARGET_UPDATE_RATE,
+    REDUCTIONS,
+    TARGETS,
+    action_losses,
+    bootstrap,
+    first,
+)
 from uavcomm.objectives.batches import ActionBatch
+from uavcomm.objectives.networks import (
+    LazyInKeys,
+    OtherLayoutKeys,
+    get_key,
+    next_key,
+    read_module,
+    run_network,
+)
 from uavcomm.objectives.utils import (
     LAYOUTS,
     IntervalSoftUpdate,
-    LazyInKeys,
     check_choice,
     check_int,
     check_probability,
-    get_key,
-    next_key,
-    reduce_loss,
-    run_network,
-    sample_categorical,
-    use_module_keys,
 )
 
-__all__ = ["ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE"]
-
-#: lr^- of Algorithm 1 line 15 (not given by the paper).  See :class:`ActionValueLoss`.
-DEFAULT_TARGET_UPDATE_RATE = 0.1
-
-#: a' of the TD target: sampled from pi_a (Eq. 17), the expectation over pi_a, the mode of pi_a
-#: (the deterministic policy that is evaluated) or the target critic's max (Q-learning).
-TARGETS = ("sample", "expected", "mode", "max")
-#: actor objective: the paper's TD-error weighted log-probability (Eq. 20), or the
-#: all-actions expectation sum_a pi_a(a) stop_grad(Q(a)) (an improvement, see ActionValueLoss).
-ACTOR_OBJECTIVES = ("td_error", "expected")
-REDUCTIONS = ("mean", "sum", "none")
-
-
-def _first(out: Tensor | tuple[Tensor, ...]) -> Tensor:
-    """A publishing pi_a returns ``(logits, h)``: keep the logits."""
-    return out[0] if isinstance(out, tuple) else out
-
-
-def _per_agent(flag: Tensor, like: Tensor) -> Tensor:
-    """Broadcast a done/terminated flag ``[*B, 1]`` (swarm) or ``[*B, n, 1]`` / ``[*B, n]`` (per agent)
-    to ``like [*B, n]``."""
-    if flag.dim() == like.dim() + 1 and flag.shape[-1] == 1:
-        flag = flag.squeeze(-1)
-    if flag.dim() != like.dim():
-        raise ValueError(
-            f"terminated flag of shape {tuple(flag.shape)} does not match the per-agent values "
-            f"{tuple(like.shape)}: expected [*B, 1], [*B, n] or [*B, n, 1]"
-        )
-    return flag.expand_as(like)
+__all__ = ["ACTOR_OBJECTIVES", "ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE", "TARGETS"]
 
 
 class ActionValueLoss(LazyInKeys, LossModule):
     r"""Critic and actor losses of Eq. 17-20 for all four algorithms of section 6.1.
 
+    For every agent experience :math:`e_a^i = (o^i, c^i, a^i, r^i, o^{i'}, c^{i'})`:
+
+    .. math::
+
+        y^i &= r^i + \gamma\,(1 - \mathrm{term})\,Q(o^{i'}, c^{i'}, a^{i'}; \phi_Q^-),
+            \qquad a^{i'} \sim \pi_a(\cdot \mid o^{i'}, c^{i'}; \theta_a)          && \text{(Eq. 17)} \\
+        \mathcal{L}_Q(\phi_Q) &= \tfrac{1}{2 B_1} \textstyle\sum_k (y^k - Q(o^k, c^k, a^k; \phi_Q))^2
+            && \text{(Eq. 17, Alg. 1 l. 14)} \\
+        \delta^i &= y^i - Q(o^i, c^i, a^i; \phi_Q), \quad
+            \nabla_{\phi_Q} \mathcal{L}_Q = -\delta\, \nabla_{\phi_Q} Q           && \text{(Eq. 18)} \\
+        \nabla_{\theta_a} J_a &\approx \tfrac{1}{B_1} \textstyle\sum_k
+            \nabla_{\theta_a} \log \pi_a(a^k \mid o^k, c^k; \theta_a)\, \delta^k
+            && \text{(Eq. 19-20, Alg. 1 l. 17)}
+
+    so ``loss_actor = -mean(stop_grad(delta) * log pi_a(a | o, c))`` (Eq. 20) and
+    ``loss_qvalue = mean(0.5 * delta**2)``.
+
+    Switches beyond the paper (defaults keep it exact):
+
+    * ``actor_objective="expected"``: ``loss_actor = -mean(sum_a pi_a(a|o,c) stop_grad(Q(o,c,a)))``,
+      the all-actions policy gradient.  Eq. 20 applied to *replayed* actions keeps pushing the
+      log-probability of old actions with negative delta towards -inf (seen here: the policy
+      collapses after a few thousand updates); the expectation uses the critic for every action
+      and does not depend on which action the old policy took.
+    * ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``.
+
+    The target is built without gradient from the target critic :math:`\phi_Q^-` and the
+    *current* policy :math:`\theta_a`.
+
+    The received messages c, c' are inputs read from the data (also for Local-CommNet /
+    Att-Hidden, whose messages are pi_a's hidden layers, paper 6.1); no gradient flows into
+    them, so the communication policy is frozen here (section 5.2: "when one network is
+    updated, the other one is frozen").
+
     Args:
-        actor_network: pi_a, a :class:`~uavcomm.modules.ActionNet` (``AlgorithmModules.action_net``),
-            or any module ``(boundary, targets, targets_mask[, messages..]) -> logits [*B, n, N_a]``
-            with a ``uses_messages`` attribute (a tuple output keeps its first element).
-        qvalue_network: Q, a :class:`~uavcomm.modules.QNet` (``AlgorithmModules.q_net``),
+        actor_network: pi_a as a ``ProbabilisticActor`` (``AlgorithmModules.actor``,
+            :func:`~uavcomm.modules.make_actor`) around an :class:`~uavcomm.modules.ActionNet` or any
+            module ``(boundary, targets, targets_mask[, messages..]) -> logits [*B, n, N_a]`` with a
+            ``uses_messages`` attribute (a tuple output keeps its first element).  The loss reads
+            its ``in_keys`` and the action key it samples, and trains the network inside.
+        qvalue_network: Q as a TensorDictModule (``AlgorithmModules.qvalue``,
+            :func:`~uavcomm.modules.make_qvalue`) around a :class:`~uavcomm.modules.QNet`,
             ``-> [*B, n, N_a]``.  The loss keeps a target copy phi_Q^- of its parameters.
 
     Keyword Args:
@@ -130,14 +120,16 @@ class ActionValueLoss(LazyInKeys, LossModule):
         generator: optional ``torch.Generator`` (on the data's device) for a' sampling;
             default: torch's global generator.
 
-    Input keys (``tensor_keys``, change with :meth:`set_keys`), shapes for a batch
-    ``[*B]`` of swarms with ``n`` agents (``n = 1`` for D1 samples):
+    Input keys (``in_keys``), shapes for a batch ``[*B]`` of swarms with ``n`` agents (``n = 1``
+    for D1 samples).  The network inputs and the action are the modules' keys; ``tensor_keys``
+    (:meth:`set_keys`) holds only what the modules do not know:
 
     * ``boundary [*B, n, 6]``, ``targets [*B, n, K_T, 4]``, ``targets_mask [*B, n, K_T]`` and the
       same under ``"next"``;
     * messages (not for No-Comm), at the root and under ``"next"``: either
       ``messages [*B, n, d]`` + ``neighbours [*B, n, K]`` + ``received_mask [*B, n, K]`` or
-      ``received_messages [*B, n, K, d]`` + ``received_mask``;
+      ``received_messages [*B, n, K, d]`` + ``received_mask`` (the layout the modules were not
+      built for at the keys of :class:`~uavcomm.objectives.networks.OtherLayoutKeys`);
     * ``action [*B, n]`` int64; ``("next", reward) [*B, n, 1]``;
       ``("next", terminated) [*B, 1]`` (or per agent ``[*B, n(, 1)]``).  ``done`` /
       ``truncated`` are not read: a truncated step (the env truncates at 200 steps and
@@ -150,13 +142,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
     """
 
     @dataclass
-    class _AcceptedKeys(K.NetworkKeys):
-        """Tensordict keys read by the loss (set with ``set_keys(name=key)``).
-
-        The network inputs and the action (:class:`uavcomm.keys.NetworkKeys`; :meth:`from_modules`
-        takes them from the modules) are read at the root (step t) and under ``"next"`` (step
-        t+1); the modules do not know the reward and the terminated flag.
-        """
+    class _AcceptedKeys(OtherLayoutKeys):
+        """Keys the modules do not know (set with ``set_keys(name=key)``): the reward and the
+        terminated flag (read under ``"next"``) and the other layout's message keys."""
 
         reward: NestedKey = K.REWARD
         terminated: NestedKey = K.TERMINATED
@@ -184,8 +172,8 @@ class ActionValueLoss(LazyInKeys, LossModule):
 
     def __init__(
         self,
-        actor_network: nn.Module,
-        qvalue_network: nn.Module,
+        actor_network: TensorDictModuleBase,
+        qvalue_network: TensorDictModuleBase,
         *,
         gamma: float = 0.95,
         target: str = "sample",
@@ -214,14 +202,26 @@ class ActionValueLoss(LazyInKeys, LossModule):
         self.generator = generator
         if actor_network is None or qvalue_network is None:
             raise ValueError("ActionValueLoss needs both actor_network (pi_a) and qvalue_network (Q)")
-        self.convert_to_functional(actor_network, "actor_network", create_target_params=False)
-        self.convert_to_functional(qvalue_network, "qvalue_network", create_target_params=True)
+        actor, self._actor_io = read_module(actor_network, "actor_network")
+        critic, self._qvalue_io = read_module(qvalue_network, "qvalue_network")
+        if self._actor_io.action is None:
+            raise ValueError(
+                "ActionValueLoss: actor_network must sample the action (a ProbabilisticActor such as "
+                f"AlgorithmModules.actor or make_actor(net)), got {type(actor_network).__name__}"
+            )
+        # the raw networks are trained (same parameter names as the networks' own state_dict)
+        self.convert_to_functional(actor, "actor_network", create_target_params=False)
+        self.convert_to_functional(critic, "qvalue_network", create_target_params=True)
 
     @classmethod
     def from_modules(cls, modules, **kwargs) -> ActionValueLoss:
-        """From :func:`uavcomm.modules.build_algorithm`'s ``AlgorithmModules`` (uses its raw nets and
-        reads the keys they were built with)."""
-        return use_module_keys(cls(modules.action_net, modules.q_net, **kwargs), modules.keys)
+        """From :func:`uavcomm.modules.build_algorithm`'s ``AlgorithmModules`` (``actor``, ``qvalue``)."""
+        return cls(modules.actor, modules.qvalue, **kwargs)
+
+    @property
+    def action_key(self) -> NestedKey:
+        """The action a, as the actor writes it."""
+        return self._actor_io.action
 
     # ------------------------------------------------------------------ torchrl plumbing
     def make_value_estimator(
@@ -247,24 +247,19 @@ class ActionValueLoss(LazyInKeys, LossModule):
 
     def _set_in_keys(self) -> None:
         k = self.tensor_keys
-        step = [k.boundary, k.targets, k.targets_mask]
-        if getattr(self.actor_network, "uses_messages", False) or getattr(
-            self.qvalue_network, "uses_messages", False
-        ):
-            step += [k.received_mask, k.messages, k.neighbours]
-        if getattr(self.qvalue_network, "reads_peers", False):
-            step += [k.peers, k.peers_mask]
-        keys = step + [k.action] + [next_key(x) for x in step + [k.reward, k.terminated]]
+        step = self._actor_io.keys() + self._qvalue_io.keys()
+        keys = step + [self.action_key] + [next_key(x) for x in step + [k.reward, k.terminated]]
         self._in_keys = sorted(set(keys), key=str)
 
     # ------------------------------------------------------------------ maths
     def _actor(self, td: TensorDictBase, params: TensorDictBase) -> Tensor:
         with params.to_module(self.actor_network):
-            return run_network(self.actor_network, td, self.tensor_keys, self.message_layout)
+            return run_network(self.actor_network, self._actor_io, td, self.tensor_keys, self.message_layout)
 
     def _qvalue(self, td: TensorDictBase, params: TensorDictBase) -> Tensor:
-        with params.to_module(self.qvalue_network):
-            return run_network(self.qvalue_network, td, self.tensor_keys, self.message_layout)
+        net, io = self.qvalue_network, self._qvalue_io
+        with params.to_module(net):
+            return run_network(net, io, td, self.tensor_keys, self.message_layout)
 
     @torch.no_grad()
     def value_target(self, tensordict: TensorDictBase) -> Tensor:
@@ -290,64 +285,30 @@ class ActionValueLoss(LazyInKeys, LossModule):
         terminated: Tensor,
         discount: Tensor | None = None,
     ) -> Tensor:
-        """Eq. 17's y from pi_a's logits and Q^- at t+1 (``[*B, n, N_a]``), r and the terminated flag.
-
-        ``discount`` (per row) replaces gamma for n-step returns: y = R + γ^M (1 - term) V^-.
-        """
-        if self.target == "sample":
-            a_next = sample_categorical(logits, self.generator)
-            v_next = q_next.gather(-1, a_next.unsqueeze(-1)).squeeze(-1)
-        elif self.target == "expected":
-            v_next = (torch.softmax(logits, -1) * q_next).sum(-1)
-        elif self.target == "mode":
-            v_next = q_next.gather(-1, logits.argmax(-1, keepdim=True)).squeeze(-1)
-        else:  # "max"
-            v_next = q_next.amax(-1)
-        if reward.dim() == v_next.dim() + 1:
-            reward = reward.squeeze(-1)
-        terminated = _per_agent(terminated.bool(), v_next)
-        gamma = self.gamma if discount is None else discount.reshape(v_next.shape)
-        return reward + gamma * torch.where(terminated, torch.zeros_like(v_next), v_next)
+        """Eq. 17's y (:func:`~uavcomm.objectives.action_terms.bootstrap`) with this loss's
+        ``target``, gamma and generator; ``discount`` (per row) replaces gamma for n-step returns."""
+        g = self.generator
+        return bootstrap(self.target, self.gamma, logits, q_next, reward, terminated, discount, g)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Eq. 17-20 on a batch of agent experiences; see the class docstring for keys and shapes."""
-        k = self.tensor_keys
-        action = get_key(tensordict, k.action, "the action a")  # [*B, n]
+        action = get_key(tensordict, self.action_key, "the action a")  # [*B, n]
         y = self.value_target(tensordict)  # [*B, n]
         q_all = self._qvalue(tensordict, self.qvalue_network_params)  # [*B, n, N_a]
         logits = self._actor(tensordict, self.actor_network_params)
         return TensorDict(self._losses(action, y, q_all, logits), batch_size=[])
 
     def _losses(self, action: Tensor, y: Tensor, q_all: Tensor, logits: Tensor) -> dict[str, Tensor]:
-        """Eq. 17-20 from a, y and the current Q (``[*B, n, N_a]``) and pi_a logits at t."""
-        q = q_all.gather(-1, action.unsqueeze(-1)).squeeze(-1)
-        delta = y - q  # Eq. 18, gradient through Q only
-        loss_q = 0.5 * delta.pow(2)  # Eq. 17
-        log_pi = torch.log_softmax(logits, -1)
-        pi = log_pi.exp()
-        log_prob = log_pi.gather(-1, action.unsqueeze(-1)).squeeze(-1)  # [*B, n]
-        entropy = -(pi * log_pi).sum(-1)
-        if self.actor_objective == "td_error":
-            loss_actor = -delta.detach() * log_prob  # Eq. 20 (gradient ascent on J_a)
-        else:
-            loss_actor = -(pi * q_all.detach()).sum(-1)  # all-actions policy gradient
-        if self.entropy_coeff > 0:
-            loss_actor = loss_actor - self.entropy_coeff * entropy
-        with torch.no_grad():
-            d = delta.detach()
-            diagnostics = {
-                "td_error": d.mean(),
-                "td_error_abs": d.abs().mean(),
-                "pred_value": q.detach().mean(),
-                "target_value": y.mean(),
-                "log_prob": log_prob.detach().mean(),
-                "entropy": entropy.detach().mean(),
-            }
-        return {
-            "loss_qvalue": reduce_loss(loss_q, self.reduction),
-            "loss_actor": reduce_loss(loss_actor, self.reduction),
-            **diagnostics,
-        }
+        """Eq. 17-20 (:func:`~uavcomm.objectives.action_terms.action_losses`) with this loss's settings."""
+        return action_losses(
+            action,
+            y,
+            q_all,
+            logits,
+            actor_objective=self.actor_objective,
+            entropy_coeff=self.entropy_coeff,
+            reduction=self.reduction,
+        )
 
     # ------------------------------------------------------------------ plain-tensor path
     def _target_qvalue_module(self) -> nn.Module:
@@ -385,11 +346,11 @@ class ActionValueLoss(LazyInKeys, LossModule):
             return inputs(batch.next_obs, batch.next_received_messages, batch.next_received_mask, net)
 
         with torch.no_grad():
-            logits_next = _first(actor(*nxt(actor)))
-            q_next = _first(self._target_qvalue_module()(*nxt(critic)))
+            logits_next = first(actor(*nxt(actor)))
+            q_next = first(self._target_qvalue_module()(*nxt(critic)))
             y = self._bootstrap(logits_next, q_next, batch.reward, batch.terminated, batch.discount)
-        q_all = _first(critic(*root(critic)))
-        logits = _first(actor(*root(actor)))
+        q_all = first(critic(*root(critic)))
+        logits = first(actor(*root(actor)))
         return self._losses(batch.action, y, q_all, logits)
 
     @staticmethod

@@ -73,8 +73,9 @@ class Learner:
             seed=cfg.seed,
         )
         m = self.modules
-        self.action_loss = ActionValueLoss.from_modules(
-            m,
+        self.action_loss = ActionValueLoss(
+            m.actor,
+            m.qvalue,
             gamma=cfg.gamma,
             target=cfg.td_target,
             actor_objective=cfg.actor_objective,
@@ -84,8 +85,12 @@ class Learner:
         )
         self.target_updater = self.action_loss.make_target_updater()
         self.comm_loss = (
-            CommunicationLoss.from_modules(
-                m, next_action=cfg.comm_next_action, score_baseline=cfg.comm_score_baseline
+            CommunicationLoss(
+                m.communicator,
+                m.actor,
+                m.qvalue,
+                next_action=cfg.comm_next_action,
+                score_baseline=cfg.comm_score_baseline,
             )
             if m.comm_net is not None and cfg.algorithm.message_source == "learned"
             else None  # a fixed message (message_source="observation") is not trained
