@@ -69,14 +69,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
     so ``loss_actor = -mean(stop_grad(delta) * log pi_a(a | o, c))`` (Eq. 20) and
     ``loss_qvalue = mean(0.5 * delta**2)``.
 
-    Switches beyond the paper (defaults keep it exact):
-
-    * ``actor_objective="expected"``: ``loss_actor = -mean(sum_a pi_a(a|o,c) stop_grad(Q(o,c,a)))``,
-      the all-actions policy gradient.  Eq. 20 applied to *replayed* actions keeps pushing the
-      log-probability of old actions with negative delta towards -inf (seen here: the policy
-      collapses after a few thousand updates); the expectation uses the critic for every action
-      and does not depend on which action the old policy took.
-    * ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``.
+    Switches beyond the paper (defaults keep it exact; why: :mod:`~uavcomm.objectives.action_terms`):
+    ``actor_objective="expected"``: ``loss_actor = -mean(sum_a pi_a(a|o,c) stop_grad(Q(o,c,a)))``;
+    ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``.
 
     The target is built without gradient from the target critic :math:`\phi_Q^-` and the
     *current* policy :math:`\theta_a`.
@@ -104,13 +99,8 @@ class ActionValueLoss(LazyInKeys, LossModule):
         target: ``"sample"`` (the paper: a' ~ pi_a(.|o', c'), one sample per agent
             experience) or ``"expected"`` (sum_a pi_a(a|o', c') Q^-(o', c', a), a
             lower-variance expected-SARSA target).
-        target_update_rate: lr^- in (0, 1] of Algorithm 1 line 15.  The paper does not give
-            it; the default 0.1 makes the target an exponential average over about
-            ``interval / lr^- = 1000`` gradient steps (5 episodes of 200 steps with one
-            gradient step per env step), a lag between DDPG/MADDPG's per-step
-            tau = 0.01 (about 100 steps) and DQN's hard copies every 10^4 steps, while a
-            single update still moves the target only 10 % of the way, so the 100-step
-            interval does not turn it into a jumpy hard copy (lr^- = 1).
+        target_update_rate: lr^- in (0, 1] of Algorithm 1 line 15 (not given by the paper; the
+            default 0.1 is explained at :data:`~uavcomm.objectives.action_terms.DEFAULT_TARGET_UPDATE_RATE`).
         target_update_interval: gradient steps between two soft updates (Table 2: 100).
             Both are used by :meth:`make_target_updater`.
         reduction: ``"mean"`` (Algorithm 1: average over the B_1 experiences), ``"sum"``

@@ -3,6 +3,15 @@ r"""The plain-tensor maths of :class:`~uavcomm.objectives.ActionValueLoss` (Eq. 
 :func:`bootstrap` is Eq. 17's target y from pi_a's logits and Q^- at t+1; :func:`action_losses`
 is Eq. 17-20 from a, y and the current Q and pi_a at t.  Both read tensors only, so the
 TensorDict path (``forward``) and the plain-tensor path (``forward_tensors``) share them.
+
+Switches beyond the paper (defaults keep it exact):
+
+* ``actor_objective="expected"``: ``loss_actor = -mean(sum_a pi_a(a|o,c) stop_grad(Q(o,c,a)))``,
+  the all-actions policy gradient.  Eq. 20 applied to *replayed* actions keeps pushing the
+  log-probability of old actions with negative delta towards -inf (seen here: the policy
+  collapses after a few thousand updates); the expectation uses the critic for every action
+  and does not depend on which action the old policy took.
+* ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``.
 """
 
 from __future__ import annotations
@@ -23,7 +32,11 @@ __all__ = [
     "per_agent",
 ]
 
-#: lr^- of Algorithm 1 line 15 (not given by the paper).  See :class:`ActionValueLoss`.
+#: lr^- of Algorithm 1 line 15 (not given by the paper): the target is an exponential average over
+#: about ``interval / lr^- = 1000`` gradient steps (5 episodes of 200 steps with one gradient step
+#: per env step), a lag between DDPG/MADDPG's per-step tau = 0.01 (about 100 steps) and DQN's hard
+#: copies every 10^4 steps, while a single update still moves the target only 10 % of the way, so
+#: the 100-step interval does not turn it into a jumpy hard copy (lr^- = 1).
 DEFAULT_TARGET_UPDATE_RATE = 0.1
 
 #: a' of the TD target: sampled from pi_a (Eq. 17), the expectation over pi_a, the mode of pi_a

@@ -70,6 +70,8 @@ __all__ = [
     "rollout_next_action",
     "slot_inputs",
     "slot_rows",
+    "slot_table",
+    "table_rows",
 ]
 
 #: where a_{t+1}^j comes from: the data at t+1, a fresh sample of pi_a, or a rollout's next step.
@@ -290,3 +292,42 @@ def reduce_rows(
             "message_abs": m_new.detach().abs().mean(),
         }
     return {"loss_communication": -objective, **diagnostics}
+
+
+def slot_table(r: SlotRows, x: SlotInputs, m_new: Tensor, reads_action: bool) -> TensorDict:
+    """The per-(receiver, slot) pieces of Eq. 21-22 as a TensorDict ``[*B]`` (see
+    :meth:`~uavcomm.objectives.CommunicationLoss.slot_terms`); the R weighted rows of ``r`` are
+    spread to ``[*B, n, K]``, zero where no weight."""
+    nb = x.neighbours
+
+    def full(v: Tensor) -> Tensor:  # [R] -> [*B, n, K], zero where no weight
+        return torch.zeros(nb.shape, dtype=v.dtype, device=v.device).index_put(r.rows, v)
+
+    a_all = x.next_action.unsqueeze(-1).expand(nb.shape) if reads_action else full(r.action)
+    slots = {
+        "sender": nb,
+        "valid": r.valid,
+        "log_prob": full(r.log_prob),
+        "q": full(r.q),
+        "term": full(r.term),
+        "weight": r.weight,
+        "action": a_all,
+    }
+    parts = {"new_messages": m_new, "selected": r.selected, "n_receivers": r.counts}
+    return TensorDict({**parts, "slots": TensorDict(slots, batch_size=nb.shape)}, batch_size=nb.shape[:-2])
+
+
+def table_rows(parts: TensorDictBase) -> SlotRows:
+    """:class:`SlotRows` over every (receiver, slot) of a :func:`slot_table` (``rows`` empty)."""
+    slots = parts["slots"]
+    return SlotRows(
+        rows=(),
+        valid=slots["valid"],
+        weight=slots["weight"],
+        selected=parts["selected"],
+        counts=parts["n_receivers"],
+        action=slots["action"],
+        log_prob=slots["log_prob"],
+        q=slots["q"],
+        term=slots["term"],
+    )

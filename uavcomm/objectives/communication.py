@@ -30,6 +30,8 @@ from uavcomm.objectives.comm_terms import (
     rollout_next_action,
     slot_inputs,
     slot_rows,
+    slot_table,
+    table_rows,
 )
 from uavcomm.objectives.networks import (
     LazyInKeys,
@@ -256,36 +258,7 @@ class CommunicationLoss(LazyInKeys, LossModule):
             next_action_valid=None if ok is None else ok.bool().reshape(nb.shape[:-2]),
             sender_mask=selected,
         )
-        r = self._rows(x, m_new, frozen_params)
-
-        def full(v: Tensor) -> Tensor:  # [R] -> [*B, n, K], zero where no weight
-            return torch.zeros(nb.shape, dtype=v.dtype, device=v.device).index_put(r.rows, v)
-
-        if self.next_action in READS_ACTION:
-            a_all = x.next_action.unsqueeze(-1).expand(nb.shape)
-        else:
-            a_all = full(r.action)
-        slots = TensorDict(
-            {
-                "sender": nb,
-                "valid": r.valid,
-                "log_prob": full(r.log_prob),
-                "q": full(r.q),
-                "term": full(r.term),
-                "weight": r.weight,
-                "action": a_all,
-            },
-            batch_size=nb.shape,
-        )
-        return TensorDict(
-            {
-                "new_messages": m_new,
-                "selected": r.selected,
-                "n_receivers": r.counts,
-                "slots": slots,
-            },
-            batch_size=nb.shape[:-2],
-        )
+        return slot_table(self._rows(x, m_new, frozen_params), x, m_new, self.next_action in READS_ACTION)
 
     @staticmethod
     def _observation(td: TensorDictBase, keys: tuple[NestedKey, ...]) -> tuple[Tensor, Tensor, Tensor]:
@@ -340,19 +313,8 @@ class CommunicationLoss(LazyInKeys, LossModule):
         parts = self.slot_terms(tensordict)
         slots = parts["slots"]
         weight = slots["weight"]
-        r = SlotRows(
-            rows=(),
-            valid=slots["valid"],
-            weight=weight,
-            selected=parts["selected"],
-            counts=parts["n_receivers"],
-            action=slots["action"],
-            log_prob=slots["log_prob"],
-            q=slots["q"],
-            term=slots["term"],
-        )
         out = reduce_rows(
-            r,
+            table_rows(parts),
             (weight * slots["term"]).sum(),
             (weight * slots["q"]).sum(),
             (weight * slots["log_prob"] * slots["q"]).sum(),
