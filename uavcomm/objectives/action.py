@@ -5,7 +5,6 @@
 :mod:`uavcomm.objectives.action_terms`.
 """
 
-
 from __future__ import annotations
 
 import copy

@@ -207,9 +207,7 @@ def slot_rows(
     valid = mask.bool() & (slot >= 1) & (nb != own)  # [*B, n, K]
 
     selected = x.sender_mask
-    selected = (
-        torch.ones(nb.shape[:-1], dtype=torch.bool, device=nb.device) if selected is None else selected
-    )
+    selected = torch.ones(nb.shape[:-1], dtype=torch.bool, device=nb.device) if selected is None else selected
     selected = selected.bool()
     if next_action in READS_ACTION and x.next_action_valid is not None:
         selected = selected & x.next_action_valid.reshape(*batch, 1)

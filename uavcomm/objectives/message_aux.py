@@ -37,9 +37,13 @@ stays decentralised (a UAV still sends pi_c(o, c) and reads its received set).
 
 from __future__ import annotations
 
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from torch import Tensor, nn
 
+from uavcomm import keys as K
 from uavcomm.modules.networks import observation_summary
+from uavcomm.objectives.networks import get_key, read_module
 
 __all__ = ["AUX_DECODERS", "MessageReconstructionLoss", "observation_summary"]
 
@@ -58,15 +62,28 @@ class MessageReconstructionLoss(nn.Module):
         boundary_dim / target_dim: widths of o_B and one o_T entry.
         decoder: ``"linear"`` (learned), ``"identity"`` (the first entries of m) or ``"padded"``
             (all of m against s(o) zero-padded), see above.
+        comm_network: optional pi_c TensorDictModule (``AlgorithmModules.communicator``): for
+            :meth:`forward_tensordict`, which reads o_t at its observation keys (only the keys are
+            kept, not the module).
 
     ``forward(messages [*B, n, d], boundary, targets, targets_mask) -> loss []``; the sender
     mask ``[*B, n]`` (optional) restricts the mean to the sampled senders.
     """
 
+    #: the sampled senders of a D2 batch (a replay mark, which the modules do not know).
+    sender_mask_key = K.SENDER_MASK
+
     def __init__(
-        self, msg_dim: int, boundary_dim: int = 6, target_dim: int = 4, decoder: str = "linear"
+        self,
+        msg_dim: int,
+        boundary_dim: int = 6,
+        target_dim: int = 4,
+        decoder: str = "linear",
+        *,
+        comm_network: TensorDictModuleBase | None = None,
     ) -> None:
         super().__init__()
+        self._obs_keys = None if comm_network is None else read_module(comm_network, "comm_network")[1].obs
         if decoder not in AUX_DECODERS:
             raise ValueError(f"comm_aux_decoder must be one of {AUX_DECODERS}, got {decoder!r}")
         self.summary_dim = boundary_dim + 1 + target_dim
@@ -102,3 +119,12 @@ class MessageReconstructionLoss(nn.Module):
             return err.mean()
         w = sender_mask.to(err.dtype)
         return (err * w).sum() / w.sum().clamp_min(1.0)
+
+    def forward_tensordict(self, tensordict: TensorDictBase, messages: Tensor) -> Tensor:
+        """L_aux of ``messages [*B, n, d]`` sent from the observation of a TensorDict batch (a D2
+        sample): o_t at pi_c's observation keys, the senders at :attr:`sender_mask_key` (optional)."""
+        if self._obs_keys is None:
+            raise ValueError("forward_tensordict needs the comm_network the loss reads the keys of")
+        names = ("o_B", "o_T", "the target mask")
+        obs = [get_key(tensordict, k, name) for k, name in zip(self._obs_keys, names, strict=True)]
+        return self(messages, *obs, sender_mask=tensordict.get(self.sender_mask_key, None))

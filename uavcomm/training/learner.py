@@ -28,9 +28,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, set_interaction_type
 
-from uavcomm import keys as K
 from uavcomm.data import SwarmReplayBuffer
-from uavcomm.data.replay import SENDER_MASK
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.modules import AlgorithmModules, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
@@ -99,7 +97,9 @@ class Learner:
         self.optim_actor = make_adam(m.action_net.parameters(), cfg.lr_actor, cfg.optimizer_impl)
         # optional positive-signalling loss of pi_c (comm_aux_coeff > 0): its decoder trains with pi_c
         self.aux_loss = (
-            MessageReconstructionLoss(m.comm_net.msg_dim, decoder=cfg.comm_aux_decoder).to(device)
+            MessageReconstructionLoss(
+                m.comm_net.msg_dim, decoder=cfg.comm_aux_decoder, comm_network=m.communicator
+            ).to(device)
             if self.comm_loss is not None and cfg.comm_aux_coeff > 0
             else None
         )
@@ -250,12 +250,8 @@ class Learner:
     def _aux(self, batch, messages: torch.Tensor | None) -> torch.Tensor:
         """L_aux on the D2 senders (``uavcomm.objectives.message_aux``), m_t shared with Eq. 22."""
         if messages is None:  # TensorDict path: recompute m_t = pi_c(o_t, c_t)
-            messages = self.comm_loss.new_messages(batch)
-            obs = [batch.get(k) for k in (K.OBS_BOUNDARY, K.OBS_TARGETS, K.OBS_TARGETS_MASK)]
-            sender = batch.get(SENDER_MASK, None)
-        else:
-            obs, sender = batch.obs.as_args(), batch.sender_mask
-        return self.aux_loss(messages, *obs, sender_mask=sender)
+            return self.aux_loss.forward_tensordict(batch, self.comm_loss.new_messages(batch))
+        return self.aux_loss(messages, *batch.obs.as_args(), sender_mask=batch.sender_mask)
 
     def entropy_coeff(self) -> float:
         """Entropy bonus of the next update: constant, or linear to ``entropy_coeff_final``."""
