@@ -33,7 +33,7 @@ RECORD = os.environ.get("UAVCOMM_RECORD_FIXTURES") == "1"
 WALL_CLOCK = {"agent_steps_per_s", "updates_per_s", "wall_minutes"}
 RUNS = {
     "att_message_tensors": dict(algorithm="att_message"),
-    "local_commnet_tensordict": dict(algorithm="local_commnet", update_path="tensordict"),
+    "local_commnet_tensordict": dict(algorithm="local_commnet", trainer={"update_path": "tensordict"}),
 }
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from tests.test_train import merge
 from tests.test_train import tiny as train_tiny
 from uavcomm.envs import TrackingConfig
 from uavcomm.modules import AlgorithmConfig
@@ -33,12 +34,12 @@ from uavcomm.utils.runlock import LOCK_FILE, RunDirInUseError, RunDirLock
 #: a tiny job: 4 checkpoints (one per episode batch), an evaluation at each, a replay that wraps
 #: around (60 swarm transitions, 40 written per batch) and n-step links across checkpoints
 JOB = (
-    "experiment=smoke",
-    "episodes=8",
-    "eval_every=2",
-    "eval_episodes=2",
-    "buffer_size=240",
-    "n_step=2",
+    "preset=smoke",
+    "trainer.episodes=8",
+    "trainer.eval_every=2",
+    "trainer.eval_episodes=2",
+    "replay.capacity=240",
+    "replay.n_step=2",
     "threads=1",
 )
 EPISODES = ["2", "4", "6", "8"]
@@ -196,17 +197,17 @@ def test_second_writer_on_a_run_directory_is_refused_at_once(tmp_path):
         assert (run / LOCK_FILE).read_text().split()[0] == str(holder.pid)
         before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file() and ".hydra" not in p.parts}
 
-        cfg = TrainConfig(
-            env=TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=20),
-            logger=LoggerConfig(kind="csv"),
-            num_envs=2,
-            episodes=4,
-            progress=False,
+        cfg = TrainConfig.from_dict(
+            {
+                "env": TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=20),
+                "logger": LoggerConfig(kind="csv"),
+                "trainer": {"num_envs": 2, "episodes": 4, "progress": False},
+            }
         )
         for resume in (None, str(run)):  # a second fresh run, and a resume
             t0 = time.perf_counter()
             with pytest.raises(RunDirInUseError, match=f"{run}.*pid {holder.pid}"):
-                train(TrainConfig(**{**cfg.__dict__, "resume": resume}), run)
+                train(dataclasses.replace(cfg, resume=resume), run)
             assert time.perf_counter() - t0 < 1.0
 
         out = run_cli(run)  # the same through the CLI (a second launch with the same hydra.run.dir)
@@ -239,7 +240,14 @@ def tiny(**kw) -> TrainConfig:
     wraps and 2-step returns."""
     alg = kw.pop("algorithm", None)  # an AlgorithmConfig (train_tiny takes the name)
     cfg = train_tiny(
-        **{"logger": LoggerConfig(kind="none"), "eval_episodes": 1, "buffer_size": 120, "n_step": 2, **kw}
+        **merge(
+            {
+                "logger": LoggerConfig(kind="none"),
+                "trainer": {"eval_episodes": 1},
+                "replay": {"capacity": 120, "n_step": 2},
+            },
+            kw,
+        )
     )
     return cfg if alg is None else dataclasses.replace(cfg, algorithm=alg).validate()
 
@@ -257,7 +265,7 @@ def fill(learner: Learner, env, steps: int, td=None):
 def test_replay_segments_append_only_and_restore_exactly(tmp_path):
     cfg = tiny()
     env = make_env(cfg)
-    learner = Learner(cfg, env)
+    learner = Learner.from_config(cfg, env)
     td, manifests = None, []
     for steps in (7, 10, 25, 3):  # 2 envs per step; 30 slots: the third snapshot has wrapped
         td = fill(learner, env, steps, td)
@@ -273,7 +281,7 @@ def test_replay_segments_append_only_and_restore_exactly(tmp_path):
     names = {seg["name"] for seg in manifests[-1]["segments"]}
     assert set(os.listdir(tmp_path / REPLAY_DIR)) == names  # overwritten segments are gone
 
-    fresh = Learner(cfg, make_env(cfg))
+    fresh = Learner.from_config(cfg, make_env(cfg))
     fresh.load_state_dict(learner.state_dict(), tmp_path, replay=manifests[-1])
     a, b = rb.storage._storage, fresh.replay.storage._storage
     same(a.to_dict(), b.to_dict(), "storage")
@@ -288,16 +296,16 @@ def test_replay_segments_append_only_and_restore_exactly(tmp_path):
 def test_missing_or_torn_segment_is_refused_naming_it(tmp_path):
     cfg = tiny()
     env = make_env(cfg)
-    learner = Learner(cfg, env)
+    learner = Learner.from_config(cfg, env)
     fill(learner, env, 6)
     manifest = learner.save_replay(tmp_path)
     path = tmp_path / REPLAY_DIR / manifest["segments"][0]["name"]
     path.write_bytes(path.read_bytes()[:-10])
     with pytest.raises(ValueError, match=f"{path.name}.*torn"):
-        Learner(cfg, make_env(cfg)).load_replay(tmp_path, manifest)
+        Learner.from_config(cfg, make_env(cfg)).load_replay(tmp_path, manifest)
     path.unlink()
     with pytest.raises(ValueError, match=f"{path.name}.*missing"):
-        Learner(cfg, make_env(cfg)).load_replay(tmp_path, manifest)
+        Learner.from_config(cfg, make_env(cfg)).load_replay(tmp_path, manifest)
 
 
 def test_resume_of_a_missing_directory_creates_nothing(tmp_path):
@@ -308,7 +316,7 @@ def test_resume_of_a_missing_directory_creates_nothing(tmp_path):
 
 
 def test_resume_weights_that_do_not_fit_the_config_name_file_network_and_field(tmp_path):
-    train(tiny(episodes=2, eval_episodes=0), tmp_path)
+    train(tiny(trainer={"episodes": 2, "eval_episodes": 0}), tmp_path)
     path = tmp_path / CHECKPOINT
     ckpt = torch.load(path, weights_only=True)
     ckpt["config"]["algorithm"]["gat_dim"] = 8  # as if written by another version: config != weights
@@ -330,7 +338,7 @@ def test_checkpoint_of_the_previous_format_resumes_and_migrates(tmp_path):
     resumes with its replay; the next checkpoint writes it all as one segment and drops storage.pt."""
     cfg = tiny()
     env = make_env(cfg)
-    learner = Learner(cfg, env)
+    learner = Learner.from_config(cfg, env)
     fill(learner, env, 40)  # wrapped: 80 written, 30 slots
     rb = learner.replay
     (tmp_path / REPLAY_DIR).mkdir()
@@ -342,7 +350,7 @@ def test_checkpoint_of_the_previous_format_resumes_and_migrates(tmp_path):
     )
     torch.save(rb._pending.clone().to_dict(), tmp_path / REPLAY_DIR / "pending.pt")
 
-    fresh = Learner(cfg, make_env(cfg))
+    fresh = Learner.from_config(cfg, make_env(cfg))
     fresh.load_state_dict(learner.state_dict(), tmp_path, replay=None)
     assert fresh.replay_restored
     same(fresh.replay.storage._storage.to_dict(), rb.storage._storage.to_dict(), "storage")
@@ -352,7 +360,7 @@ def test_checkpoint_of_the_previous_format_resumes_and_migrates(tmp_path):
     (seg,) = manifest["segments"]
     assert seg["stop"] - seg["start"] == length
     assert sorted(os.listdir(tmp_path / REPLAY_DIR)) == [seg["name"]]
-    again = Learner(cfg, make_env(cfg))
+    again = Learner.from_config(cfg, make_env(cfg))
     again.load_state_dict(learner.state_dict(), tmp_path, replay=manifest)
     same(again.replay.storage._storage.to_dict(), rb.storage._storage.to_dict(), "storage")
     assert again.replay.action_buffer._writer._cursor == cursor
@@ -360,12 +368,12 @@ def test_checkpoint_of_the_previous_format_resumes_and_migrates(tmp_path):
 
 def test_a_fresh_run_never_overwrites_segments_another_checkpoint_names(tmp_path):
     cfg = tiny()
-    first, second = (Learner(cfg, make_env(cfg)) for _ in range(2))
+    first, second = (Learner.from_config(cfg, make_env(cfg)) for _ in range(2))
     for learner in (first, second):
         fill(learner, make_env(cfg), 6)
     kept = first.save_replay(tmp_path)  # committed by first's checkpoint
     second.save_replay(tmp_path)  # a fresh run in the same directory, killed before its first commit
-    again = Learner(cfg, make_env(cfg))
+    again = Learner.from_config(cfg, make_env(cfg))
     again.load_replay(tmp_path, kept)
     n = len(first.replay.storage)
     assert len(again.replay.storage) == n

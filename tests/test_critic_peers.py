@@ -97,7 +97,9 @@ def test_replay_without_peers_in_the_env_names_the_switch():
 
 @pytest.mark.parametrize("algorithm", ["att_message", "no_comm", "local_commnet"])
 def test_central_critic_losses_equal_on_both_paths(algorithm):
-    learner = make(algorithm, td_target="mode", actor_objective="expected", entropy_coeff=0.05)
+    learner = make(
+        algorithm, loss={"action": {"target": "mode", "actor_objective": "expected", "entropy_coeff": 0.05}}
+    )
     assert_paths_agree(learner)
 
 
@@ -139,7 +141,7 @@ def test_train_builds_the_env_with_peers(tmp_path):
 
     alg = AlgorithmConfig.preset("att_message")
     alg.critic_peers = True
-    cfg = TrainConfig(algorithm=alg, num_envs=2).validate()
+    cfg = TrainConfig.from_dict({"algorithm": alg, "trainer": {"num_envs": 2}}).validate()
     assert make_env(cfg).cfg.peers
     learner = make(steps=20)
     out = learner.update()

@@ -178,7 +178,7 @@ MSG_COLUMNS = {"msg_saturation", "msg_abs_mean", "msg_dim_std"}
 
 
 def test_training_logs_message_stats_and_channel_gap(tmp_path):
-    summary = train(tiny("att_message", eval_every=2), tmp_path)
+    summary = train(tiny("att_message", trainer={"eval_every": 2}), tmp_path)
     rows = _csv(tmp_path / "metrics.csv")
     assert len(rows) == 2
     for r in rows:
@@ -195,7 +195,7 @@ def test_training_without_messages_or_gap_logs_no_message_columns(tmp_path):
     train(tiny("no_comm"), tmp_path / "a")
     assert not MSG_COLUMNS & set(_csv(tmp_path / "a" / "metrics.csv")[0])
     assert "channel_gap" not in _csv(tmp_path / "a" / "eval.csv")[0]
-    train(tiny("att_hidden", episodes=2, eval_channel_gap=False), tmp_path / "b")
+    train(tiny("att_hidden", trainer={"episodes": 2, "eval_channel_gap": False}), tmp_path / "b")
     assert MSG_COLUMNS <= set(_csv(tmp_path / "b" / "metrics.csv")[0])  # hidden-layer messages
     assert "channel_gap" not in _csv(tmp_path / "b" / "eval.csv")[0]
 
@@ -208,7 +208,7 @@ def test_saturated_messages_warn_once(tmp_path, capsys, monkeypatch):
             super().__init__(*args, threshold=0.0, **kwargs)
 
     monkeypatch.setattr(tr, "MessageStats", Strict)
-    train(tiny("att_message", eval_episodes=0), tmp_path)
+    train(tiny("att_message", trainer={"eval_episodes": 0}), tmp_path)
     assert capsys.readouterr().out.count("messages are saturated/constant") == 1
     assert float(_csv(tmp_path / "metrics.csv")[0]["msg_saturation"]) == 1.0
 

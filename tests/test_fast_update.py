@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from tests.test_train import merge
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.modules import ALGORITHMS, AlgorithmConfig, build_algorithm, env_overrides
 from uavcomm.modules.encoders import SetEncoder
@@ -45,18 +46,14 @@ def make(
     base = dict(
         env=env_cfg,
         algorithm=alg,
-        num_envs=3,
-        batch_size=24,
-        comm_batch_size=7,
-        buffer_size=2000,
-        warmup_agent_steps=0,
+        trainer=dict(num_envs=3, warmup_agent_steps=0),
+        replay=dict(batch_size=24, comm_batch_size=7, capacity=2000),
         seed=3,
     )
-    base.update(kw)
-    cfg = TrainConfig(**base).validate()
+    cfg = TrainConfig.from_dict(merge(base, kw))
     torch.manual_seed(cfg.seed)  # the actions sampled while filling (as train() seeds them)
-    env = MultiTargetTrackingEnv(env_cfg, batch_size=(cfg.num_envs,), seed=cfg.seed)
-    learner = Learner(cfg, env)
+    env = MultiTargetTrackingEnv(env_cfg, batch_size=(cfg.trainer.num_envs,), seed=cfg.seed)
+    learner = Learner.from_config(cfg, env)
     td = env.reset()
     for _ in range(steps):  # crosses an episode end: done transitions and unknown a_{t+1} included
         td = learner.act(td)
@@ -87,7 +84,7 @@ def assert_same_grads(g1: dict, g2: dict) -> None:
 # --------------------------------------------------------------------------- sampling
 @pytest.mark.parametrize("comm_sampling", ["pairs", "swarms"])
 def test_tensor_samplers_draw_the_same_experiences(comm_sampling):
-    learner = make(comm_sampling=comm_sampling)
+    learner = make(replay={"comm_sampling": comm_sampling})
     rb = learner.replay
     state = (rb._gen_action.get_state(), rb._gen_comm.get_state())
     td = rb.sample_action()
@@ -129,9 +126,14 @@ def paired_batches(learner: Learner):
     "switches",
     [
         dict(),  # the paper: sampled a', Eq. 20
-        dict(td_target="mode", actor_objective="expected", entropy_coeff=0.05, comm_score_baseline=True),
-        dict(td_target="expected", comm_sampling="swarms"),
-        dict(td_target="max", comm_next_action="sample"),
+        dict(
+            loss={
+                "action": {"target": "mode", "actor_objective": "expected", "entropy_coeff": 0.05},
+                "comm": {"score_baseline": True},
+            }
+        ),
+        dict(loss={"action": {"target": "expected"}}, replay={"comm_sampling": "swarms"}),
+        dict(loss={"action": {"target": "max"}, "comm": {"next_action": "sample"}}),
     ],
 )
 def test_fast_losses_equal_the_tensordict_losses(algorithm, switches):
@@ -175,7 +177,7 @@ def test_fast_comm_loss_leaves_actor_and_critic_untouched():
 
 
 def test_target_alias_follows_soft_updates_and_loading():
-    learner = make(target_update_interval=1, target_tau=0.5)
+    learner = make(loss={"action": {"target_update_interval": 1, "target_update_rate": 0.5}})
     loss = learner.action_loss
     alias = loss._target_qvalue_module()
     for _ in range(3):
@@ -193,9 +195,9 @@ def test_target_alias_follows_soft_updates_and_loading():
 # --------------------------------------------------------------------------- whole updates
 @pytest.mark.parametrize("algorithm", ["no_comm", "att_message"])
 def test_updates_on_both_paths_move_the_weights_alike(algorithm):
-    kw = dict(td_target="mode", actor_objective="expected", entropy_coeff=0.05)
-    fast = make(algorithm, update_path="tensors", **kw)
-    slow = make(algorithm, update_path="tensordict", **kw)
+    kw = dict(loss={"action": {"target": "mode", "actor_objective": "expected", "entropy_coeff": 0.05}})
+    fast = make(algorithm, **kw, trainer={"update_path": "tensors"})
+    slow = make(algorithm, **kw, trainer={"update_path": "tensordict"})
     for i in range(3):
         torch.manual_seed(i)
         rf = fast.update()
@@ -209,7 +211,7 @@ def test_updates_on_both_paths_move_the_weights_alike(algorithm):
 
 
 def test_fast_path_is_bit_identical_from_run_to_run():
-    a, b = make(comm_sampling="swarms"), make(comm_sampling="swarms")
+    a, b = make(replay={"comm_sampling": "swarms"}), make(replay={"comm_sampling": "swarms"})
     logs = []
     for learner in (a, b):  # a' ~ pi_a uses torch's global generator, seeded per run as in train()
         torch.manual_seed(5)
@@ -221,7 +223,7 @@ def test_fast_path_is_bit_identical_from_run_to_run():
 
 @pytest.mark.parametrize("impl", ["fused", "foreach", "loop"])
 def test_optimizer_implementations_agree(impl):
-    ref, other = make(optimizer_impl="loop"), make(optimizer_impl=impl)
+    ref, other = make(trainer={"optimizer_impl": "loop"}), make(trainer={"optimizer_impl": impl})
     for i in range(2):
         torch.manual_seed(i)
         ref.update()
@@ -233,9 +235,9 @@ def test_optimizer_implementations_agree(impl):
 
 def test_bad_update_switches_name_the_field():
     with pytest.raises(ValueError, match="update_path"):
-        TrainConfig(update_path="fast").validate()
+        TrainConfig.from_dict({"trainer": {"update_path": "fast"}}).validate()
     with pytest.raises(ValueError, match="optimizer_impl"):
-        TrainConfig(optimizer_impl="sgd").validate()
+        TrainConfig.from_dict({"trainer": {"optimizer_impl": "sgd"}}).validate()
 
 
 # --------------------------------------------------------------------------- packed networks

@@ -27,28 +27,35 @@ def test_att_message_learns_to_beat_random(tmp_path):
         critic_hidden_sizes=[64],
         msg_dim=16,
     )
-    cfg = TrainConfig(
-        env=env,
-        algorithm=alg,
-        logger=LoggerConfig(kind="none"),
-        num_envs=8,
-        episodes=96,
-        buffer_size=50_000,
-        updates_per_env_step=0.5,
-        warmup_agent_steps=500,
-        eval_episodes=32,
-        progress=False,
-        checkpoint_every=10_000,
-        checkpoint_replay=False,
-        lr_actor=1e-3,
-        lr_comm=5e-4,
-        actor_objective="expected",
-        comm_score_baseline=True,
-        comm_sampling="swarms",
-        td_target="mode",
-        target_update_interval=1,
-        target_tau=0.02,
-        entropy_coeff=0.05,
+    cfg = TrainConfig.from_dict(
+        {
+            "env": env,
+            "algorithm": alg,
+            "logger": LoggerConfig(kind="none"),
+            "trainer": {
+                "num_envs": 8,
+                "episodes": 96,
+                "updates_per_env_step": 0.5,
+                "warmup_agent_steps": 500,
+                "eval_episodes": 32,
+                "progress": False,
+                "checkpoint_every": 10_000,
+                "checkpoint_replay": False,
+                "lr_actor": 1e-3,
+                "lr_comm": 5e-4,
+            },
+            "replay": {"capacity": 50_000, "comm_sampling": "swarms"},
+            "loss": {
+                "action": {
+                    "actor_objective": "expected",
+                    "target": "mode",
+                    "target_update_interval": 1,
+                    "target_update_rate": 0.02,
+                    "entropy_coeff": 0.05,
+                },
+                "comm": {"score_baseline": True},
+            },
+        }
     )
     summary = train(cfg, tmp_path)
     random = evaluate_policy(None, make_env(cfg), 32, seed=cfg.seed + 10_000)

@@ -1,6 +1,6 @@
 """The TensorBoard and (offline) wandb loggers of ``uavcomm-train`` (issue 13, part 4).
 
-Each test runs ``uavcomm-train experiment=smoke`` with the logger and reads the logged scalars back
+Each test runs ``uavcomm-train preset=smoke`` with the logger and reads the logged scalars back
 from what the logger wrote: the TensorBoard event file with tensorboard's own event reader, the
 wandb offline run file (``<run>/wandb/offline-run-*/run-*.wandb``: a LevelDB-log of protobuf
 records) with wandb's record protobuf.  Neither may touch the network or wait for it: wandb runs
@@ -40,7 +40,14 @@ def run_smoke(tmp_path: Path, logger: str) -> Path:
     for name in ("WANDB_DIR", "WANDB_CACHE_DIR", "WANDB_CONFIG_DIR", "WANDB_DATA_DIR"):
         env[name] = str(tmp_path / name.lower())  # nothing written outside the test's directory
     out = subprocess.run(
-        [sys.executable, "-m", "uavcomm.train", "experiment=smoke", "episodes=4", "eval_episodes=1"]
+        [
+            sys.executable,
+            "-m",
+            "uavcomm.train",
+            "preset=smoke",
+            "trainer.episodes=4",
+            "trainer.eval_episodes=1",
+        ]
         + ["threads=1", f"logger={logger}", f"hydra.run.dir={run}"],
         capture_output=True,
         text=True,

@@ -43,7 +43,7 @@ def test_reconstruction_loss_weights_the_sampled_senders_only():
 
 @pytest.mark.parametrize("path", ["tensors", "tensordict"])
 def test_learner_trains_pi_c_and_the_decoder_with_the_aux_loss(path):
-    learner = make(comm_aux_coeff=0.5, update_path=path)
+    learner = make(loss={"comm": {"message_aux": {"coeff": 0.5}}}, trainer={"update_path": path})
     decoder = learner.aux_loss.decoder.weight.detach().clone()
     comm = [p.detach().clone() for p in learner.modules.comm_net.parameters()]
     out = learner.update()
@@ -53,7 +53,7 @@ def test_learner_trains_pi_c_and_the_decoder_with_the_aux_loss(path):
         not torch.equal(a, b) for a, b in zip(comm, learner.modules.comm_net.parameters(), strict=True)
     )
     state = learner.state_dict()
-    other = make(comm_aux_coeff=0.5, update_path=path)
+    other = make(loss={"comm": {"message_aux": {"coeff": 0.5}}}, trainer={"update_path": path})
     other.load_state_dict(state)
     torch.testing.assert_close(other.aux_loss.decoder.weight, learner.aux_loss.decoder.weight)
 
@@ -61,7 +61,7 @@ def test_learner_trains_pi_c_and_the_decoder_with_the_aux_loss(path):
 def test_aux_loss_is_the_same_on_both_paths():
     values = []
     for path in ("tensors", "tensordict"):
-        learner = make(comm_aux_coeff=1.0, update_path=path)
+        learner = make(loss={"comm": {"message_aux": {"coeff": 1.0}}}, trainer={"update_path": path})
         torch.manual_seed(0)
         values.append(learner.update()["loss_message_aux"])
     assert values[0] == pytest.approx(values[1], rel=1e-4)
@@ -70,10 +70,10 @@ def test_aux_loss_is_the_same_on_both_paths():
 def test_aux_loss_off_by_default_and_bad_values_refused():
     assert make().aux_loss is None
     assert "loss_message_aux" not in make().update()
-    with pytest.raises(ValueError, match="comm_aux_coeff"):
-        TrainConfig(comm_aux_coeff=-1.0).validate()
-    with pytest.raises(ValueError, match="comm_aux_coeff"):
-        TrainConfig(comm_aux_coeff=float("nan")).validate()
+    with pytest.raises(ValueError, match="loss.comm.message_aux.coeff"):
+        TrainConfig.from_dict({"loss": {"comm": {"message_aux": {"coeff": -1.0}}}}).validate()
+    with pytest.raises(ValueError, match="loss.comm.message_aux.coeff"):
+        TrainConfig.from_dict({"loss": {"comm": {"message_aux": {"coeff": float("nan")}}}}).validate()
 
 
 def test_identity_decoder_reads_the_first_components_and_has_no_parameters():
@@ -90,14 +90,14 @@ def test_identity_decoder_reads_the_first_components_and_has_no_parameters():
     assert float(loss(off, boundary, targets, tmask)) == pytest.approx(0.25)
     with pytest.raises(ValueError, match="msg_dim >= 11"):
         MessageReconstructionLoss(msg_dim=8, decoder="identity")
-    with pytest.raises(ValueError, match="comm_aux_decoder"):
+    with pytest.raises(ValueError, match="decoder must be one of"):
         MessageReconstructionLoss(msg_dim=16, decoder="mlp")
-    with pytest.raises(ValueError, match="comm_aux_decoder"):
-        TrainConfig(comm_aux_decoder="mlp").validate()
+    with pytest.raises(ValueError, match="loss.comm.message_aux.decoder"):
+        TrainConfig.from_dict({"loss": {"comm": {"message_aux": {"decoder": "mlp"}}}}).validate()
 
 
 def test_identity_decoder_trains_pi_c_towards_s_o():
-    learner = make(comm_aux_coeff=1.0, comm_aux_decoder="identity")
+    learner = make(loss={"comm": {"message_aux": {"coeff": 1.0, "decoder": "identity"}}})
     assert learner.aux_loss.decoder is None
     comm = [p.detach().clone() for p in learner.modules.comm_net.parameters()]
     out = learner.update()
@@ -105,7 +105,7 @@ def test_identity_decoder_trains_pi_c_towards_s_o():
     assert any(
         not torch.equal(a, b) for a, b in zip(comm, learner.modules.comm_net.parameters(), strict=True)
     )
-    other = make(comm_aux_coeff=1.0, comm_aux_decoder="identity")
+    other = make(loss={"comm": {"message_aux": {"coeff": 1.0, "decoder": "identity"}}})
     other.load_state_dict(learner.state_dict())
 
 

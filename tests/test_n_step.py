@@ -22,9 +22,9 @@ from uavcomm.training.config import TrainConfig
 @pytest.mark.parametrize("n_step", [2, 4])
 def test_n_step_returns_follow_the_swarm_in_time(n_step):
     gamma = 0.9
-    learner = make("att_message", steps=30, n_step=n_step, gamma=gamma)
+    learner = make("att_message", steps=30, replay={"n_step": n_step}, loss={"action": {"gamma": gamma}})
     rb = learner.replay
-    b_env = learner.cfg.num_envs
+    b_env = learner.trainer.num_envs
     length = len(rb.storage)
     state = rb._gen_action.get_state()
     batch = rb.sample_action_tensors(200)
@@ -54,19 +54,24 @@ def test_n_step_returns_follow_the_swarm_in_time(n_step):
 
 
 def test_one_step_batches_are_unchanged():
-    one = make("att_message", steps=20, n_step=1)
+    one = make("att_message", steps=20, replay={"n_step": 1})
     batch = one.replay.sample_action_tensors()
     assert batch.discount is None
     succ = one.replay._leaf(SUCCESSOR)
     length = len(one.replay.storage)
-    b_env = one.cfg.num_envs
+    b_env = one.trainer.num_envs
     rows = torch.arange(length - b_env)
     assert torch.equal(succ[rows], rows + b_env)  # every stored step links to its swarm's next one
     assert torch.all(succ[length - b_env : length] == -1)  # the newest steps: not yet
 
 
 def test_n_step_updates_are_finite_and_the_target_uses_the_discount():
-    learner = make("att_message", steps=30, n_step=3, td_target="mode", actor_objective="expected")
+    learner = make(
+        "att_message",
+        steps=30,
+        replay={"n_step": 3},
+        loss={"action": {"target": "mode", "actor_objective": "expected"}},
+    )
     out = learner.update()
     assert all(math.isfinite(v) for v in out.values())
     loss = learner.action_loss
@@ -78,8 +83,8 @@ def test_n_step_updates_are_finite_and_the_target_uses_the_discount():
 
 def test_bad_n_step_names_the_field():
     with pytest.raises(ValueError, match="n_step must be an integer in \\[1, 64\\]"):
-        TrainConfig(n_step=0).validate()
+        TrainConfig.from_dict({"replay": {"n_step": 0}}).validate()
     with pytest.raises(ValueError, match="n_step=3 needs update_path='tensors'"):
-        TrainConfig(n_step=3, update_path="tensordict").validate()
+        TrainConfig.from_dict({"replay": {"n_step": 3}, "trainer": {"update_path": "tensordict"}}).validate()
     with pytest.raises(ValueError, match="gamma must be a number in \\[0, 1\\]"):
         SwarmReplayBuffer(100, n_agents=2, gamma=2.0)

@@ -1,5 +1,5 @@
 """What a training run leaves behind (issue 13, part 5): the replay snapshot is removed when the run
-finishes (``keep_replay=true`` keeps it; a killed run keeps it), ``train.log`` holds the run's log
+finishes (``trainer.keep_replay=true`` keeps it; a killed run keeps it), ``train.log`` holds the run's log
 lines, and the last two lines of ``uavcomm-train`` are a readable summary and a JSON line."""
 
 from __future__ import annotations
@@ -12,30 +12,31 @@ from pathlib import Path
 
 import pytest
 
+from tests.test_train import merge
 from tests.test_train import tiny as train_tiny
 from uavcomm.training.checkpoint import REPLAY_DIR
-from uavcomm.training.config import LoggerConfig, TrainConfig
+from uavcomm.training.config import LoggerConfig, TrainConfig, TrainerConfig
 from uavcomm.training.learner import Learner
 from uavcomm.training.loop import summary_lines, train
 from uavcomm.utils.logging import TRAIN_LOG
 
-HAS_KEEP_REPLAY = "keep_replay" in TrainConfig.__dataclass_fields__
+HAS_KEEP_REPLAY = "keep_replay" in TrainerConfig.__dataclass_fields__
 needs_keep_replay = pytest.mark.skipif(
-    not HAS_KEEP_REPLAY, reason="TrainConfig has no keep_replay field yet (/tmp/issue13_config.patch)"
+    not HAS_KEEP_REPLAY, reason="TrainerConfig has no keep_replay field yet (/tmp/issue13_config.patch)"
 )
 
 
 def tiny(**kw) -> TrainConfig:
     """test_train's tiny config, with no logger and one evaluation episode."""
     alg = kw.pop("algorithm", None)  # an AlgorithmConfig (train_tiny takes the name)
-    cfg = train_tiny(**{"logger": LoggerConfig(kind="none"), "eval_episodes": 1, **kw})
+    cfg = train_tiny(**merge({"logger": LoggerConfig(kind="none"), "trainer": {"eval_episodes": 1}}, kw))
     return cfg if alg is None else dataclasses.replace(cfg, algorithm=alg).validate()
 
 
 def test_cli_finished_run_removes_replay_logs_and_ends_with_summary_and_json(tmp_path):
     run = tmp_path / "run"
     out = subprocess.run(
-        [sys.executable, "-m", "uavcomm.train", "experiment=smoke", "episodes=2", "threads=1"]
+        [sys.executable, "-m", "uavcomm.train", "preset=smoke", "trainer.episodes=2", "threads=1"]
         + [f"hydra.run.dir={run}"],
         capture_output=True,
         text=True,
@@ -67,11 +68,11 @@ def test_killed_run_keeps_replay_and_its_resume_removes_it(tmp_path, monkeypatch
 
     monkeypatch.setattr(Learner, "update", update)
     with pytest.raises(KeyboardInterrupt):
-        train(tiny(episodes=6), tmp_path)
+        train(tiny(trainer={"episodes": 6}), tmp_path)
     snapshot = tmp_path / REPLAY_DIR
     assert snapshot.is_dir() and any(snapshot.iterdir())  # kept: a resume needs it
     monkeypatch.setattr(Learner, "update", original)
-    summary = train(tiny(episodes=6, resume=str(tmp_path)), tmp_path)
+    summary = train(tiny(resume=str(tmp_path), trainer={"episodes": 6}), tmp_path)
     assert summary["episode"] == 6 and not snapshot.exists()
     log = (tmp_path / TRAIN_LOG).read_text()
     assert log.count("run ") >= 2 and "resumed" in log and "removed the replay snapshot" in log
@@ -79,11 +80,11 @@ def test_killed_run_keeps_replay_and_its_resume_removes_it(tmp_path, monkeypatch
 
 @needs_keep_replay
 def test_keep_replay_keeps_the_snapshot(tmp_path, capsys):
-    train(tiny(episodes=2, keep_replay=True), tmp_path)
+    train(tiny(trainer={"episodes": 2, "keep_replay": True}), tmp_path)
     assert (tmp_path / REPLAY_DIR).is_dir() and any((tmp_path / REPLAY_DIR).iterdir())
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["replay"] == "kept"
     with pytest.raises(ValueError, match="keep_replay"):
-        tiny(keep_replay="yes")
+        tiny(trainer={"keep_replay": "yes"})
 
 
 @needs_keep_replay
@@ -93,13 +94,13 @@ def test_keep_replay_is_a_cli_switch(tmp_path):
     from uavcomm.train import CONF_DIR, to_train_config
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        assert to_train_config(compose("train", overrides=["experiment=smoke"])).keep_replay is False
-        cfg = to_train_config(compose("train", overrides=["experiment=smoke", "keep_replay=true"]))
-    assert cfg.keep_replay is True
+        assert to_train_config(compose("train", overrides=["preset=smoke"])).trainer.keep_replay is False
+        cfg = to_train_config(compose("train", overrides=["preset=smoke", "trainer.keep_replay=true"]))
+    assert cfg.trainer.keep_replay is True
 
 
 def test_no_replay_checkpointing_reports_none(tmp_path, capsys):
-    train(tiny(episodes=2, checkpoint_replay=False), tmp_path)
+    train(tiny(trainer={"episodes": 2, "checkpoint_replay": False}), tmp_path)
     assert not (tmp_path / REPLAY_DIR).exists()
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["replay"] == "none"
 

@@ -24,7 +24,17 @@ ROOT = Path(__file__).resolve().parent.parent
 ALGORITHMS = ("no_comm", "local_commnet", "att_hidden", "att_message")
 
 
+def merge(base: dict, overrides: dict) -> dict:
+    """``base`` with ``overrides`` merged in, nested dicts key by key (``trainer={"episodes": 2}``)."""
+    out = dict(base)
+    for k, v in overrides.items():
+        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
 def tiny(algorithm: str = "att_message", **kw) -> TrainConfig:
+    """A seconds-long run; ``kw``: top-level fields and nested component overrides
+    (``trainer={"episodes": 2}``, ``replay={...}``, ``loss={"action": {...}}``)."""
     env = TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=10)
     base = dict(
         env=env,
@@ -37,17 +47,12 @@ def tiny(algorithm: str = "att_message", **kw) -> TrainConfig:
             critic_hidden_sizes=[32],
         ),
         logger=LoggerConfig(kind="csv"),
-        num_envs=2,
-        episodes=4,
-        buffer_size=400,
-        batch_size=8,
-        warmup_agent_steps=16,
-        checkpoint_every=2,
-        eval_episodes=2,
-        progress=False,
+        trainer=dict(
+            num_envs=2, episodes=4, warmup_agent_steps=16, checkpoint_every=2, eval_episodes=2, progress=False
+        ),
+        replay=dict(capacity=400, batch_size=8),
     )
-    base.update(kw)
-    return TrainConfig(**base).validate()
+    return TrainConfig.from_dict(merge(base, kw))
 
 
 def rows(run: Path) -> list[dict]:
@@ -73,7 +78,7 @@ def test_smoke_training_each_algorithm(tmp_path, algorithm):
     # the checkpoint reloads into a fresh learner and gives the same policy
     ckpt = load_checkpoint(tmp_path / CHECKPOINT, config_dict(cfg))
     env = make_env(cfg)
-    fresh = Learner(cfg, env)
+    fresh = Learner.from_config(cfg, env)
     fresh.load_state_dict(ckpt["learner"])
     for name in ("action_net", "q_net") + (("comm_net",) if algorithm == "att_message" else ()):
         saved = ckpt["learner"][name]
@@ -84,7 +89,7 @@ def test_smoke_training_each_algorithm(tmp_path, algorithm):
 
 def test_resume_after_kill_has_no_lost_or_duplicated_rows(tmp_path, monkeypatch):
     full, part = tmp_path / "full", tmp_path / "part"
-    train(tiny(episodes=4), full)
+    train(tiny(trainer={"episodes": 4}), full)
     original = Learner.update
 
     def update(self):
@@ -95,11 +100,11 @@ def test_resume_after_kill_has_no_lost_or_duplicated_rows(tmp_path, monkeypatch)
 
     monkeypatch.setattr(Learner, "update", update)
     with pytest.raises(KeyboardInterrupt):
-        train(tiny(episodes=4), part)
+        train(tiny(trainer={"episodes": 4}), part)
     monkeypatch.setattr(Learner, "update", original)
     with open(part / "metrics.csv", "a") as f:  # a row logged after the checkpoint, then kill -9 mid-row
         f.write("0.1,0.2,0.3\n")
-    train(tiny(episodes=4, resume=str(part)), part)
+    train(tiny(resume=str(part), trainer={"episodes": 4}), part)
     a, b = rows(full), rows(part)
     assert [r["episode"] for r in b] == ["2", "4"]
     skip = {"agent_steps_per_s", "updates_per_s", "wall_minutes"}
@@ -112,7 +117,7 @@ def test_resume_after_kill_has_no_lost_or_duplicated_rows(tmp_path, monkeypatch)
 
 
 def test_periodic_evaluation_writes_eval_curve(tmp_path):
-    summary = train(tiny(episodes=4, eval_every=2, eval_episodes=3), tmp_path)
+    summary = train(tiny(trainer={"episodes": 4, "eval_every": 2, "eval_episodes": 3}), tmp_path)
     with open(tmp_path / "eval_curve.csv", newline="") as f:
         curve = list(csv.DictReader(f))
     assert [r["episode"] for r in curve] == ["2", "4"]
@@ -125,8 +130,8 @@ def test_periodic_evaluation_writes_eval_curve(tmp_path):
 
 
 def test_periodic_evaluation_does_not_change_training(tmp_path):
-    train(tiny(episodes=4), tmp_path / "a")
-    train(tiny(episodes=4, eval_every=2, eval_episodes=3), tmp_path / "b")
+    train(tiny(trainer={"episodes": 4}), tmp_path / "a")
+    train(tiny(trainer={"episodes": 4, "eval_every": 2, "eval_episodes": 3}), tmp_path / "b")
     assert rows_of(tmp_path / "a") == rows_of(tmp_path / "b")
 
 
@@ -136,27 +141,31 @@ def rows_of(run: Path) -> list[dict]:
 
 
 def test_target_coverage_stops_early_and_reports_time(tmp_path):
-    summary = train(tiny(episodes=8, eval_every=2, eval_episodes=3, target_coverage=1e-6), tmp_path)
+    summary = train(
+        tiny(trainer={"episodes": 8, "eval_every": 2, "eval_episodes": 3, "target_coverage": 1e-6}), tmp_path
+    )
     assert summary["episode"] == 2  # stopped at the first evaluation, not at episodes=8
     assert 0 < summary["minutes_to_target"] <= summary["train_minutes"]
     assert load_checkpoint(tmp_path / CHECKPOINT)["episode"] == 2
 
 
 def test_resume_truncates_eval_curve(tmp_path):
-    train(tiny(episodes=2, eval_every=2, eval_episodes=2), tmp_path)
+    train(tiny(trainer={"episodes": 2, "eval_every": 2, "eval_episodes": 2}), tmp_path)
     with open(tmp_path / "eval_curve.csv", "a") as f:  # written after the checkpoint, then killed
         f.write("4,8,0.5,0.1\n")
-    train(tiny(episodes=4, eval_every=2, eval_episodes=2, resume=str(tmp_path)), tmp_path)
+    train(tiny(resume=str(tmp_path), trainer={"episodes": 4, "eval_every": 2, "eval_episodes": 2}), tmp_path)
     with open(tmp_path / "eval_curve.csv", newline="") as f:
         assert [r["episode"] for r in csv.DictReader(f)] == ["2", "4"]
 
 
 def test_resume_refuses_incompatible_config(tmp_path):
-    train(tiny(episodes=2), tmp_path)
-    bad = tiny(episodes=4, resume=str(tmp_path), lr_actor=3e-4)
+    train(tiny(trainer={"episodes": 2}), tmp_path)
+    bad = tiny(resume=str(tmp_path), trainer={"episodes": 4, "lr_actor": 3e-4})
     with pytest.raises(ValueError, match="lr_actor"):
         train(bad, tmp_path)
-    other = replace(tiny(episodes=4, resume=str(tmp_path)), algorithm=AlgorithmConfig(name="no_comm"))
+    other = replace(
+        tiny(resume=str(tmp_path), trainer={"episodes": 4}), algorithm=AlgorithmConfig(name="no_comm")
+    )
     with pytest.raises(ValueError, match="algorithm.name"):
         train(other, tmp_path)
 
@@ -173,7 +182,7 @@ def test_checkpoint_files_are_safe(tmp_path):
 
 
 def test_non_finite_loss_stops_and_keeps_last_good_checkpoint(tmp_path, monkeypatch):
-    cfg = tiny(episodes=6)
+    cfg = tiny(trainer={"episodes": 6})
     calls = {"n": 0}
     original = Learner.update
 
@@ -196,28 +205,30 @@ def test_non_finite_loss_stops_and_keeps_last_good_checkpoint(tmp_path, monkeypa
 
 def test_bad_train_config_names_the_field():
     with pytest.raises(ValueError, match="gamma"):
-        tiny(gamma=1.5)
-    with pytest.raises(ValueError, match="target_tau"):
-        tiny(target_tau=0.0)
+        tiny(loss={"action": {"gamma": 1.5}})
+    with pytest.raises(ValueError, match="loss.action.target_update_rate"):
+        tiny(loss={"action": {"target_update_rate": 0.0}})
     with pytest.raises(ValueError, match="batch_size"):
-        tiny(buffer_size=4, batch_size=8)
+        tiny(replay={"capacity": 4, "batch_size": 8})
     with pytest.raises(ValueError, match="logger.kind"):
         tiny(logger=LoggerConfig(kind="mlflow"))
-    with pytest.raises(ValueError, match="target_coverage must be in"):
-        tiny(target_coverage=1.5, eval_every=2)
+    with pytest.raises(ValueError, match="trainer.target_coverage must be a finite number in"):
+        tiny(trainer={"target_coverage": 1.5, "eval_every": 2})
     with pytest.raises(ValueError, match="eval_every"):
-        tiny(target_coverage=0.5)
+        tiny(trainer={"target_coverage": 0.5})
     with pytest.raises(ValueError, match="eval_every"):
-        tiny(eval_every=-1)
+        tiny(trainer={"eval_every": -1})
     with pytest.raises(ValueError, match="comm_batch_size"):
-        tiny(comm_batch_size=0)
+        tiny(replay={"comm_batch_size": 0})
 
 
 def test_comm_batch_size_is_b2(tmp_path):
-    cfg = tiny(comm_batch_size=3, comm_sampling="pairs")
-    learner = Learner(cfg, make_env(cfg))
+    cfg = tiny(replay={"comm_batch_size": 3, "comm_sampling": "pairs"})
+    learner = Learner.from_config(cfg, make_env(cfg))
     assert learner.replay.comm_batch_size == 3 and learner.replay.batch_size == 8
-    assert Learner(tiny(), make_env(tiny())).replay.comm_batch_size == 8  # default B_2 = B_1 (Table 2)
+    assert (
+        Learner.from_config(tiny(), make_env(tiny())).replay.comm_batch_size == 8
+    )  # default B_2 = B_1 (Table 2)
     summary = train(cfg, tmp_path)
     assert summary["updates"] > 0 and math.isfinite(float(rows(tmp_path)[-1]["loss_communication"]))
 
@@ -229,21 +240,21 @@ def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 
 def test_cli_smoke_and_typo(tmp_path):
-    out = run_cli("experiment=smoke", "episodes=2", f"hydra.run.dir={tmp_path / 'run'}", cwd=ROOT)
+    out = run_cli("preset=smoke", "trainer.episodes=2", f"hydra.run.dir={tmp_path / 'run'}", cwd=ROOT)
     assert out.returncode == 0, out.stderr[-3000:]
     assert (tmp_path / "run" / "checkpoint.pt").is_file()
-    bad = run_cli("experiment=smoke", "lr_actor=abc", f"hydra.run.dir={tmp_path / 'bad'}", cwd=ROOT)
+    bad = run_cli("preset=smoke", "trainer.lr_actor=abc", f"hydra.run.dir={tmp_path / 'bad'}", cwd=ROOT)
     assert bad.returncode != 0 and "lr_actor" in bad.stderr
-    typo = run_cli("experiment=smoke", "env.n_uavz=3", f"hydra.run.dir={tmp_path / 'bad2'}", cwd=ROOT)
+    typo = run_cli("preset=smoke", "env.n_uavz=3", f"hydra.run.dir={tmp_path / 'bad2'}", cwd=ROOT)
     assert typo.returncode != 0 and "n_uavz" in typo.stderr
 
 
 def test_cli_multirun_sweep_with_joblib(tmp_path):
     out = run_cli(
         "-m",
-        "experiment=smoke",
-        "episodes=2",
-        "eval_episodes=1",
+        "preset=smoke",
+        "trainer.episodes=2",
+        "trainer.eval_episodes=1",
         "algorithm=no_comm,att_message",
         f"hydra.sweep.dir={tmp_path}",
         cwd=ROOT,
@@ -259,9 +270,9 @@ def test_cli_multirun_sweep_on_local_ray(tmp_path):
     out = run_cli(
         "-m",
         "hydra/launcher=ray_local",
-        "experiment=smoke",
-        "episodes=2",
-        "eval_episodes=1",
+        "preset=smoke",
+        "trainer.episodes=2",
+        "trainer.eval_episodes=1",
         "seed=0,1",
         f"hydra.sweep.dir={tmp_path}",
         cwd=ROOT,
@@ -295,44 +306,48 @@ def test_launcher_configs_compose(launcher, plugin, target):
 
 
 def test_entropy_schedule_is_linear_then_constant(tmp_path):
-    cfg = tiny(entropy_coeff=0.1, entropy_coeff_final=0.02, entropy_decay_updates=4)
-    learner = Learner(cfg, make_env(cfg))
+    cfg = tiny(
+        loss={"action": {"entropy_coeff": 0.1, "entropy_coeff_final": 0.02, "entropy_decay_updates": 4}}
+    )
+    learner = Learner.from_config(cfg, make_env(cfg))
     seen = []
     for updates in (0, 2, 4, 9):
         learner.updates = updates
         seen.append(learner.entropy_coeff())
     assert seen == pytest.approx([0.1, 0.06, 0.02, 0.02])
-    assert Learner(tiny(entropy_coeff=0.05), make_env(tiny())).entropy_coeff() == 0.05
+    assert (
+        Learner.from_config(tiny(loss={"action": {"entropy_coeff": 0.05}}), make_env(tiny())).entropy_coeff()
+        == 0.05
+    )
     train(cfg, tmp_path)  # the coefficient used is logged per episode batch
     logged = [float(r["entropy_coeff"]) for r in rows(tmp_path)]
     assert logged[0] > logged[-1] >= 0.02
     with pytest.raises(ValueError, match="entropy_coeff_final"):
-        tiny(entropy_coeff_final=-1.0)
+        tiny(loss={"action": {"entropy_coeff_final": -1.0}})
 
 
-TRAIN_PRESETS = sorted(  # conf/experiment also holds the uavcomm-eval experiments (they set experiment_name)
-    p.stem for p in (group_dir("experiment")).glob("*.yaml") if "experiment_name:" not in p.read_text()
-)
+TRAIN_PRESETS = sorted(p.stem for p in group_dir("preset").glob("*.yaml"))
 
 
 @pytest.mark.parametrize("preset", TRAIN_PRESETS)
-def test_experiment_presets_compose_and_validate(preset):
+def test_training_presets_compose_and_validate(preset):
     """Every training preset composes with train.yaml into a valid TrainConfig."""
-    assert {"quickstart", "quickstart_v1", "smoke", "time_to_coverage"} <= set(TRAIN_PRESETS)
+    assert {"quickstart", "quickstart_v1", "smoke", "time_to_coverage", "ctde"} == set(TRAIN_PRESETS)
     from hydra import compose, initialize_config_dir
 
     from uavcomm.train import CONF_DIR, to_train_config
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = to_train_config(compose("train", overrides=[f"experiment={preset}"]))
+        cfg = to_train_config(compose("train", overrides=[f"preset={preset}"]))
     if preset == "time_to_coverage":  # the issue-4 measurement: quickstart + periodic 100-episode evaluation
-        assert (cfg.target_coverage, cfg.eval_episodes, cfg.max_minutes) == (0.67, 100, 15)
-        assert cfg.algorithm.name == "att_message" and cfg.td_target == "mode"
+        t = cfg.trainer
+        assert (t.target_coverage, t.eval_episodes, t.max_minutes) == (0.67, 100, 15)
+        assert cfg.algorithm.name == "att_message" and cfg.loss.action.target == "mode"
 
 
 def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp_path):
-    cfg = tiny(policy_ema=0.75)
-    learner = Learner(cfg, make_env(cfg))
+    cfg = tiny(trainer={"policy_ema": 0.75})
+    learner = Learner.from_config(cfg, make_env(cfg))
     online, ema = learner.modules, learner.ema_modules
     for a, b in zip(ema.action_net.parameters(), online.action_net.parameters(), strict=True):
         assert torch.equal(a, b) and not a.requires_grad  # starts as a copy, never trained directly
@@ -347,13 +362,16 @@ def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp
     assert learner.update() is not None
     for old, new, p in zip(before, ema.comm_net.parameters(), online.comm_net.parameters(), strict=True):
         torch.testing.assert_close(new, 0.75 * old + 0.25 * p.detach())
-    assert learner.eval_policy is ema.policy and Learner(tiny(), make_env(tiny())).ema_modules is None
+    assert (
+        learner.eval_policy is ema.policy
+        and Learner.from_config(tiny(), make_env(tiny())).ema_modules is None
+    )
 
     # trained end to end: the checkpoint holds the EMA weights, the final evaluation and the
     # exported policy use them
     summary = train(cfg, tmp_path / "run")
     ckpt = load_checkpoint(tmp_path / "run" / CHECKPOINT, config_dict(cfg))
-    fresh = Learner(cfg, make_env(cfg))
+    fresh = Learner.from_config(cfg, make_env(cfg))
     fresh.load_state_dict(ckpt["learner"])
     for k, v in fresh.ema_modules.action_net.state_dict().items():
         assert torch.equal(v, ckpt["learner"]["policy_ema"]["action_net"][k])
@@ -364,11 +382,11 @@ def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp
     from uavcomm.evaluation.episodes import evaluate_policy
     from uavcomm.evaluation.policy_loading import load_policy
 
-    eval_env = make_env(cfg, num_envs=cfg.eval_episodes)
-    again = evaluate_policy(fresh.eval_policy, eval_env, cfg.eval_episodes, seed=cfg.seed + 10_000)
+    eval_env = make_env(cfg, num_envs=cfg.trainer.eval_episodes)
+    again = evaluate_policy(fresh.eval_policy, eval_env, cfg.trainer.eval_episodes, seed=cfg.seed + 10_000)
     assert again["coverage"] == pytest.approx(summary["eval_coverage"], abs=1e-6)
     exported = load_policy(tmp_path / "run")
     for k, v in exported.action_state.items():
         assert torch.equal(v, ckpt["learner"]["policy_ema"]["action_net"][k])
     with pytest.raises(ValueError, match="policy_ema"):
-        tiny(policy_ema=1.0)
+        tiny(trainer={"policy_ema": 1.0})

@@ -3,7 +3,7 @@
 The test builds the wheel from a copy of the source tree (offline: ``pip wheel --no-deps
 --no-build-isolation``, skipped when that cannot be done), installs it with ``pip install --no-deps``
 into a fresh venv (``--system-site-packages``) and runs the console scripts ``uavcomm-train
-experiment=smoke`` and ``uavcomm-eval`` from an unrelated directory.  The fresh venv sees the
+preset=smoke`` and ``uavcomm-eval`` from an unrelated directory.  The fresh venv sees the
 dependencies (torch, torchrl, hydra, ...) of the interpreter running the tests through a plain path
 entry to its site-packages: the ``.pth`` files there (the editable-install hook of the source
 tree among them) are not processed, so nothing of the checkout is importable from the fresh venv.
@@ -105,7 +105,13 @@ def test_wheel_ships_configs_and_runs_from_anywhere(installed, tmp_path):
     assert (Path(conf_dir) / "train.yaml").is_file() and (Path(conf_dir) / "env" / "tiny.yaml").is_file()
 
     train = _run(
-        [str(bindir / "uavcomm-train"), "experiment=smoke", "episodes=2", "eval_episodes=1", "threads=1"],
+        [
+            str(bindir / "uavcomm-train"),
+            "preset=smoke",
+            "trainer.episodes=2",
+            "trainer.eval_episodes=1",
+            "threads=1",
+        ],
         cwd=work,
         env=env,
         timeout=180,

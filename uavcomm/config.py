@@ -6,5 +6,6 @@ from uavcomm.training.config import (  # noqa: F401
     UPDATE_PATHS,
     LoggerConfig,
     TrainConfig,
+    TrainerConfig,
     register_configs,
 )

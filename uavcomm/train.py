@@ -6,19 +6,27 @@ imports); this module is the Hydra entry point.
 Examples::
 
     uavcomm-train                                  # Table 2 defaults, Att-Message on the paper scenario
-    uavcomm-train experiment=quickstart            # the README main job: minutes on a 2-core CPU
-    uavcomm-train experiment=time_to_coverage      # training minutes until coverage 0.67
+    uavcomm-train preset=quickstart                # the README main job: minutes on a 2-core CPU
+    uavcomm-train preset=time_to_coverage          # training minutes until coverage 0.67
+    uavcomm-train preset=quickstart trainer.lr_actor=3e-4 loss.comm.message_aux.coeff=20
     uavcomm-train -m algorithm=no_comm,local_commnet,att_hidden,att_message seed=0,1,2
-    uavcomm-train experiment=quickstart resume=outputs/2026-12-13/20-00-00_att_message_s0
+    uavcomm-train preset=quickstart resume=outputs/2026-12-13/20-00-00_att_message_s0
+
+The config is nested by component (``trainer``, ``replay``, ``loss.action``, ``loss.comm``, ...;
+docs/training.md, "Config layout"); an old flat name (``lr_actor=3e-4``, ``experiment=quickstart``)
+stops at once with the new key (:func:`uavcomm.training.legacy.check_overrides`).
 """
 
 from __future__ import annotations
+
+import sys
 
 import hydra
 from omegaconf import DictConfig
 
 from uavcomm.conf import CONF_DIR, CONFIG_PATH  # noqa: F401  (CONF_DIR: for initialize_config_dir)
 from uavcomm.training.config import register_configs
+from uavcomm.training.legacy import check_overrides
 from uavcomm.training.loop import (  # noqa: F401  (re-exported for old imports)
     CHECKPOINT,
     EVAL_BATCH,
@@ -34,14 +42,24 @@ register_configs()
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
-def main(cfg: DictConfig) -> float:
-    """Hydra entry point (console script ``uavcomm-train``)."""
+def hydra_main(cfg: DictConfig) -> float:
+    """Hydra entry point."""
     tc = to_train_config(cfg)
     from hydra.core.hydra_config import HydraConfig
 
     run_dir = tc.resume if tc.resume is not None else HydraConfig.get().runtime.output_dir
     summary = train(tc, run_dir)  # its last two lines: a readable summary, then the JSON line
     return float(summary.get("eval_coverage", 0.0))
+
+
+def main() -> float | None:
+    """Console script ``uavcomm-train``: old flat names on the command line fail with their new key
+    before Hydra composes anything, then :func:`hydra_main`."""
+    try:
+        check_overrides(sys.argv[1:])
+    except ValueError as e:
+        sys.exit(f"error: {e}")
+    return hydra_main()
 
 
 if __name__ == "__main__":

@@ -43,7 +43,8 @@ import torch
 
 PARTS = ("sample", "eq17_20", "eq22", "optim", "other")
 
-#: the README main job's learner settings (uavcomm/conf/experiment/quickstart.yaml)
+#: the README main job's learner settings (uavcomm/conf/preset/quickstart.yaml), by their flat names
+#: (those of an older checkout; a current one moves them to their keys, uavcomm.training.legacy)
 QUICKSTART = {
     "batch_size": 512,
     "comm_batch_size": 128,
@@ -74,14 +75,23 @@ def build_learner(
     from uavcomm.training.config import TrainConfig
     from uavcomm.training.learner import Learner
 
-    known = {f.name for f in fields(TrainConfig)}
-    dropped = sorted(k for k in overrides if k not in known)
-    kwargs = {k: v for k, v in overrides.items() if k in known}
     alg = AlgorithmConfig.preset(algorithm)
-    cfg = TrainConfig(algorithm=alg, num_envs=num_envs, device=device, seed=seed, **kwargs).validate()
+    known = {f.name for f in fields(TrainConfig)}
+    if "trainer" in known:  # the nested layout (issue 12): the flat settings go to their new keys
+        from uavcomm.training.legacy import MOVED, upgrade_config
+
+        dropped = sorted(k for k in overrides if k not in MOVED)
+        flat = {k: v for k, v in overrides.items() if k in MOVED}
+        data = upgrade_config({**flat, "num_envs": num_envs})
+        cfg = TrainConfig.from_dict({**data, "algorithm": alg, "device": device, "seed": seed})
+    else:  # an older checkout's flat TrainConfig
+        dropped = sorted(k for k in overrides if k not in known)
+        kwargs = {k: v for k, v in overrides.items() if k in known}
+        cfg = TrainConfig(algorithm=alg, num_envs=num_envs, device=device, seed=seed, **kwargs).validate()
     env_cfg = TrackingConfig(**{**TrackingConfig().__dict__, **(scenario or {}), **env_overrides(alg)})
     env = MultiTargetTrackingEnv(env_cfg, batch_size=(num_envs,), device=device, seed=seed)
-    return Learner(cfg, env), env, dropped
+    learner = Learner.from_config(cfg, env) if hasattr(Learner, "from_config") else Learner(cfg, env)
+    return learner, env, dropped
 
 
 def fill_replay(learner, env, steps: int) -> None:
@@ -206,6 +216,7 @@ def run_learner_benchmark(
     ms_update = 1e3 * sum(t_update) / updates
     per_update = 1.0 / (sum(t_update) / updates)
     has_comm = learner.comm_loss is not None
+    trainer = getattr(learner, "trainer", getattr(learner, "cfg", None))  # an older checkout: the flat cfg
     out = {
         "benchmark": "learner",
         "algorithm": algorithm,
@@ -217,8 +228,8 @@ def run_learner_benchmark(
         "replay_agent_transitions": len(learner.replay),
         "device": device,
         "torch_threads": torch.get_num_threads(),
-        "update_path": getattr(learner.cfg, "update_path", "tensordict (old checkout)"),
-        "optimizer_impl": getattr(learner.cfg, "optimizer_impl", "loop (old checkout)"),
+        "update_path": getattr(trainer, "update_path", "tensordict (old checkout)"),
+        "optimizer_impl": getattr(trainer, "optimizer_impl", "loop (old checkout)"),
         "updates_per_s": round(per_update, 2),
         "agent_samples_per_s": round(per_update * batch_size, 1),
         "senders_per_s": round(per_update * comm_batch_size, 1) if has_comm else 0.0,

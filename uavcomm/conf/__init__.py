@@ -4,9 +4,13 @@ Hydra finds them through the package search path ``pkg://uavcomm.conf`` (:data:`
 an installed wheel works from any directory; :data:`CONF_DIR` is the same directory on disk (for
 ``hydra.initialize_config_dir`` and for reading a group's YAML files directly).
 
-Groups: ``env/`` (scenarios, schema :class:`uavcomm.envs.TrackingConfig`), ``algorithm/`` (schema
-:class:`uavcomm.modules.AlgorithmConfig`), ``logger/``, ``experiment/`` (training presets and the
-``uavcomm-eval`` experiments) and ``hydra/launcher/``; primary configs ``train.yaml`` and ``eval.yaml``.
+Groups of ``train.yaml`` (one per component of :class:`uavcomm.training.config.TrainConfig`):
+``env/`` (scenarios, schema :class:`uavcomm.envs.TrackingConfig`), ``algorithm/`` (the model, schema
+:class:`uavcomm.modules.AlgorithmConfig`), ``loss/`` (:class:`uavcomm.objectives.config.LossConfig`),
+``replay/`` (:class:`uavcomm.data.config.ReplayConfig`), ``trainer/``
+(:class:`uavcomm.training.config.TrainerConfig`), ``logger/``, and ``preset/`` (the training presets:
+quickstart, ...); of ``eval.yaml``: ``experiment/`` (the ``uavcomm-eval`` experiments); shared:
+``hydra/launcher/``.
 """
 
 from __future__ import annotations

@@ -1,11 +1,16 @@
 # Primary config of `uavcomm-train`. The schema (types, defaults = Table 2) is
 # uavcomm.training.config.TrainConfig, registered in Hydra's ConfigStore as `train_schema`.
+# One group per component (docs/training.md, "Config layout"); a training preset (`preset=<name>`,
+# uavcomm/conf/preset/) sets keys of several of them.
 defaults:
   - train_schema
   - env: paper
   - algorithm: att_message
+  - loss: paper
+  - replay: paper
+  - trainer: paper
   - logger: csv
-  - experiment: null
+  - preset: null
   - override hydra/launcher: local
   - _self_
 

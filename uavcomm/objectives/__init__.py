@@ -3,7 +3,7 @@
 * :class:`ActionValueLoss`    (:mod:`uavcomm.objectives.action`)         Q and pi_a, all four algorithms.
 * :class:`CommunicationLoss`  (:mod:`uavcomm.objectives.communication`)  pi_c, Att-Message only.
 * :class:`MessageReconstructionLoss` (:mod:`uavcomm.objectives.message_aux`) an auxiliary
-  positive-signalling loss for pi_c (beyond the paper, ``comm_aux_coeff``).
+  positive-signalling loss for pi_c (beyond the paper, ``loss.comm.message_aux.coeff``).
 * :class:`IntervalSoftUpdate` (:mod:`uavcomm.objectives.utils`)          phi^- <- lr^- phi + (1 - lr^-) phi^-
   every ``interval`` gradient steps (Algorithm 1 line 15).
 """

@@ -15,10 +15,10 @@ observation from its message,
 
 (o_B; the fraction of target slots in view; the mean of the observed targets' features,
 zero when none: :func:`uavcomm.modules.networks.observation_summary`), added to -J_c with weight
-``comm_aux_coeff``.  It is a training signal only: D is never used when acting, so execution
+``loss.comm.message_aux.coeff``.  It is a training signal only: D is never used when acting, so execution
 stays decentralised (a UAV still sends pi_c(o, c) and reads its received set).
 
-``decoder`` (``TrainConfig.comm_aux_decoder``) chooses D:
+``decoder`` (``loss.comm.message_aux.decoder``) chooses D:
 
 * ``"linear"`` (default): a learned linear map, so s(o) must be linearly decodable from m, in
   any basis, and the basis may drift as pi_c trains;
@@ -43,7 +43,7 @@ from uavcomm.modules.networks import observation_summary
 
 __all__ = ["AUX_DECODERS", "MessageReconstructionLoss", "observation_summary"]
 
-#: the decoders D of L_aux (``TrainConfig.comm_aux_decoder``).
+#: the decoders D of L_aux (``loss.comm.message_aux.decoder``).
 AUX_DECODERS = ("linear", "identity", "padded")
 
 #: width of s(o) for o_B of 6 and o_T entries of 4.
@@ -68,11 +68,11 @@ class MessageReconstructionLoss(nn.Module):
     ) -> None:
         super().__init__()
         if decoder not in AUX_DECODERS:
-            raise ValueError(f"comm_aux_decoder must be one of {AUX_DECODERS}, got {decoder!r}")
+            raise ValueError(f"decoder must be one of {AUX_DECODERS}, got {decoder!r}")
         self.summary_dim = boundary_dim + 1 + target_dim
         if decoder != "linear" and msg_dim < self.summary_dim:
             raise ValueError(
-                f"comm_aux_decoder={decoder!r} needs algorithm.msg_dim >= {self.summary_dim} "
+                f"decoder={decoder!r} needs algorithm.msg_dim >= {self.summary_dim} "
                 f"(the width of s(o)), got {msg_dim}"
             )
         self.decoder_kind = decoder

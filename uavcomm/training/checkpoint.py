@@ -4,7 +4,9 @@ A run directory holds ``checkpoint.pt`` (:data:`CHECKPOINT_FORMAT`, read with
 ``torch.load(weights_only=True)``: only tensors and plain containers)::
 
     {"format": "uavcomm-checkpoint-v1",
-     "config": TrainConfig as plain containers,
+     "config": TrainConfig as plain containers (nested: env, algorithm, loss, replay, trainer,
+                logger, seed, ...; a checkpoint of the flat layout before issue 12 is translated
+                on load, uavcomm.training.legacy.upgrade_config),
      "learner": Learner.state_dict() (networks, optimisers, target updater, replay RNGs, ...),
      "env_rng": ..., "env_comm_rng": ...   (MultiTargetTrackingEnv.rng_state_dict()),
      "torch_rng": torch.get_rng_state(),
@@ -29,6 +31,7 @@ from typing import Any
 
 import torch
 
+from uavcomm.training.legacy import upgrade_config
 from uavcomm.utils.files import atomic_save
 
 __all__ = [
@@ -45,6 +48,7 @@ __all__ = [
     "policy_entries",
     "restore_rng_states",
     "save_checkpoint",
+    "size_hint",
 ]
 
 CHECKPOINT_FILE = "checkpoint.pt"
@@ -63,31 +67,32 @@ SEGMENT_RE = re.compile(r"seg-[0-9a-f]+-\d{12}-\d{12}\.pt")
 #: config fields that may differ between a checkpoint and the run that resumes it.
 RESUME_MAY_DIFFER = (
     "resume",
-    "episodes",
-    "max_minutes",
-    "progress",
-    "eval_episodes",
-    "eval_every",
-    "eval_channel_gap",
-    "update_path",
-    "optimizer_impl",
-    "target_coverage",
-    "checkpoint_every",
     "threads",
     "logger",
-    "keep_replay",
+    "trainer.episodes",
+    "trainer.max_minutes",
+    "trainer.progress",
+    "trainer.eval_episodes",
+    "trainer.eval_every",
+    "trainer.eval_channel_gap",
+    "trainer.update_path",
+    "trainer.optimizer_impl",
+    "trainer.target_coverage",
+    "trainer.checkpoint_every",
+    "trainer.keep_replay",
 )
 
 #: fields added after checkpoints were first written: a checkpoint without one was made with
 #: this value (so an old run resumes while the field is at that value).
 ADDED_FIELDS = {
     "algorithm.message_norm": "none",
-    "comm_aux_coeff": 0.0,
     "algorithm.critic_peers": False,
     "algorithm.received_count": False,
     "algorithm.message_source": "learned",
     "env.peers": False,
-    "n_step": 1,
+    "loss.comm.message_aux.coeff": 0.0,
+    "loss.comm.message_aux.decoder": "linear",
+    "replay.n_step": 1,
 }
 
 
@@ -167,6 +172,31 @@ def config_differences(
     return diffs
 
 
+def size_hint(error: str, configs: Mapping[str, Mapping[str, Any]]) -> str:
+    """The config fields (``{"algorithm": {...}, "env": {...}}``) whose value equals a model-side size
+    of torch's ``size mismatch`` lines in ``error``: a hint for weights that do not fit their config."""
+    sizes = set()
+    for ckpt, model in re.findall(
+        r"shape torch\.Size\(\[([\d, ]*)\]\) from checkpoint, the shape in "
+        r"current model is torch\.Size\(\[([\d, ]*)\]\)",
+        error,
+    ):
+        a = [int(x) for x in ckpt.split(",") if x.strip()]
+        b = [int(x) for x in model.split(",") if x.strip()]
+        sizes |= {y for x, y in zip(a, b, strict=False) if x != y} if len(a) == len(b) else set(b)
+    if not sizes:
+        return ""
+    fields = []
+    for prefix, obj in configs.items():
+        for key, value in obj.items():
+            values = value if isinstance(value, (list, tuple)) else [value]
+            for i, v in enumerate(values):
+                if isinstance(v, int) and not isinstance(v, bool) and v in sizes:
+                    index = f"[{i}]" if isinstance(value, (list, tuple)) else ""
+                    fields.append(f"{prefix}.{key}{index}={v}")
+    return f" (config fields of that size: {', '.join(fields)})" if fields else ""
+
+
 def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] | None = None) -> dict:
     """Load a checkpoint safely; refuse one whose config is incompatible.
 
@@ -184,6 +214,7 @@ def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] |
         raise ValueError(f"{path} is not a readable uavcomm checkpoint: {e}") from e
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT or "config" not in ckpt:
         raise ValueError(f"{path} is not a uavcomm checkpoint (missing format/config entries)")
+    ckpt["config"] = upgrade_config(ckpt["config"])  # a checkpoint of the flat layout (before issue 12)
     if current_config is not None:
         diffs = config_differences(ckpt["config"], current_config)
         if diffs:
@@ -205,16 +236,19 @@ def policy_entries(
     config, learner = ckpt.get("config"), ckpt.get("learner")
     if not isinstance(config, Mapping) or "env" not in config or "algorithm" not in config:
         raise error(f"{path}: checkpoint 'config' must be a dict with 'env' and 'algorithm'")
+    config = upgrade_config(config)  # a checkpoint of the flat layout (before issue 12)
+    trainer = config.get("trainer") if isinstance(config.get("trainer"), Mapping) else {}
     if not isinstance(learner, Mapping) or "action_net" not in learner:
         raise error(f"{path}: checkpoint 'learner' must be a dict with an 'action_net' state dict")
-    meta = {k: config[k] for k in ("seed", "episodes", "num_envs") if k in config}
+    meta = {"seed": config["seed"]} if "seed" in config else {}
+    meta.update({k: trainer[k] for k in ("episodes", "num_envs") if k in trainer})
     meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
     meta["source"] = str(path)
     nets = learner
     ema = learner.get("policy_ema")
     if isinstance(ema, Mapping) and "action_net" in ema:  # trained with policy_ema: that is the policy
         nets = ema
-        meta["policy_ema"] = config.get("policy_ema")
+        meta["policy_ema"] = trainer.get("policy_ema")
     return {
         "algorithm": config["algorithm"],
         "env": config["env"],

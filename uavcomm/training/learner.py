@@ -18,7 +18,6 @@ stored inputs (section 6.1).
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Callable, Iterable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import asdict
@@ -30,18 +29,21 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
 from uavcomm.data import SwarmReplayBuffer
+from uavcomm.data.config import ReplayConfig
 from uavcomm.data.replay import SENDER_MASK
 from uavcomm.envs import MultiTargetTrackingEnv
-from uavcomm.modules import AlgorithmModules, build_algorithm
+from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
-from uavcomm.training.config import OPTIMIZER_IMPLS, TrainConfig
+from uavcomm.objectives.config import LossConfig
+from uavcomm.training.checkpoint import size_hint
+from uavcomm.training.config import OPTIMIZER_IMPLS, TrainConfig, TrainerConfig
 from uavcomm.training.replay_snapshot import ReplaySnapshots
 
 
 def make_adam(params: Iterable[torch.nn.Parameter], lr: float, impl: str = "fused") -> torch.optim.Adam:
     """``torch.optim.Adam`` with the implementation ``impl`` (same update rule for all three)."""
     if impl not in OPTIMIZER_IMPLS:
-        raise ValueError(f"optimizer_impl must be one of {OPTIMIZER_IMPLS}, got {impl!r}")
+        raise ValueError(f"trainer.optimizer_impl must be one of {OPTIMIZER_IMPLS}, got {impl!r}")
     kwargs = {"fused": True} if impl == "fused" else {"foreach": impl == "foreach"}
     return torch.optim.Adam(params, lr=lr, **kwargs)
 
@@ -58,81 +60,92 @@ class Learner:
     """Networks, losses, optimisers and replay of one training run.
 
     Args:
-        cfg: the run's :class:`TrainConfig`.
         env: the (batched) environment, for the sizes.
+        algorithm, loss, replay, trainer, seed, device: the components of a
+            :class:`~uavcomm.training.config.TrainConfig` (the model; ``loss.action`` /
+            ``loss.comm`` feed the two losses; the replay's arguments; optimisers, warm-up, update
+            path, EMA, replay snapshots); :meth:`from_config` takes the whole config.
     """
 
-    def __init__(self, cfg: TrainConfig, env: MultiTargetTrackingEnv) -> None:
-        self.cfg = cfg
-        device = torch.device(cfg.device)
+    def __init__(
+        self,
+        env: MultiTargetTrackingEnv,
+        *,
+        algorithm: AlgorithmConfig,
+        loss: LossConfig,
+        replay: ReplayConfig,
+        trainer: TrainerConfig,
+        seed: int = 0,
+        device: str = "cpu",
+    ) -> None:
+        self.algorithm, self.loss, self.trainer = algorithm, loss, trainer
+        self.env_cfg = env.cfg
+        dev = torch.device(device)
         self.modules: AlgorithmModules = build_algorithm(
-            cfg.algorithm,
-            n_actions=env.cfg.n_actions,
-            max_obs_targets=env.n_obs,
-            device=device,
-            seed=cfg.seed,
+            algorithm, n_actions=env.cfg.n_actions, max_obs_targets=env.n_obs, device=dev, seed=seed
         )
         m = self.modules
-        self.action_loss = ActionValueLoss.from_modules(
-            m,
-            gamma=cfg.gamma,
-            target=cfg.td_target,
-            actor_objective=cfg.actor_objective,
-            entropy_coeff=cfg.entropy_coeff,
-            target_update_rate=cfg.target_tau,
-            target_update_interval=cfg.target_update_interval,
-        )
+        self.action_loss = ActionValueLoss.from_modules(m, **loss.action.kwargs())
         self.target_updater = self.action_loss.make_target_updater()
         self.comm_loss = (
-            CommunicationLoss.from_modules(
-                m, next_action=cfg.comm_next_action, score_baseline=cfg.comm_score_baseline
-            )
-            if m.comm_net is not None and cfg.algorithm.message_source == "learned"
+            CommunicationLoss.from_modules(m, **loss.comm.kwargs())
+            if m.comm_net is not None and algorithm.message_source == "learned"
             else None  # a fixed message (message_source="observation") is not trained
         )
-        self.optim_critic = make_adam(m.q_net.parameters(), cfg.lr_critic, cfg.optimizer_impl)
-        self.optim_actor = make_adam(m.action_net.parameters(), cfg.lr_actor, cfg.optimizer_impl)
-        # optional positive-signalling loss of pi_c (comm_aux_coeff > 0): its decoder trains with pi_c
+        impl = trainer.optimizer_impl
+        self.optim_critic = make_adam(m.q_net.parameters(), trainer.lr_critic, impl)
+        self.optim_actor = make_adam(m.action_net.parameters(), trainer.lr_actor, impl)
+        # optional positive-signalling loss of pi_c (message_aux.coeff > 0): its decoder trains with pi_c
+        aux = loss.comm.message_aux
         self.aux_loss = (
-            MessageReconstructionLoss(m.comm_net.msg_dim, decoder=cfg.comm_aux_decoder).to(device)
-            if self.comm_loss is not None and cfg.comm_aux_coeff > 0
+            MessageReconstructionLoss(m.comm_net.msg_dim, decoder=aux.decoder).to(dev)
+            if self.comm_loss is not None and aux.coeff > 0
             else None
         )
         comm_params = [] if m.comm_net is None else list(m.comm_net.parameters())
         if self.aux_loss is not None:
             comm_params += list(self.aux_loss.parameters())
-        self.optim_comm = make_adam(comm_params, cfg.lr_comm, cfg.optimizer_impl) if comm_params else None
+        self.optim_comm = make_adam(comm_params, trainer.lr_comm, impl) if comm_params else None
         self.replay = SwarmReplayBuffer(
-            cfg.buffer_size,
+            replay.capacity,
             n_agents=env.n,
-            batch_size=cfg.batch_size,
-            comm_batch_size=cfg.batch_size if cfg.comm_batch_size is None else cfg.comm_batch_size,
-            comm_sampling=cfg.comm_sampling,
-            comm_require_next_action=self.comm_loss is not None and cfg.comm_next_action == "stored",
-            device=device,
-            seed=cfg.seed,
-            store_peers=cfg.algorithm.critic_peers,
-            n_step=cfg.n_step,
-            gamma=cfg.gamma,
+            batch_size=replay.batch_size,
+            comm_batch_size=replay.resolved_comm_batch_size,
+            comm_sampling=replay.comm_sampling,
+            comm_require_next_action=self.comm_loss is not None and loss.comm.next_action == "stored",
+            device=dev,
+            seed=seed,
+            store_peers=algorithm.critic_peers,
+            n_step=replay.n_step,
+            gamma=loss.action.gamma,
         )
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)
         self.snapshots = ReplaySnapshots(
-            self.replay, enabled=cfg.checkpoint_replay, device=cfg.device, num_envs=cfg.num_envs
+            self.replay, enabled=trainer.checkpoint_replay, device=device, num_envs=trainer.num_envs
         )
-        # optional EMA copy of the policy networks (cfg.policy_ema): evaluated and exported
+        # optional EMA copy of the policy networks (trainer.policy_ema): evaluated and exported
         self.ema_modules: AlgorithmModules | None = None
-        if cfg.policy_ema is not None:
+        if trainer.policy_ema is not None:
             self.ema_modules = build_algorithm(
-                cfg.algorithm,
-                n_actions=env.cfg.n_actions,
-                max_obs_targets=env.n_obs,
-                device=device,
-                seed=cfg.seed,
+                algorithm, n_actions=env.cfg.n_actions, max_obs_targets=env.n_obs, device=dev, seed=seed
             )
             for net in self._policy_nets(self.ema_modules):
                 net.requires_grad_(False)
             self._sync_ema(1.0)
+
+    @classmethod
+    def from_config(cls, cfg: TrainConfig, env: MultiTargetTrackingEnv) -> Learner:
+        """The learner of a whole :class:`~uavcomm.training.config.TrainConfig`."""
+        return cls(
+            env,
+            algorithm=cfg.algorithm,
+            loss=cfg.loss,
+            replay=cfg.replay,
+            trainer=cfg.trainer,
+            seed=cfg.seed,
+            device=cfg.device,
+        )
 
     @staticmethod
     def _policy_nets(m: AlgorithmModules) -> list[torch.nn.Module]:
@@ -167,9 +180,9 @@ class Learner:
 
     # ------------------------------------------------------------------ learning
     def _step(self, optim: torch.optim.Optimizer) -> None:
-        if self.cfg.grad_clip > 0:
+        if self.trainer.grad_clip > 0:
             params = [p for g in optim.param_groups for p in g["params"]]
-            torch.nn.utils.clip_grad_norm_(params, self.cfg.grad_clip)
+            torch.nn.utils.clip_grad_norm_(params, self.trainer.grad_clip)
         optim.step()
 
     @staticmethod
@@ -195,10 +208,10 @@ class Learner:
         non-finite loss raises :class:`NonFiniteLossError`; training stops without
         checkpointing that update).
         """
-        if len(self.replay) < max(self.cfg.warmup_agent_steps, self.cfg.batch_size):
+        if len(self.replay) < max(self.trainer.warmup_agent_steps, self.replay.batch_size):
             return None
         t = timer or _no_timer
-        tensors = self.cfg.update_path == "tensors"
+        tensors = self.trainer.update_path == "tensors"
         self.action_loss.entropy_coeff = self.entropy_coeff()
         with t("sample"):
             batch = self.replay.sample_action_tensors() if tensors else self.replay.sample_action()
@@ -221,7 +234,7 @@ class Learner:
                 total = comm["loss_communication"]
                 if self.aux_loss is not None:
                     aux = self._aux(cbatch, comm.get("new_messages") if tensors else None)
-                    total = total + self.cfg.comm_aux_coeff * aux
+                    total = total + self.loss.comm.message_aux.coeff * aux
                     names.append("loss_message_aux")
                     values.append(aux.detach())
                 self.optim_comm.zero_grad(set_to_none=True)
@@ -232,7 +245,7 @@ class Learner:
             values.append(comm["loss_communication"].detach())
         with t("other"):
             if self.ema_modules is not None:
-                self._sync_ema(1.0 - self.cfg.policy_ema)
+                self._sync_ema(1.0 - self.trainer.policy_ema)
             result = dict(zip(names, torch.stack(values).tolist(), strict=True))  # one read-back
             self._check(
                 {k: result[k] for k in ("loss_qvalue", "loss_actor", "loss_communication") if k in result},
@@ -254,7 +267,7 @@ class Learner:
 
     def entropy_coeff(self) -> float:
         """Entropy bonus of the next update: constant, or linear to ``entropy_coeff_final``."""
-        c = self.cfg
+        c = self.loss.action
         if c.entropy_coeff_final is None:
             return c.entropy_coeff
         frac = min(1.0, self.updates / c.entropy_decay_updates)
@@ -333,37 +346,12 @@ class Learner:
         except (RuntimeError, ValueError, KeyError) as e:
             lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
             detail = " ".join(lines[1:] if len(lines) > 1 else lines)
+            configs = {"algorithm": asdict(self.algorithm.resolved()), "env": asdict(self.env_cfg)}
             raise ValueError(
                 f"{source}: the '{label}' state does not fit the network/optimiser built from its config "
-                f"(algorithm {self.cfg.algorithm.name!r}; the weights were written by another version of "
-                f"uavcomm or edited): {detail[:600]}{self._size_hint(str(e))}"
+                f"(algorithm {self.algorithm.name!r}; the weights were written by another version of "
+                f"uavcomm or edited): {detail[:600]}{size_hint(str(e), configs)}"
             ) from e
-
-    def _size_hint(self, error: str) -> str:
-        """Config values equal to the model-side sizes of torch's ``size mismatch`` lines."""
-        sizes = set()
-        for ckpt, model in re.findall(
-            r"shape torch\.Size\(\[([\d, ]*)\]\) from checkpoint, the shape in "
-            r"current model is torch\.Size\(\[([\d, ]*)\]\)",
-            error,
-        ):
-            a = [int(x) for x in ckpt.split(",") if x.strip()]
-            b = [int(x) for x in model.split(",") if x.strip()]
-            sizes |= {y for x, y in zip(a, b, strict=False) if x != y} if len(a) == len(b) else set(b)
-        if not sizes:
-            return ""
-        fields = []
-        for prefix, obj in (
-            ("algorithm", asdict(self.cfg.algorithm.resolved())),
-            ("env", asdict(self.cfg.env)),
-        ):
-            for key, value in obj.items():
-                values = value if isinstance(value, (list, tuple)) else [value]
-                for i, v in enumerate(values):
-                    if isinstance(v, int) and not isinstance(v, bool) and v in sizes:
-                        index = f"[{i}]" if isinstance(value, (list, tuple)) else ""
-                        fields.append(f"{prefix}.{key}{index}={v}")
-        return f" (config fields of that size: {', '.join(fields)})" if fields else ""
 
     # ------------------------------------------------------------------ replay snapshots
     @property

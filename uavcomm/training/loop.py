@@ -6,12 +6,12 @@ Read top to bottom, the run is:
 2. (resume) load the checkpoint of the run directory, truncate the logs to it;
 3. for each batch of B parallel episodes: for t = 1..T, act with π_c and π_a,
    step all swarms, store the swarm transitions, make
-   ``round(B · updates_per_env_step)`` gradient updates (critic, actor, then
+   ``round(B · trainer.updates_per_env_step)`` gradient updates (critic, actor, then
    communicator: Algorithm 1 lines 13–19); log the episode metrics and
-   checkpoint every ``checkpoint_every`` episodes;
-4. every ``eval_every`` episodes (optional) a deterministic evaluation into
+   checkpoint every ``trainer.checkpoint_every`` episodes;
+4. every ``trainer.eval_every`` episodes (optional) a deterministic evaluation into
    ``eval_curve.csv`` with the training wall-clock so far, stopping early once
-   ``target_coverage`` is reached;
+   ``trainer.target_coverage`` is reached;
 5. final checkpoint, deterministic evaluation, training-curve PNG.
 
 With messages (every algorithm but No-Comm) each ``metrics.csv`` row also has
@@ -19,11 +19,10 @@ the saturation and spread of the messages broadcast in that episode batch
 (``msg_saturation``, ``msg_abs_mean``, ``msg_dim_std``; see
 :mod:`uavcomm.diagnostics`), a warning is printed the first time they look
 saturated or constant, and every evaluation logs ``channel_gap`` (coverage at
-message loss p = 0 minus p = 1; ``eval_channel_gap``).
+message loss p = 0 minus p = 1; ``trainer.eval_channel_gap``).
 
 The command line is :mod:`uavcomm.train` (``uavcomm-train``).
 """
-
 
 from __future__ import annotations
 
@@ -42,7 +41,7 @@ from omegaconf import DictConfig, OmegaConf
 from uavcomm.diagnostics import MessageStats, channel_gap, message_warning
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation.episodes import evaluate_policy
-from uavcomm.modules import AlgorithmConfig, env_overrides
+from uavcomm.modules import env_overrides
 from uavcomm.training.checkpoint import (
     CHECKPOINT_FILE,
     REPLAY_DIR,
@@ -72,13 +71,8 @@ def to_train_config(cfg: DictConfig | TrainConfig) -> TrainConfig:
     if isinstance(cfg, TrainConfig):
         return cfg.validate()
     data = OmegaConf.to_container(cfg, resolve=True)
-    data.pop("experiment", None)
-    env = TrackingConfig.from_kwargs(**data.pop("env"))
-    algorithm = AlgorithmConfig.from_any(data.pop("algorithm"))
-    from uavcomm.training.config import LoggerConfig
-
-    logger = LoggerConfig(**data.pop("logger"))
-    return TrainConfig(env=env, algorithm=algorithm, logger=logger, **data).validate()
+    data.pop("preset", None)
+    return TrainConfig.from_dict(data)
 
 
 def make_env(cfg: TrainConfig, num_envs: int | None = None) -> MultiTargetTrackingEnv:
@@ -87,7 +81,7 @@ def make_env(cfg: TrainConfig, num_envs: int | None = None) -> MultiTargetTracki
     env_cfg.update(env_overrides(cfg.algorithm))
     if cfg.algorithm.critic_peers:  # a centralised critic learns from the privileged peers
         env_cfg["peers"] = True
-    batch = cfg.num_envs if num_envs is None else num_envs
+    batch = cfg.trainer.num_envs if num_envs is None else num_envs
     return MultiTargetTrackingEnv(
         TrackingConfig(**env_cfg), batch_size=(batch,), device=cfg.device, seed=cfg.seed
     )
@@ -108,7 +102,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     The run's log lines go to the console and to ``<run_dir>/train.log``; the last two are a
     readable summary and the same summary as one JSON object (:func:`summary_lines`).  A run that
     finishes removes its replay snapshot ``<run_dir>/replay/`` (only a resume reads it) unless
-    ``keep_replay``; a killed or failed run keeps it.
+    ``trainer.keep_replay``; a killed or failed run keeps it.
     """
     cfg.validate()
     run_dir = Path(run_dir)
@@ -131,12 +125,13 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
 
 
 def finish_replay(cfg: TrainConfig, run_dir: Path, log: RunLog) -> str:
-    """Remove the replay snapshot of a finished run unless ``keep_replay``: "removed", "kept" or "none"."""
+    """Remove the replay snapshot of a finished run unless ``trainer.keep_replay``: "removed", "kept"
+    or "none"."""
     path = run_dir / REPLAY_DIR
     if not path.exists():
         return "none"
-    if getattr(cfg, "keep_replay", False):
-        log(f"kept the replay snapshot {path} (keep_replay=true)", console=False)
+    if cfg.trainer.keep_replay:
+        log(f"kept the replay snapshot {path} (trainer.keep_replay=true)", console=False)
         return "kept"
     size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
     remove_dir(path)  # renamed away first: a kill mid-removal leaves no torn replay/
@@ -144,7 +139,10 @@ def finish_replay(cfg: TrainConfig, run_dir: Path, log: RunLog) -> str:
         if (run_dir / leftover).exists():
             shutil.rmtree(run_dir / leftover)
     mb = size / 1e6
-    log(f"removed the replay snapshot {path} ({mb:.1f} MB) of the finished run; keep_replay=true keeps it")
+    log(
+        f"removed the replay snapshot {path} ({mb:.1f} MB) of the finished run; "
+        "trainer.keep_replay=true keeps it"
+    )
     return "removed"
 
 
@@ -172,13 +170,14 @@ def summary_lines(summary: dict, run_dir: str | os.PathLike, replay: str | None 
 
 def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
     """The body of :func:`train` (``log``: the run's log lines)."""
+    t = cfg.trainer
     if cfg.device == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
 
     # 1. world, networks, losses, replay
     env = make_env(cfg)
-    learner = Learner(cfg, env)
+    learner = Learner.from_config(cfg, env)
     episode = 0  # finished episodes
     env_steps = 0  # vectorised steps (each is B env steps)
     train_seconds = 0.0  # wall-clock of collection + updates + checkpoints, evaluations excluded
@@ -187,7 +186,7 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
     e = env.cfg
     log(
         f"run {run_dir}: {cfg.algorithm.name}, {e.n_uavs} UAVs / {e.n_targets} targets on "
-        f"{e.map_size:g} m, {cfg.episodes} episodes x {e.max_steps} steps, {cfg.num_envs} swarms side by "
+        f"{e.map_size:g} m, {t.episodes} episodes x {e.max_steps} steps, {t.num_envs} swarms side by "
         f"side, seed {cfg.seed}, {cfg.device}",
         console=False,
     )
@@ -198,13 +197,13 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
         plus the channel gap (coverage at message loss p=0 minus p=1) with ``eval_channel_gap``."""
         nonlocal eval_env
         if eval_env is None:
-            eval_env = make_env(cfg, num_envs=min(cfg.eval_episodes, EVAL_BATCH))
+            eval_env = make_env(cfg, num_envs=min(t.eval_episodes, EVAL_BATCH))
         seed = cfg.seed + 10_000
-        metrics = evaluate_policy(learner.eval_policy, eval_env, cfg.eval_episodes, seed=seed)
-        if cfg.eval_channel_gap and has_messages:
+        metrics = evaluate_policy(learner.eval_policy, eval_env, t.eval_episodes, seed=seed)
+        if t.eval_channel_gap and has_messages:
             perfect = cfg.env.msg_loss_prob == 0 and cfg.env.msg_error_prob == 0
             p0 = metrics["coverage"] if perfect else None  # the regular evaluation is the p=0 one
-            gap = channel_gap(learner.eval_policy, eval_env, cfg.eval_episodes, seed=seed, coverage_p0=p0)
+            gap = channel_gap(learner.eval_policy, eval_env, t.eval_episodes, seed=seed, coverage_p0=p0)
             metrics["channel_gap"] = gap["channel_gap"]
         return metrics
 
@@ -221,7 +220,7 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
         train_seconds = float(ckpt.get("train_seconds", 0.0))
         truncate_logs(run_dir, episode)
         replay_note = ""
-        if cfg.checkpoint_replay and not learner.replay_restored:
+        if t.checkpoint_replay and not learner.replay_restored:
             replay_note = " without a replay snapshot: the replay refills from empty"
         log(f"resumed {run_dir} at episode {episode} ({env_steps} vectorised steps){replay_note}")
     logger = make_logger(cfg, run_dir)
@@ -246,17 +245,17 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
         learner.prune_replay(run_dir, replay)
 
     # 3. collect and learn
-    per_step_updates = cfg.num_envs * cfg.updates_per_env_step
+    per_step_updates = t.num_envs * t.updates_per_env_step
     start = time.perf_counter()
     bar = None
-    if cfg.progress:
+    if t.progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=cfg.episodes, initial=episode, unit="ep", dynamic_ncols=True, mininterval=2.0)
+        bar = tqdm(total=t.episodes, initial=episode, unit="ep", dynamic_ncols=True, mininterval=2.0)
         log.write = bar.write  # lines above the progress bar
     out_of_time = reached = False
     minutes_to_target = None
-    while episode < cfg.episodes and not out_of_time and not reached:
+    while episode < t.episodes and not out_of_time and not reached:
         td = env.reset()
         stats = EpisodeStats()
         msg_stats = MessageStats(enabled=has_messages)
@@ -277,14 +276,14 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
                 if losses is not None:
                     stats.add_losses(losses)
             td = td_next
-        episode += cfg.num_envs
+        episode += t.num_envs
         seconds = time.perf_counter() - t0
         row = stats.summary()
         row.update(
             episode=episode,
-            env_steps=env_steps * cfg.num_envs,
+            env_steps=env_steps * t.num_envs,
             updates=learner.updates,
-            agent_steps_per_s=cfg.env.max_steps * cfg.num_envs * env.n / seconds,
+            agent_steps_per_s=cfg.env.max_steps * t.num_envs * env.n / seconds,
             updates_per_s=stats.n_updates / seconds,
             wall_minutes=(train_seconds + time.perf_counter() - start) / 60.0,  # evaluations excluded
         )
@@ -297,22 +296,22 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
         logger.log(row, step=episode)
         fault_point("episode_logged")
         if bar is not None:
-            bar.update(cfg.num_envs)
+            bar.update(t.num_envs)
             bar.set_postfix(coverage=f"{row['coverage']:.3f}", reward=f"{row['avg_reward']:.3f}")
         train_minutes = (train_seconds + time.perf_counter() - start) / 60.0
-        out_of_time = cfg.max_minutes is not None and train_minutes > cfg.max_minutes
-        if cfg.eval_every and episode % cfg.eval_every < cfg.num_envs and cfg.eval_episodes:
+        out_of_time = t.max_minutes is not None and train_minutes > t.max_minutes
+        if t.eval_every and episode % t.eval_every < t.num_envs and t.eval_episodes:
             paused = time.perf_counter()
             metrics = evaluate()
             eval_log.log(
                 {"episode": episode, "updates": learner.updates, "train_minutes": train_minutes, **metrics},
                 step=episode,
             )
-            reached = cfg.target_coverage is not None and metrics["coverage"] >= cfg.target_coverage
+            reached = t.target_coverage is not None and metrics["coverage"] >= t.target_coverage
             if reached:
                 minutes_to_target = train_minutes
                 log(
-                    f"coverage {metrics['coverage']:.4f} >= {cfg.target_coverage} "
+                    f"coverage {metrics['coverage']:.4f} >= {t.target_coverage} "
                     f"after {train_minutes:.2f} training minutes"
                 )
             log(
@@ -321,10 +320,10 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
                 console=bar is None,
             )
             start += time.perf_counter() - paused  # evaluation time does not count as training time
-        if episode % cfg.checkpoint_every < cfg.num_envs or episode >= cfg.episodes or out_of_time or reached:
+        if episode % t.checkpoint_every < t.num_envs or episode >= t.episodes or out_of_time or reached:
             checkpoint()
             log(
-                f"episode {episode}/{cfg.episodes}: coverage {row['coverage']:.4f}, avg_reward "
+                f"episode {episode}/{t.episodes}: coverage {row['coverage']:.4f}, avg_reward "
                 f"{row['avg_reward']:.4f}, {learner.updates} updates, {train_minutes:.2f} training minutes"
                 + (" (out of time)" if out_of_time else "")
                 + "; checkpoint written",
@@ -337,13 +336,13 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
     # 5. evaluate, plot
     summary = {
         "episode": episode,
-        "env_steps": env_steps * cfg.num_envs,
+        "env_steps": env_steps * t.num_envs,
         "updates": learner.updates,
         "train_minutes": (train_seconds + time.perf_counter() - start) / 60.0,
     }
     if minutes_to_target is not None:
         summary["minutes_to_target"] = minutes_to_target
-    if cfg.eval_episodes > 0:
+    if t.eval_episodes > 0:
         metrics = evaluate()
         summary.update({f"eval_{k}": v for k, v in metrics.items()})
         with atomic_write(run_dir / "eval.csv", "w", newline="") as f:

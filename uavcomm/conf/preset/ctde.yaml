@@ -8,7 +8,7 @@
 #   * pi_c anchored on a grounded message: the positive-signalling loss with the "padded"
 #     decoder pulls the whole message onto s(o) (the sender's o_B, fraction of targets in view
 #     and their mean features, zero-padded), weight 20, and Eq. 22 moves it from there.
-# The same switches serve every algorithm: `uavcomm-train experiment=ctde algorithm=no_comm`.
+# The same switches serve every algorithm: `uavcomm-train preset=ctde algorithm=no_comm`.
 defaults:
   - quickstart
 
@@ -16,7 +16,11 @@ env:
   boundary_obs_range: 2000.0
 algorithm:
   critic_peers: true
-lr_actor: 3.0e-4
-comm_aux_coeff: 20.0
-comm_aux_decoder: padded
-episodes: 800
+trainer:
+  lr_actor: 3.0e-4
+  episodes: 800
+loss:
+  comm:
+    message_aux:
+      coeff: 20.0
+      decoder: padded
