@@ -20,6 +20,7 @@ anything.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 __all__ = ["MOVED", "REMOVED", "TRAINING_PRESETS", "check_config_keys", "check_overrides", "upgrade_config"]
@@ -73,7 +74,9 @@ REMOVED: dict[str, str] = {
 
 #: the training presets, group ``preset`` (``uavcomm/conf/preset/``) since issue 12; before, they
 #: shared ``experiment`` with the evaluation presets of ``uavcomm-eval``.
-TRAINING_PRESETS = ("quickstart", "quickstart_v1", "ctde", "smoke", "time_to_coverage")
+TRAINING_PRESETS = tuple(
+    sorted(p.stem for p in (Path(__file__).resolve().parents[1] / "conf" / "preset").glob("*.yaml"))
+)
 
 
 def _set(data: dict, dotted: str, value: Any) -> None:
