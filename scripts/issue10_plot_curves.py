@@ -1,7 +1,7 @@
 """Plot periodic-evaluation curves (``eval_curve.csv``) of issue-10 runs, grouped by label.
 
     python scripts/issue10_plot_curves.py --out docs/results/issue10/full_budget_curves.png \
-        "experiment=ctde:docs/results/issue10/F_ctde_s0,docs/results/issue10/F_ctde_s1" \
+        "preset=ctde:docs/results/issue10/F_ctde_s0,docs/results/issue10/F_ctde_s1" \
         "Table 2 as written:docs/results/issue10/T2_table2_as_written_s0"
 
 Each group is ``LABEL:RUN[,RUN...]``. Two panels: deterministic coverage (Eq. 30, 100 fixed

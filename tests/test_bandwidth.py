@@ -132,8 +132,8 @@ def test_training_sweep_composes_with_the_basic_launcher():
     from uavcomm.conf import group_dir
     from uavcomm.train import CONF_DIR, to_train_config
 
-    header = (group_dir("experiment") / "bandwidth_sweep.yaml").read_text()
-    line = next(x for x in header.splitlines() if "uavcomm-train -m experiment=bandwidth_sweep" in x)
+    header = (group_dir("preset") / "bandwidth_sweep.yaml").read_text()
+    line = next(x for x in header.splitlines() if "uavcomm-train -m preset=bandwidth_sweep" in x)
     args = shlex.split(line.split("uavcomm-train -m", 1)[1])
     assert "hydra/launcher=ray_cluster" in args
     args = ["hydra/launcher=basic" if a == "hydra/launcher=ray_cluster" else a for a in args]
@@ -151,7 +151,7 @@ def test_training_sweep_composes_with_the_basic_launcher():
         subdir = OmegaConf.to_container(cfg.hydra.sweep)["subdir"]  # one run directory per job
         assert all(f"${{{k}}}" in subdir for k in grid)
         for d, b in ((1, 1), (100, 8)):  # the corners of the grid are valid ctde runs
-            over = ["experiment=bandwidth_sweep", f"algorithm.msg_dim={d}", f"algorithm.message_bits={b}"]
+            over = ["preset=bandwidth_sweep", f"algorithm.msg_dim={d}", f"algorithm.message_bits={b}"]
             tc = to_train_config(compose("train", overrides=over))
             assert tc.algorithm.bits_per_uav_step() == d * b and tc.algorithm.critic_peers  # ctde
             assert tc.env.boundary_obs_range == 2000.0

@@ -2,13 +2,13 @@
 # Issue 14, part 1: Att-Message on the ctde preset with d in {1, 2, 4, 8, 16, 32, 100} and
 # quantised messages b in {1, 2, 4, 8} bits per component, 2 seeds each: a 56-run multirun
 # (hydra.sweeper.params below). On a Ray cluster (Slurm: hydra/launcher=slurm):
-#   uavcomm-train -m experiment=bandwidth_sweep hydra/launcher=ray_cluster 'hydra.sweep.subdir=${algorithm.name}_d${algorithm.msg_dim}_b${algorithm.message_bits}_s${seed}'
+#   uavcomm-train -m preset=bandwidth_sweep hydra/launcher=ray_cluster 'hydra.sweep.subdir=${algorithm.name}_d${algorithm.msg_dim}_b${algorithm.message_bits}_s${seed}'
 # The subdir override is needed: train.yaml names sweep runs <algorithm>_s<seed>, which the 28
 # runs of one seed share (a preset cannot override train.yaml's own hydra node).  Without -m it
 # is one run at the defaults below.  The reference lines of `uavcomm-eval experiment=bandwidth`
 # are two more sweeps of the same preset (their default run names are distinct):
-#   uavcomm-train -m experiment=ctde seed=0,1                    # 32-bit-float d=100 Att-Message
-#   uavcomm-train -m experiment=ctde algorithm=no_comm seed=0,1  # No-Comm
+#   uavcomm-train -m preset=ctde seed=0,1                    # 32-bit-float d=100 Att-Message
+#   uavcomm-train -m preset=ctde algorithm=no_comm seed=0,1  # No-Comm
 defaults:
   - ctde
 
