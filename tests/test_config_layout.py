@@ -116,7 +116,9 @@ def test_a_flat_config_of_before_issue_12_translates_to_the_same_preset():
     flat = json.loads((FIXTURES / "flat_config_ctde.json").read_text())
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         now = to_train_config(compose("train", overrides=["preset=ctde"]))
-    assert upgrade_config(flat) == json.loads(json.dumps(config_dict(now)))
+    # fields added after the fixture was recorded (env.msg_delay, algorithm.message_bits, ...) take
+    # their defaults, as they do when an old checkpoint is loaded
+    assert TrainConfig.from_dict(upgrade_config(flat)) == now
 
 
 def _flatten_layout(config: dict) -> dict:

@@ -7,11 +7,17 @@
 # runs of one seed share (a preset cannot override train.yaml's own hydra node).  Without -m it
 # is one run at the defaults below.  The reference lines of `uavcomm-eval experiment=bandwidth`
 # are two more sweeps of the same preset (their default run names are distinct):
-#   uavcomm-train -m preset=ctde seed=0,1                    # 32-bit-float d=100 Att-Message
-#   uavcomm-train -m preset=ctde algorithm=no_comm seed=0,1  # No-Comm
+#   uavcomm-train -m preset=bandwidth_sweep algorithm.message_bits=null seed=0,1  # 32-bit-float d=100
+#   uavcomm-train -m preset=ctde algorithm=no_comm seed=0,1                       # No-Comm
+# The ctde preset's "padded" positive-signalling decoder needs d >= 11 (the width of s(o)); the
+# sweep uses the learned "linear" decoder at every d, so that all its points are one family.
 defaults:
   - ctde
 
+loss:
+  comm:
+    message_aux:
+      decoder: linear
 algorithm:
   name: att_message
   msg_dim: 100
