@@ -29,6 +29,8 @@ from uavcomm.training.loop import train
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 RECORD = os.environ.get("UAVCOMM_RECORD_FIXTURES") == "1"
+#: ``UAVCOMM_RECORD_NEW_SHIPPED=1``: record only shipped policies that the fixture does not hold yet
+NEW_SHIPPED = os.environ.get("UAVCOMM_RECORD_NEW_SHIPPED") == "1"
 #: columns that depend on the wall clock, not on the seed
 WALL_CLOCK = {"agent_steps_per_s", "updates_per_s", "wall_minutes"}
 RUNS = {
@@ -79,12 +81,14 @@ def _episode_actions(name: str, steps: int = 5) -> dict[str, torch.Tensor]:
 
 def test_shipped_policies_load_and_give_the_recorded_actions():
     names = shipped_policies()
-    assert len(names) == 12
+    # the first preset's 12 policies (recorded before issue 12) and issue 10's 12 `ctde_*` ones
+    assert len(names) == 24
     got = {name: _episode_actions(name) for name in names}
     fixture = FIXTURES / "shipped_policy_actions.pt"
-    if RECORD:
+    if RECORD or NEW_SHIPPED:
         FIXTURES.mkdir(exist_ok=True)
-        torch.save(got, fixture)
+        old = {} if RECORD else torch.load(fixture, weights_only=True)
+        torch.save({**got, **old}, fixture)  # NEW_SHIPPED adds new names, never rewrites old ones
     want = torch.load(fixture, weights_only=True)
     assert sorted(want) == names
     for name in names:
