@@ -22,7 +22,7 @@ from uavcomm.objectives.config import LossConfig
 from uavcomm.training.checkpoint import load_checkpoint
 from uavcomm.training.config import TrainConfig, TrainerConfig
 from uavcomm.training.legacy import MOVED, check_config_keys, check_overrides, upgrade_config
-from uavcomm.training.loop import CHECKPOINT, config_dict, train
+from uavcomm.training.loop import CHECKPOINT, train
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / "fixtures"

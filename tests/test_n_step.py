@@ -84,7 +84,7 @@ def test_n_step_updates_are_finite_and_the_target_uses_the_discount():
 def test_bad_n_step_names_the_field():
     with pytest.raises(ValueError, match="n_step must be an integer in \\[1, 64\\]"):
         TrainConfig.from_dict({"replay": {"n_step": 0}}).validate()
-    with pytest.raises(ValueError, match="n_step=3 needs update_path='tensors'"):
+    with pytest.raises(ValueError, match="replay.n_step=3 needs trainer.update_path='tensors'"):
         TrainConfig.from_dict({"replay": {"n_step": 3}, "trainer": {"update_path": "tensordict"}}).validate()
     with pytest.raises(ValueError, match="gamma must be a number in \\[0, 1\\]"):
         SwarmReplayBuffer(100, n_agents=2, gamma=2.0)

@@ -64,7 +64,9 @@ def test_row_and_slot_variants_carry_the_count(algorithm):
 @pytest.mark.parametrize("algorithm", ["att_message", "local_commnet"])
 def test_losses_with_the_count_equal_on_both_paths(algorithm):
     learner = make(
-        algorithm, alg_overrides={"received_count": True}, td_target="mode", actor_objective="expected"
+        algorithm,
+        alg_overrides={"received_count": True},
+        loss={"action": {"target": "mode", "actor_objective": "expected"}},
     )
     assert learner.modules.q_net.received_count and learner.modules.action_net.received_count
     assert_paths_agree(learner)

@@ -332,7 +332,9 @@ TRAIN_PRESETS = sorted(p.stem for p in group_dir("preset").glob("*.yaml"))
 @pytest.mark.parametrize("preset", TRAIN_PRESETS)
 def test_training_presets_compose_and_validate(preset):
     """Every training preset composes with train.yaml into a valid TrainConfig."""
-    assert {"quickstart", "quickstart_v1", "smoke", "time_to_coverage", "ctde"} == set(TRAIN_PRESETS)
+    assert {"quickstart", "quickstart_v1", "smoke", "time_to_coverage", "ctde", "bandwidth_sweep"} == set(
+        TRAIN_PRESETS
+    )
     from hydra import compose, initialize_config_dir
 
     from uavcomm.train import CONF_DIR, to_train_config
