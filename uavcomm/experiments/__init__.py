@@ -5,34 +5,26 @@
 that file held (now in ``runner``, ``settings`` and ``stats``).
 """
 
+import importlib
 import sys
 
 from uavcomm.evaluation.experiments import *  # noqa: F403
-from uavcomm.evaluation.experiments import (  # noqa: F401
-    EXPERIMENTS,
-    __all__,
-    bandwidth,
-    comm_delay,
-    comm_failure,
-    curves,
-    message_probe,
-    runner,
-    scalability,
-    settings,
-    stats,
-    trajectories,
-)
+from uavcomm.evaluation.experiments import EXPERIMENTS, __all__  # noqa: F401
 
-for _module in (
-    bandwidth,
-    comm_delay,
-    comm_failure,
-    curves,
-    message_probe,
-    runner,
-    scalability,
-    settings,
-    stats,
-    trajectories,
-):
-    sys.modules[f"{__name__}.{_module.__name__.rsplit('.', 1)[-1]}"] = _module
+#: the submodules of uavcomm.evaluation.experiments reachable under their old dotted names
+_MODULES = (
+    "bandwidth",
+    "comm_delay",
+    "comm_failure",
+    "curves",
+    "message_probe",
+    "runner",
+    "scalability",
+    "settings",
+    "stats",
+    "trajectories",
+)
+for _name in _MODULES:
+    _module = importlib.import_module(f"uavcomm.evaluation.experiments.{_name}")
+    globals()[_name] = _module
+    sys.modules[f"{__name__}.{_name}"] = _module
