@@ -17,7 +17,6 @@ over episodes, std), ``comm_delay.png`` (four panels, Eq. 27–30 against k) and
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -25,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from uavcomm.evaluation.experiments.plots import plot_sweep
 from uavcomm.evaluation.experiments.runner import ScenarioRunner, worker_pool
 from uavcomm.evaluation.experiments.settings import (
     EvalSettings,
@@ -32,16 +32,15 @@ from uavcomm.evaluation.experiments.settings import (
     make_progress,
     scenario_config,
 )
-from uavcomm.evaluation.experiments.stats import METRIC_LABELS, METRIC_NAMES, ci95, write_csv
+from uavcomm.evaluation.experiments.stats import METRIC_NAMES, ci95, write_csv
 from uavcomm.evaluation.policy_loading import LoadedPolicy
-from uavcomm.utils.files import atomic_savefig, atomic_write_text
+from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["CommDelayConfig", "DELAY_GRID", "FIELDS", "plot_comm_delay", "run_comm_delay"]
 
 #: the default delays, in steps.
 DELAY_GRID = (0, 1, 2, 4, 8)
 FIELDS = ("policy", "scenario", "delay", "metric", "mean", "ci95", "std", "episodes")
-PANELS = ("avg_reward", "avg_target", "collective_target", "coverage")
 
 
 @dataclass
@@ -141,33 +140,4 @@ def run_comm_delay(
 
 def plot_comm_delay(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike) -> Path:
     """Four panels (Eq. 27–30 against the delay k), one line per policy with its 95 % CI band."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    policies = list(dict.fromkeys(r["policy"] for r in rows))
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
-    for ax, metric in zip(axes.flat, PANELS, strict=True):
-        for name in policies:
-            pts = sorted(
-                (int(r["delay"]), float(r["mean"]), float(r["ci95"]))
-                for r in rows
-                if r["policy"] == name and r["metric"] == metric
-            )
-            x, y, h = zip(*pts, strict=True)
-            h = [0.0 if math.isnan(v) else v for v in h]
-            (line,) = ax.plot(x, y, marker="o", ms=3.5, label=name)
-            lo, hi = [a - b for a, b in zip(y, h, strict=True)], [a + b for a, b in zip(y, h, strict=True)]
-            ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
-        ax.set_title(METRIC_LABELS[metric])
-        ax.set_xlabel("message delay k (steps)")
-        ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=8)
-    scenario = rows[0]["scenario"] if rows else ""
-    fig.suptitle(f"Message delay ({scenario}; mean ± 95 % CI over episodes)")
-    fig.tight_layout()
-    path = Path(path)
-    atomic_savefig(fig, path, dpi=110)
-    plt.close(fig)
-    return path
+    return plot_sweep(rows, "delay", "message delay k (steps)", "Message delay", path)

@@ -31,6 +31,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from uavcomm.evaluation.experiments.plots import plot_sweep
 from uavcomm.evaluation.experiments.runner import ScenarioRunner, worker_pool
 from uavcomm.evaluation.experiments.settings import (
     EvalSettings,
@@ -38,12 +39,10 @@ from uavcomm.evaluation.experiments.settings import (
     make_progress,
     scenario_config,
 )
-from uavcomm.evaluation.experiments.stats import METRIC_LABELS, METRIC_NAMES, P_GRID, ci95, write_csv
+from uavcomm.evaluation.experiments.stats import METRIC_NAMES, P_GRID, ci95, write_csv
 from uavcomm.evaluation.policy_loading import LoadedPolicy
-from uavcomm.utils.files import atomic_savefig, atomic_write_text
+from uavcomm.utils.files import atomic_write_text
 
-#: the four panels of Figs. 5, 7 and 8 (Eq. 27–30).
-PANELS = ("avg_reward", "avg_target", "collective_target", "coverage")
 __all__ = ["FAILURE_KINDS", "FIELDS", "plot_comm_failure", "run_comm_failure"]
 
 FAILURE_KINDS = ("loss", "error")
@@ -176,42 +175,5 @@ def _sweep(
 
 def plot_comm_failure(rows: Sequence[Mapping[str, Any]], kind: str, path: str | os.PathLike) -> Path:
     """Four panels (Eq. 27–30 against p), one line per policy with its 95 % CI band (Figs. 7–8)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     sel = [r for r in rows if r["kind"] == kind]
-    policies = list(dict.fromkeys(r["policy"] for r in sel))
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
-    for ax, metric in zip(axes.flat, PANELS, strict=True):
-        for name in policies:
-            pts = sorted(
-                (float(r["p"]), float(r["mean"]), float(r["ci95"]))
-                for r in sel
-                if r["policy"] == name and r["metric"] == metric
-            )
-            if not pts:
-                continue
-            x, y, h = zip(*pts, strict=True)
-            h = [0.0 if v != v else v for v in h]  # NaN (one episode) -> no band
-            (line,) = ax.plot(x, y, marker="o", ms=3.5, label=name)
-            ax.fill_between(
-                x,
-                [a - b for a, b in zip(y, h, strict=True)],
-                [a + b for a, b in zip(y, h, strict=True)],
-                color=line.get_color(),
-                alpha=0.15,
-                lw=0,
-            )
-        ax.set_title(METRIC_LABELS[metric])
-        ax.set_xlabel(f"message {kind} probability p")
-        ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=8)
-    scenario = sel[0]["scenario"] if sel else ""
-    fig.suptitle(f"{_FIGURE.get(kind, kind)} ({scenario}; mean ± 95 % CI over episodes)")
-    fig.tight_layout()
-    path = Path(path)
-    atomic_savefig(fig, path, dpi=110)
-    plt.close(fig)
-    return path
+    return plot_sweep(sel, "p", f"message {kind} probability p", _FIGURE.get(kind, kind), path)

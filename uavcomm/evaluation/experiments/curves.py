@@ -27,12 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from uavcomm.evaluation.experiments.stats import METRIC_LABELS, METRIC_NAMES, write_csv
+from uavcomm.evaluation.experiments.stats import METRIC_LABELS, METRIC_NAMES, PANELS, write_csv
 from uavcomm.utils.files import atomic_savefig, atomic_write_text
 from uavcomm.utils.logging import METRICS_CSV, read_metrics
 
-#: the four panels of Figs. 5, 7 and 8 (Eq. 27–30).
-PANELS = ("avg_reward", "avg_target", "collective_target", "coverage")
 __all__ = ["ALGORITHM_LABELS", "FIELDS", "aggregate_runs", "find_runs", "plot_curves", "run_curves"]
 
 FIELDS = ("algorithm", "metric", "episode", "mean", "std", "min", "max", "n_runs")

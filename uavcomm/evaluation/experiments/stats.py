@@ -19,7 +19,16 @@ import torch
 from uavcomm.evaluation.episodes import METRIC_NAMES
 from uavcomm.utils.files import atomic_write
 
-__all__ = ["METRIC_LABELS", "METRIC_NAMES", "P_GRID", "TABLE3_SCENARIOS", "Z95", "ci95", "write_csv"]
+__all__ = [
+    "METRIC_LABELS",
+    "METRIC_NAMES",
+    "PANELS",
+    "P_GRID",
+    "TABLE3_SCENARIOS",
+    "Z95",
+    "ci95",
+    "write_csv",
+]
 
 #: the eight scenarios of Table 3, in the table's order.
 TABLE3_SCENARIOS = (
@@ -41,6 +50,8 @@ METRIC_LABELS = {
     "collective_target": "Collective Target",
     "coverage": "Coverage",
 }
+#: the four panels of Figs. 5, 7 and 8, in the paper's order.
+PANELS = tuple(METRIC_LABELS)
 #: 97.5 % quantile of the standard normal.
 Z95 = 1.96
 
