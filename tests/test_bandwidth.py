@@ -83,6 +83,21 @@ def test_bandwidth_groups_over_seeds_and_writes_csv_plot_json(runs, tmp_path):
     assert goal["goal_coverage"] == pytest.approx(0.95 * ref["mean"])
     ok = [r for r in cov.values() if r["role"] != "baseline" and r["mean"] >= goal["goal_coverage"]]
     assert goal["bits_per_step"] == min(r["bits_per_step"] for r in ok)
+    # the channel gap: the paired p = 0 minus p = 1 difference, a metric of its own
+    gap = {(r["algorithm"], r["msg_dim"], r["message_bits"]): r for r in rows if r["metric"] == "channel_gap"}
+    assert set(gap) == set(cov) and gap[("no_comm", 0, "none")]["mean"] == 0.0
+    kept = meta["comm_gain_kept"]
+    if ref["mean"] != nc["mean"]:
+        g = cov[("att_message", 4, "2")]
+        assert kept["d100_bfloat32"] == pytest.approx(1.0)
+        assert kept["d4_b2"] == pytest.approx((g["mean"] - nc["mean"]) / (ref["mean"] - nc["mean"]))
+
+
+def test_bandwidth_without_channel_gap(runs, tmp_path):
+    rows = run_bandwidth(
+        [runs["nc0"], runs["ref0"]], tmp_path, scenario="tiny", settings=QUICK, channel_gap=False
+    )
+    assert "channel_gap" not in {r["metric"] for r in rows}
 
 
 def test_every_policy_sees_the_same_episodes(runs, tmp_path):
@@ -91,7 +106,9 @@ def test_every_policy_sees_the_same_episodes(runs, tmp_path):
     per_run = _read(tmp_path / "bandwidth_runs.csv")
     a = [r["mean"] for r in per_run if r["policy"] == "att_message_d2_b1_s0"]
     b = [r["mean"] for r in per_run if r["policy"] == "att_message_d2_b1_s0#2"]
-    assert a == b and len(a) == 4  # bit for bit, every metric
+    assert a == b and len(a) == 5  # bit for bit, every metric (the four of Eq. 27-30, channel_gap)
+    gap = {r["policy"]: float(r["mean"]) for r in per_run if r["metric"] == "channel_gap"}
+    assert gap["no_comm_s0"] == 0.0  # nothing to lose: p = 1 changes nothing, bit for bit
     cov = [r for r in _read(tmp_path / "bandwidth.csv") if r["metric"] == "coverage" and r["msg_dim"] == "2"]
     assert cov[0]["seeds"] == "2" and float(cov[0]["std"]) == 0.0
 

@@ -65,6 +65,11 @@ def test_message_warning():
     assert "saturated/constant" in message_warning({"saturation": 0.95, "abs_mean": 0.99, "dim_std": 0.1})
     assert "saturated/constant" in message_warning({"saturation": 0.0, "abs_mean": 0.1, "dim_std": 1e-4})
     assert message_warning({}) is None
+    # quantised messages sit on levels that include +-1 by design: only a constant message warns
+    one_bit = {"saturation": 1.0, "abs_mean": 1.0, "dim_std": 0.9}
+    assert "saturated/constant" in message_warning(one_bit)
+    assert message_warning(one_bit, quantised=True) is None
+    assert "saturated/constant" in message_warning({**one_bit, "dim_std": 0.0}, quantised=True)
 
 
 # --------------------------------------------------------------------------- pi_c on real observations

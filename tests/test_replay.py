@@ -217,3 +217,68 @@ def test_paper_scenario_storage_fits_in_1GB():
     assert nbytes == per_transition * 50_000
     assert nbytes <= 1_000_000_000, f"replay storage {nbytes / 1e6:.0f} MB > 1 GB"
     assert per_transition == 13_892  # documented in uavcomm/data/replay.py
+
+
+def test_message_delay_keeps_the_delivery_and_shifts_d2_receivers_by_k():
+    """With env.msg_delay = k, what arrives at t+1 is m_{t-k}, not the transition's own m_t: the
+    buffer keeps ``next/agents/messages`` and D1 (TensorDict and tensors) reads the delivery.
+    D2 shifts the receivers: sender i's m_t reaches them at t+1+k, so a D2 sample of t carries
+    the next data and a_{t+1+k} of transition t+k, whose delivered set holds m_t itself."""
+    k = 2
+    env = make_env(msg_delay=k, max_steps=8, msg_loss_prob=0.0)
+    rb = SwarmReplayBuffer(10_000, n_agents=N, batch_size=16, comm_batch_size=8, seed=0, message_delay=k)
+    steps = collect(env, rb, calls=13)
+    rec = torch.stack(steps[:12], 0).reshape(-1)  # write order: call-major, then env
+    stored = rb.storage.get(torch.arange(rb.num_transitions))
+    delivered = rec[("next", *K.MESSAGES)]
+    assert torch.equal(stored[("next", *K.MESSAGES)], delivered)
+    assert not torch.equal(delivered, rec[K.MESSAGE])  # the undelayed rebuild would be wrong here
+
+    rows = torch.arange(16)
+    d1 = rb.sample_action()
+    src, agent = rec[d1["index"]], d1[AGENT_INDEX].squeeze(1)
+    mask = src["next"][K.RECEIVED_MASK][rows, agent]
+    want = gather_senders(src[("next", *K.MESSAGES)], src["next"][K.NEIGHBOURS])[rows, agent]
+    assert torch.equal(d1[("next", *K.RECEIVED_MESSAGES)].squeeze(1), want * mask.unsqueeze(-1))
+
+    # D2 (TensorDict): transition t + k of the same env (k * B rows later in write order)
+    d2 = rb.sample_comm(64)
+    idx = d2["index"]
+    later = idx + k * B
+    ok = d2[NEXT_ACTION_VALID].squeeze(-1)
+    assert ok.any() and (~ok).any()  # near an episode end the shifted receivers do not exist
+    for key in (("next", *K.MESSAGES), ("next", *K.NEIGHBOURS), ("next", *K.RECEIVED_MASK)):
+        assert torch.equal(d2[key][ok], rec[later[ok]][key])
+    # the delivered set at t+1+k holds exactly what was sent at t
+    assert torch.equal(d2[("next", *K.MESSAGES)][ok], rec[idx[ok]][K.MESSAGE])
+    assert torch.equal(d2[NEXT_ACTION][ok], stored[later[ok]][NEXT_ACTION])
+
+    # D2 (tensors): the same shift
+    t2 = rb.sample_comm_tensors(64)
+    sent = stored[K.MESSAGE]
+    valid = t2.next_action_valid
+    assert valid.any()
+    hit = [bool((sent == row.unsqueeze(0)).flatten(1).all(-1).any()) for row in t2.next_messages[valid]]
+    assert all(hit)  # every valid row's delivered set is some transition's own m_t
+
+    with pytest.raises(ValueError, match="message_delay"):
+        SwarmReplayBuffer(100, n_agents=N, message_delay=-1)
+    with pytest.raises(KeyError, match="message_delay"):
+        SwarmReplayBuffer(100, n_agents=N, message_delay=1).extend(steps[0].exclude(("next", *K.MESSAGES)))
+
+
+def test_learner_keeps_the_delivery_only_with_a_delay(tmp_path):
+    import dataclasses
+
+    from tests.test_train import tiny
+    from uavcomm.training.learner import Learner
+    from uavcomm.training.loop import make_env, train
+
+    for delay in (0, 2):
+        cfg = tiny()
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, msg_delay=delay)).validate()
+        learner = Learner.from_config(cfg, make_env(cfg))
+        assert learner.replay.message_delay == delay and learner.replay.store_next_messages == (delay > 0)
+    # and a delayed run trains end to end (TD target and Eq. 22 on the delivered messages)
+    out = train(cfg, run_dir=tmp_path / "run")
+    assert out["updates"] > 0

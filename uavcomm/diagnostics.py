@@ -118,13 +118,21 @@ class MessageStats:
 
 
 def message_warning(
-    stats: Mapping[str, float], saturation: float = SATURATION_WARN, dim_std: float = DIM_STD_WARN
+    stats: Mapping[str, float],
+    saturation: float = SATURATION_WARN,
+    dim_std: float = DIM_STD_WARN,
+    quantised: bool = False,
 ) -> str | None:
-    """The "messages are saturated/constant" line for ``stats`` (of :func:`message_stats`), or None."""
+    """The "messages are saturated/constant" line for ``stats`` (of :func:`message_stats`), or None.
+
+    ``quantised=True`` (``algorithm.message_bits`` set) drops the saturation test: the quantised
+    levels include ±1 by design (1 bit: every entry is ±1), so only a constant message (per-dimension
+    std below ``dim_std``) is worth a warning.
+    """
     if not stats:
         return None
     sat, std = stats["saturation"], stats["dim_std"]
-    if sat > saturation or std < dim_std:
+    if (sat > saturation and not quantised) or std < dim_std:
         return (
             f"messages are saturated/constant: {sat:.1%} of entries have |m| > 0.99 (warn above "
             f"{saturation:.0%}), per-dimension std {std:.2e} (warn below {dim_std:g}), mean |m| "

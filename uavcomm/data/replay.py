@@ -18,8 +18,19 @@ not kept (``extra_keys`` adds keys).
 
 The next messages ``next/agents/messages`` are **not** stored: they equal the
 transition's own ``agents/message`` (the env delivers at t+1 what was sent at t), and are
-rebuilt at sample time.  Neighbours' messages are never copied into an agent's row: the
-received set c^i = messages[neighbours[i]] is gathered at sample time.  The materialised
+rebuilt at sample time.
+
+**Message delay** (``message_delay`` k > 0, the env's ``msg_delay``; beyond the paper): what
+arrives at t+1 is m_{t-k}, not m_t, so the buffer keeps ``next/agents/messages`` as
+delivered and D1 (the TD target's c_{t+1}) reads it instead of the rebuild.  D2 shifts the
+receivers: sender i's m_t reaches its neighbours at t+1+k, so a D2 sample of transition t
+carries the *successor* data of transition t+k (reached along the :data:`SUCCESSOR` links):
+its ``next`` observation, graph, received mask and delivered messages (which hold m_t, the
+message Eq. 22 recomputes) and its a_{t+1+k}.  A sample whose episode ends before t+k, or
+whose chain leaves the stored steps, gets ``next/action_valid`` False (skipped by Eq. 22).
+With k = 0 nothing changes.
+Neighbours' messages are never copied into an agent's row: the received set
+c^i = messages[neighbours[i]] is gathered at sample time.  The materialised
 ``agents/received_messages`` of a message-*error* env (section 6.5, a test-time
 perturbation) is dropped: its noise cannot be rebuilt, so training data is stored
 failure-free in the sender layout (message *loss* is kept: it is ``received_mask``).
@@ -125,6 +136,9 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
             centralised critic's input); the plain-tensor batches then carry them.
         n_step / gamma: D1's plain-tensor batches (:meth:`sample_action_tensors`) carry n-step
             returns (see there); ``n_step=1`` is Eq. 17's one-step target.
+        message_delay: k, the env's ``msg_delay`` (``>= 0``): with k > 0 the buffer keeps
+            ``next/agents/messages`` as delivered (``n · d`` more floats per swarm transition)
+            and D2 shifts the receivers by k transitions (see the module docstring).
 
     Attributes:
         storage: the shared ``LazyTensorStorage``.
@@ -150,6 +164,7 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         store_peers: bool = False,
         n_step: int = 1,
         gamma: float = 0.95,
+        message_delay: int = 0,
     ) -> None:
         self.n_agents = check_int("n_agents", n_agents)
         self.capacity = check_int("capacity", capacity)
@@ -174,7 +189,13 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         #: swarm transitions written since the buffer was created or emptied (monotone; the write
         #: position w of a transition lives in storage slot w % max_transitions)
         self.total_written = 0
-        self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *extra_keys))
+        if isinstance(message_delay, bool) or not isinstance(message_delay, int) or message_delay < 0:
+            raise ValueError(f"message_delay must be an integer >= 0 (env.msg_delay), got {message_delay!r}")
+        self.message_delay = int(message_delay)
+        #: keep ``next/agents/messages`` (only with a delay: without one it is ``agents/message``)
+        self.store_next_messages = self.message_delay > 0
+        delivered = ((K.NEXT, *K.MESSAGES),) if self.store_next_messages else ()
+        self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *delivered, *extra_keys))
         self.max_transitions = self.capacity // self.n_agents
         self.storage = LazyTensorStorage(self.max_transitions, device=self.device)
         if seed is None:
@@ -227,11 +248,13 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
     def _select(self, td: TensorDictBase) -> TensorDictBase:
         out = td.select(*self.keys, strict=False)
         need = (K.ACTION, (K.NEXT, *K.REWARD), (K.NEXT, K.DONE)) + ((K.PEERS,) if self.store_peers else ())
+        if self.store_next_messages:
+            need += ((K.NEXT, *K.MESSAGES),)  # message_delay > 0
         missing = [k for k in need if k not in out.keys(True)]
         if missing:
             raise KeyError(
                 f"replay transitions need the keys {missing} (an env step with its 'next'; the peers "
-                "need an env built with env.peers=true)"
+                "need an env built with env.peers=true; message_delay > 0 needs an env with messages)"
             )
         return out
 

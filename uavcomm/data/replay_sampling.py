@@ -63,7 +63,7 @@ class ReplaySampling:
     def sample_comm(self, batch_size: int | None = None) -> TensorDict:
         """D2: swarm transitions ``[S]`` (agents ``[S, n]``, sender layout), ``batch_size`` senders marked.
 
-        Adds ``next/agents/messages`` (rebuilt from ``agents/message``) and
+        Adds ``next/agents/messages`` (rebuilt from ``agents/message``, unless stored) and
         ``agents/sender_mask [S, n]``.  With ``comm_require_next_action`` only transitions
         with a known a_{t+1} are drawn.
         """
@@ -86,7 +86,37 @@ class ReplaySampling:
             mask[order] = True
             mask = mask.view(s, n).to(swarm.device)
         swarm.set(SENDER_MASK, mask)
+        if self.message_delay > 0:  # the receivers at t+1+k; the delivered messages as stored
+            index = torch.as_tensor(info["index"] if self.comm_sampling == "pairs" else index)
+            return self._shift_receivers(swarm, index.to(self.device))
         return with_next_messages(swarm)
+
+    def _delayed_successor(self, index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(j, ok)``: transition t+k of each transition t along the SUCCESSOR links, and
+        whether the chain got there without an episode end (``ok [S]``; ``j = index`` where not)."""
+        succ = self._leaf(SUCCESSOR)
+        done = self._leaf((K.NEXT, K.DONE)).reshape(-1).bool()
+        last = index
+        ok = (
+            torch.ones_like(index, dtype=torch.bool)
+            if succ is not None
+            else torch.zeros_like(index, dtype=torch.bool)
+        )
+        for _ in range(self.message_delay if succ is not None else 0):
+            ok = ok & ~done[last] & (succ[last] >= 0)
+            last = torch.where(ok, succ[last].clamp_min(0), last)
+        return torch.where(ok, last, index), ok
+
+    def _shift_receivers(self, swarm: TensorDict, index: torch.Tensor) -> TensorDict:
+        """D2 under a message delay: ``next`` and a_{t+1} of transition t+k (see the module docstring)."""
+        later, ok = self._delayed_successor(index)
+        shifted = self.storage[later]
+        swarm.set(K.NEXT, shifted.get(K.NEXT).to(swarm.device))
+        swarm.set(NEXT_ACTION, shifted.get(NEXT_ACTION).to(swarm.device))
+        swarm.set(
+            NEXT_ACTION_VALID, (shifted.get(NEXT_ACTION_VALID).bool() & ok.view(-1, 1)).to(swarm.device)
+        )
+        return swarm
 
     # ---------------------------------------------------------------- plain-tensor sampling
     def _rows(self, key: NestedKey, flat: torch.Tensor) -> torch.Tensor:
@@ -156,7 +186,8 @@ class ReplaySampling:
         received = self._received(K.MESSAGES, index, nb, mask)
         received_next = None
         if received is not None:
-            received_next = self._received(K.MESSAGE, last, nb_next, mask_next)
+            delivered = (K.NEXT, *K.MESSAGES) if self.store_next_messages else K.MESSAGE
+            received_next = self._received(delivered, last, nb_next, mask_next)
             if received_next is None:  # msg_dim = 0 envs may omit the action message
                 received_next = torch.zeros_like(received)
         terminated = self._leaf((K.NEXT, K.TERMINATED)).index_select(0, last).reshape(b).bool()
@@ -221,17 +252,32 @@ class ReplaySampling:
             return Observation(*(get((*prefix, *key)) for key in _OBS + (_PEERS if peers else ())))
 
         messages = get(K.MESSAGES)
+        # the receivers: at t+1 (their set holds the own m_t), or with a message delay k at
+        # t+1+k, the next data of transition t+k (its delivered set holds m_t)
+        later, ok = index, None
         sent = self._leaf(K.MESSAGE)
+        if self.message_delay > 0:
+            later, ok = self._delayed_successor(index)
+            sent = self._leaf((K.NEXT, *K.MESSAGES))
+
+        def get_later(key: NestedKey) -> torch.Tensor:
+            return self._leaf(key).index_select(0, later)
+
+        def next_obs() -> Observation:
+            keys = _OBS + (_PEERS if peers else ())
+            return Observation(*(get_later((K.NEXT, *key)) for key in keys))
+
+        valid = get_later(NEXT_ACTION_VALID).reshape(-1).bool()
         return CommBatch(
             obs=obs(()),
             messages=messages,
             neighbours=get(K.NEIGHBOURS),
             received_mask=get(K.RECEIVED_MASK),
-            next_obs=obs((K.NEXT,)),
-            next_messages=torch.zeros_like(messages) if sent is None else sent.index_select(0, index),
-            next_neighbours=get((K.NEXT, *K.NEIGHBOURS)),
-            next_received_mask=get((K.NEXT, *K.RECEIVED_MASK)),
-            next_action=get(NEXT_ACTION),
-            next_action_valid=get(NEXT_ACTION_VALID).reshape(-1).bool(),
+            next_obs=next_obs(),
+            next_messages=torch.zeros_like(messages) if sent is None else sent.index_select(0, later),
+            next_neighbours=get_later((K.NEXT, *K.NEIGHBOURS)),
+            next_received_mask=get_later((K.NEXT, *K.RECEIVED_MASK)),
+            next_action=get_later(NEXT_ACTION),
+            next_action_valid=valid if ok is None else valid & ok,
             sender_mask=mask,
         )

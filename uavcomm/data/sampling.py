@@ -128,7 +128,8 @@ def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
     Output keys (agents ``[B, 1]``, received layout): observation, ``received_mask [B, 1, K]``,
     ``received_messages [B, 1, K, d]``, ``action [B, 1]``, ``agent_index [B, 1]`` at the
     root; the same observation / received keys and ``reward [B, 1, 1]`` under ``"next"``
-    (c^{i'} gathered from the stored m_t = ``agents/message``); ``next/{done, terminated,
+    (c^{i'} gathered from the stored m_t = ``agents/message``, or from ``next/agents/messages``
+    when the buffer keeps the delayed delivery); ``next/{done, terminated,
     truncated} [B, 1]``.
     """
     b = swarm.batch_size[0]
@@ -150,7 +151,10 @@ def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
     messages = swarm.get(K.MESSAGES, None)
     if messages is not None:
         root.set(K.RECEIVED_MESSAGES[-1], gather_received(messages, nb, mask).unsqueeze(1))
-        sent = swarm.get(K.MESSAGE, None)
+        # what arrives at t+1: the stored delivery (message delay) or the own m_t
+        sent = swarm.get((K.NEXT, *K.MESSAGES), None)
+        if sent is None:
+            sent = swarm.get(K.MESSAGE, None)
         if sent is None:  # msg_dim = 0 envs may omit the action message
             sent = messages.new_zeros(messages.shape)
         nxt_agents.set(K.RECEIVED_MESSAGES[-1], gather_received(sent, nb_next, mask_next).unsqueeze(1))

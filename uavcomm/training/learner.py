@@ -118,6 +118,8 @@ class Learner:
             store_peers=algorithm.critic_peers,
             n_step=replay.n_step,
             gamma=loss.action.gamma,
+            # a message delay delivers m_{t-k} at t+1 and m_t at t+1+k (data/replay.py)
+            message_delay=env.cfg.msg_delay if env.cfg.msg_dim > 0 else 0,
         )
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)

@@ -290,7 +290,7 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
         )
         msg = msg_stats.summary()
         row.update({f"msg_{k}": v for k, v in msg.items()})
-        warning = None if warned else message_warning(msg)
+        warning = None if warned else message_warning(msg, quantised=cfg.algorithm.message_bits is not None)
         if warning is not None:
             warned = True
             log(f"warning (episode {episode}): {warning} (printed once per run)")

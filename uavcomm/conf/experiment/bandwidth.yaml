@@ -12,3 +12,5 @@ bandwidth:
   scenario: paper
   reference_msg_dim: 100
   keep_fraction: 0.95
+  # also at message loss p = 1: the channel_gap metric (and panel), paired on the same episodes
+  channel_gap: true

@@ -54,6 +54,7 @@ __all__ = [
     "RUN_FIELDS",
     "expand_runs",
     "group_key",
+    "comm_gain_kept",
     "plot_bandwidth",
     "run_bandwidth",
     "t95",
@@ -84,6 +85,10 @@ class BandwidthConfig:
     reference_msg_dim: int = 100
     #: the goal line: this fraction of the reference's coverage.
     keep_fraction: float = 0.95
+    #: also run every policy with every neighbour message lost (p = 1) on the same episodes and
+    #: report ``channel_gap`` (coverage at p = 0 minus p = 1, paired per episode): whether the
+    #: receivers use the messages at all, with far less seed noise than coverage itself.
+    channel_gap: bool = True
 
     def validate(self, needs_runs: bool = True) -> BandwidthConfig:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -103,6 +108,7 @@ class BandwidthConfig:
             "scenario": self.scenario,
             "reference_msg_dim": self.reference_msg_dim,
             "keep_fraction": self.keep_fraction,
+            "channel_gap": self.channel_gap,
         }
 
 
@@ -170,6 +176,7 @@ def run_bandwidth(
     base_dir: str | os.PathLike | None = None,
     reference_msg_dim: int = 100,
     keep_fraction: float = 0.95,
+    channel_gap: bool = True,
 ) -> list[dict[str, Any]]:
     """Evaluate every policy on the same episodes; write the CSVs, the PNG and the JSON.
 
@@ -181,6 +188,7 @@ def run_bandwidth(
         base_dir: directory relative paths are taken from.
         reference_msg_dim: d of the float Att-Message reference line (Table 2: 100).
         keep_fraction: the goal line, a fraction of the reference's mean coverage.
+        channel_gap: also evaluate at message loss p = 1 and report the ``channel_gap`` metric.
 
     Returns:
         the rows of ``bandwidth.csv``.
@@ -195,15 +203,22 @@ def run_bandwidth(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sc_name, fields = scenario_config(scenario)
+    failures = [(0.0, 0.0), (1.0, 0.0)] if channel_gap else [(0.0, 0.0)]
+    metric_names = METRIC_NAMES + (("channel_gap",) if channel_gap else ())
     t_start = time.perf_counter()
     per_policy: list[dict[str, torch.Tensor]] = []
     with worker_pool(settings) as pool:
         runners = [ScenarioRunner(p, fields, settings, pool=pool) for p in loaded]
-        bar = make_progress(sum(r.uav_steps for r in runners), "bandwidth", settings.progress)
+        steps = len(failures) * sum(r.uav_steps for r in runners)
+        bar = make_progress(steps, "bandwidth", settings.progress)
         try:
-            jobs = [r.submit([(0.0, 0.0)], bar=bar) for r in runners]  # all queued: workers stay busy
+            jobs = [r.submit(failures, bar=bar) for r in runners]  # all queued: workers stay busy
             for r, job in zip(runners, jobs, strict=True):
-                per_policy.append(job.result()[0])
+                res = job.result()
+                metrics = dict(res[0])
+                if channel_gap:  # the same fixed episodes at p = 0 and p = 1: a paired difference
+                    metrics["channel_gap"] = res[0]["coverage"] - res[1]["coverage"]
+                per_policy.append(metrics)
                 r.close()
         finally:
             bar.close()
@@ -213,7 +228,7 @@ def run_bandwidth(
     for p, metrics in zip(loaded, per_policy, strict=True):
         key = group_key(p)
         means = {}
-        for metric in METRIC_NAMES:
+        for metric in metric_names:
             mean, half, _ = ci95(metrics[metric])
             means[metric] = mean
             run_rows.append(
@@ -233,7 +248,7 @@ def run_bandwidth(
         groups.setdefault(key, []).append(means)
     rows: list[dict[str, Any]] = []
     for key in sorted(groups, key=lambda k: (k[3], k[0], k[1])):
-        for metric in METRIC_NAMES:
+        for metric in metric_names:
             mean, half, std = t95([m[metric] for m in groups[key]])
             rows.append(
                 {
@@ -251,7 +266,9 @@ def run_bandwidth(
             )
     write_csv(out / "bandwidth.csv", rows, FIELDS)
     write_csv(out / "bandwidth_runs.csv", run_rows, RUN_FIELDS)
-    png = plot_bandwidth(rows, out / "bandwidth.png", keep_fraction=keep_fraction, scenario=sc_name)
+    png = plot_bandwidth(
+        rows, out / "bandwidth.png", keep_fraction=keep_fraction, scenario=sc_name, metrics=metric_names
+    )
     meta = {
         "experiment": "bandwidth",
         "scenario": sc_name,
@@ -259,6 +276,7 @@ def run_bandwidth(
         "reference_msg_dim": reference_msg_dim,
         "keep_fraction": keep_fraction,
         "smallest_at_goal": smallest_at_goal(rows, keep_fraction),
+        "comm_gain_kept": comm_gain_kept(rows),
         "policies": {p.name: p.source for p in loaded},
         "figures": [png.name],
         "seconds": time.perf_counter() - t_start,
@@ -286,22 +304,55 @@ def smallest_at_goal(rows: Sequence[Mapping[str, Any]], keep_fraction: float) ->
     return {"goal_coverage": goal, "reference_coverage": float(ref[0]["mean"]), **{k: best[k] for k in keep}}
 
 
+def comm_gain_kept(rows: Sequence[Mapping[str, Any]]) -> dict[str, float] | None:
+    """Per message group, the share of the reference's gain over No-Comm that it keeps.
+
+    ``(coverage - No-Comm) / (reference - No-Comm)`` of the group means (1: as good as the float
+    d = 100 policy, 0: no better than not communicating).  None without both reference lines.
+    The 95 % goal of :func:`smallest_at_goal` is on coverage itself; when the reference is only a
+    few points above No-Comm that goal is loose, and this is the stricter reading.
+    """
+    cov = [r for r in rows if r["metric"] == "coverage"]
+    ref = [float(r["mean"]) for r in cov if r["role"] == "reference"]
+    nc = [float(r["mean"]) for r in cov if r["algorithm"] == "no_comm"]
+    if not ref or not nc or ref[0] == nc[0]:
+        return None
+    return {
+        f"d{r['msg_dim']}_b{r['message_bits']}": (float(r["mean"]) - nc[0]) / (ref[0] - nc[0])
+        for r in cov
+        if r["role"] in ("quantised", "float", "reference")
+    }
+
+
 def plot_bandwidth(
     rows: Sequence[Mapping[str, Any]],
     path: str | os.PathLike,
     *,
     keep_fraction: float = 0.95,
     scenario: str = "",
-    metric: str = "coverage",
+    metrics: Sequence[str] = ("coverage", "channel_gap"),
 ) -> Path:
-    """Coverage (mean ± 95 % over seeds) against bits per UAV per step, with the reference lines."""
+    """One panel per metric (those present in ``rows``; coverage first): mean ± 95 % over seeds
+    against bits per UAV per step, with the reference lines."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    present = [m for m in metrics if any(r["metric"] == m for r in rows)] or ["coverage"]
+    fig, axes = plt.subplots(1, len(present), figsize=(8 * len(present), 5), squeeze=False)
+    for ax, metric in zip(axes[0], present, strict=True):
+        _panel(ax, rows, metric, keep_fraction)
+    fig.suptitle(f"Message bandwidth ({scenario}; mean ± 95 % interval over seeds)")
+    fig.tight_layout()
+    path = Path(path)
+    atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _panel(ax: Any, rows: Sequence[Mapping[str, Any]], metric: str, keep_fraction: float) -> None:
     sel = [r for r in rows if r["metric"] == metric]
-    fig, ax = plt.subplots(figsize=(8, 5))
     series: dict[str, list[Mapping[str, Any]]] = {}
     for r in sel:
         if r["role"] == "quantised":
@@ -328,7 +379,7 @@ def plot_bandwidth(
         ax.axhspan(y - h, y + h, color=line.get_color(), alpha=0.12, lw=0)
         if ref:  # also as a point, at its 32 · d bits
             ax.errorbar([int(r["bits_per_step"])], [y], yerr=[h], marker="*", ms=9, color="k", capsize=3)
-        if ref:
+        if ref and metric == "coverage":
             ax.axhline(
                 keep_fraction * y,
                 ls=":",
@@ -336,16 +387,10 @@ def plot_bandwidth(
                 color="k",
                 label=f"{keep_fraction:.0%} of float32 d={r['msg_dim']}",
             )
-    ax.set_xscale("log", base=2)
-    if metric == "coverage":
-        ax.set_ylim(-0.02, 1.02)
+    ax.set_xscale("log", base=2)  # y: autoscaled, the differences are a few points of coverage
     ax.set_xlabel("bits per UAV per step (d · b; float: 32 · d)")
     ax.set_ylabel(metric)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
-    ax.set_title(f"Message bandwidth ({scenario}; mean ± 95 % interval over seeds)")
-    fig.tight_layout()
-    path = Path(path)
-    atomic_savefig(fig, path, dpi=110)
-    plt.close(fig)
-    return path
+    if metric == "channel_gap":
+        ax.set_ylabel("channel gap: coverage at loss p = 0 minus p = 1")

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Issue 14, part 1: the reduced bandwidth sweep actually run (RESULTS.md, "Message length").
+# Att-Message on `preset=bandwidth_sweep` (the ctde preset, linear positive-signalling decoder)
+# for 800 episodes, 2 seeds per point, two trainings side by side on one torch thread each:
+#   float messages, d in {1, 2, 4, 8, 16, 32, 100}          (14 runs)
+#   quantised messages at d = 4, b in {1, 2, 4, 8} bits      (8 runs)
+# Runs land in runs/issue14/bandwidth/att_message_d<D>_b<B|f>_s<S>; RUNLOG gets a line per start/end.
+#   scripts/issue14_bandwidth.sh [SPEC ...]   SPEC = D:B:S (B = f for float); default: the list below
+set -uo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+py=${PYTHON:-$here/.venv/bin/python}
+out=$here/runs/issue14/bandwidth
+mkdir -p "$out"
+specs=("$@")
+if [ ${#specs[@]} -eq 0 ]; then
+  for s in 100:f 1:f 4:f 4:1 4:2 16:f 4:4 4:8 2:f 8:f 32:f; do specs+=("$s:0" "$s:1"); done
+fi
+one() {
+  IFS=: read -r d b s <<< "$1"
+  bits=$([ "$b" = f ] && echo null || echo "$b")
+  name=att_message_d${d}_b${b}_s${s}
+  dir=$out/$name
+  [ -f "$dir/policy.pt" ] && return 0
+  mkdir -p "$dir"
+  echo "$(date +%H:%M) start $name" >> "$out/RUNLOG"
+  "$py" -m uavcomm.train preset=bandwidth_sweep algorithm.msg_dim="$d" algorithm.message_bits="$bits" \
+    seed="$s" threads=1 trainer.episodes=800 trainer.max_minutes=40 trainer.eval_every=64 \
+    trainer.progress=false trainer.checkpoint_replay=false trainer.checkpoint_every=512 \
+    hydra.run.dir="$dir" > "$dir/train.log" 2>&1
+  echo "$(date +%H:%M) done $name rc=$?" >> "$out/RUNLOG"
+}
+export -f one; export out py
+printf '%s\n' "${specs[@]}" | xargs -P 2 -I{} bash -c 'one {}'
