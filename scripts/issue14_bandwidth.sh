@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Issue 14, part 1: the reduced bandwidth sweep actually run (RESULTS.md, "Message length").
-# Att-Message on `preset=bandwidth_sweep` (the ctde preset, linear positive-signalling decoder)
-# for 800 episodes, 2 seeds per point, two trainings side by side on one torch thread each:
-#   float messages, d in {1, 2, 4, 8, 16, 32, 100}          (14 runs)
-#   quantised messages at d = 4, b in {1, 2, 4, 8} bits      (8 runs)
+# Att-Message on `preset=bandwidth_sweep` (the ctde preset with the "projected" positive-signalling
+# decoder: "padded" for d >= 11, a fixed projection of s(o) below) for 800 episodes, 2 seeds per
+# point, two trainings side by side on one torch thread each, most informative points first:
+#   float messages, d in {1, 2, 4, 8, 16, 32}                (12 runs; d = 100 is preset=ctde, PP20_*)
+#   quantised messages at d = 8, b in {1, 2, 4, 8} bits      (8 runs)
+# No run starts after $DEADLINE (HH:MM, default none).
 # Runs land in runs/issue14/bandwidth/att_message_d<D>_b<B|f>_s<S>; RUNLOG gets a line per start/end.
 #   scripts/issue14_bandwidth.sh [SPEC ...]   SPEC = D:B:S (B = f for float); default: the list below
 set -uo pipefail
@@ -13,7 +15,7 @@ out=$here/runs/issue14/bandwidth
 mkdir -p "$out"
 specs=("$@")
 if [ ${#specs[@]} -eq 0 ]; then
-  for s in 100:f 1:f 4:f 4:1 4:2 16:f 4:4 4:8 2:f 8:f 32:f; do specs+=("$s:0" "$s:1"); done
+  for s in 1:f 4:f 8:1 16:f 8:2 2:f 8:4 8:f 32:f 8:8; do specs+=("$s:0" "$s:1"); done
 fi
 one() {
   IFS=: read -r d b s <<< "$1"
@@ -21,6 +23,9 @@ one() {
   name=att_message_d${d}_b${b}_s${s}
   dir=$out/$name
   [ -f "$dir/policy.pt" ] && return 0
+  if [ -n "${DEADLINE:-}" ] && [[ "$(date +%H:%M)" > "$DEADLINE" ]]; then
+    echo "$(date +%H:%M) skipped $name (past $DEADLINE)" >> "$out/RUNLOG"; return 0
+  fi
   mkdir -p "$dir"
   echo "$(date +%H:%M) start $name" >> "$out/RUNLOG"
   "$py" -m uavcomm.train preset=bandwidth_sweep algorithm.msg_dim="$d" algorithm.message_bits="$bits" \
@@ -29,5 +34,5 @@ one() {
     hydra.run.dir="$dir" > "$dir/train.log" 2>&1
   echo "$(date +%H:%M) done $name rc=$?" >> "$out/RUNLOG"
 }
-export -f one; export out py
+export -f one; export out py DEADLINE
 printf '%s\n' "${specs[@]}" | xargs -P 2 -I{} bash -c 'one {}'

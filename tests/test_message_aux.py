@@ -124,3 +124,33 @@ def test_padded_decoder_pulls_the_whole_message_onto_the_fixed_message():
     assert float(loss(off, boundary, targets, tmask)) == pytest.approx(0.25)
     with pytest.raises(ValueError, match="msg_dim >= 11"):
         MessageReconstructionLoss(msg_dim=8, decoder="padded")
+
+
+def test_projected_decoder_is_padded_from_d_11_and_a_fixed_projection_below():
+    from uavcomm.objectives.message_aux import summary_projection
+
+    boundary = torch.rand(2, 3, 6)
+    targets = torch.rand(2, 3, 4, 4)
+    tmask = torch.rand(2, 3, 4) > 0.5
+    s = observation_summary(boundary, targets, tmask)
+    # d >= 11: the padded loss, bit for bit
+    m = torch.rand(2, 3, 16) * 2 - 1
+    proj, pad = (MessageReconstructionLoss(msg_dim=16, decoder=k) for k in ("projected", "padded"))
+    assert torch.equal(proj(m, boundary, targets, tmask), pad(m, boundary, targets, tmask))
+    # d < 11: the message against P s(o), P with orthonormal rows, fixed across constructions
+    for d in (1, 4, 8):
+        loss = MessageReconstructionLoss(msg_dim=d, decoder="projected")
+        assert list(loss.parameters()) == [] and "projection" not in loss.state_dict()
+        p = summary_projection(d)
+        assert p.shape == (d, 11) and torch.allclose(p @ p.t(), torch.eye(d), atol=1e-6)
+        assert torch.equal(p, summary_projection(d))
+        anchor = s @ p.t()
+        assert float(loss(anchor, boundary, targets, tmask)) == pytest.approx(0.0, abs=1e-10)
+        off = anchor.clone()
+        off[..., 0] += 0.5
+        assert float(loss(off, boundary, targets, tmask)) == pytest.approx(0.25, rel=1e-5)
+    # the config accepts it at any d; padded still names the field and the bound
+    ok = {"algorithm": {"name": "att_message", "msg_dim": 2}}
+    TrainConfig.from_dict({**ok, "loss": {"comm": {"message_aux": {"coeff": 20.0, "decoder": "projected"}}}})
+    with pytest.raises(ValueError, match="msg_dim >= 11"):
+        TrainConfig.from_dict({**ok, "loss": {"comm": {"message_aux": {"coeff": 20.0, "decoder": "padded"}}}})

@@ -82,7 +82,8 @@ class MessageAuxConfig:
     #: its weight next to Eq. 22 (0 = the paper: no such loss); training only.
     coeff: float = 0.0
     #: ``MessageReconstructionLoss(decoder=...)``: "linear" (learned), "identity" (the message's first
-    #: 11 components onto s(o), a fixed basis) or "padded" (the whole message onto s(o) zero-padded).
+    #: 11 components onto s(o), a fixed basis), "padded" (the whole message onto s(o) zero-padded) or
+    #: "projected" ("padded" at any d: for d < 11 the message onto a fixed orthonormal projection of s(o)).
     decoder: str = "linear"
 
     def validate(self, prefix: str = "loss.comm.message_aux") -> MessageAuxConfig:

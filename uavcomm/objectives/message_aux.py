@@ -32,11 +32,18 @@ stays decentralised (a UAV still sends pi_c(o, c) and reads its received set).
   moves pi_c away from that grounded message only where it pays.  Use it with
   ``algorithm.message_norm=none``: a layer norm forces unit variance over the d components, so
   the message cannot be near a zero-padded s(o), and with ``"identity"`` it makes the d - 11
-  free components large.
+  free components large;
+* ``"projected"``: ``"padded"`` for any d (issue 14's bandwidth sweep).  For d >= 11 it *is*
+  ``"padded"``.  For d < 11 the message is pulled onto P s(o), with P a fixed ``[d, 11]`` matrix of
+  orthonormal rows (the QR factor of a Gaussian drawn from a fixed seed, 0): the grounded anchor
+  squeezed into d numbers, every row mixing all of s(o), so that a short message still starts out
+  saying something about all of the sender's summary.  ``"padded"`` and ``"identity"`` need
+  d >= 11 (the width of s(o)) and say so.
 """
 
 from __future__ import annotations
 
+import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import Tensor, nn
@@ -45,10 +52,12 @@ from uavcomm import keys as K
 from uavcomm.modules.networks import observation_summary
 from uavcomm.objectives.networks import get_key, read_module
 
-__all__ = ["AUX_DECODERS", "MessageReconstructionLoss", "observation_summary"]
+__all__ = ["AUX_DECODERS", "MessageReconstructionLoss", "observation_summary", "summary_projection"]
 
 #: the decoders D of L_aux (``loss.comm.message_aux.decoder``).
-AUX_DECODERS = ("linear", "identity", "padded")
+AUX_DECODERS = ("linear", "identity", "padded", "projected")
+#: seed of the fixed projection of the ``"projected"`` decoder for d < 11.
+PROJECTION_SEED = 0
 
 #: width of s(o) for o_B of 6 and o_T entries of 4.
 SUMMARY_DIM = 6 + 1 + 4
@@ -60,8 +69,9 @@ class MessageReconstructionLoss(nn.Module):
     Args:
         msg_dim: d, the message width.
         boundary_dim / target_dim: widths of o_B and one o_T entry.
-        decoder: ``"linear"`` (learned), ``"identity"`` (the first entries of m) or ``"padded"``
-            (all of m against s(o) zero-padded), see above.
+        decoder: ``"linear"`` (learned), ``"identity"`` (the first entries of m), ``"padded"``
+            (all of m against s(o) zero-padded) or ``"projected"`` (``"padded"``, or for d < 11
+            m against P s(o)), see above.
         comm_network: optional pi_c TensorDictModule (``AlgorithmModules.communicator``): for
             :meth:`forward_tensordict`, which reads o_t at its observation keys (only the keys are
             kept, not the module).
@@ -87,11 +97,19 @@ class MessageReconstructionLoss(nn.Module):
         if decoder not in AUX_DECODERS:
             raise ValueError(f"decoder must be one of {AUX_DECODERS}, got {decoder!r}")
         self.summary_dim = boundary_dim + 1 + target_dim
-        if decoder != "linear" and msg_dim < self.summary_dim:
+        if decoder in ("identity", "padded") and msg_dim < self.summary_dim:
             raise ValueError(
                 f"decoder={decoder!r} needs algorithm.msg_dim >= {self.summary_dim} "
                 f"(the width of s(o)), got {msg_dim}"
             )
+        if decoder == "projected" and msg_dim < self.summary_dim:
+            self.register_buffer(
+                "projection", summary_projection(msg_dim, self.summary_dim), persistent=False
+            )
+        else:
+            self.projection = None
+            if decoder == "projected":
+                decoder = "padded"  # d >= 11: the same loss, bit for bit
         self.decoder_kind = decoder
         self.decoder = nn.Linear(msg_dim, self.summary_dim) if decoder == "linear" else None
 
@@ -110,7 +128,9 @@ class MessageReconstructionLoss(nn.Module):
         sender_mask: Tensor | None = None,
     ) -> Tensor:
         target = observation_summary(boundary, targets, targets_mask)
-        if self.decoder_kind == "padded":
+        if self.projection is not None:  # "projected", d < 11: m against P s(o)
+            err = (messages - target @ self.projection.t()).pow(2).sum(-1)
+        elif self.decoder_kind == "padded":
             err = (messages[..., : self.summary_dim] - target).pow(2).sum(-1)
             err = err + messages[..., self.summary_dim :].pow(2).sum(-1)  # [*B, n]
         else:
@@ -120,6 +140,9 @@ class MessageReconstructionLoss(nn.Module):
         w = sender_mask.to(err.dtype)
         return (err * w).sum() / w.sum().clamp_min(1.0)
 
+    def extra_repr(self) -> str:
+        return f"decoder={self.decoder_kind!r}" + ("" if self.projection is None else ", projected")
+
     def forward_tensordict(self, tensordict: TensorDictBase, messages: Tensor) -> Tensor:
         """L_aux of ``messages [*B, n, d]`` sent from the observation of a TensorDict batch (a D2
         sample): o_t at pi_c's observation keys, the senders at :attr:`sender_mask_key` (optional)."""
@@ -128,3 +151,14 @@ class MessageReconstructionLoss(nn.Module):
         names = ("o_B", "o_T", "the target mask")
         obs = [get_key(tensordict, k, name) for k, name in zip(self._obs_keys, names, strict=True)]
         return self(messages, *obs, sender_mask=tensordict.get(self.sender_mask_key, None))
+
+
+def summary_projection(msg_dim: int, summary_dim: int = SUMMARY_DIM) -> Tensor:
+    """The fixed ``[d, 11]`` projection of the ``"projected"`` decoder: orthonormal rows (d < 11),
+    the transposed QR factor of a ``[11, d]`` Gaussian from :data:`PROJECTION_SEED`; the same on
+    every machine and device (drawn on the CPU in float64)."""
+    if not 1 <= msg_dim < summary_dim:
+        raise ValueError(f"the projection needs 1 <= msg_dim < {summary_dim}, got {msg_dim}")
+    g = torch.Generator().manual_seed(PROJECTION_SEED)
+    q, _ = torch.linalg.qr(torch.randn(summary_dim, msg_dim, generator=g, dtype=torch.float64))
+    return q.t().contiguous().float()

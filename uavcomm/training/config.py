@@ -178,13 +178,14 @@ class TrainConfig:
                 f"returns are built by the plain-tensor sampler), got {self.trainer.update_path!r}"
             )
         aux = self.loss.comm.message_aux
-        if aux.coeff > 0 and aux.decoder != "linear" and self.algorithm.has_communicator:
+        if aux.coeff > 0 and aux.decoder in ("identity", "padded") and self.algorithm.has_communicator:
             from uavcomm.objectives.message_aux import SUMMARY_DIM
 
             if self.algorithm.resolved_msg_dim() < SUMMARY_DIM:
                 raise ValueError(
                     f"loss.comm.message_aux.decoder={aux.decoder!r} needs algorithm.msg_dim >= {SUMMARY_DIM} "
-                    f"(the width of s(o)), got {self.algorithm.resolved_msg_dim()}"
+                    f"(the width of s(o)), got {self.algorithm.resolved_msg_dim()}; "
+                    "decoder='projected' works at any d"
                 )
         return self
 

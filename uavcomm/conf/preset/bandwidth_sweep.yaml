@@ -10,14 +10,17 @@
 #   uavcomm-train -m preset=bandwidth_sweep algorithm.message_bits=null seed=0,1  # 32-bit-float d=100
 #   uavcomm-train -m preset=ctde algorithm=no_comm seed=0,1                       # No-Comm
 # The ctde preset's "padded" positive-signalling decoder needs d >= 11 (the width of s(o)); the
-# sweep uses the learned "linear" decoder at every d, so that all its points are one family.
+# sweep uses "projected", which *is* "padded" for d >= 11 and for d < 11 pulls the message onto a
+# fixed orthonormal projection of s(o): every point is the ctde preset with only d (and b) changed,
+# and the float d = 100 point is `preset=ctde` itself.  (A first sweep with the learned "linear"
+# decoder had a dead channel at every d, the d = 100 reference included: RESULTS.md, issue 14.)
 defaults:
   - ctde
 
 loss:
   comm:
     message_aux:
-      decoder: linear
+      decoder: projected
 algorithm:
   name: att_message
   msg_dim: 100
