@@ -10,8 +10,8 @@ set -uo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 ctde="env.boundary_obs_range=2000 algorithm.critic_peers=true trainer.lr_actor=3e-4 loss.comm.message_aux.coeff=20 loss.comm.message_aux.decoder=padded"
 while pgrep -f issue14_bandwidth.sh > /dev/null; do sleep 20; done
-"$here/scripts/issue10_stream.sh" e800 "PPN3_auxpad20_pos_cp_lra3_n3_s1|$ctde replay.n_step=3 seed=1" \
-  "DL2_ctde_delay2_s0|$ctde env.msg_delay=2 seed=0" &
-"$here/scripts/issue10_stream.sh" e800 "PPN3_auxpad20_pos_cp_lra3_n3_s2|$ctde replay.n_step=3 seed=2" \
-  "DL2_ctde_delay2_s1|$ctde env.msg_delay=2 seed=1" &
+"$here/scripts/issue10_stream.sh" e800 "DL2_ctde_delay2_s0|$ctde env.msg_delay=2 seed=0" \
+  "PPN3_auxpad20_pos_cp_lra3_n3_s1|$ctde replay.n_step=3 seed=1" &
+"$here/scripts/issue10_stream.sh" e800 "DL2_ctde_delay2_s1|$ctde env.msg_delay=2 seed=1" \
+  "PPN3_auxpad20_pos_cp_lra3_n3_s2|$ctde replay.n_step=3 seed=2" &
 wait
