@@ -6,8 +6,8 @@
 # The subdir override is needed: train.yaml names sweep runs <algorithm>_s<seed>, which the 28
 # runs of one seed share (a preset cannot override train.yaml's own hydra node).  Without -m it
 # is one run at the defaults below.  The reference lines of `uavcomm-eval experiment=bandwidth`
-# are two more sweeps of the same preset (their default run names are distinct):
-#   uavcomm-train -m preset=bandwidth_sweep algorithm.message_bits=null seed=0,1  # 32-bit-float d=100
+# are two sweeps of the ctde preset (their default run names are distinct):
+#   uavcomm-train -m preset=ctde seed=0,1                                         # 32-bit-float d=100
 #   uavcomm-train -m preset=ctde algorithm=no_comm seed=0,1                       # No-Comm
 # The ctde preset's "padded" positive-signalling decoder needs d >= 11 (the width of s(o)); the
 # sweep uses "projected", which *is* "padded" for d >= 11 and for d < 11 pulls the message onto a
