@@ -192,8 +192,6 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         if isinstance(message_delay, bool) or not isinstance(message_delay, int) or message_delay < 0:
             raise ValueError(f"message_delay must be an integer >= 0 (env.msg_delay), got {message_delay!r}")
         self.message_delay = int(message_delay)
-        #: keep ``next/agents/messages`` (only with a delay: without one it is ``agents/message``)
-        self.store_next_messages = self.message_delay > 0
         delivered = ((K.NEXT, *K.MESSAGES),) if self.store_next_messages else ()
         self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *delivered, *extra_keys))
         self.max_transitions = self.capacity // self.n_agents
@@ -231,6 +229,11 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
     def num_transitions(self) -> int:
         """Stored swarm transitions."""
         return len(self.storage)
+
+    @property
+    def store_next_messages(self) -> bool:
+        """Whether ``next/agents/messages`` is kept: only with a delay (else it is ``agents/message``)."""
+        return self.message_delay > 0
 
     @property
     def has_pending(self) -> bool:

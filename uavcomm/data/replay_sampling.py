@@ -95,14 +95,11 @@ class ReplaySampling:
         """``(j, ok)``: transition t+k of each transition t along the SUCCESSOR links, and
         whether the chain got there without an episode end (``ok [S]``; ``j = index`` where not)."""
         succ = self._leaf(SUCCESSOR)
+        if succ is None:  # an older checkpoint's storage: no links, t+k unknown, every sample skipped
+            return index, torch.zeros_like(index, dtype=torch.bool)
         done = self._leaf((K.NEXT, K.DONE)).reshape(-1).bool()
-        last = index
-        ok = (
-            torch.ones_like(index, dtype=torch.bool)
-            if succ is not None
-            else torch.zeros_like(index, dtype=torch.bool)
-        )
-        for _ in range(self.message_delay if succ is not None else 0):
+        last, ok = index, torch.ones_like(index, dtype=torch.bool)
+        for _ in range(self.message_delay):  # k is small; batched over the S samples
             ok = ok & ~done[last] & (succ[last] >= 0)
             last = torch.where(ok, succ[last].clamp_min(0), last)
         return torch.where(ok, last, index), ok
@@ -243,15 +240,6 @@ class ReplaySampling:
             mask[order] = True
             mask = mask.view(s, n)
 
-        def get(key: NestedKey) -> torch.Tensor:
-            return self._leaf(key).index_select(0, index)
-
-        peers = self._leaf(K.PEERS) is not None
-
-        def obs(prefix: tuple) -> Observation:
-            return Observation(*(get((*prefix, *key)) for key in _OBS + (_PEERS if peers else ())))
-
-        messages = get(K.MESSAGES)
         # the receivers: at t+1 (their set holds the own m_t), or with a message delay k at
         # t+1+k, the next data of transition t+k (its delivered set holds m_t)
         later, ok = index, None
@@ -260,24 +248,27 @@ class ReplaySampling:
             later, ok = self._delayed_successor(index)
             sent = self._leaf((K.NEXT, *K.MESSAGES))
 
-        def get_later(key: NestedKey) -> torch.Tensor:
-            return self._leaf(key).index_select(0, later)
+        def get(key: NestedKey, rows: torch.Tensor = index) -> torch.Tensor:
+            return self._leaf(key).index_select(0, rows)
 
-        def next_obs() -> Observation:
+        peers = self._leaf(K.PEERS) is not None
+
+        def obs(prefix: tuple, rows: torch.Tensor) -> Observation:
             keys = _OBS + (_PEERS if peers else ())
-            return Observation(*(get_later((K.NEXT, *key)) for key in keys))
+            return Observation(*(get((*prefix, *key), rows) for key in keys))
 
-        valid = get_later(NEXT_ACTION_VALID).reshape(-1).bool()
+        messages = get(K.MESSAGES)
+        valid = get(NEXT_ACTION_VALID, later).reshape(-1).bool()
         return CommBatch(
-            obs=obs(()),
+            obs=obs((), index),
             messages=messages,
             neighbours=get(K.NEIGHBOURS),
             received_mask=get(K.RECEIVED_MASK),
-            next_obs=next_obs(),
+            next_obs=obs((K.NEXT,), later),
             next_messages=torch.zeros_like(messages) if sent is None else sent.index_select(0, later),
-            next_neighbours=get_later((K.NEXT, *K.NEIGHBOURS)),
-            next_received_mask=get_later((K.NEXT, *K.RECEIVED_MASK)),
-            next_action=get_later(NEXT_ACTION),
+            next_neighbours=get((K.NEXT, *K.NEIGHBOURS), later),
+            next_received_mask=get((K.NEXT, *K.RECEIVED_MASK), later),
+            next_action=get(NEXT_ACTION, later),
             next_action_valid=valid if ok is None else valid & ok,
             sender_mask=mask,
         )
