@@ -8,6 +8,7 @@
 # As run (RUNLOG): 1:f 4:f 8:1 16:f 8:2 from the first list; then, once d = 16 was the smallest
 # float message with a live channel, the queue was changed to 16:1 16:4 8:f (d1 and d4 were
 # trained twice by a restart: same seed, same numbers).
+# JOBS: trainings side by side (default 2).
 # WAIT_FOR (a pgrep -f pattern): start only once no process matches it.
 # No run starts after $DEADLINE (HH:MM, default none).
 # Runs land in runs/issue14/bandwidth/att_message_d<D>_b<B|f>_s<S>; RUNLOG gets a line per start/end.
@@ -40,4 +41,4 @@ one() {
 }
 if [ -n "${WAIT_FOR:-}" ]; then while pgrep -f "$WAIT_FOR" > /dev/null; do sleep 10; done; fi
 export -f one; export out py DEADLINE
-printf '%s\n' "${specs[@]}" | xargs -P 2 -I{} bash -c 'one {}'
+printf '%s\n' "${specs[@]}" | xargs -P "${JOBS:-2}" -I{} bash -c 'one {}'
