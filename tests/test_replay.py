@@ -282,3 +282,69 @@ def test_learner_keeps_the_delivery_only_with_a_delay(tmp_path):
     # and a delayed run trains end to end (TD target and Eq. 22 on the delivered messages)
     out = train(cfg, run_dir=tmp_path / "run")
     assert out["updates"] > 0
+
+
+def test_message_error_is_kept_and_replayed_as_noise_on_the_corrupted_links():
+    """A message-error env's corrupted links (``agents/received_error``) are stored; D1's tensor
+    samples put fresh N(0, σ²) noise on exactly those slots of c_t and c_{t+1} and leave every
+    other slot as the clean rebuild; D2 drops them from the received masks.  Without
+    ``message_error_std`` the mask is not kept and the data replays clean."""
+    std = 3.0
+    env = make_env(msg_loss_prob=0.0, msg_error_prob=0.5, msg_noise_std=std, materialize_received=True)
+    kw = dict(n_agents=N, batch_size=4000, comm_batch_size=512, seed=0)
+    rb_err = SwarmReplayBuffer(10_000, message_error_std=std, **kw)
+    rb_clean = SwarmReplayBuffer(10_000, **kw)
+    steps = collect(env, rb_err, calls=9)
+    for step in steps:
+        rb_clean.extend(step)
+    rec = torch.stack(steps[:8], 0).reshape(-1)  # write order: call-major, then env
+    stored = rb_err.storage.get(torch.arange(rb_err.num_transitions))
+    assert torch.equal(stored[K.RECEIVED_ERROR], rec[K.RECEIVED_ERROR])
+    assert rec[K.RECEIVED_ERROR].any() and K.RECEIVED_ERROR not in rb_clean.storage.get(0).keys(True)
+    # the env's error mask marks exactly the slots whose received message is not the sent one
+    sent = gather_senders(rec[K.MESSAGES], rec[K.NEIGHBOURS]) * rec[K.RECEIVED_MASK].unsqueeze(-1)
+    noisy = (rec[K.RECEIVED_MESSAGES] != sent).any(-1)
+    assert torch.equal(noisy, rec[K.RECEIVED_ERROR])
+
+    # D1: the same draws (same seed), noise exactly where the clean rebuild was replaced
+    a, c = rb_err.sample_action_tensors(), rb_clean.sample_action_tensors()
+    assert torch.equal(a.action, c.action) and torch.equal(a.received_mask, c.received_mask)
+    for got, clean, mask in (
+        (a.received_messages, c.received_messages, a.received_mask),
+        (a.next_received_messages, c.next_received_messages, a.next_received_mask),
+    ):
+        changed = (got != clean).any(-1)
+        assert not changed[..., 0].any()  # the UAV's own message is never corrupted
+        assert not (changed & ~mask).any()  # a lost or padded slot stays zero
+        links = mask[..., 1:]
+        frac = changed[..., 1:][links].float().mean()
+        assert 0.4 < frac < 0.6  # msg_error_prob = 0.5 of the received links
+        assert abs(got[changed].std().item() - std) < 0.2  # N(0, σ²) noise
+    # D2: the corrupted links leave the masks (a subset of the clean masks)
+    e2, c2 = rb_err.sample_comm_tensors(), rb_clean.sample_comm_tensors()
+    assert torch.equal(e2.messages, c2.messages)
+    for got, clean in ((e2.received_mask, c2.received_mask), (e2.next_received_mask, c2.next_received_mask)):
+        assert not (got & ~clean).any() and (clean & ~got).any() and torch.equal(got[..., 0], clean[..., 0])
+
+    with pytest.raises(ValueError, match="message_error_std"):
+        SwarmReplayBuffer(100, n_agents=N, message_error_std=0.0)
+    with pytest.raises(KeyError, match="materialize_received"):
+        SwarmReplayBuffer(100, n_agents=N, message_error_std=1.0).extend(steps[0].exclude(K.RECEIVED_ERROR))
+
+
+def test_learner_replays_message_error_only_when_training_with_it(tmp_path):
+    import dataclasses
+
+    from tests.test_train import tiny
+    from uavcomm.training.learner import Learner
+    from uavcomm.training.loop import make_env, train
+
+    for error in (0.0, 0.3):
+        cfg = tiny()
+        env = dataclasses.replace(cfg.env, msg_error_prob=error, msg_noise_std=2.0, materialize_received=True)
+        cfg = dataclasses.replace(cfg, env=env).validate()
+        learner = Learner.from_config(cfg, make_env(cfg))
+        assert learner.replay.store_errors == (error > 0)
+        assert learner.replay.message_error_std == (2.0 if error > 0 else None)
+    out = train(cfg, run_dir=tmp_path / "run")  # trains end to end on the noisy replay
+    assert out["updates"] > 0

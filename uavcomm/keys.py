@@ -31,6 +31,8 @@ Observation (root of a step TensorDict, and under ``"next"``):
 * ``RECEIVED_MESSAGES`` ``[*B, n, K, d]`` only when the env is built with
   ``materialize_received=True`` (needed for message *error*): the received
   set with corrupted links replaced by noise.
+* ``RECEIVED_ERROR``    ``[*B, n, K]`` bool, with ``RECEIVED_MESSAGES``: the received links
+  whose message was replaced by noise this step (section 6.5); all False without error.
 
 Privileged, for a centralised critic only (``TrackingConfig.peers=True``; never read by a policy):
 
@@ -83,6 +85,7 @@ NEIGHBOURS_MASK = (AGENTS, "neighbours_mask")
 RECEIVED_MASK = (AGENTS, "received_mask")
 MESSAGES = (AGENTS, "messages")
 RECEIVED_MESSAGES = (AGENTS, "received_messages")
+RECEIVED_ERROR = (AGENTS, "received_error")
 
 CRITIC = (AGENTS, "critic")
 PEERS = (AGENTS, "critic", "peers")

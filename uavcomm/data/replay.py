@@ -31,9 +31,19 @@ whose chain leaves the stored steps, gets ``next/action_valid`` False (skipped b
 With k = 0 nothing changes.
 Neighbours' messages are never copied into an agent's row: the received set
 c^i = messages[neighbours[i]] is gathered at sample time.  The materialised
-``agents/received_messages`` of a message-*error* env (section 6.5, a test-time
-perturbation) is dropped: its noise cannot be rebuilt, so training data is stored
-failure-free in the sender layout (message *loss* is kept: it is ``received_mask``).
+``agents/received_messages`` is not stored (its ``[n, K, d]`` would be K times the sender
+layout).  Message *loss* is kept: it is ``received_mask``.
+
+**Message error** (``message_error_std`` σ, the env's ``msg_noise_std`` when it trains with
+``msg_error_prob > 0``; section 6.5 as a training condition, beyond the paper): the buffer keeps
+``agents/received_error [n, K]`` (and its ``next``), the links that delivered noise, and the
+plain-tensor samples put the channel back: D1 replaces those slots of c_t and c_{t+1} with a
+fresh draw of N(0, σ²) (the noise is independent of the message, so a fresh draw has the
+distribution the policy met; drawn from D1's generator, so one seed gives one stream); D2
+drops them from the receivers' and senders' received masks (a corrupted link delivered noise,
+not m_t, so Eq. 22 credits m_t only through the links that carried it).  Without
+``message_error_std`` the error mask is not kept and an error env's data replays clean.
+The TensorDict forms (:meth:`sample_action`, :meth:`sample_comm`) carry the mask and replay clean.
 
 Capacity is counted in **agent** transitions (Table 2: 5 x 10^5): the storage holds
 ``capacity // n_agents`` swarm transitions (5 x 10^4 for n = 10).  For the paper scenario
@@ -165,6 +175,7 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         n_step: int = 1,
         gamma: float = 0.95,
         message_delay: int = 0,
+        message_error_std: float | None = None,
     ) -> None:
         self.n_agents = check_int("n_agents", n_agents)
         self.capacity = check_int("capacity", capacity)
@@ -193,7 +204,18 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
             raise ValueError(f"message_delay must be an integer >= 0 (env.msg_delay), got {message_delay!r}")
         self.message_delay = int(message_delay)
         delivered = ((K.NEXT, *K.MESSAGES),) if self.store_next_messages else ()
-        self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *delivered, *extra_keys))
+        if message_error_std is not None and (
+            isinstance(message_error_std, bool)
+            or not isinstance(message_error_std, (int, float))
+            or not message_error_std > 0
+        ):
+            raise ValueError(
+                "message_error_std must be a number > 0 (env.msg_noise_std) or None, "
+                f"got {message_error_std!r}"
+            )
+        self.message_error_std = None if message_error_std is None else float(message_error_std)
+        errors = (K.RECEIVED_ERROR, (K.NEXT, *K.RECEIVED_ERROR)) if self.store_errors else ()
+        self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *delivered, *errors, *extra_keys))
         self.max_transitions = self.capacity // self.n_agents
         self.storage = LazyTensorStorage(self.max_transitions, device=self.device)
         if seed is None:
@@ -236,6 +258,11 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         return self.message_delay > 0
 
     @property
+    def store_errors(self) -> bool:
+        """Whether ``agents/received_error`` is kept and replayed (``message_error_std`` set)."""
+        return self.message_error_std is not None
+
+    @property
     def has_pending(self) -> bool:
         """Whether a step is held back waiting for its a_{t+1}."""
         return self._pending is not None
@@ -253,11 +280,14 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         need = (K.ACTION, (K.NEXT, *K.REWARD), (K.NEXT, K.DONE)) + ((K.PEERS,) if self.store_peers else ())
         if self.store_next_messages:
             need += ((K.NEXT, *K.MESSAGES),)  # message_delay > 0
+        if self.store_errors:
+            need += (K.RECEIVED_ERROR, (K.NEXT, *K.RECEIVED_ERROR))
         missing = [k for k in need if k not in out.keys(True)]
         if missing:
             raise KeyError(
                 f"replay transitions need the keys {missing} (an env step with its 'next'; the peers "
-                "need an env built with env.peers=true; message_delay > 0 needs an env with messages)"
+                "need an env built with env.peers=true; message_delay > 0 needs an env with messages; "
+                "message_error_std needs an env built with env.materialize_received=true)"
             )
         return out
 

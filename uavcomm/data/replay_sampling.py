@@ -138,6 +138,13 @@ class ReplaySampling:
         rec[..., 0, :] *= mask[..., :1].to(rec.dtype)  # an unreceived slot 0 reads as zero, like the others
         return rec
 
+    def _corrupt(self, received: torch.Tensor, error: torch.Tensor) -> torch.Tensor:
+        """``received [B, K, d]`` with the slots of ``error [B, K]`` replaced by N(0, σ²) noise."""
+        noise = torch.randn(
+            received.shape, generator=self._gen_action, device=received.device, dtype=received.dtype
+        )
+        return torch.where(error.bool().unsqueeze(-1), noise * self.message_error_std, received)
+
     def _valid(self) -> torch.Tensor | None:
         if self._comm_sampler.valid_key is None:
             return None
@@ -187,6 +194,11 @@ class ReplaySampling:
             received_next = self._received(delivered, last, nb_next, mask_next)
             if received_next is None:  # msg_dim = 0 envs may omit the action message
                 received_next = torch.zeros_like(received)
+            if self.store_errors:  # message error: the corrupted slots get fresh noise (module docstring)
+                received = self._corrupt(received, self._rows(K.RECEIVED_ERROR, flat))
+                received_next = self._corrupt(
+                    received_next, self._rows((K.NEXT, *K.RECEIVED_ERROR), flat_last)
+                )
         terminated = self._leaf((K.NEXT, K.TERMINATED)).index_select(0, last).reshape(b).bool()
         return ActionBatch(
             obs=obs((), flat),
@@ -259,15 +271,19 @@ class ReplaySampling:
 
         messages = get(K.MESSAGES)
         valid = get(NEXT_ACTION_VALID, later).reshape(-1).bool()
+        received, received_next = get(K.RECEIVED_MASK), get((K.NEXT, *K.RECEIVED_MASK), later)
+        if self.store_errors:  # message error: a corrupted link did not carry the message
+            received = received & ~get(K.RECEIVED_ERROR).bool()
+            received_next = received_next & ~get((K.NEXT, *K.RECEIVED_ERROR), later).bool()
         return CommBatch(
             obs=obs((), index),
             messages=messages,
             neighbours=get(K.NEIGHBOURS),
-            received_mask=get(K.RECEIVED_MASK),
+            received_mask=received,
             next_obs=obs((K.NEXT,), later),
             next_messages=torch.zeros_like(messages) if sent is None else sent.index_select(0, later),
             next_neighbours=get((K.NEXT, *K.NEIGHBOURS), later),
-            next_received_mask=get((K.NEXT, *K.RECEIVED_MASK), later),
+            next_received_mask=received_next,
             next_action=get(NEXT_ACTION, later),
             next_action_valid=valid if ok is None else valid & ok,
             sender_mask=mask,

@@ -130,7 +130,7 @@ class MessageChannel:
         messages: torch.Tensor,
         neighbours: torch.Tensor,
         neighbours_mask: torch.Tensor,
-    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
         """Apply the channel.
 
         Args:
@@ -140,20 +140,22 @@ class MessageChannel:
 
         Returns:
             ``received_mask [Bf, n, K]`` and, when materialising,
-            ``received_messages [Bf, n, K, d]`` (else None).
+            ``received_messages [Bf, n, K, d]`` and ``received_error [Bf, n, K]`` (the received
+            links that delivered noise; all False without error) (else None, None).
         """
         received = neighbours_mask
         if self.loss_prob > 0:
             received = received & ~self._draw(neighbours_mask.shape, self.loss_prob, neighbours_mask.device)
         if not self.materialize:
-            return received, None
+            return received, None, None
         bf, n, k = neighbours.shape
         d = messages.shape[-1]
         base = (torch.arange(bf, device=messages.device) * n).view(bf, 1, 1)
         rec = messages.reshape(bf * n, d)[(neighbours + base).reshape(-1)].reshape(bf, n, k, d)
+        corrupted = torch.zeros_like(received)
         if self.error_prob > 0 and d > 0:
             corrupted = self._draw(neighbours_mask.shape, self.error_prob, messages.device) & received
             noise = torch.randn(rec.shape, generator=self.generator, device=rec.device, dtype=rec.dtype)
             rec = torch.where(corrupted.unsqueeze(-1), noise * self.noise_std, rec)
         rec = rec * received.unsqueeze(-1).to(rec.dtype)  # padding and lost slots carry zeros
-        return received, rec
+        return received, rec, corrupted

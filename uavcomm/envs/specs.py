@@ -69,7 +69,14 @@ def make_specs(c: TrackingConfig, n: int, m: int, k: int, kt: int, dev: torch.de
             K.REPEATED_PENALTY: Unbounded((n, 1), device=dev),
             K.BOUNDARY_PENALTY: Unbounded((n, 1), device=dev),
             K.N_TRACKED: Unbounded((n, 1), device=dev),
-            **({K.RECEIVED_MESSAGES: Unbounded((n, k, d), device=dev)} if c.materialize_received else {}),
+            **(
+                {
+                    K.RECEIVED_MESSAGES: Unbounded((n, k, d), device=dev),
+                    K.RECEIVED_ERROR: Categorical(shape=(n, k), **boolean),
+                }
+                if c.materialize_received
+                else {}
+            ),
             **(
                 {
                     K.PEERS: Unbounded((n, k - 1, 4), device=dev),

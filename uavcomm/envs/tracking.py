@@ -298,7 +298,9 @@ class MultiTargetTrackingEnv(EnvBase):
         )
 
         # --- channel 5.1 / 6.5
-        received_mask, received_messages = self.channel.deliver(s["messages"], neighbours, neighbours_mask)
+        received_mask, received_messages, received_error = self.channel.deliver(
+            s["messages"], neighbours, neighbours_mask
+        )
 
         r = r_tar + r_rt + r_bound  # Eq. 9, [Bf, n]
         shape = self.batch_size
@@ -336,6 +338,7 @@ class MultiTargetTrackingEnv(EnvBase):
             out[K.PEERS_MASK] = nsel.mask.reshape(*shape, n, kk - 1)
         if received_messages is not None:
             out[K.RECEIVED_MESSAGES] = received_messages.view(*shape, n, kk, c.msg_dim)
+            out[K.RECEIVED_ERROR] = received_error.view(*shape, n, kk)
         if reward:
             out[K.REWARD] = r.view(*shape, n, 1)
         out.update(

@@ -280,7 +280,7 @@ class NeighbourGraph(StepView):
         *lead, n, kk = nb.shape
         flat_nb, flat_mask = nb.reshape(-1, n, kk), mask.reshape(-1, n, kk)
         empty = torch.zeros(flat_nb.shape[0], n, 0, device=nb.device)  # only a mask is drawn
-        received, _ = self._channel(nb.device).deliver(empty, flat_nb, flat_mask)
+        received, _, _ = self._channel(nb.device).deliver(empty, flat_nb, flat_mask)
         return nb, mask, received.reshape(nb.shape)
 
     # ------------------------------------------------------------------ torchrl plumbing

@@ -120,6 +120,10 @@ class Learner:
             gamma=loss.action.gamma,
             # a message delay delivers m_{t-k} at t+1 and m_t at t+1+k (data/replay.py)
             message_delay=env.cfg.msg_delay if env.cfg.msg_dim > 0 else 0,
+            # message error in training: the replay keeps the corrupted links and replays the noise
+            message_error_std=(
+                env.cfg.msg_noise_std if env.cfg.msg_error_prob > 0 and env.cfg.msg_dim > 0 else None
+            ),
         )
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)
