@@ -93,6 +93,7 @@ ADDED_FIELDS = {
     "loss.comm.message_aux.coeff": 0.0,
     "loss.comm.message_aux.decoder": "linear",
     "replay.n_step": 1,
+    "trainer.select_best": False,
 }
 
 
@@ -249,6 +250,11 @@ def policy_entries(
     if isinstance(ema, Mapping) and "action_net" in ema:  # trained with policy_ema: that is the policy
         nets = ema
         meta["policy_ema"] = trainer.get("policy_ema")
+    best = learner.get("policy_best")
+    if isinstance(best, Mapping) and "action_net" in best:  # trainer.select_best: the selected policy
+        nets = best
+        meta["selected_episode"] = int(best["episode"])
+        meta["selected_validation_coverage"] = float(best["coverage"])
     return {
         "algorithm": config["algorithm"],
         "env": config["env"],

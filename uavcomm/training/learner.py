@@ -139,6 +139,8 @@ class Learner:
             for net in self._policy_nets(self.ema_modules):
                 net.requires_grad_(False)
             self._sync_ema(1.0)
+        #: trainer.select_best: the best policy so far (``offer_best``), None before the first
+        self.best: dict | None = None
 
     @classmethod
     def from_config(cls, cfg: TrainConfig, env: MultiTargetTrackingEnv) -> Learner:
@@ -167,6 +169,34 @@ class Learner:
             torch._foreach_lerp_(ema_params, params, weight)
             for b_ema, b in zip(ema.buffers(), net.buffers(), strict=True):
                 b_ema.copy_(b)
+
+    @torch.no_grad()
+    def offer_best(self, coverage: float, episode: int) -> bool:
+        """``trainer.select_best``: keep the evaluated policy's weights if ``coverage`` (its
+        validation coverage after ``episode`` episodes) beats the best so far; True if kept."""
+        if self.best is not None and coverage <= self.best["coverage"]:
+            return False
+        m = self.ema_modules or self.modules
+        self.best = {
+            "coverage": float(coverage),
+            "episode": int(episode),
+            "action_net": {k: v.detach().clone() for k, v in m.action_net.state_dict().items()},
+            "comm_net": {}
+            if m.comm_net is None
+            else {k: v.detach().clone() for k, v in m.comm_net.state_dict().items()},
+        }
+        return True
+
+    def use_best(self) -> dict | None:
+        """Load the kept best weights into the evaluated policy (at the end of training; the
+        trained weights stay in the checkpoint); returns ``{"episode", "coverage"}`` or None."""
+        if self.best is None:
+            return None
+        m = self.ema_modules or self.modules
+        m.action_net.load_state_dict(self.best["action_net"])
+        if m.comm_net is not None:
+            m.comm_net.load_state_dict(self.best["comm_net"])
+        return {"episode": self.best["episode"], "coverage": self.best["coverage"]}
 
     @property
     def eval_policy(self):
@@ -299,6 +329,7 @@ class Learner:
                 if self.ema_modules.comm_net is not None
                 else {},
             },
+            "policy_best": {} if self.best is None else dict(self.best),
         }
 
     def load_state_dict(
@@ -338,6 +369,17 @@ class Learner:
             load(self.ema_modules.action_net, ema["action_net"], "policy_ema.action_net", source)
             if self.ema_modules.comm_net is not None:
                 load(self.ema_modules.comm_net, ema["comm_net"], "policy_ema.comm_net", source)
+        best = state.get("policy_best") or {}
+        self.best = None
+        if "action_net" in best:  # validated here: loaded into a scratch copy of the networks
+            scratch = self.ema_modules or self.modules
+            keep = [{k: v.clone() for k, v in net.state_dict().items()} for net in self._policy_nets(scratch)]
+            load(scratch.action_net, best["action_net"], "policy_best.action_net", source)
+            if scratch.comm_net is not None:
+                load(scratch.comm_net, best["comm_net"], "policy_best.comm_net", source)
+            for net, sd in zip(self._policy_nets(scratch), keep, strict=True):
+                net.load_state_dict(sd)
+            self.best = dict(best)
         if run_dir is not None:
             self.load_replay(run_dir, replay)
 

@@ -11,8 +11,10 @@ Read top to bottom, the run is:
    checkpoint every ``trainer.checkpoint_every`` episodes;
 4. every ``trainer.eval_every`` episodes (optional) a deterministic evaluation into
    ``eval_curve.csv`` with the training wall-clock so far, stopping early once
-   ``trainer.target_coverage`` is reached;
-5. final checkpoint, deterministic evaluation, training-curve PNG.
+   ``trainer.target_coverage`` is reached (with ``trainer.select_best`` on validation
+   episodes, keeping the best policy);
+5. final checkpoint, deterministic evaluation (of the selected policy with ``select_best``),
+   training-curve PNG.
 
 With messages (every algorithm but No-Comm) each ``metrics.csv`` row also has
 the saturation and spread of the messages broadcast in that episode batch
@@ -193,13 +195,15 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
     )
     warned = False  # the saturated/constant-messages warning is printed once per run
 
-    def evaluate() -> dict[str, float]:
+    def evaluate(validation: bool = False) -> dict[str, float]:
         """Deterministic evaluation on ``eval_episodes`` fixed-seed episodes (the same every time),
-        plus the channel gap (coverage at message loss p=0 minus p=1) with ``eval_channel_gap``."""
+        plus the channel gap (coverage at message loss p=0 minus p=1) with ``eval_channel_gap``.
+        The test episodes are seeded ``seed + 10000``; ``validation`` (the periodic evaluations
+        of ``select_best``) uses disjoint ones, ``seed + 20000``."""
         nonlocal eval_env
         if eval_env is None:
             eval_env = make_env(cfg, num_envs=min(t.eval_episodes, EVAL_BATCH))
-        seed = cfg.seed + 10_000
+        seed = cfg.seed + (20_000 if validation else 10_000)
         metrics = evaluate_policy(learner.eval_policy, eval_env, t.eval_episodes, seed=seed)
         if t.eval_channel_gap and has_messages:
             perfect = cfg.env.msg_loss_prob == 0 and cfg.env.msg_error_prob == 0
@@ -303,7 +307,9 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
         out_of_time = t.max_minutes is not None and train_minutes > t.max_minutes
         if t.eval_every and episode % t.eval_every < t.num_envs and t.eval_episodes:
             paused = time.perf_counter()
-            metrics = evaluate()
+            metrics = evaluate(validation=t.select_best)
+            if t.select_best and learner.offer_best(metrics["coverage"], episode):
+                log(f"best validation coverage so far at episode {episode}: {metrics['coverage']:.4f}")
             eval_log.log(
                 {"episode": episode, "updates": learner.updates, "train_minutes": train_minutes, **metrics},
                 step=episode,
@@ -343,6 +349,15 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
     }
     if minutes_to_target is not None:
         summary["minutes_to_target"] = minutes_to_target
+    selected = learner.use_best() if t.select_best else None
+    if selected is not None:  # the checkpoint holds both: the trained weights and these
+        summary["selected_episode"] = selected["episode"]
+        summary["selected_validation_coverage"] = selected["coverage"]
+        log(
+            f"selected the policy of episode {selected['episode']} (validation coverage "
+            f"{selected['coverage']:.4f}); the final evaluation is of that policy",
+            console=False,
+        )
     if t.eval_episodes > 0:
         metrics = evaluate()
         summary.update({f"eval_{k}": v for k, v in metrics.items()})

@@ -19,4 +19,5 @@ eval_episodes: 20                # deterministic evaluation episodes (final and 
 eval_every: 0                    # periodic evaluation every this many episodes (0 = only at the end)
 eval_channel_gap: true           # also log coverage(p=0) - coverage(p=1) with messages
 target_coverage: null            # stop once a periodic evaluation reaches this coverage
+select_best: false               # keep the best policy on validation episodes (periodic evaluations)
 progress: true                   # progress bar
