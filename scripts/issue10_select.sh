@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Issue 10: validation-based policy selection (trainer.select_best) on preset=ctde, 800 episodes.
+# With the same seed the training is that of the PP20_* runs (the evaluations do not touch the
+# training's random streams); only which policy is kept differs, so PPS_*_sS against PP20_*_sS
+# is a paired comparison on the same final test episodes (seed + 10000).
+#   uavcomm-train preset=ctde trainer.select_best=true threads=1 seed=S
+#   scripts/issue10_select.sh WAIT_PATTERN SEED...   (starts once no process matches WAIT_PATTERN)
+set -uo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+ctde="env.boundary_obs_range=2000 algorithm.critic_peers=true trainer.lr_actor=3e-4 loss.comm.message_aux.coeff=20 loss.comm.message_aux.decoder=padded"
+wait_for=$1; shift
+while pgrep -f "$wait_for" > /dev/null; do sleep 20; done
+specs=()
+for s in "$@"; do specs+=("PPS_auxpad20_pos_cp_lra3_best_s$s|$ctde trainer.select_best=true seed=$s"); done
+"$here/scripts/issue10_stream.sh" e800 "${specs[@]}"
