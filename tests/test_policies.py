@@ -211,3 +211,33 @@ def test_the_observation_scale_of_o_b_travels_with_the_policy(tmp_path):
     loaded.make_policy(env)  # the scenario (map size, swarm) may differ, the observation model not
     with pytest.raises(ValueError, match="boundary_obs_range"):
         loaded.make_policy(MultiTargetTrackingEnv(TINY, batch_size=(2,), seed=0, msg_dim=8))
+
+
+def test_boundary_scale_map_scales_the_trained_o_b_range_with_the_map(tmp_path):
+    """``boundary_scale="map"`` (Table 3 on other maps): the trained range times map / trained map,
+    so o_B reads the same fraction of the map; the policy accepts either reading, nothing else."""
+    from uavcomm.evaluation.experiments.runner import ScenarioRunner
+    from uavcomm.evaluation.experiments.settings import EvalSettings
+
+    mods = small_modules("att_message")
+    trained_on = TrackingConfig(**{**asdict(TINY), "boundary_obs_range": TINY.map_size})
+    loaded = load_policy(export_policy(mods, trained_on, tmp_path / "p.pt", {"name": "pos"}))
+    big = 2.5 * TINY.map_size
+    assert loaded.env_overrides(map_size=big)["boundary_obs_range"] == TINY.map_size
+    assert loaded.env_overrides(map_size=big, boundary_scale="map")["boundary_obs_range"] == big
+    fields = {**asdict(TINY), "map_size": big}
+    for scale, want in (("policy", TINY.map_size), ("map", big)):
+        runner = ScenarioRunner(loaded, fields, EvalSettings(episodes=2, max_steps=3, boundary_scale=scale))
+        assert runner.env_fields["boundary_obs_range"] == want
+        env = runner.env(2)
+        loaded.make_policy(env)  # either reading drives the env
+        assert env.cfg.boundary_obs_range == want
+    wrong = MultiTargetTrackingEnv(
+        TINY, batch_size=(2,), seed=0, msg_dim=8, boundary_obs_range=3.0 * TINY.map_size
+    )
+    with pytest.raises(ValueError, match="boundary_obs_range"):
+        loaded.make_policy(wrong)
+    with pytest.raises(ValueError, match="boundary_scale"):
+        EvalSettings(boundary_scale="edge").validate()
+    with pytest.raises(ValueError, match="boundary_scale"):
+        loaded.env_overrides(boundary_scale="edge")

@@ -149,6 +149,9 @@ class EvalConfig:
     workers: int = 1
     #: torch threads of each worker process.
     worker_threads: int = 1
+    #: o_B on other maps for policies trained with env.boundary_obs_range: "policy" (the trained
+    #: range on every map) or "map" (the range scaled with the map size; docs/evaluation.md).
+    boundary_scale: str = "policy"
     #: output directory; null = the Hydra run directory.
     out_dir: str | None = None
     scalability: ScalabilityConfig = field(default_factory=ScalabilityConfig)
@@ -212,6 +215,7 @@ class EvalConfig:
             progress=self.progress,
             workers=self.workers,
             worker_threads=self.worker_threads,
+            boundary_scale=self.boundary_scale,
         ).validate()
 
 

@@ -48,12 +48,14 @@ from uavcomm.modules import env_overrides as algorithm_env_overrides
 from uavcomm.training.checkpoint import CHECKPOINT_FILE
 
 __all__ = [
+    "BOUNDARY_SCALES",
     "BUILTIN_POLICIES",
     "CHECKPOINT_FORMAT",
     "POLICY_FORMAT",
     "SHIPPED_DIR",
     "LoadedPolicy",
     "PolicyFileError",
+    "check_boundary_scale",
     "export_policy",
     "load_policy",
     "read_policy_file",
@@ -76,6 +78,17 @@ def shipped_policies() -> list[str]:
 
 
 # --------------------------------------------------------------------------- loaded policies
+#: how a policy's o_B scale is carried to other maps (:meth:`LoadedPolicy.env_overrides`)
+BOUNDARY_SCALES = ("policy", "map")
+
+
+def check_boundary_scale(value: str) -> str:
+    """``value`` if it is one of :data:`BOUNDARY_SCALES`, else a ValueError naming the field."""
+    if value not in BOUNDARY_SCALES:
+        raise ValueError(f"boundary_scale must be one of {BOUNDARY_SCALES}, got {value!r}")
+    return value
+
+
 @dataclass
 class LoadedPolicy:
     """A policy ready to drive :class:`~uavcomm.envs.MultiTargetTrackingEnv` batches.
@@ -107,13 +120,25 @@ class LoadedPolicy:
         """Whether the policy reads received messages (so message loss / error can affect it)."""
         return self.algorithm is not None and self.algorithm.aggregator_kind != "none"
 
-    def env_overrides(self, message_layout: str | None = None) -> dict[str, Any]:
+    def env_overrides(
+        self,
+        message_layout: str | None = None,
+        *,
+        map_size: float | None = None,
+        boundary_scale: str = "policy",
+    ) -> dict[str, Any]:
         """Env config fields the policy needs: ``msg_dim``, ``n_actions``, ``boundary_obs_range``
         (o_B as the policy was trained to read it) and ``materialize_received`` for the received
         layout, ``max_obs_targets`` for the flat encoder.
 
+        ``boundary_scale`` (:data:`BOUNDARY_SCALES`) says how a policy trained with a
+        ``boundary_obs_range`` reads o_B on a map of another ``map_size``: ``"policy"`` divides the
+        edge distances by the trained range on every map; ``"map"`` scales the range with the map
+        (range × map_size / trained map size), so o_B is the same fraction of the map as in training.
+
         Built-ins need no messages (``msg_dim=0``) and work with any ``n_actions``.
         """
+        check_boundary_scale(boundary_scale)
         if self.algorithm is None:
             out: dict[str, Any] = {"msg_dim": 0}
             if message_layout == "received":
@@ -126,6 +151,8 @@ class LoadedPolicy:
         # o_B's scale is part of the observation model: a policy trained on unclipped edge
         # distances (issue 10) must read them on every map it is evaluated on (Table 3)
         out["boundary_obs_range"] = self.env.boundary_obs_range
+        if boundary_scale == "map" and self.env.boundary_obs_range is not None and map_size is not None:
+            out["boundary_obs_range"] = self.env.boundary_obs_range * float(map_size) / self.env.map_size
         if alg.encoder == "flat":
             out["max_obs_targets"] = min(self.env.max_obs_targets, self.env.n_targets)
         return out
@@ -170,6 +197,9 @@ class LoadedPolicy:
     def _check_env(self, env: MultiTargetTrackingEnv, layout: str) -> None:
         need = self.env_overrides(layout)
         have = env.cfg
+        scaled = self.env_overrides(layout, map_size=have.map_size, boundary_scale="map")
+        if have.boundary_obs_range == scaled["boundary_obs_range"]:  # o_B scaled with the map: also valid
+            need["boundary_obs_range"] = scaled["boundary_obs_range"]
         bad = [f"{k}={getattr(have, k)!r} (needs {v!r})" for k, v in need.items() if getattr(have, k) != v]
         if bad:
             raise ValueError(

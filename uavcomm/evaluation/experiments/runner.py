@@ -175,7 +175,11 @@ class ScenarioRunner:
         self.message_layout = message_layout
         self.pool = pool
         fields = dict(env_fields)
-        fields.update(policy.env_overrides(message_layout))
+        fields.update(
+            policy.env_overrides(
+                message_layout, map_size=fields.get("map_size"), boundary_scale=self.settings.boundary_scale
+            )
+        )
         fields["max_steps"] = settings.max_steps
         if materialize_received:
             fields["materialize_received"] = True

@@ -14,7 +14,7 @@ from typing import Any
 import torch
 
 from uavcomm.envs.scenarios import load_scenario
-from uavcomm.evaluation.policy_loading import LoadedPolicy, load_policy
+from uavcomm.evaluation.policy_loading import LoadedPolicy, check_boundary_scale, load_policy
 
 __all__ = ["EvalSettings", "load_policies", "make_progress", "scenario_config"]
 
@@ -42,8 +42,13 @@ class EvalSettings:
     workers: int = 1
     #: torch threads of each worker process.
     worker_threads: int = 1
+    #: how a policy trained with ``env.boundary_obs_range`` reads o_B on another map (Table 3):
+    #: "policy" (default) divides the edge distances by the trained range on every map; "map"
+    #: scales the range with the map, so o_B is the fraction of the map it was in training.
+    boundary_scale: str = "policy"
 
     def validate(self) -> EvalSettings:
+        check_boundary_scale(self.boundary_scale)
         for name in ("episodes", "max_steps", "max_agents_per_batch", "workers", "worker_threads"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
