@@ -434,3 +434,31 @@ def test_select_best_keeps_the_best_validation_policy_and_evaluates_and_exports_
     assert Learner.from_config(tiny(), make_env(tiny())).best is None
     with pytest.raises(ValueError, match="select_best"):
         tiny(trainer={"select_best": True})
+
+
+def test_comm_coeff_weights_eq22_and_zero_leaves_pi_c_to_the_aux_loss():
+    """``loss.comm.coeff``: the weight of Eq. 22 in π_c's loss.  At 0 without the positive-signalling
+    loss π_c gets no gradient at all; with it π_c is trained by that loss alone."""
+
+    def run(comm: dict) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        cfg = tiny(loss={"comm": comm})
+        learner = Learner.from_config(cfg, make_env(cfg))
+        env = make_env(cfg)
+        td = env.reset()
+        for _ in range(10):  # past the warm-up
+            td = learner.act(td)
+            td, nxt = env.step_and_maybe_reset(td)
+            learner.store(td)
+            td = nxt
+        before = [p.detach().clone() for p in learner.modules.comm_net.parameters()]
+        assert learner.update() is not None
+        return before, [p.detach() for p in learner.modules.comm_net.parameters()]
+
+    before, after = run({"coeff": 0.0})
+    assert all(torch.equal(a, b) for a, b in zip(before, after, strict=True))  # nothing trains pi_c
+    before, after = run({"coeff": 1.0})
+    assert not all(torch.equal(a, b) for a, b in zip(before, after, strict=True))
+    before, after = run({"coeff": 0.0, "message_aux": {"coeff": 1.0, "decoder": "linear"}})
+    assert not all(torch.equal(a, b) for a, b in zip(before, after, strict=True))  # the aux loss alone
+    with pytest.raises(ValueError, match="loss.comm.coeff"):
+        tiny(loss={"comm": {"coeff": -1.0}})

@@ -100,6 +100,10 @@ class CommLossConfig:
     next_action: str = "stored"
     #: subtract V = Σ π_a Q in Eq. 22's score term (an improvement; False = the paper).
     score_baseline: bool = False
+    #: the weight of Eq. 22 in π_c's loss (1 = the paper).  0 is an ablation: π_c is then trained
+    #: by ``message_aux`` alone (what it says is the grounded anchor, nothing learned from the
+    #: receivers' decisions), or not at all when that is off too.
+    coeff: float = 1.0
     message_aux: MessageAuxConfig = field(default_factory=MessageAuxConfig)
 
     def kwargs(self) -> dict:
@@ -109,6 +113,7 @@ class CommLossConfig:
     def validate(self, prefix: str = "loss.comm") -> CommLossConfig:
         choice(f"{prefix}.next_action", self.next_action, COMM_NEXT_ACTIONS)
         boolean(f"{prefix}.score_baseline", self.score_baseline)
+        number(f"{prefix}.coeff", self.coeff, 0.0)
         self.message_aux.validate(f"{prefix}.message_aux")
         return self
 

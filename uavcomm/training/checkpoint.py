@@ -94,6 +94,7 @@ ADDED_FIELDS = {
     "loss.comm.message_aux.decoder": "linear",
     "replay.n_step": 1,
     "trainer.select_best": False,
+    "loss.comm.coeff": 1.0,
 }
 
 

@@ -267,7 +267,7 @@ class Learner:
                 cbatch = self.replay.sample_comm_tensors() if tensors else self.replay.sample_comm()
             with t("eq22"):
                 comm = self.comm_loss.forward_tensors(cbatch) if tensors else self.comm_loss(cbatch)
-                total = comm["loss_communication"]
+                total = self.loss.comm.coeff * comm["loss_communication"]  # 1 = the paper
                 if self.aux_loss is not None:
                     aux = self._aux(cbatch, comm.get("new_messages") if tensors else None)
                     total = total + self.loss.comm.message_aux.coeff * aux

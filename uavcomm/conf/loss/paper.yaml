@@ -12,6 +12,7 @@ action:                          # ActionValueLoss, Eq. 17-20 (critic Q and acto
 comm:                            # CommunicationLoss, Eq. 21-22 (pi_c, Att-Message only)
   next_action: stored            # a_{t+1} in Eq. 22: stored (D2, Algorithm 1) or sample
   score_baseline: false          # subtract V = sum pi_a Q in Eq. 22's score term (false = the paper)
+  coeff: 1.0                     # weight of Eq. 22 in pi_c's loss (1 = the paper; 0: message_aux alone)
   message_aux:                   # MessageReconstructionLoss: positive signalling (beyond the paper)
     coeff: 0.0                   # its weight next to Eq. 22 (0 = the paper: off)
     decoder: linear              # linear (learned), identity or padded (fixed bases)
