@@ -55,6 +55,17 @@ def tiny(algorithm: str = "att_message", **kw) -> TrainConfig:
     return TrainConfig.from_dict(merge(base, kw))
 
 
+def fill_past_warmup(learner: Learner, cfg: TrainConfig, steps: int = 10) -> None:
+    """Act and store ``steps`` vectorised steps, past ``tiny()``'s warm-up (so ``update`` runs)."""
+    env = make_env(cfg)
+    td = env.reset()
+    for _ in range(steps):
+        td = learner.act(td)
+        td, nxt = env.step_and_maybe_reset(td)
+        learner.store(td)
+        td = nxt
+
+
 def rows(run: Path) -> list[dict]:
     with open(run / "metrics.csv", newline="") as f:
         return list(csv.DictReader(f))
@@ -353,13 +364,7 @@ def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp
     online, ema = learner.modules, learner.ema_modules
     for a, b in zip(ema.action_net.parameters(), online.action_net.parameters(), strict=True):
         assert torch.equal(a, b) and not a.requires_grad  # starts as a copy, never trained directly
-    env = make_env(cfg)
-    td = env.reset()
-    for _ in range(10):  # past the warm-up
-        td = learner.act(td)
-        td, nxt = env.step_and_maybe_reset(td)
-        learner.store(td)
-        td = nxt
+    fill_past_warmup(learner, cfg)
     before = [p.detach().clone() for p in ema.comm_net.parameters()]
     assert learner.update() is not None
     for old, new, p in zip(before, ema.comm_net.parameters(), online.comm_net.parameters(), strict=True):
@@ -443,13 +448,7 @@ def test_comm_coeff_weights_eq22_and_zero_leaves_pi_c_to_the_aux_loss():
     def run(comm: dict) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
         cfg = tiny(loss={"comm": comm})
         learner = Learner.from_config(cfg, make_env(cfg))
-        env = make_env(cfg)
-        td = env.reset()
-        for _ in range(10):  # past the warm-up
-            td = learner.act(td)
-            td, nxt = env.step_and_maybe_reset(td)
-            learner.store(td)
-            td = nxt
+        fill_past_warmup(learner, cfg)
         before = [p.detach().clone() for p in learner.modules.comm_net.parameters()]
         assert learner.update() is not None
         return before, [p.detach() for p in learner.modules.comm_net.parameters()]
