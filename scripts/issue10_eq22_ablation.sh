@@ -4,7 +4,8 @@
 #   uavcomm-train preset=ctde loss.comm.coeff=0 threads=1 seed=S
 set -uo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
-ctde="env.boundary_obs_range=2000 algorithm.critic_peers=true trainer.lr_actor=3e-4 loss.comm.message_aux.coeff=20 loss.comm.message_aux.decoder=padded"
+# shellcheck source=scripts/ctde_switches.sh
+source "$here/scripts/ctde_switches.sh"  # $ctde
 while pgrep -f "bash scripts/[i]ssue10_select.sh bash scripts/\[i\]ssue14_error" > /dev/null; do sleep 20; done
 "$here/scripts/issue10_stream.sh" e800 \
   "PQ0_aux20only_pos_cp_lra3_s0|$ctde loss.comm.coeff=0 seed=0" \

@@ -7,7 +7,8 @@
 #   scripts/issue10_select.sh WAIT_PATTERN SEED...   (starts once no process matches WAIT_PATTERN)
 set -uo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
-ctde="env.boundary_obs_range=2000 algorithm.critic_peers=true trainer.lr_actor=3e-4 loss.comm.message_aux.coeff=20 loss.comm.message_aux.decoder=padded"
+# shellcheck source=scripts/ctde_switches.sh
+source "$here/scripts/ctde_switches.sh"  # $ctde
 wait_for=$1; shift
 while pgrep -f "$wait_for" > /dev/null; do sleep 20; done
 specs=()

@@ -5,7 +5,8 @@
 #   uavcomm-train preset=ctde env.msg_error_prob=0.5 env.materialize_received=true threads=1 seed=S
 set -uo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
-ctde="env.boundary_obs_range=2000 algorithm.critic_peers=true trainer.lr_actor=3e-4 loss.comm.message_aux.coeff=20 loss.comm.message_aux.decoder=padded"
+# shellcheck source=scripts/ctde_switches.sh
+source "$here/scripts/ctde_switches.sh"  # $ctde
 while pgrep -f "issue10_stream.sh e800 PPN3" > /dev/null; do sleep 20; done
 "$here/scripts/issue10_stream.sh" e800 \
   "E50_ctde_error05_s0|$ctde env.msg_error_prob=0.5 env.materialize_received=true seed=0" \

@@ -7,7 +7,8 @@
 # it is `uavcomm-train preset=ctde [replay.n_step=3 | env.msg_delay=2] seed=S threads=1`.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
-ctde="env.boundary_obs_range=2000 algorithm.critic_peers=true trainer.lr_actor=3e-4 loss.comm.message_aux.coeff=20 loss.comm.message_aux.decoder=padded"
+# shellcheck source=scripts/ctde_switches.sh
+source "$here/scripts/ctde_switches.sh"  # $ctde
 while pgrep -f issue14_bandwidth.sh > /dev/null; do sleep 20; done
 "$here/scripts/issue10_stream.sh" e800 "DL2_ctde_delay2_s0|$ctde env.msg_delay=2 seed=0" &
 "$here/scripts/issue10_stream.sh" e800 "DL2_ctde_delay2_s1|$ctde env.msg_delay=2 seed=1" &
