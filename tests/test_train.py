@@ -461,3 +461,57 @@ def test_comm_coeff_weights_eq22_and_zero_leaves_pi_c_to_the_aux_loss():
     assert not all(torch.equal(a, b) for a, b in zip(before, after, strict=True))  # the aux loss alone
     with pytest.raises(ValueError, match="loss.comm.coeff"):
         tiny(loss={"comm": {"coeff": -1.0}})
+
+
+def test_init_from_fine_tunes_another_runs_networks_on_another_channel(tmp_path):
+    """``trainer.init_from``: a new run starts from another run's networks (π_a, π_c, Q, targets,
+    decoder, optimiser moments) with its own env, channel and learning rates; its replay and
+    counters start fresh.  Bad paths and another algorithm are refused before anything is written."""
+    from uavcomm.evaluation.policy_loading import load_policy
+
+    aux = {"comm": {"message_aux": {"coeff": 1.0, "decoder": "padded"}}}
+    train(tiny(loss=aux), tmp_path / "a")
+    src = load_checkpoint(tmp_path / "a" / CHECKPOINT)["learner"]
+    # no update in the fine-tune (warm-up never reached): its weights must be the source's
+    cfg = tiny(
+        loss=aux,
+        env=replace(tiny().env, msg_loss_prob=0.5),
+        trainer={
+            "episodes": 2,
+            "warmup_agent_steps": 10**6,
+            "lr_actor": 3e-4,
+            "init_from": str(tmp_path / "a"),
+        },
+    )
+    summary = train(cfg, tmp_path / "b")
+    assert summary["updates"] == 0
+    out = load_checkpoint(tmp_path / "b" / CHECKPOINT, config_dict(cfg))["learner"]
+    for net in ("action_net", "comm_net", "q_net", "message_aux"):
+        for k, v in src[net].items():
+            assert torch.equal(out[net][k], v), (net, k)
+    assert out["updates"] == 0
+    assert "initialised the networks from" in (tmp_path / "b" / "train.log").read_text()
+    assert load_policy(tmp_path / "b").meta["init_from"] == str(tmp_path / "a")
+
+    # the fine-tune's learning rates, the source's Adam moments
+    learner = Learner.from_config(cfg, make_env(cfg))
+    learner.init_from_state(src, source="a")
+    assert [g["lr"] for g in learner.optim_actor.param_groups] == [3e-4]
+    assert learner.optim_actor.state_dict()["state"][0]["step"] == src["optim_actor"]["state"][0]["step"]
+    # with updates it trains on from there (and a resume ignores init_from)
+    cfg2 = tiny(loss=aux, trainer={"episodes": 2, "init_from": str(tmp_path / "a" / CHECKPOINT)})
+    assert train(cfg2, tmp_path / "c")["updates"] > 0
+    (tmp_path / "a" / CHECKPOINT).unlink()
+    resumed = tiny(
+        loss=aux, resume=str(tmp_path / "c"), trainer={"episodes": 4, "init_from": cfg2.trainer.init_from}
+    )
+    assert train(resumed, tmp_path / "c")["episode"] == 4
+
+    with pytest.raises(FileNotFoundError, match="trainer.init_from"):
+        train(tiny(trainer={"init_from": str(tmp_path / "a")}), tmp_path / "d")
+    assert not (tmp_path / "d").exists()
+    with pytest.raises(ValueError, match="algorithm.name"):
+        train(tiny("no_comm", trainer={"init_from": str(tmp_path / "c")}), tmp_path / "e")
+    assert not (tmp_path / "e").exists()
+    with pytest.raises(ValueError, match="trainer.init_from"):
+        tiny(trainer={"init_from": " "})

@@ -45,6 +45,7 @@ __all__ = [
     "config_differences",
     "flatten",
     "load_checkpoint",
+    "load_init_checkpoint",
     "policy_entries",
     "restore_rng_states",
     "save_checkpoint",
@@ -95,6 +96,9 @@ ADDED_FIELDS = {
     "replay.n_step": 1,
     "trainer.select_best": False,
     "loss.comm.coeff": 1.0,
+    "trainer.init_from": None,
+    "algorithm.message_bits": None,
+    "env.msg_delay": 0,
 }
 
 
@@ -226,6 +230,40 @@ def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] |
     return ckpt
 
 
+def load_init_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any]) -> dict:
+    """The checkpoint ``trainer.init_from`` names (a ``checkpoint.pt``, or a run directory holding
+    one), checked before any work starts: a uavcomm checkpoint whose ``algorithm`` equals the
+    run's (the networks' architecture; every other section may differ).
+
+    Raises:
+        FileNotFoundError: no checkpoint there (naming ``trainer.init_from``).
+        ValueError: not a uavcomm checkpoint, or another algorithm (naming the fields).
+    """
+    path = Path(path)
+    file = path / CHECKPOINT_FILE if path.is_dir() else path
+    if not file.is_file():
+        where = "no such file or directory" if not path.exists() else f"no {CHECKPOINT_FILE} in it"
+        raise FileNotFoundError(
+            f"trainer.init_from={path}: {where}; give a checkpoint.pt or the run directory holding one"
+        )
+    try:
+        ckpt = load_checkpoint(file)
+    except ValueError as e:
+        raise ValueError(f"trainer.init_from={path}: {e}") from e
+    saved = {"algorithm": ckpt["config"].get("algorithm", {})}
+    current = {"algorithm": current_config.get("algorithm", {})}
+    diffs = config_differences(saved, current, ignore=())
+    if diffs:
+        raise ValueError(
+            f"trainer.init_from={path}: its networks were built from another algorithm config; "
+            "fine-tuning needs the same one:\n  " + "\n  ".join(diffs)
+        )
+    if not isinstance(ckpt.get("learner"), Mapping) or "action_net" not in ckpt["learner"]:
+        raise ValueError(f"trainer.init_from={path}: the checkpoint holds no 'learner' state")
+    ckpt["source"] = str(file)
+    return ckpt
+
+
 def policy_entries(
     path: Path, ckpt: Mapping[str, Any], error: type[Exception] = ValueError
 ) -> dict[str, Any]:
@@ -244,6 +282,8 @@ def policy_entries(
         raise error(f"{path}: checkpoint 'learner' must be a dict with an 'action_net' state dict")
     meta = {"seed": config["seed"]} if "seed" in config else {}
     meta.update({k: trainer[k] for k in ("episodes", "num_envs") if k in trainer})
+    if trainer.get("init_from"):  # fine-tuned: the run it started from
+        meta["init_from"] = trainer["init_from"]
     meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
     meta["source"] = str(path)
     nets = learner

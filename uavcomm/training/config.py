@@ -117,6 +117,15 @@ class TrainerConfig:
     #: run's policy: evaluated at the end on the test episodes and exported.  Needs periodic
     #: evaluation.  False = the paper: the weights at the end of training.
     select_best: bool = False
+    #: fine-tuning (beyond the paper): start from the networks of another run, a ``checkpoint.pt``
+    #: or the run directory holding one.  π_a, π_c, Q, the target networks, the
+    #: positive-signalling decoder and the optimiser moments are loaded; the replay starts empty
+    #: (refilled past the warm-up by the loaded policy), the episode and update counters at 0, the
+    #: random streams from ``seed``.  The checkpoint's ``algorithm`` must equal this run's; the env,
+    #: channel, loss and trainer settings may differ (e.g. a curriculum: train on a perfect
+    #: channel, then fine-tune with ``env.msg_loss_prob=0.5``).  A resume ignores it (the run's own
+    #: checkpoint holds the weights).  None = train from a fresh initialisation (the paper).
+    init_from: str | None = None
     #: show a progress bar.
     progress: bool = True
 
@@ -138,6 +147,11 @@ class TrainerConfig:
         )
         choice(f"{prefix}.update_path", self.update_path, UPDATE_PATHS)
         number(f"{prefix}.target_coverage", self.target_coverage, 0.0, 1.0, low_open=True, optional=True)
+        if self.init_from is not None and (not isinstance(self.init_from, str) or not self.init_from.strip()):
+            raise ValueError(
+                f"{prefix}.init_from must be the path of a checkpoint.pt or of a run directory holding "
+                f"one, or null (got {self.init_from!r})"
+            )
         if self.select_best and (self.eval_every < 1 or self.eval_episodes < 1):
             raise ValueError(
                 f"{prefix}.select_best=true selects among the periodic evaluations: set "

@@ -383,6 +383,42 @@ class Learner:
         if run_dir is not None:
             self.load_replay(run_dir, replay)
 
+    def init_from_state(self, state: dict, source: str = "checkpoint") -> None:
+        """``trainer.init_from``: start from another run's networks (:meth:`state_dict` of its
+        checkpoint): π_a, π_c, Q, the target networks, the positive-signalling decoder and the
+        optimiser moments.  The replay, its sampler's random stream, the update counter and a
+        selected best policy are not taken: this is a new run that starts from those weights.
+
+        Raises:
+            ValueError: weights that do not fit the networks built from this run's config.
+        """
+        m = self.modules
+        load = self._load_part
+        load(m.action_net, state["action_net"], "action_net", source)
+        if m.comm_net is not None:
+            load(m.comm_net, state["comm_net"], "comm_net", source)
+        load(m.q_net, state["q_net"], "q_net", source)
+        load(self.action_loss, state["action_loss"], "action_loss", source)
+        self.target_updater.load_state_dict(state["target_updater"])
+        load(self.optim_critic, state["optim_critic"], "optim_critic", source)
+        load(self.optim_actor, state["optim_actor"], "optim_actor", source)
+        if self.optim_comm is not None:
+            load(self.optim_comm, state["optim_comm"], "optim_comm", source)
+        if self.aux_loss is not None:  # a decoder missing from the checkpoint fails here, named
+            load(self.aux_loss, state["message_aux"], "message_aux", source)
+        # this run's learning rates, not the checkpoint's (the optimiser state carries its own)
+        for optim, lr in (
+            (self.optim_critic, self.trainer.lr_critic),
+            (self.optim_actor, self.trainer.lr_actor),
+            (self.optim_comm, self.trainer.lr_comm),
+        ):
+            if optim is not None:
+                for group in optim.param_groups:
+                    group["lr"] = lr
+        if self.ema_modules is not None:
+            self._sync_ema(1.0)
+        self.best = None
+
     def _load_part(self, part, state: dict, label: str, source: str) -> None:
         """``part.load_state_dict(state)``; a mismatch becomes a ValueError naming file, network, entry."""
         try:

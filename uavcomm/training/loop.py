@@ -3,7 +3,8 @@
 Read top to bottom, the run is:
 
 1. build the env batch, the networks, the losses and the replay buffers;
-2. (resume) load the checkpoint of the run directory, truncate the logs to it;
+2. (resume) load the checkpoint of the run directory, truncate the logs to it; or
+   (``trainer.init_from``, fine-tuning) start from another run's networks;
 3. for each batch of B parallel episodes: for t = 1..T, act with π_c and π_a,
    step all swarms, store the swarm transitions, make
    ``round(B · trainer.updates_per_env_step)`` gradient updates (critic, actor, then
@@ -49,6 +50,7 @@ from uavcomm.training.checkpoint import (
     CHECKPOINT_FILE,
     REPLAY_DIR,
     load_checkpoint,
+    load_init_checkpoint,
     restore_rng_states,
     save_checkpoint,
 )
@@ -112,13 +114,16 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     if cfg.resume is not None and not (run_dir / CHECKPOINT).is_file():  # creates nothing
         missing = "" if run_dir.is_dir() else " (no such directory)"
         raise FileNotFoundError(f"resume={cfg.resume}: no checkpoint at {run_dir / CHECKPOINT}{missing}")
+    init = None  # trainer.init_from, checked before the run directory is touched (a resume ignores it)
+    if cfg.resume is None and cfg.trainer.init_from is not None:
+        init = load_init_checkpoint(cfg.trainer.init_from, config_dict(cfg))
     run_dir.mkdir(parents=True, exist_ok=True)
     # one writer per run directory: a second process fails here at once, naming the holder's pid;
     # the kernel releases the lock when this process ends, kill -9 included
     with RunDirLock(run_dir):
         log = RunLog(run_dir)
         try:
-            summary = _train(cfg, run_dir, log)
+            summary = _train(cfg, run_dir, log, init)
             replay = finish_replay(cfg, run_dir, log)
             for line in summary_lines(summary, run_dir, replay):
                 log(line)
@@ -171,8 +176,9 @@ def summary_lines(summary: dict, run_dir: str | os.PathLike, replay: str | None 
     return [text, json.dumps(data)]
 
 
-def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
-    """The body of :func:`train` (``log``: the run's log lines)."""
+def _train(cfg: TrainConfig, run_dir: Path, log: RunLog, init: dict | None = None) -> dict:
+    """The body of :func:`train` (``log``: the run's log lines; ``init``: the checkpoint of
+    ``trainer.init_from``, see :func:`~uavcomm.training.checkpoint.load_init_checkpoint`)."""
     t = cfg.trainer
     if cfg.device == "cpu":
         torch.set_num_threads(cfg.threads)
@@ -212,8 +218,12 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog) -> dict:
             metrics["channel_gap"] = gap["channel_gap"]
         return metrics
 
-    # 2. resume
+    # 2. resume (or fine-tune: start from another run's networks)
     ckpt_path = run_dir / CHECKPOINT
+    if init is not None:
+        learner.init_from_state(init["learner"], source=init["source"])
+        at = init.get("episode")
+        log(f"initialised the networks from {init['source']} (episode {at}; trainer.init_from)")
     if cfg.resume is not None:
         ckpt = load_checkpoint(ckpt_path, config_dict(cfg))
         # the replay segments ckpt names; what a killed checkpoint write left behind goes

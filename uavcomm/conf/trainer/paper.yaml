@@ -20,4 +20,5 @@ eval_every: 0                    # periodic evaluation every this many episodes 
 eval_channel_gap: true           # also log coverage(p=0) - coverage(p=1) with messages
 target_coverage: null            # stop once a periodic evaluation reaches this coverage
 select_best: false               # keep the best policy on validation episodes (periodic evaluations)
+init_from: null                  # fine-tune: start from another run's checkpoint.pt (or its run directory)
 progress: true                   # progress bar
