@@ -515,3 +515,39 @@ def test_init_from_fine_tunes_another_runs_networks_on_another_channel(tmp_path)
     assert not (tmp_path / "e").exists()
     with pytest.raises(ValueError, match="trainer.init_from"):
         tiny(trainer={"init_from": " "})
+
+
+def test_init_policy_warm_starts_pi_a_and_pi_c_and_freeze_holds_them(tmp_path):
+    """``trainer.init_policy``: π_a's and π_c's weights come from a policy file (Q starts fresh);
+    ``trainer.policy_freeze_updates``: during the first N updates only Q learns."""
+    from uavcomm.evaluation.policy_files import export_policy
+    from uavcomm.modules import build_algorithm
+
+    cfg0 = tiny()
+    env = make_env(cfg0)
+    donor = build_algorithm(cfg0.algorithm, n_actions=env.cfg.n_actions, max_obs_targets=env.n_obs, seed=7)
+    path = export_policy(donor, env.cfg, tmp_path / "donor.pt")
+    cfg = tiny(trainer={"episodes": 2, "init_policy": str(path), "policy_freeze_updates": 10**6})
+    summary = train(cfg, tmp_path / "run")
+    assert summary["updates"] > 0
+    out = load_checkpoint(tmp_path / "run" / CHECKPOINT, config_dict(cfg))["learner"]
+    for net, mod in (("action_net", donor.action_net), ("comm_net", donor.comm_net)):
+        for k, v in mod.state_dict().items():  # held by the freeze: still the donor's weights
+            assert torch.equal(out[net][k], v), (net, k)
+    fresh = Learner.from_config(cfg, make_env(cfg))
+    assert any(not torch.equal(out["q_net"][k], v) for k, v in fresh.modules.q_net.state_dict().items())
+    # without the freeze pi_a moves away from the donor
+    cfg2 = tiny(trainer={"episodes": 2, "init_policy": str(path)})
+    train(cfg2, tmp_path / "run2")
+    out2 = load_checkpoint(tmp_path / "run2" / CHECKPOINT, config_dict(cfg2))["learner"]
+    assert any(not torch.equal(out2["action_net"][k], v) for k, v in donor.action_net.state_dict().items())
+
+    with pytest.raises(FileNotFoundError, match="trainer.init_policy"):
+        train(tiny(trainer={"init_policy": str(tmp_path / "missing.pt")}), tmp_path / "d")
+    assert not (tmp_path / "d").exists()
+    with pytest.raises(ValueError, match="algorithm.name"):
+        train(tiny("no_comm", trainer={"init_policy": str(path)}), tmp_path / "e")
+    with pytest.raises(ValueError, match="not both"):
+        tiny(trainer={"init_policy": str(path), "init_from": str(tmp_path / "run")})
+    with pytest.raises(ValueError, match="policy_freeze_updates"):
+        tiny(trainer={"policy_freeze_updates": -1})

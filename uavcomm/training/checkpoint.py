@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 import re
 from collections.abc import Iterable, Mapping
+from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,7 @@ __all__ = [
     "flatten",
     "load_checkpoint",
     "load_init_checkpoint",
+    "load_init_policy",
     "policy_entries",
     "restore_rng_states",
     "save_checkpoint",
@@ -97,6 +99,8 @@ ADDED_FIELDS = {
     "trainer.select_best": False,
     "loss.comm.coeff": 1.0,
     "trainer.init_from": None,
+    "trainer.init_policy": None,
+    "trainer.policy_freeze_updates": 0,
     "algorithm.message_bits": None,
     "env.msg_delay": 0,
 }
@@ -264,6 +268,35 @@ def load_init_checkpoint(path: str | os.PathLike, current_config: Mapping[str, A
     return ckpt
 
 
+def load_init_policy(path: str | os.PathLike, current_config: Mapping[str, Any]) -> dict:
+    """The policy file ``trainer.init_policy`` names, checked before any work starts: readable,
+    and built from the run's ``algorithm``.  Returns the policy-file dict (``action_net``,
+    ``comm_net``, ``source``).
+
+    Raises:
+        FileNotFoundError / ValueError: naming ``trainer.init_policy`` (and the differing fields).
+    """
+    from uavcomm.evaluation.policy_files import PolicyFileError, read_policy_file
+
+    try:
+        data = dict(read_policy_file(path))
+    except FileNotFoundError as e:
+        raise FileNotFoundError(f"trainer.init_policy={path}: {e}") from e
+    except PolicyFileError as e:
+        raise ValueError(f"trainer.init_policy={path}: {e}") from e
+    alg = data["algorithm"]
+    saved = {"algorithm": asdict(alg) if is_dataclass(alg) else dict(alg)}
+    current = {"algorithm": current_config.get("algorithm", {})}
+    diffs = config_differences(saved, current, ignore=())
+    if diffs:
+        raise ValueError(
+            f"trainer.init_policy={path}: the policy was built from another algorithm config; "
+            "a warm start needs the same one:\n  " + "\n  ".join(diffs)
+        )
+    data["source"] = str(path)
+    return data
+
+
 def policy_entries(
     path: Path, ckpt: Mapping[str, Any], error: type[Exception] = ValueError
 ) -> dict[str, Any]:
@@ -282,8 +315,9 @@ def policy_entries(
         raise error(f"{path}: checkpoint 'learner' must be a dict with an 'action_net' state dict")
     meta = {"seed": config["seed"]} if "seed" in config else {}
     meta.update({k: trainer[k] for k in ("episodes", "num_envs") if k in trainer})
-    if trainer.get("init_from"):  # fine-tuned: the run it started from
-        meta["init_from"] = trainer["init_from"]
+    for key in ("init_from", "init_policy"):  # fine-tuned / warm-started: what it started from
+        if trainer.get(key):
+            meta[key] = trainer[key]
     meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
     meta["source"] = str(path)
     nets = learner

@@ -256,13 +256,16 @@ class Learner:
             self.optim_critic.zero_grad(set_to_none=True)
             self.optim_actor.zero_grad(set_to_none=True)
             (out["loss_qvalue"] + out["loss_actor"]).backward()  # disjoint parameters: δ is detached
+        # trainer.policy_freeze_updates: only Q learns at first (pi_a and pi_c are held)
+        frozen = self.updates < self.trainer.policy_freeze_updates
         with t("optim"):
             self._step(self.optim_critic)
-            self._step(self.optim_actor)
+            if not frozen:
+                self._step(self.optim_actor)
             self.target_updater.step()
         names = ["loss_qvalue", "loss_actor", "td_error_abs", "entropy"]
         values = [out[k].detach() for k in names]
-        if self.comm_loss is not None:
+        if self.comm_loss is not None and not frozen:
             with t("sample"):
                 cbatch = self.replay.sample_comm_tensors() if tensors else self.replay.sample_comm()
             with t("eq22"):
@@ -415,6 +418,21 @@ class Learner:
             if optim is not None:
                 for group in optim.param_groups:
                     group["lr"] = lr
+        if self.ema_modules is not None:
+            self._sync_ema(1.0)
+        self.best = None
+
+    def init_policy_state(self, policy: dict, source: str = "policy file") -> None:
+        """``trainer.init_policy``: load π_a's (and π_c's) weights of a policy file (its
+        ``action_net`` / ``comm_net`` entries); Q, the optimisers and the replay stay fresh.
+
+        Raises:
+            ValueError: weights that do not fit the networks built from this run's config.
+        """
+        m = self.modules
+        self._load_part(m.action_net, policy["action_net"], "action_net", source)
+        if m.comm_net is not None:
+            self._load_part(m.comm_net, policy.get("comm_net") or {}, "comm_net", source)
         if self.ema_modules is not None:
             self._sync_ema(1.0)
         self.best = None

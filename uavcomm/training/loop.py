@@ -51,6 +51,7 @@ from uavcomm.training.checkpoint import (
     REPLAY_DIR,
     load_checkpoint,
     load_init_checkpoint,
+    load_init_policy,
     restore_rng_states,
     save_checkpoint,
 )
@@ -117,6 +118,8 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     init = None  # trainer.init_from, checked before the run directory is touched (a resume ignores it)
     if cfg.resume is None and cfg.trainer.init_from is not None:
         init = load_init_checkpoint(cfg.trainer.init_from, config_dict(cfg))
+    elif cfg.resume is None and cfg.trainer.init_policy is not None:
+        init = {"policy": load_init_policy(cfg.trainer.init_policy, config_dict(cfg))}
     run_dir.mkdir(parents=True, exist_ok=True)
     # one writer per run directory: a second process fails here at once, naming the holder's pid;
     # the kernel releases the lock when this process ends, kill -9 included
@@ -220,7 +223,10 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog, init: dict | None = Non
 
     # 2. resume (or fine-tune: start from another run's networks)
     ckpt_path = run_dir / CHECKPOINT
-    if init is not None:
+    if init is not None and "policy" in init:
+        learner.init_policy_state(init["policy"], source=init["policy"]["source"])
+        log(f"initialised pi_a / pi_c from the policy file {init['policy']['source']} (trainer.init_policy)")
+    elif init is not None:
         learner.init_from_state(init["learner"], source=init["source"])
         at = init.get("episode")
         log(f"initialised the networks from {init['source']} (episode {at}; trainer.init_from)")
