@@ -234,6 +234,19 @@ def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] |
     return ckpt
 
 
+def _check_same_algorithm(saved: Mapping[str, Any], current_config: Mapping[str, Any], what: str) -> None:
+    """Starting from saved weights needs the networks' architecture: the saved ``algorithm``
+    section must equal the run's (``what`` names the switch in the error)."""
+    diffs = config_differences(
+        {"algorithm": saved}, {"algorithm": current_config.get("algorithm", {})}, ignore=()
+    )
+    if diffs:
+        raise ValueError(
+            f"{what}: the weights were built from another algorithm config; starting from them "
+            "needs the same one:\n  " + "\n  ".join(diffs)
+        )
+
+
 def load_init_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any]) -> dict:
     """The checkpoint ``trainer.init_from`` names (a ``checkpoint.pt``, or a run directory holding
     one), checked before any work starts: a uavcomm checkpoint whose ``algorithm`` equals the
@@ -254,14 +267,7 @@ def load_init_checkpoint(path: str | os.PathLike, current_config: Mapping[str, A
         ckpt = load_checkpoint(file)
     except ValueError as e:
         raise ValueError(f"trainer.init_from={path}: {e}") from e
-    saved = {"algorithm": ckpt["config"].get("algorithm", {})}
-    current = {"algorithm": current_config.get("algorithm", {})}
-    diffs = config_differences(saved, current, ignore=())
-    if diffs:
-        raise ValueError(
-            f"trainer.init_from={path}: its networks were built from another algorithm config; "
-            "fine-tuning needs the same one:\n  " + "\n  ".join(diffs)
-        )
+    _check_same_algorithm(ckpt["config"].get("algorithm", {}), current_config, f"trainer.init_from={path}")
     if not isinstance(ckpt.get("learner"), Mapping) or "action_net" not in ckpt["learner"]:
         raise ValueError(f"trainer.init_from={path}: the checkpoint holds no 'learner' state")
     ckpt["source"] = str(file)
@@ -285,14 +291,9 @@ def load_init_policy(path: str | os.PathLike, current_config: Mapping[str, Any])
     except PolicyFileError as e:
         raise ValueError(f"trainer.init_policy={path}: {e}") from e
     alg = data["algorithm"]
-    saved = {"algorithm": asdict(alg) if is_dataclass(alg) else dict(alg)}
-    current = {"algorithm": current_config.get("algorithm", {})}
-    diffs = config_differences(saved, current, ignore=())
-    if diffs:
-        raise ValueError(
-            f"trainer.init_policy={path}: the policy was built from another algorithm config; "
-            "a warm start needs the same one:\n  " + "\n  ".join(diffs)
-        )
+    _check_same_algorithm(
+        asdict(alg) if is_dataclass(alg) else dict(alg), current_config, f"trainer.init_policy={path}"
+    )
     data["source"] = str(path)
     return data
 

@@ -349,20 +349,8 @@ class Learner:
             ValueError: weights or optimiser state that do not fit the networks built from the
                 config, naming ``source`` (the file), the network and the offending entry.
         """
-        m = self.modules
         load = self._load_part
-        load(m.action_net, state["action_net"], "action_net", source)
-        if m.comm_net is not None:
-            load(m.comm_net, state["comm_net"], "comm_net", source)
-        load(m.q_net, state["q_net"], "q_net", source)
-        load(self.action_loss, state["action_loss"], "action_loss", source)
-        self.target_updater.load_state_dict(state["target_updater"])
-        load(self.optim_critic, state["optim_critic"], "optim_critic", source)
-        load(self.optim_actor, state["optim_actor"], "optim_actor", source)
-        if self.optim_comm is not None:
-            load(self.optim_comm, state["optim_comm"], "optim_comm", source)
-        if self.aux_loss is not None:
-            load(self.aux_loss, state["message_aux"], "message_aux", source)
+        self._load_networks(state, source)
         self.replay.load_sampler_state_dict(state["replay_rng"])
         self.updates = int(state["updates"])
         if self.ema_modules is not None:
@@ -386,15 +374,10 @@ class Learner:
         if run_dir is not None:
             self.load_replay(run_dir, replay)
 
-    def init_from_state(self, state: dict, source: str = "checkpoint") -> None:
-        """``trainer.init_from``: start from another run's networks (:meth:`state_dict` of its
-        checkpoint): π_a, π_c, Q, the target networks, the positive-signalling decoder and the
-        optimiser moments.  The replay, its sampler's random stream, the update counter and a
-        selected best policy are not taken: this is a new run that starts from those weights.
-
-        Raises:
-            ValueError: weights that do not fit the networks built from this run's config.
-        """
+    def _load_networks(self, state: dict, source: str) -> None:
+        """The networks and optimisers of :meth:`state_dict`: π_a, π_c, Q, the target networks,
+        the optimiser states and the positive-signalling decoder (shared by a resume and by
+        ``trainer.init_from``)."""
         m = self.modules
         load = self._load_part
         load(m.action_net, state["action_net"], "action_net", source)
@@ -409,6 +392,17 @@ class Learner:
             load(self.optim_comm, state["optim_comm"], "optim_comm", source)
         if self.aux_loss is not None:  # a decoder missing from the checkpoint fails here, named
             load(self.aux_loss, state["message_aux"], "message_aux", source)
+
+    def init_from_state(self, state: dict, source: str = "checkpoint") -> None:
+        """``trainer.init_from``: start from another run's networks (:meth:`state_dict` of its
+        checkpoint): π_a, π_c, Q, the target networks, the positive-signalling decoder and the
+        optimiser moments.  The replay, its sampler's random stream, the update counter and a
+        selected best policy are not taken: this is a new run that starts from those weights.
+
+        Raises:
+            ValueError: weights that do not fit the networks built from this run's config.
+        """
+        self._load_networks(state, source)
         # this run's learning rates, not the checkpoint's (the optimiser state carries its own)
         for optim, lr in (
             (self.optim_critic, self.trainer.lr_critic),
