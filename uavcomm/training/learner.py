@@ -255,9 +255,10 @@ class Learner:
             out = self.action_loss.forward_tensors(batch) if tensors else self.action_loss(batch)
             self.optim_critic.zero_grad(set_to_none=True)
             self.optim_actor.zero_grad(set_to_none=True)
-            (out["loss_qvalue"] + out["loss_actor"]).backward()  # disjoint parameters: δ is detached
-        # trainer.policy_freeze_updates: only Q learns at first (pi_a and pi_c are held)
-        frozen = self.updates < self.trainer.policy_freeze_updates
+            # trainer.policy_freeze_updates: only Q learns at first (pi_a and pi_c are held)
+            frozen = self.updates < self.trainer.policy_freeze_updates
+            loss = out["loss_qvalue"] if frozen else out["loss_qvalue"] + out["loss_actor"]
+            loss.backward()  # disjoint parameters: δ is detached
         with t("optim"):
             self._step(self.optim_critic)
             if not frozen:

@@ -4,7 +4,8 @@ Read top to bottom, the run is:
 
 1. build the env batch, the networks, the losses and the replay buffers;
 2. (resume) load the checkpoint of the run directory, truncate the logs to it; or
-   (``trainer.init_from``, fine-tuning) start from another run's networks;
+   (``trainer.init_from``, fine-tuning) start from another run's networks, or
+   (``trainer.init_policy``, a warm start) from a policy file's π_a / π_c;
 3. for each batch of B parallel episodes: for t = 1..T, act with π_c and π_a,
    step all swarms, store the swarm transitions, make
    ``round(B · trainer.updates_per_env_step)`` gradient updates (critic, actor, then
@@ -115,18 +116,19 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     if cfg.resume is not None and not (run_dir / CHECKPOINT).is_file():  # creates nothing
         missing = "" if run_dir.is_dir() else " (no such directory)"
         raise FileNotFoundError(f"resume={cfg.resume}: no checkpoint at {run_dir / CHECKPOINT}{missing}")
-    init = None  # trainer.init_from, checked before the run directory is touched (a resume ignores it)
+    # trainer.init_from / init_policy, checked before the run directory is touched (a resume ignores them)
+    init_ckpt = init_policy = None
     if cfg.resume is None and cfg.trainer.init_from is not None:
-        init = load_init_checkpoint(cfg.trainer.init_from, config_dict(cfg))
-    elif cfg.resume is None and cfg.trainer.init_policy is not None:
-        init = {"policy": load_init_policy(cfg.trainer.init_policy, config_dict(cfg))}
+        init_ckpt = load_init_checkpoint(cfg.trainer.init_from, config_dict(cfg))
+    if cfg.resume is None and cfg.trainer.init_policy is not None:
+        init_policy = load_init_policy(cfg.trainer.init_policy, config_dict(cfg))
     run_dir.mkdir(parents=True, exist_ok=True)
     # one writer per run directory: a second process fails here at once, naming the holder's pid;
     # the kernel releases the lock when this process ends, kill -9 included
     with RunDirLock(run_dir):
         log = RunLog(run_dir)
         try:
-            summary = _train(cfg, run_dir, log, init)
+            summary = _train(cfg, run_dir, log, init_ckpt, init_policy)
             replay = finish_replay(cfg, run_dir, log)
             for line in summary_lines(summary, run_dir, replay):
                 log(line)
@@ -179,9 +181,16 @@ def summary_lines(summary: dict, run_dir: str | os.PathLike, replay: str | None 
     return [text, json.dumps(data)]
 
 
-def _train(cfg: TrainConfig, run_dir: Path, log: RunLog, init: dict | None = None) -> dict:
-    """The body of :func:`train` (``log``: the run's log lines; ``init``: the checkpoint of
-    ``trainer.init_from``, see :func:`~uavcomm.training.checkpoint.load_init_checkpoint`)."""
+def _train(
+    cfg: TrainConfig,
+    run_dir: Path,
+    log: RunLog,
+    init_ckpt: dict | None = None,
+    init_policy: dict | None = None,
+) -> dict:
+    """The body of :func:`train` (``log``: the run's log lines; ``init_ckpt``: the checkpoint of
+    ``trainer.init_from``, ``init_policy``: the policy file of ``trainer.init_policy``, see
+    :mod:`uavcomm.training.checkpoint`'s ``load_init_checkpoint`` / ``load_init_policy``)."""
     t = cfg.trainer
     if cfg.device == "cpu":
         torch.set_num_threads(cfg.threads)
@@ -223,13 +232,13 @@ def _train(cfg: TrainConfig, run_dir: Path, log: RunLog, init: dict | None = Non
 
     # 2. resume (or fine-tune: start from another run's networks)
     ckpt_path = run_dir / CHECKPOINT
-    if init is not None and "policy" in init:
-        learner.init_policy_state(init["policy"], source=init["policy"]["source"])
-        log(f"initialised pi_a / pi_c from the policy file {init['policy']['source']} (trainer.init_policy)")
-    elif init is not None:
-        learner.init_from_state(init["learner"], source=init["source"])
-        at = init.get("episode")
-        log(f"initialised the networks from {init['source']} (episode {at}; trainer.init_from)")
+    if init_policy is not None:
+        learner.init_policy_state(init_policy, source=init_policy["source"])
+        log(f"initialised pi_a / pi_c from the policy file {init_policy['source']} (trainer.init_policy)")
+    if init_ckpt is not None:
+        learner.init_from_state(init_ckpt["learner"], source=init_ckpt["source"])
+        at = init_ckpt.get("episode")
+        log(f"initialised the networks from {init_ckpt['source']} (episode {at}; trainer.init_from)")
     if cfg.resume is not None:
         ckpt = load_checkpoint(ckpt_path, config_dict(cfg))
         # the replay segments ckpt names; what a killed checkpoint write left behind goes
