@@ -22,6 +22,7 @@ from uavcomm.modules import (
     make_qvalue,
 )
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, IntervalSoftUpdate
+from uavcomm.objectives.action_terms import action_losses
 
 SMALL = dict(
     hidden_sizes=[32, 16], encoder_hidden_sizes=[16], code_dim=16, gat_dim=8, critic_hidden_sizes=[32]
@@ -546,6 +547,47 @@ def test_expected_actor_objective_and_entropy_bonus():
         stub_loss(actor_objective="ppo")
     with pytest.raises(ValueError, match="entropy_coeff"):
         stub_loss(entropy_coeff=-1.0)
+
+
+def test_demo_term_adds_the_cross_entropy_to_the_demonstrators_action():
+    """demo_coeff * -log pi_a(a*|o, c) joins loss_actor; its gradient pulls pi_a toward a*."""
+    batch = stub_batch([0.0, 0.0, 0.0])
+    plain = stub_loss(target="expected", actor_objective="expected")
+    out = plain(batch)
+    assert "demo_nll" not in out.keys()  # without a* nothing changes
+    batch.set(("agents", "expert_action"), torch.tensor([[1, 1], [2, 0]]))
+    demo = stub_loss(target="expected", actor_objective="expected", demo_coeff=0.5)
+    d_out = demo(batch)
+    # root logits are uniform over 3 actions: -log pi(a*) = log 3 for every agent
+    torch.testing.assert_close(d_out["loss_actor"], out["loss_actor"] + 0.5 * math.log(3))
+    torch.testing.assert_close(d_out["demo_nll"], torch.tensor(math.log(3)))
+    assert 0.0 <= float(d_out["demo_agreement"]) <= 1.0
+    # logged but not weighted at demo_coeff = 0 (a decayed schedule): the plain loss
+    zero = stub_loss(target="expected", actor_objective="expected")
+    z_out = zero(batch)
+    torch.testing.assert_close(z_out["loss_actor"], out["loss_actor"])
+    torch.testing.assert_close(z_out["demo_nll"], torch.tensor(math.log(3)))
+    # the term's gradient on the logits is demo_coeff * (pi - onehot(a*)) / rows: toward a*
+    logits = torch.zeros(2, 2, 3, requires_grad=True)
+    a_star = torch.tensor([[1, 1], [2, 0]])
+    terms = action_losses(
+        torch.zeros(2, 2, dtype=torch.long),
+        torch.zeros(2, 2),
+        torch.zeros(2, 2, 3),
+        logits,
+        actor_objective="expected",
+        entropy_coeff=0.0,
+        reduction="mean",
+        demo_coeff=2.0,
+        expert_action=a_star,
+    )
+    (g,) = torch.autograd.grad(terms["loss_actor"], logits)
+    expect = 2.0 * (torch.full((2, 2, 3), 1 / 3) - torch.nn.functional.one_hot(a_star, 3)) / 4
+    torch.testing.assert_close(g, expect)
+    with pytest.raises(ValueError, match="demo_coeff"):
+        stub_loss(demo_coeff=-0.1)
+    with pytest.raises(KeyError, match="demonstrator"):
+        demo(stub_batch([0.0, 0.0, 0.0]))  # demo_coeff > 0 and no a* in the data
 
 
 def test_comm_score_baseline_subtracts_the_value():

@@ -337,6 +337,59 @@ def test_entropy_schedule_is_linear_then_constant(tmp_path):
         tiny(loss={"action": {"entropy_coeff_final": -1.0}})
 
 
+def test_demo_term_labels_the_reference_controllers_action_and_pulls_pi_a_to_it(tmp_path):
+    """loss.action.demo_coeff: every stored UAV-step carries the demonstrator's a* for its state at t
+    (the reference controller run on the env's state), both D1 paths replay it, the weight follows
+    its schedule, and the term alone teaches π_a the demonstrator's actions."""
+    from uavcomm import keys as K
+    from uavcomm.evaluation.reference import ReferenceController
+
+    demo = {"demo_coeff": 4.0, "demo_coeff_final": 1.0, "demo_decay_updates": 10}
+    cfg = tiny(loss={"action": {**demo, "actor_objective": "expected"}}, trainer={"lr_actor": 3e-3})
+    env = make_env(cfg)
+    learner = Learner.from_config(cfg, env)
+    expert = ReferenceController(env.cfg)  # demo_expert "reference": privileged repulsion
+    td, labels = env.reset(), []
+    for _ in range(12):
+        td = learner.act(td)
+        labels.append(expert.quantize(expert.desired_rate(td)))
+        td, nxt = env.step_and_maybe_reset(td)
+        learner.store(td)
+        td = nxt
+    written = len(learner.replay) // env.n  # the newest step is held back until a_{t+1} arrives
+    stored = learner.replay.storage[:written].get(K.EXPERT_ACTION)
+    assert written == 2 * (len(labels) - 1)  # 2 envs per step
+    torch.testing.assert_close(stored, torch.cat(labels)[:written])
+    # the TensorDict and plain-tensor D1 paths draw the same rows with the same a*
+    rb = learner.replay
+    state = rb._gen_action.get_state()
+    rows_td = rb.sample_action().get(K.EXPERT_ACTION).reshape(-1)
+    rb._gen_action.set_state(state)
+    torch.testing.assert_close(rb.sample_action_tensors().expert_action, rows_td)
+    # the schedule: linear from 4 to 1 over 10 updates, then constant
+    for updates, want in ((0, 4.0), (5, 2.5), (10, 1.0), (30, 1.0)):
+        learner.updates = updates
+        assert learner.demo_coeff() == pytest.approx(want)
+    learner.updates = 0
+    # the term teaches pi_a a*: its agreement with the demonstrator rises over the updates
+    first = learner.update()
+    for _ in range(150):
+        last = learner.update()
+    assert last["demo_coeff"] == pytest.approx(1.0)
+    assert last["demo_agreement"] > first["demo_agreement"] + 0.2, (first, last)
+    assert last["demo_nll"] < first["demo_nll"]
+    # a plain run stores no a*; a bad demonstrator name is refused at validation
+    plain = Learner.from_config(tiny(), make_env(tiny()))
+    assert plain.demonstrator is None and K.EXPERT_ACTION not in plain.replay.keys
+    with pytest.raises(ValueError, match="loss.action.demo_expert"):
+        tiny(loss={"action": {"demo_coeff": 1.0, "demo_expert": "oracle"}})
+    with pytest.raises(ValueError, match="loss.action.demo_coeff"):
+        tiny(loss={"action": {"demo_coeff": -1.0}})
+    # a whole run logs the term per episode batch
+    train(cfg, tmp_path)
+    assert all(float(r["demo_coeff"]) >= 1.0 for r in rows(tmp_path) if r.get("demo_coeff"))
+
+
 TRAIN_PRESETS = sorted(p.stem for p in group_dir("preset").glob("*.yaml"))
 
 

@@ -54,6 +54,9 @@ Added by the replay (:mod:`uavcomm.data.replay`) and read by the losses: ``AGENT
 ``[B, 1]``, ``SENDER_MASK`` ``[S, n]``, ``NEXT_ACTION`` ``[.., n]``, ``NEXT_ACTION_VALID``
 ``[.., 1]``, ``SUCCESSOR`` ``[..]``.
 
+Added by the learner when π_a's loss has a demonstration term (training only):
+``EXPERT_ACTION`` ``[*B, n]`` int64, the reference controller's action for the same state.
+
 :class:`NetworkKeys` is the one record of the keys the modules read and write (the builder's
 ``keys=`` argument; ``uavcomm.modules.ModuleKeys`` is its old name).  The losses take the
 TensorDictModules and read these keys off their ``in_keys`` / ``out_keys``, as TorchRL's losses do.
@@ -132,6 +135,11 @@ NEXT_ACTION_VALID = (NEXT, "action_valid")
 #: storage index of the same swarm's next transition, ``[..]`` int64 (-1: not stored yet, or a
 #: chain break); the links of n-step returns (``n_step``), written by the buffer itself.
 SUCCESSOR = "successor"
+
+# --- added by the learner (training only, ``loss.action.demo_coeff > 0``; never read by a policy)
+#: the demonstrator's action a*_t for the UAV's state at t (the reference controller), ``[.., n]``
+#: int64: the label of the demonstration term of π_a's loss (:mod:`uavcomm.objectives.action_terms`).
+EXPERT_ACTION = (AGENTS, "expert_action")
 
 
 @dataclass

@@ -200,6 +200,7 @@ class ReplaySampling:
                     received_next, self._rows((K.NEXT, *K.RECEIVED_ERROR), flat_last)
                 )
         terminated = self._leaf((K.NEXT, K.TERMINATED)).index_select(0, last).reshape(b).bool()
+        expert = self._rows(K.EXPERT_ACTION, flat) if self._leaf(K.EXPERT_ACTION) is not None else None
         return ActionBatch(
             obs=obs((), flat),
             received_messages=received,
@@ -211,6 +212,7 @@ class ReplaySampling:
             next_received_messages=received_next,
             next_received_mask=mask_next if received is not None else None,
             discount=discount,
+            expert_action=expert,
         )
 
     def _n_step_chain(

@@ -126,7 +126,8 @@ def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
     """D1 rows: ``swarm`` transitions ``[B]`` (agents ``[B, n]``) and ``agent [B]`` -> per-agent ``[B]``.
 
     Output keys (agents ``[B, 1]``, received layout): observation, ``received_mask [B, 1, K]``,
-    ``received_messages [B, 1, K, d]``, ``action [B, 1]``, ``agent_index [B, 1]`` at the
+    ``received_messages [B, 1, K, d]``, ``action [B, 1]`` (and ``expert_action [B, 1]`` when
+    stored), ``agent_index [B, 1]`` at the
     root; the same observation / received keys and ``reward [B, 1, 1]`` under ``"next"``
     (c^{i'} gathered from the stored m_t = ``agents/message``, or from ``next/agents/messages``
     when the buffer keeps the delayed delivery); ``next/{done, terminated,
@@ -141,7 +142,8 @@ def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
         # the storage keeps only the transition dim as batch: index the leaves' agent dim explicitly
         return agents.apply(lambda x: x[rows, agent], batch_size=[b]).unsqueeze(1)  # [B, 1]
 
-    root = per_agent(swarm, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.ACTION))  # peers: only when stored
+    # peers and the demonstrator's action a*: only when stored
+    root = per_agent(swarm, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.ACTION, K.EXPERT_ACTION))
     nxt = swarm.get(K.NEXT)
     nxt_agents = per_agent(nxt, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.REWARD, K.ACTION))
     nb = swarm.get(K.NEIGHBOURS)[rows, agent]  # [B, K]

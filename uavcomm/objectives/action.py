@@ -70,7 +70,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
 
     Switches beyond the paper (defaults keep it exact; why: :mod:`~uavcomm.objectives.action_terms`):
     ``actor_objective="expected"``: ``loss_actor = -mean(sum_a pi_a(a|o,c) stop_grad(Q(o,c,a)))``;
-    ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``.
+    ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``;
+    ``demo_coeff > 0``: adds ``demo_coeff * (-log pi_a(a* | o, c))``, a* the demonstrator's action
+    (``tensor_keys.expert_action``, stored by the learner; a demonstration-regularised actor).
 
     The target is built without gradient from the target critic :math:`\phi_Q^-` and the
     *current* policy :math:`\theta_a`.
@@ -119,6 +121,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
       ``messages [*B, n, d]`` + ``neighbours [*B, n, K]`` + ``received_mask [*B, n, K]`` or
       ``received_messages [*B, n, K, d]`` + ``received_mask`` (the layout the modules were not
       built for at the keys of :class:`~uavcomm.objectives.networks.OtherLayoutKeys`);
+    * with ``demo_coeff > 0``: ``expert_action [*B, n]`` int64 (a*, :data:`uavcomm.keys.EXPERT_ACTION`);
     * ``action [*B, n]`` int64; ``("next", reward) [*B, n, 1]``;
       ``("next", terminated) [*B, 1]`` (or per agent ``[*B, n(, 1)]``).  ``done`` /
       ``truncated`` are not read: a truncated step (the env truncates at 200 steps and
@@ -127,7 +130,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
     Output (``forward``): a TensorDict ``[]`` with ``loss_qvalue``, ``loss_actor`` and the
     detached diagnostics ``td_error`` (mean delta), ``td_error_abs`` (mean ``|delta|``),
     ``pred_value`` (mean Q), ``target_value`` (mean y), ``log_prob`` (mean log pi_a(a|o,c)),
-    ``entropy`` (mean entropy of pi_a).  With ``reduction="none"`` the losses are ``[*B, n]``.
+    ``entropy`` (mean entropy of pi_a); with a*: ``demo_nll`` (mean -log pi_a(a*)) and
+    ``demo_agreement`` (fraction with argmax pi_a = a*).  With ``reduction="none"`` the losses
+    are ``[*B, n]``.
     """
 
     @dataclass
@@ -137,6 +142,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
 
         reward: NestedKey = K.REWARD
         terminated: NestedKey = K.TERMINATED
+        expert_action: NestedKey = K.EXPERT_ACTION
 
     tensor_keys: _AcceptedKeys
     default_keys = _AcceptedKeys
@@ -168,6 +174,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
         target: str = "sample",
         actor_objective: str = "td_error",
         entropy_coeff: float = 0.0,
+        demo_coeff: float = 0.0,
         target_update_rate: float = DEFAULT_TARGET_UPDATE_RATE,
         target_update_interval: int = 100,
         reduction: str = "mean",
@@ -182,6 +189,10 @@ class ActionValueLoss(LazyInKeys, LossModule):
         if not isinstance(entropy_coeff, (int, float)) or not entropy_coeff >= 0:
             raise ValueError(f"entropy_coeff must be a number >= 0, got {entropy_coeff!r}")
         self.entropy_coeff = float(entropy_coeff)
+        if isinstance(demo_coeff, bool) or not isinstance(demo_coeff, (int, float)) or not demo_coeff >= 0:
+            raise ValueError(f"demo_coeff must be a number >= 0, got {demo_coeff!r}")
+        #: weight of the demonstration term (the learner may schedule it, as ``entropy_coeff``)
+        self.demo_coeff = float(demo_coeff)
         self.target_update_rate = check_probability(
             "target_update_rate (lr^-)", target_update_rate, low_open=True
         )
@@ -238,6 +249,8 @@ class ActionValueLoss(LazyInKeys, LossModule):
         k = self.tensor_keys
         step = self._actor_io.keys() + self._qvalue_io.keys()
         keys = step + [self.action_key] + [next_key(x) for x in step + [k.reward, k.terminated]]
+        if self.demo_coeff > 0:
+            keys.append(k.expert_action)
         self._in_keys = sorted(set(keys), key=str)
 
     # ------------------------------------------------------------------ maths
@@ -285,9 +298,14 @@ class ActionValueLoss(LazyInKeys, LossModule):
         y = self.value_target(tensordict)  # [*B, n]
         q_all = self._qvalue(tensordict, self.qvalue_network_params)  # [*B, n, N_a]
         logits = self._actor(tensordict, self.actor_network_params)
-        return TensorDict(self._losses(action, y, q_all, logits), batch_size=[])
+        expert = tensordict.get(self.tensor_keys.expert_action, None)
+        if expert is None and self.demo_coeff > 0:
+            expert = get_key(tensordict, self.tensor_keys.expert_action, "the demonstrator's action a*")
+        return TensorDict(self._losses(action, y, q_all, logits, expert), batch_size=[])
 
-    def _losses(self, action: Tensor, y: Tensor, q_all: Tensor, logits: Tensor) -> dict[str, Tensor]:
+    def _losses(
+        self, action: Tensor, y: Tensor, q_all: Tensor, logits: Tensor, expert: Tensor | None = None
+    ) -> dict[str, Tensor]:
         """Eq. 17-20 (:func:`~uavcomm.objectives.action_terms.action_losses`) with this loss's settings."""
         return action_losses(
             action,
@@ -297,6 +315,8 @@ class ActionValueLoss(LazyInKeys, LossModule):
             actor_objective=self.actor_objective,
             entropy_coeff=self.entropy_coeff,
             reduction=self.reduction,
+            demo_coeff=self.demo_coeff,
+            expert_action=expert,
         )
 
     # ------------------------------------------------------------------ plain-tensor path
@@ -340,7 +360,13 @@ class ActionValueLoss(LazyInKeys, LossModule):
             y = self._bootstrap(logits_next, q_next, batch.reward, batch.terminated, batch.discount)
         q_all = first(critic(*root(critic)))
         logits = first(actor(*root(actor)))
-        return self._losses(batch.action, y, q_all, logits)
+        if batch.expert_action is None and self.demo_coeff > 0:
+            raise ValueError(
+                "demo_coeff > 0 needs the demonstrator's action in the batch (ActionBatch.expert_action: "
+                "the replay must store uavcomm.keys.EXPERT_ACTION, as the learner does with "
+                "loss.action.demo_coeff > 0)"
+            )
+        return self._losses(batch.action, y, q_all, logits, batch.expert_action)
 
     @staticmethod
     def _for(net: nn.Module, args: tuple[Tensor, ...]) -> tuple[Tensor, ...]:

@@ -12,6 +12,13 @@ Switches beyond the paper (defaults keep it exact):
   collapses after a few thousand updates); the expectation uses the critic for every action
   and does not depend on which action the old policy took.
 * ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``.
+* ``demo_coeff > 0`` with ``expert_action`` (a*, the reference controller's action for the same
+  state, stored by the learner): adds ``demo_coeff * (-log pi_a(a* | o, c))`` to ``loss_actor``,
+  a demonstration-regularised actor (the behaviour-cloning term of DQfD / DAPG-style methods).
+  RESULTS.md ("Can the network hold a better policy?") shows the networks hold a 0.67 policy by
+  cloning, that RL alone does not find it, and that RL started from the clone leaves it; the
+  term keeps RL near the demonstrator while Eq. 17-20 improves on it.  Only the loss reads a*;
+  pi_a's inputs are unchanged (decentralised execution).
 """
 
 from __future__ import annotations
@@ -108,14 +115,18 @@ def action_losses(
     actor_objective: str,
     entropy_coeff: float,
     reduction: str,
+    demo_coeff: float = 0.0,
+    expert_action: Tensor | None = None,
 ) -> dict[str, Tensor]:
     r"""Eq. 17-20 from a ``[*B, n]``, y ``[*B, n]`` and the current Q and pi_a logits ``[*B, n, N_a]``.
 
     delta = y - Q(o, c, a) (Eq. 18, gradient through Q only); ``loss_qvalue = 0.5 delta^2``
     (Eq. 17); ``loss_actor = -stop_grad(delta) log pi_a(a|o, c)`` (Eq. 20) or, with
     ``actor_objective="expected"``, ``-sum_a pi_a(a) stop_grad(Q(a))``; minus
-    ``entropy_coeff * H(pi_a)``.  Returns both losses reduced by ``reduction`` and the detached
-    diagnostics of :class:`~uavcomm.objectives.ActionValueLoss`.
+    ``entropy_coeff * H(pi_a)``; plus ``demo_coeff * (-log pi_a(a*|o, c))`` when ``expert_action``
+    a* ``[*B, n]`` is given and ``demo_coeff > 0``.  Returns both losses reduced by ``reduction``
+    and the detached diagnostics of :class:`~uavcomm.objectives.ActionValueLoss` (with a*:
+    ``demo_nll``, the mean -log pi_a(a*), and ``demo_agreement``, the fraction where argmax pi_a = a*).
     """
     q = q_all.gather(-1, action.unsqueeze(-1)).squeeze(-1)
     delta = y - q  # Eq. 18, gradient through Q only
@@ -130,6 +141,11 @@ def action_losses(
         loss_actor = -(pi * q_all.detach()).sum(-1)  # all-actions policy gradient
     if entropy_coeff > 0:
         loss_actor = loss_actor - entropy_coeff * entropy
+    demo_nll = None
+    if expert_action is not None:
+        demo_nll = -log_pi.gather(-1, expert_action.unsqueeze(-1)).squeeze(-1)  # [*B, n]
+        if demo_coeff > 0:
+            loss_actor = loss_actor + demo_coeff * demo_nll
     with torch.no_grad():
         d = delta.detach()
         diagnostics = {
@@ -140,6 +156,9 @@ def action_losses(
             "log_prob": log_prob.detach().mean(),
             "entropy": entropy.detach().mean(),
         }
+        if demo_nll is not None:
+            diagnostics["demo_nll"] = demo_nll.detach().mean()
+            diagnostics["demo_agreement"] = (logits.argmax(-1) == expert_action).float().mean()
     return {
         "loss_qvalue": reduce_loss(loss_q, reduction),
         "loss_actor": reduce_loss(loss_actor, reduction),

@@ -72,6 +72,9 @@ class ActionBatch:
     next_received_mask: Tensor | None
     #: per-row discount of the bootstrap, γ^M for an M-step return (``n_step``); None: γ (Eq. 17).
     discount: Tensor | None = None
+    #: a* ``[B]``, the demonstrator's action (:data:`uavcomm.keys.EXPERT_ACTION`) when the replay
+    #: stores it (``loss.action.demo_coeff > 0``); None otherwise.
+    expert_action: Tensor | None = None
 
 
 @dataclass

@@ -21,11 +21,21 @@ from uavcomm.objectives.communication import NEXT_ACTIONS
 from uavcomm.objectives.message_aux import AUX_DECODERS
 from uavcomm.utils.checks import boolean, choice, integer, number
 
-__all__ = ["COMM_NEXT_ACTIONS", "ActionLossConfig", "CommLossConfig", "LossConfig", "MessageAuxConfig"]
+__all__ = [
+    "COMM_NEXT_ACTIONS",
+    "DEMO_EXPERTS",
+    "ActionLossConfig",
+    "CommLossConfig",
+    "LossConfig",
+    "MessageAuxConfig",
+]
 
 #: ``loss.comm.next_action`` in training: the sources the replay's D2 batches can feed (the loss's
 #: ``"rollout"`` needs ``[B, T]`` rollouts, not replayed swarm transitions).
 COMM_NEXT_ACTIONS = tuple(a for a in NEXT_ACTIONS if a != "rollout")
+#: ``loss.action.demo_expert``: the demonstrators (:class:`uavcomm.evaluation.reference.ReferenceController`
+#: with and without its privileged neighbour positions).
+DEMO_EXPERTS = ("reference", "reference_local")
 
 
 @dataclass
@@ -50,6 +60,17 @@ class ActionLossConfig:
     #: explores, but its argmax (the evaluated policy) is close to arbitrary where nothing is in view.
     entropy_coeff_final: float | None = None
     entropy_decay_updates: int = 10_000
+    #: weight of the demonstration term -log π_a(a*|o, c) in π_a's loss, a* the action of
+    #: ``demo_expert`` for the same state (0 = the paper: no such term; training only, π_a's
+    #: inputs are unchanged).  Beyond the paper: a demonstration-regularised actor (DQfD/DAPG-style).
+    demo_coeff: float = 0.0
+    #: if set, the learner moves ``demo_coeff`` linearly to this value over ``demo_decay_updates``
+    #: updates, then keeps it (None = constant; 0 hands π_a to Eq. 17-20 alone).
+    demo_coeff_final: float | None = None
+    demo_decay_updates: int = 10_000
+    #: the demonstrator: "reference" (the hand-written controller with its privileged neighbour
+    #: repulsion, 0.691 coverage) or "reference_local" (the same without neighbour information, 0.615).
+    demo_expert: str = "reference"
 
     def kwargs(self) -> dict:
         """The constructor arguments of :class:`~uavcomm.objectives.ActionValueLoss`."""
@@ -58,6 +79,7 @@ class ActionLossConfig:
             "target": self.target,
             "actor_objective": self.actor_objective,
             "entropy_coeff": self.entropy_coeff,
+            "demo_coeff": self.demo_coeff,
             "target_update_rate": self.target_update_rate,
             "target_update_interval": self.target_update_interval,
         }
@@ -71,7 +93,16 @@ class ActionLossConfig:
         integer(f"{prefix}.target_update_interval", self.target_update_interval, 1)
         number(f"{prefix}.entropy_coeff_final", self.entropy_coeff_final, 0.0, optional=True)
         integer(f"{prefix}.entropy_decay_updates", self.entropy_decay_updates, 1)
+        number(f"{prefix}.demo_coeff", self.demo_coeff, 0.0)
+        number(f"{prefix}.demo_coeff_final", self.demo_coeff_final, 0.0, optional=True)
+        integer(f"{prefix}.demo_decay_updates", self.demo_decay_updates, 1)
+        choice(f"{prefix}.demo_expert", self.demo_expert, DEMO_EXPERTS)
         return self
+
+    @property
+    def uses_demo(self) -> bool:
+        """Whether π_a's loss has a demonstration term at some update (the learner labels a*)."""
+        return self.demo_coeff > 0 or (self.demo_coeff_final or 0.0) > 0
 
 
 @dataclass

@@ -103,6 +103,10 @@ ADDED_FIELDS = {
     "trainer.policy_freeze_updates": 0,
     "algorithm.message_bits": None,
     "env.msg_delay": 0,
+    "loss.action.demo_coeff": 0.0,
+    "loss.action.demo_coeff_final": None,
+    "loss.action.demo_decay_updates": 10_000,
+    "loss.action.demo_expert": "reference",
 }
 
 

@@ -11,6 +11,11 @@ directory are :class:`~uavcomm.training.replay_snapshot.ReplaySnapshots`):
 * Att-Message only: sample B_2 sender experiences from D2 and ascend Eq. 22
   with π_c's optimiser, π_a and Q frozen.
 
+With ``loss.action.demo_coeff > 0`` (beyond the paper) :meth:`Learner.store` labels every stored
+UAV-step with the demonstrator's action a* (:data:`uavcomm.keys.EXPERT_ACTION`, the reference
+controller run on the same state at collection time) and π_a's loss gains
+``demo_coeff · (−log π_a(a*|o, c))``, scheduled like the entropy bonus.
+
 The baselines use the same action loss; their messages (hidden layers) are
 stored inputs (section 6.1).
 """
@@ -27,9 +32,11 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, set_interaction_type
 
+from uavcomm import keys as K
 from uavcomm.data import SwarmReplayBuffer
 from uavcomm.data.config import ReplayConfig
 from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.evaluation.reference import ReferenceController
 from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
 from uavcomm.objectives.config import LossConfig
@@ -124,7 +131,13 @@ class Learner:
             message_error_std=(
                 env.cfg.msg_noise_std if env.cfg.msg_error_prob > 0 and env.cfg.msg_dim > 0 else None
             ),
+            extra_keys=(K.EXPERT_ACTION,) if loss.action.uses_demo else (),
         )
+        #: loss.action.demo_coeff: the demonstrator that labels every stored UAV-step with a*
+        self.demonstrator: ReferenceController | None = None
+        if loss.action.uses_demo:
+            privileged = loss.action.demo_expert == "reference"
+            self.demonstrator = ReferenceController(env.cfg, use_privileged_state=privileged).to(dev)
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)
         self.snapshots = ReplaySnapshots(
@@ -211,7 +224,15 @@ class Learner:
             return self.modules.policy(td)
 
     def store(self, td: TensorDictBase) -> None:
-        """Push the swarm transitions of one vectorised step into D1/D2 (lines 10–11)."""
+        """Push the swarm transitions of one vectorised step into D1/D2 (lines 10–11).
+
+        With a demonstrator (``loss.action.demo_coeff``) each UAV-step first gets a* for its state
+        at t (``("agents", "expert_action")``; the demonstrator reads the env's state keys there).
+        """
+        if self.demonstrator is not None:
+            with torch.no_grad():
+                d = self.demonstrator
+                td.set(K.EXPERT_ACTION, d.quantize(d.desired_rate(td)))
         self.replay.extend(td)
 
     # ------------------------------------------------------------------ learning
@@ -249,6 +270,7 @@ class Learner:
         t = timer or _no_timer
         tensors = self.trainer.update_path == "tensors"
         self.action_loss.entropy_coeff = self.entropy_coeff()
+        self.action_loss.demo_coeff = self.demo_coeff()
         with t("sample"):
             batch = self.replay.sample_action_tensors() if tensors else self.replay.sample_action()
         with t("eq17_20"):
@@ -265,6 +287,7 @@ class Learner:
                 self._step(self.optim_actor)
             self.target_updater.step()
         names = ["loss_qvalue", "loss_actor", "td_error_abs", "entropy"]
+        names += [k for k in ("demo_nll", "demo_agreement") if k in out.keys()]
         values = [out[k].detach() for k in names]
         if self.comm_loss is not None and not frozen:
             with t("sample"):
@@ -292,6 +315,8 @@ class Learner:
                 self.updates,
             )
             result["entropy_coeff"] = self.action_loss.entropy_coeff
+            if self.demonstrator is not None:
+                result["demo_coeff"] = self.action_loss.demo_coeff
             self.updates += 1
         return result
 
@@ -308,6 +333,14 @@ class Learner:
             return c.entropy_coeff
         frac = min(1.0, self.updates / c.entropy_decay_updates)
         return c.entropy_coeff + (c.entropy_coeff_final - c.entropy_coeff) * frac
+
+    def demo_coeff(self) -> float:
+        """The demonstration term's weight at the next update: constant, or linear to ``demo_coeff_final``."""
+        c = self.loss.action
+        if c.demo_coeff_final is None:
+            return c.demo_coeff
+        frac = min(1.0, self.updates / c.demo_decay_updates)
+        return c.demo_coeff + (c.demo_coeff_final - c.demo_coeff) * frac
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:

@@ -9,6 +9,10 @@ action:                          # ActionValueLoss, Eq. 17-20 (critic Q and acto
   target_update_interval: 100    # ... every this many updates (Table 2)
   entropy_coeff_final: null      # if set: entropy_coeff goes linearly to this value ...
   entropy_decay_updates: 10000   # ... over this many updates
+  demo_coeff: 0.0                # weight of -log pi_a(a*) toward the demonstrator's a* (0 = the paper: off)
+  demo_coeff_final: null         # if set: demo_coeff goes linearly to this value ...
+  demo_decay_updates: 10000      # ... over this many updates
+  demo_expert: reference         # the demonstrator: reference (privileged repulsion) or reference_local
 comm:                            # CommunicationLoss, Eq. 21-22 (pi_c, Att-Message only)
   next_action: stored            # a_{t+1} in Eq. 22: stored (D2, Algorithm 1) or sample
   score_baseline: false          # subtract V = sum pi_a Q in Eq. 22's score term (false = the paper)
