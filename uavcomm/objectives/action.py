@@ -22,6 +22,7 @@ from uavcomm import keys as K
 from uavcomm.objectives.action_terms import (
     ACTOR_OBJECTIVES,
     DEFAULT_TARGET_UPDATE_RATE,
+    DEMO_FILTERS,
     REDUCTIONS,
     TARGETS,
     action_losses,
@@ -45,7 +46,7 @@ from uavcomm.objectives.utils import (
     check_probability,
 )
 
-__all__ = ["ACTOR_OBJECTIVES", "ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE", "TARGETS"]
+__all__ = ["ACTOR_OBJECTIVES", "DEMO_FILTERS", "ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE", "TARGETS"]
 
 
 class ActionValueLoss(LazyInKeys, LossModule):
@@ -72,7 +73,8 @@ class ActionValueLoss(LazyInKeys, LossModule):
     ``actor_objective="expected"``: ``loss_actor = -mean(sum_a pi_a(a|o,c) stop_grad(Q(o,c,a)))``;
     ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``;
     ``demo_coeff > 0``: adds ``demo_coeff * (-log pi_a(a* | o, c))``, a* the demonstrator's action
-    (``tensor_keys.expert_action``, stored by the learner; a demonstration-regularised actor).
+    (``tensor_keys.expert_action``, stored by the learner; a demonstration-regularised actor);
+    ``demo_filter="q"`` applies it only where Q(o, c, a*) > sum_a pi_a(a) Q(o, c, a) (the Q-filter).
 
     The target is built without gradient from the target critic :math:`\phi_Q^-` and the
     *current* policy :math:`\theta_a`.
@@ -131,7 +133,8 @@ class ActionValueLoss(LazyInKeys, LossModule):
     detached diagnostics ``td_error`` (mean delta), ``td_error_abs`` (mean ``|delta|``),
     ``pred_value`` (mean Q), ``target_value`` (mean y), ``log_prob`` (mean log pi_a(a|o,c)),
     ``entropy`` (mean entropy of pi_a); with a*: ``demo_nll`` (mean -log pi_a(a*)) and
-    ``demo_agreement`` (fraction with argmax pi_a = a*).  With ``reduction="none"`` the losses
+    ``demo_agreement`` (fraction with argmax pi_a = a*) and ``demo_kept`` (fraction of rows the
+    term applies to).  With ``reduction="none"`` the losses
     are ``[*B, n]``.
     """
 
@@ -175,6 +178,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
         actor_objective: str = "td_error",
         entropy_coeff: float = 0.0,
         demo_coeff: float = 0.0,
+        demo_filter: str = "none",
         target_update_rate: float = DEFAULT_TARGET_UPDATE_RATE,
         target_update_interval: int = 100,
         reduction: str = "mean",
@@ -193,6 +197,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
             raise ValueError(f"demo_coeff must be a number >= 0, got {demo_coeff!r}")
         #: weight of the demonstration term (the learner may schedule it, as ``entropy_coeff``)
         self.demo_coeff = float(demo_coeff)
+        self.demo_filter = check_choice("demo_filter", demo_filter, DEMO_FILTERS)
         self.target_update_rate = check_probability(
             "target_update_rate (lr^-)", target_update_rate, low_open=True
         )
@@ -317,6 +322,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
             reduction=self.reduction,
             demo_coeff=self.demo_coeff,
             expert_action=expert,
+            demo_filter=self.demo_filter,
         )
 
     # ------------------------------------------------------------------ plain-tensor path

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from uavcomm.objectives.action import ACTOR_OBJECTIVES, DEFAULT_TARGET_UPDATE_RATE, TARGETS
+from uavcomm.objectives.action import ACTOR_OBJECTIVES, DEFAULT_TARGET_UPDATE_RATE, DEMO_FILTERS, TARGETS
 from uavcomm.objectives.communication import NEXT_ACTIONS
 from uavcomm.objectives.message_aux import AUX_DECODERS
 from uavcomm.utils.checks import boolean, choice, integer, number
@@ -71,6 +71,9 @@ class ActionLossConfig:
     #: the demonstrator: "reference" (the hand-written controller with its privileged neighbour
     #: repulsion, 0.691 coverage) or "reference_local" (the same without neighbour information, 0.615).
     demo_expert: str = "reference"
+    #: where the term applies: "none" (every UAV-step) or "q" (only where Q(o, c, a*) > Σ_a π_a(a) Q(o, c, a),
+    #: the Q-filter: RL may leave the demonstrator where its critic rates π_a's choice higher).
+    demo_filter: str = "none"
 
     def kwargs(self) -> dict:
         """The constructor arguments of :class:`~uavcomm.objectives.ActionValueLoss`."""
@@ -80,6 +83,7 @@ class ActionLossConfig:
             "actor_objective": self.actor_objective,
             "entropy_coeff": self.entropy_coeff,
             "demo_coeff": self.demo_coeff,
+            "demo_filter": self.demo_filter,
             "target_update_rate": self.target_update_rate,
             "target_update_interval": self.target_update_interval,
         }
@@ -97,6 +101,7 @@ class ActionLossConfig:
         number(f"{prefix}.demo_coeff_final", self.demo_coeff_final, 0.0, optional=True)
         integer(f"{prefix}.demo_decay_updates", self.demo_decay_updates, 1)
         choice(f"{prefix}.demo_expert", self.demo_expert, DEMO_EXPERTS)
+        choice(f"{prefix}.demo_filter", self.demo_filter, DEMO_FILTERS)
         return self
 
     @property

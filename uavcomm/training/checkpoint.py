@@ -107,6 +107,7 @@ ADDED_FIELDS = {
     "loss.action.demo_coeff_final": None,
     "loss.action.demo_decay_updates": 10_000,
     "loss.action.demo_expert": "reference",
+    "loss.action.demo_filter": "none",
 }
 
 

@@ -287,7 +287,7 @@ class Learner:
                 self._step(self.optim_actor)
             self.target_updater.step()
         names = ["loss_qvalue", "loss_actor", "td_error_abs", "entropy"]
-        names += [k for k in ("demo_nll", "demo_agreement") if k in out.keys()]
+        names += [k for k in ("demo_nll", "demo_agreement", "demo_kept") if k in out.keys()]
         values = [out[k].detach() for k in names]
         if self.comm_loss is not None and not frozen:
             with t("sample"):

@@ -13,6 +13,7 @@ action:                          # ActionValueLoss, Eq. 17-20 (critic Q and acto
   demo_coeff_final: null         # if set: demo_coeff goes linearly to this value ...
   demo_decay_updates: 10000      # ... over this many updates
   demo_expert: reference         # the demonstrator: reference (privileged repulsion) or reference_local
+  demo_filter: none              # none (every UAV-step) or q (only where Q(a*) > sum_a pi_a(a) Q(a))
 comm:                            # CommunicationLoss, Eq. 21-22 (pi_c, Att-Message only)
   next_action: stored            # a_{t+1} in Eq. 22: stored (D2, Algorithm 1) or sample
   score_baseline: false          # subtract V = sum pi_a Q in Eq. 22's score term (false = the paper)
