@@ -385,6 +385,11 @@ def test_demo_term_labels_the_reference_controllers_action_and_pulls_pi_a_to_it(
         tiny(loss={"action": {"demo_coeff": 1.0, "demo_expert": "oracle"}})
     with pytest.raises(ValueError, match="loss.action.demo_coeff"):
         tiny(loss={"action": {"demo_coeff": -1.0}})
+    # the demonstrator's weights come from loss.action.demo_params (ReferenceConfig), checked
+    tuned = tiny(loss={"action": {"demo_coeff": 1.0, "demo_params": {"repulsion_weight": 2.0}}})
+    assert Learner.from_config(tuned, make_env(tuned)).demonstrator.params.repulsion_weight == 2.0
+    with pytest.raises(ValueError, match="loss.action.demo_params.repulsion_range"):
+        tiny(loss={"action": {"demo_coeff": 1.0, "demo_params": {"repulsion_range": 0.0}}})
     # a whole run logs the term per episode batch
     train(cfg, tmp_path)
     assert all(float(r["demo_coeff"]) >= 1.0 for r in rows(tmp_path) if r.get("demo_coeff"))
@@ -396,9 +401,9 @@ TRAIN_PRESETS = sorted(p.stem for p in group_dir("preset").glob("*.yaml"))
 @pytest.mark.parametrize("preset", TRAIN_PRESETS)
 def test_training_presets_compose_and_validate(preset):
     """Every training preset composes with train.yaml into a valid TrainConfig."""
-    assert {"quickstart", "quickstart_v1", "smoke", "time_to_coverage", "ctde", "bandwidth_sweep"} == set(
-        TRAIN_PRESETS
-    )
+    expected = {"quickstart", "quickstart_v1", "smoke", "time_to_coverage", "ctde", "ctde_demo"}
+    expected |= {"bandwidth_sweep"}
+    assert expected == set(TRAIN_PRESETS)
     from hydra import compose, initialize_config_dir
 
     from uavcomm.train import CONF_DIR, to_train_config
@@ -409,6 +414,9 @@ def test_training_presets_compose_and_validate(preset):
         t = cfg.trainer
         assert (t.target_coverage, t.eval_episodes, t.max_minutes) == (0.67, 100, 15)
         assert cfg.algorithm.name == "att_message" and cfg.loss.action.target == "mode"
+    if preset == "ctde_demo":  # preset=ctde plus the demonstration term (issue 10)
+        assert cfg.loss.action.demo_coeff == 0.3 and cfg.algorithm.critic_peers
+        assert cfg.loss.comm.message_aux.decoder == "padded"
 
 
 def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp_path):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from uavcomm.evaluation.reference import ReferenceConfig
 from uavcomm.objectives.action import ACTOR_OBJECTIVES, DEFAULT_TARGET_UPDATE_RATE, DEMO_FILTERS, TARGETS
 from uavcomm.objectives.communication import NEXT_ACTIONS
 from uavcomm.objectives.message_aux import AUX_DECODERS
@@ -74,6 +75,10 @@ class ActionLossConfig:
     #: where the term applies: "none" (every UAV-step) or "q" (only where Q(o, c, a*) > Σ_a π_a(a) Q(o, c, a),
     #: the Q-filter: RL may leave the demonstrator where its critic rates π_a's choice higher).
     demo_filter: str = "none"
+    #: the demonstrator's weights (:class:`~uavcomm.evaluation.reference.ReferenceConfig`; the defaults
+    #: are the reference controller every table reports).  ``repulsion_weight=2, tracking_repulsion=1``
+    #: is the tuned one of ``scripts/issue10_reference_tune.py`` (0.700 against 0.675 on held-out episodes).
+    demo_params: ReferenceConfig = field(default_factory=ReferenceConfig)
 
     def kwargs(self) -> dict:
         """The constructor arguments of :class:`~uavcomm.objectives.ActionValueLoss`."""
@@ -102,6 +107,12 @@ class ActionLossConfig:
         integer(f"{prefix}.demo_decay_updates", self.demo_decay_updates, 1)
         choice(f"{prefix}.demo_expert", self.demo_expert, DEMO_EXPERTS)
         choice(f"{prefix}.demo_filter", self.demo_filter, DEMO_FILTERS)
+        d = self.demo_params
+        for name in ("target_weight", "repulsion_weight", "tracking_repulsion", "boundary_weight"):
+            number(f"{prefix}.demo_params.{name}", getattr(d, name), 0.0)
+        for name in ("repulsion_range", "edge_margin"):
+            number(f"{prefix}.demo_params.{name}", getattr(d, name), 0.0, low_open=True)
+        number(f"{prefix}.demo_params.sweep_rate", d.sweep_rate)
         return self
 
     @property

@@ -32,6 +32,7 @@ from typing import Any
 
 import torch
 
+from uavcomm.evaluation.reference import ReferenceConfig
 from uavcomm.training.legacy import upgrade_config
 from uavcomm.utils.files import atomic_save
 
@@ -108,6 +109,7 @@ ADDED_FIELDS = {
     "loss.action.demo_decay_updates": 10_000,
     "loss.action.demo_expert": "reference",
     "loss.action.demo_filter": "none",
+    **{f"loss.action.demo_params.{k}": v for k, v in asdict(ReferenceConfig()).items()},
 }
 
 

@@ -34,6 +34,7 @@ from hydra.core.config_store import ConfigStore
 
 from uavcomm.data.config import ReplayConfig
 from uavcomm.envs.config import TrackingConfig
+from uavcomm.evaluation.reference import ReferenceConfig
 from uavcomm.modules.config import AlgorithmConfig
 from uavcomm.objectives.config import ActionLossConfig, CommLossConfig, LossConfig, MessageAuxConfig
 from uavcomm.training.legacy import check_config_keys
@@ -254,6 +255,7 @@ _NESTED = {
         "logger": LoggerConfig,
     },
     LossConfig: {"action": ActionLossConfig, "comm": CommLossConfig},
+    ActionLossConfig: {"demo_params": ReferenceConfig},
     CommLossConfig: {"message_aux": MessageAuxConfig},
 }
 

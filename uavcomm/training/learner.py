@@ -137,7 +137,9 @@ class Learner:
         self.demonstrator: ReferenceController | None = None
         if loss.action.uses_demo:
             privileged = loss.action.demo_expert == "reference"
-            self.demonstrator = ReferenceController(env.cfg, use_privileged_state=privileged).to(dev)
+            self.demonstrator = ReferenceController(
+                env.cfg, loss.action.demo_params, use_privileged_state=privileged
+            ).to(dev)
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)
         self.snapshots = ReplaySnapshots(

@@ -14,6 +14,14 @@ action:                          # ActionValueLoss, Eq. 17-20 (critic Q and acto
   demo_decay_updates: 10000      # ... over this many updates
   demo_expert: reference         # the demonstrator: reference (privileged repulsion) or reference_local
   demo_filter: none              # none (every UAV-step) or q (only where Q(a*) > sum_a pi_a(a) Q(a))
+  demo_params:                   # the demonstrator's weights (ReferenceConfig; defaults = the reference)
+    target_weight: 1.0           # toward the centroid of the targets in view
+    repulsion_weight: 1.0        # away from the neighbours within repulsion_range * d_o
+    repulsion_range: 2.0         # in units of d_o
+    tracking_repulsion: 0.25     # factor on the repulsion felt while tracking
+    boundary_weight: 3.0         # away from the edges within edge_margin * d_o
+    edge_margin: 1.0             # in units of d_o
+    sweep_rate: 0.0              # deg/s with nothing to steer by
 comm:                            # CommunicationLoss, Eq. 21-22 (pi_c, Att-Message only)
   next_action: stored            # a_{t+1} in Eq. 22: stored (D2, Algorithm 1) or sample
   score_baseline: false          # subtract V = sum pi_a Q in Eq. 22's score term (false = the paper)
