@@ -410,10 +410,11 @@ def test_training_presets_compose_and_validate(preset):
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = to_train_config(compose("train", overrides=[f"preset={preset}"]))
-    if preset == "time_to_coverage":  # the issue-4 measurement: quickstart + periodic 100-episode evaluation
+    if preset == "time_to_coverage":  # the issue-4 measurement: ctde_demo + periodic 100-episode evaluation
         t = cfg.trainer
         assert (t.target_coverage, t.eval_episodes, t.max_minutes) == (0.67, 100, 15)
         assert cfg.algorithm.name == "att_message" and cfg.loss.action.target == "mode"
+        assert cfg.loss.action.demo_coeff == 0.3  # built on preset=ctde_demo since issue 10
     if preset == "ctde_demo":  # preset=ctde plus the demonstration term (issue 10)
         assert cfg.loss.action.demo_coeff == 0.3 and cfg.algorithm.critic_peers
         assert cfg.loss.comm.message_aux.decoder == "padded"
