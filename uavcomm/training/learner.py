@@ -328,21 +328,22 @@ class Learner:
             return self.aux_loss.forward_tensordict(batch, self.comm_loss.new_messages(batch))
         return self.aux_loss(messages, *batch.obs.as_args(), sender_mask=batch.sender_mask)
 
+    def _scheduled(self, start: float, final: float | None, decay_updates: int) -> float:
+        """``start`` if ``final`` is None, else linear from ``start`` to ``final`` over
+        ``decay_updates`` updates, then ``final`` (at the current update count)."""
+        if final is None:
+            return start
+        return start + (final - start) * min(1.0, self.updates / decay_updates)
+
     def entropy_coeff(self) -> float:
         """Entropy bonus of the next update: constant, or linear to ``entropy_coeff_final``."""
         c = self.loss.action
-        if c.entropy_coeff_final is None:
-            return c.entropy_coeff
-        frac = min(1.0, self.updates / c.entropy_decay_updates)
-        return c.entropy_coeff + (c.entropy_coeff_final - c.entropy_coeff) * frac
+        return self._scheduled(c.entropy_coeff, c.entropy_coeff_final, c.entropy_decay_updates)
 
     def demo_coeff(self) -> float:
         """The demonstration term's weight at the next update: constant, or linear to ``demo_coeff_final``."""
         c = self.loss.action
-        if c.demo_coeff_final is None:
-            return c.demo_coeff
-        frac = min(1.0, self.updates / c.demo_decay_updates)
-        return c.demo_coeff + (c.demo_coeff_final - c.demo_coeff) * frac
+        return self._scheduled(c.demo_coeff, c.demo_coeff_final, c.demo_decay_updates)
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:
