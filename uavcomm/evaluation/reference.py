@@ -43,6 +43,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from uavcomm import keys as K
 from uavcomm.envs import TrackingConfig, heading_rates
+from uavcomm.utils.checks import number
 
 __all__ = ["ReferenceConfig", "ReferenceController"]
 
@@ -65,6 +66,15 @@ class ReferenceConfig:
     edge_margin: float = 1.0
     #: heading rate in deg/s when there is nothing to steer by (0 = straight flight).
     sweep_rate: float = 0.0
+
+    def validate(self, prefix: str = "reference") -> ReferenceConfig:
+        """Weights >= 0, ranges > 0, ``sweep_rate`` a number; errors name ``prefix.<field>``."""
+        for name in ("target_weight", "repulsion_weight", "tracking_repulsion", "boundary_weight"):
+            number(f"{prefix}.{name}", getattr(self, name), 0.0)
+        for name in ("repulsion_range", "edge_margin"):
+            number(f"{prefix}.{name}", getattr(self, name), 0.0, low_open=True)
+        number(f"{prefix}.sweep_rate", self.sweep_rate)
+        return self
 
 
 class ReferenceController(TensorDictModuleBase):

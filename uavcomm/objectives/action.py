@@ -134,8 +134,7 @@ class ActionValueLoss(LazyInKeys, LossModule):
     ``pred_value`` (mean Q), ``target_value`` (mean y), ``log_prob`` (mean log pi_a(a|o,c)),
     ``entropy`` (mean entropy of pi_a); with a*: ``demo_nll`` (mean -log pi_a(a*)) and
     ``demo_agreement`` (fraction with argmax pi_a = a*) and ``demo_kept`` (fraction of rows the
-    term applies to).  With ``reduction="none"`` the losses
-    are ``[*B, n]``.
+    term applies to).  With ``reduction="none"`` the losses are ``[*B, n]``.
     """
 
     @dataclass
@@ -303,9 +302,12 @@ class ActionValueLoss(LazyInKeys, LossModule):
         y = self.value_target(tensordict)  # [*B, n]
         q_all = self._qvalue(tensordict, self.qvalue_network_params)  # [*B, n, N_a]
         logits = self._actor(tensordict, self.actor_network_params)
-        expert = tensordict.get(self.tensor_keys.expert_action, None)
-        if expert is None and self.demo_coeff > 0:
-            expert = get_key(tensordict, self.tensor_keys.expert_action, "the demonstrator's action a*")
+        key = self.tensor_keys.expert_action
+        expert = (
+            get_key(tensordict, key, "the demonstrator's action a*")
+            if self.demo_coeff > 0
+            else tensordict.get(key, None)  # logged when present
+        )
         return TensorDict(self._losses(action, y, q_all, logits, expert), batch_size=[])
 
     def _losses(

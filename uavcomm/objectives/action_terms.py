@@ -20,8 +20,7 @@ Switches beyond the paper (defaults keep it exact):
   term keeps RL near the demonstrator while Eq. 17-20 improves on it.  ``demo_filter="q"`` keeps
   the term only where the critic rates a* above pi_a, Q(o, c, a*) > sum_a pi_a(a) Q(o, c, a) (the
   Q-filter of Nair et al. 2018), so RL may leave the demonstrator where Q says it does better.
-  Only the loss reads a*;
-  pi_a's inputs are unchanged (decentralised execution).
+  Only the loss reads a*; pi_a's inputs are unchanged (decentralised execution).
 """
 
 from __future__ import annotations
@@ -153,14 +152,14 @@ def action_losses(
     demo_nll = kept = None
     if expert_action is not None:
         demo_nll = -log_pi.gather(-1, expert_action.unsqueeze(-1)).squeeze(-1)  # [*B, n]
+        term = demo_nll
         if demo_filter == "q":  # the Q-filter: imitate only where the critic prefers a*
             with torch.no_grad():
                 q_star = q_all.gather(-1, expert_action.unsqueeze(-1)).squeeze(-1)
                 kept = (q_star > (pi * q_all).sum(-1)).to(demo_nll.dtype)
-        else:
-            kept = torch.ones_like(demo_nll)
+            term = kept * demo_nll
         if demo_coeff > 0:
-            loss_actor = loss_actor + demo_coeff * kept * demo_nll
+            loss_actor = loss_actor + demo_coeff * term
     with torch.no_grad():
         d = delta.detach()
         diagnostics = {
@@ -174,7 +173,7 @@ def action_losses(
         if demo_nll is not None:
             diagnostics["demo_nll"] = demo_nll.detach().mean()
             diagnostics["demo_agreement"] = (logits.argmax(-1) == expert_action).float().mean()
-            diagnostics["demo_kept"] = kept.mean()
+            diagnostics["demo_kept"] = demo_nll.new_ones(()) if kept is None else kept.mean()
     return {
         "loss_qvalue": reduce_loss(loss_q, reduction),
         "loss_actor": reduce_loss(loss_actor, reduction),

@@ -107,12 +107,7 @@ class ActionLossConfig:
         integer(f"{prefix}.demo_decay_updates", self.demo_decay_updates, 1)
         choice(f"{prefix}.demo_expert", self.demo_expert, DEMO_EXPERTS)
         choice(f"{prefix}.demo_filter", self.demo_filter, DEMO_FILTERS)
-        d = self.demo_params
-        for name in ("target_weight", "repulsion_weight", "tracking_repulsion", "boundary_weight"):
-            number(f"{prefix}.demo_params.{name}", getattr(d, name), 0.0)
-        for name in ("repulsion_range", "edge_margin"):
-            number(f"{prefix}.demo_params.{name}", getattr(d, name), 0.0, low_open=True)
-        number(f"{prefix}.demo_params.sweep_rate", d.sweep_rate)
+        self.demo_params.validate(f"{prefix}.demo_params")
         return self
 
     @property
