@@ -73,7 +73,13 @@ def _scores(query_f: Tensor, source_f: Tensor, scale: float) -> Tensor:
 
 
 def masked_attention(
-    query_f: Tensor, source_f: Tensor, mask: Tensor, scale: float = 1.0, *, finite_sources: bool = False
+    query_f: Tensor,
+    source_f: Tensor,
+    mask: Tensor,
+    scale: float = 1.0,
+    *,
+    finite_sources: bool = False,
+    values: Tensor | None = None,
 ) -> Tensor:
     """Eq. 12-14: inner-product attention of ``query_f`` over the received sources.
 
@@ -90,16 +96,24 @@ def masked_attention(
             sender).  Skips the pass that zeroes masked sources: masked slots then get
             weight exactly 0 and contribute ``0 * finite = 0``, so the result is the same
             bit for bit.  Leave False when masked slots may hold NaN/inf.
+        values: ``[..., K, h_v]``, what each slot contributes (default: ``source_f`` itself,
+            Eq. 14); the scores still come from ``source_f``.  Masked slots are zeroed unless
+            ``finite_sources``.
 
     Returns:
-        ``[..., h]``; exact zeros for a receiver whose mask is all False.
+        ``[..., h]`` (``[..., h_v]`` with ``values``); exact zeros for a receiver whose mask is
+        all False.
     """
     src = source_f if finite_sources else _zero_masked(source_f, mask)
+    if values is None:
+        val = src
+    else:
+        val = values if finite_sources else _zero_masked(values, mask)
     e = _scores(query_f, src, scale).masked_fill(~mask, _NEG_INF)
     m = _finite_or_zero(e.amax(-1, keepdim=True))
     w = torch.exp(e - m)  # masked slots: exp(-inf) = 0 exactly
     w = w / _safe_den(w.sum(-1, keepdim=True))
-    return torch.matmul(w.unsqueeze(-2), src).squeeze(-2)
+    return torch.matmul(w.unsqueeze(-2), val).squeeze(-2)
 
 
 def aggregate_slot_variants(
@@ -108,6 +122,9 @@ def aggregate_slot_variants(
     new_source_f: Tensor,
     mask: Tensor,
     scale: float = 1.0,
+    *,
+    values: Tensor | None = None,
+    new_values: Tensor | None = None,
 ) -> Tensor:
     """Eq. 14 with one slot swapped, for every slot at once (the Eq. 21-22 ``(c^{j/i}, m^i)`` inputs).
 
@@ -133,12 +150,19 @@ def aggregate_slot_variants(
             differentiable new message F(m_t^{sender}) of that slot's sender).
         mask: ``[..., K]`` bool.
         scale: score multiplier, as in :func:`masked_attention`.
+        values, new_values: ``[..., K, h_v]``, what each slot contributes before and after
+            the swap (both or neither; default: the sources themselves, Eq. 14), as
+            :func:`masked_attention`'s ``values``.
 
     Returns:
-        ``[..., K, h]``.
+        ``[..., K, h]`` (``[..., K, h_v]`` with ``values``).
     """
+    if (values is None) != (new_values is None):
+        raise ValueError("aggregate_slot_variants: give both values and new_values, or neither")
     src = _zero_masked(source_f, mask)
     new = _zero_masked(new_source_f, mask)
+    val = src if values is None else _zero_masked(values, mask)
+    new_val = new if new_values is None else _zero_masked(new_values, mask)
     e = _scores(query_f, src, scale).masked_fill(~mask, _NEG_INF)  # [..., K]
     e_new = _scores(query_f, new, scale).masked_fill(~mask, _NEG_INF)  # [..., K]
 
@@ -150,7 +174,7 @@ def aggregate_slot_variants(
 
     a1 = torch.exp(e - f1)  # [..., K]  all received slots, frame max
     a2 = torch.exp(e_wo_top - f2)  # [..., K]  top slot excluded, frame second max
-    sums = torch.matmul(torch.stack([a1, a2], dim=-2), src)  # [..., 2, h]
+    sums = torch.matmul(torch.stack([a1, a2], dim=-2), val)  # [..., 2, h]
     s1, s2 = sums[..., 0, :], sums[..., 1, :]
     z1, z2 = a1.sum(-1, keepdim=True), a2.sum(-1, keepdim=True)
 
@@ -158,7 +182,7 @@ def aggregate_slot_variants(
     mk = _finite_or_zero(torch.maximum(m1, e_new.detach()))  # [..., K]
     c_old = torch.exp(m1 - mk)  # rescales frame m1 -> M_k (<= 1); 0 when nothing was received
     b = torch.exp(e_new - mk)
-    num = c_old.unsqueeze(-1) * (s1.unsqueeze(-2) - a1.unsqueeze(-1) * src) + b.unsqueeze(-1) * new
+    num = c_old.unsqueeze(-1) * (s1.unsqueeze(-2) - a1.unsqueeze(-1) * val) + b.unsqueeze(-1) * new_val
     den = c_old * (z1 - a1) + b
     # the top slot's value on this path is discarded below; keep it finite (no 0 * inf in backward)
     den = torch.where(is_top, torch.ones_like(den), den)
@@ -166,7 +190,7 @@ def aggregate_slot_variants(
 
     # k == top: exact leave-one-out sums (s2, z2), frame M_top = max(m2, e'_top)
     e_new_top = e_new.gather(-1, top)  # [..., 1]
-    new_top = new.gather(-2, top.unsqueeze(-1).expand(*top.shape, new.shape[-1])).squeeze(-2)  # [..., h]
+    new_top = new_val.gather(-2, top.unsqueeze(-1).expand(*top.shape, new_val.shape[-1])).squeeze(-2)
     mt = _finite_or_zero(torch.maximum(m2, e_new_top.detach()))
     c2 = torch.exp(m2 - mt)
     bt = torch.exp(e_new_top - mt)

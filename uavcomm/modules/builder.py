@@ -198,7 +198,9 @@ def _make_aggregator(kind: str, msg_dim: int, gat_dim: int, cfg: AlgorithmConfig
     if kind == "mean":
         return MeanAggregator(msg_dim, include_self=cfg.resolved_include_self())
     scale = gat_dim**-0.5 if cfg.scaled_attention else 1.0
-    return GATAggregator(msg_dim, gat_dim, include_self=cfg.resolved_include_self(), scale=scale)
+    return GATAggregator(
+        msg_dim, gat_dim, include_self=cfg.resolved_include_self(), scale=scale, values=cfg.gat_values
+    )
 
 
 #: N_a when neither ``n_actions`` nor ``action_spec`` gives it (Table 1).

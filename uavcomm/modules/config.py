@@ -73,6 +73,11 @@ class AlgorithmConfig:
     include_self: bool | None = None
     #: divide the GAT scores by sqrt(gat_dim) (False = the paper's plain inner product, Eq. 12).
     scaled_attention: bool = False
+    #: what a received message contributes to the GAT's weighted sum (Eq. 14), in pi_a, pi_c and
+    #: Q: "message" (the paper: F(m_j)) or "pair" (beyond the paper: a feature of the link,
+    #: ReLU(W_q F(m_i) + W_s F(m_j) + b), so a receiver can tell how far each sender is;
+    #: uavcomm.modules.gat.GATAggregator).  Must be "message" without a GAT.
+    gat_values: str = "message"
     #: squashing of the message: the pi_c output (att_message) or the published hidden layer
     #: (local_commnet, att_hidden): "tanh" (bounded in (-1, 1)) or "none".
     message_bound: str = "tanh"
@@ -190,7 +195,10 @@ class AlgorithmConfig:
             raise ValueError("algorithm.aggregator must be 'none' for no_comm (there are no messages)")
         if self.name != "no_comm" and self.aggregator_kind == "none":
             raise ValueError(f"algorithm.aggregator='none' is only valid for no_comm, not {self.name}")
+        from uavcomm.modules.gat import GAT_VALUES
+
         checks = (
+            ("gat_values", GAT_VALUES),
             ("message_bound", ("tanh", "none")),
             ("message_norm", MESSAGE_NORMS),
             ("message_layout", LAYOUTS),
@@ -199,6 +207,11 @@ class AlgorithmConfig:
         for name, allowed in checks:
             if getattr(self, name) not in allowed:
                 raise ValueError(f"algorithm.{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.gat_values != "message" and self.aggregator_kind != "gat":
+            raise ValueError(
+                f"algorithm.gat_values={self.gat_values!r} changes the GAT's Eq. 14; it must be "
+                f"'message' for the {self.aggregator_kind!r} aggregator of {self.name}"
+            )
         if self.message_norm != "none" and not self.has_communicator:
             raise ValueError(
                 f"algorithm.message_norm={self.message_norm!r} normalises pi_c's message (att_message only); "

@@ -58,7 +58,11 @@ from uavcomm.modules.attention_ops import (
 )
 from uavcomm.modules.layers import can_pack, pack_rows, unpack_rows
 
+#: what a received slot contributes to Eq. 14 (GATAggregator's ``values``).
+GAT_VALUES = ("message", "pair")
+
 __all__ = [
+    "GAT_VALUES",
     "GATAggregator",
     "MeanAggregator",
     "aggregate_slot_variants",
@@ -186,6 +190,14 @@ class GATAggregator(_Aggregator):
             ``1/sqrt(out_dim)`` the transformer convention.
         bias: bias of F.
         pack: received layout only: F on the received slots only (default; same result).
+        values: what a received slot contributes to the weighted sum of Eq. 14.
+            ``"message"`` (default, the paper): F(m_j) itself.  ``"pair"`` (beyond the
+            paper): a feature of the link, ``v_ij = ReLU(W_q F(m_i) + W_s F(m_j) + b)``, with
+            F(m_i) the receiver's own previous message (the query).  The scores (Eq. 12) and
+            weights (Eq. 13) are unchanged.  Eq. 14's weighted sum of F(m_j) can only say
+            where the neighbours are *on average*.  A per-link feature can say how far each one
+            is from the receiver (both messages carry their sender's position), and so feed a
+            repulsion from the neighbours that are too close.
     """
 
     def __init__(
@@ -197,14 +209,22 @@ class GATAggregator(_Aggregator):
         scale: float = 1.0,
         bias: bool = True,
         pack: bool = True,
+        values: str = "message",
     ) -> None:
         super().__init__()
+        if values not in GAT_VALUES:
+            raise ValueError(f"GATAggregator: values must be one of {GAT_VALUES}, got {values!r}")
         self.in_dim, self.out_dim = int(in_dim), int(out_dim)
         self.include_self = bool(include_self)
         self.scale = float(scale)
         #: received layout: apply F to the received slots only (same result, fewer FLOPs).
         self.pack = bool(pack)
         self.fc = nn.Linear(self.in_dim, self.out_dim, bias=bias)
+        self.values = values
+        if values == "pair":
+            #: W_q (with b) and W_s of the link feature v_ij (``values="pair"``).
+            self.pair_query = nn.Linear(self.out_dim, self.out_dim)
+            self.pair_source = nn.Linear(self.out_dim, self.out_dim, bias=False)
 
     def transform(self, messages: Tensor) -> Tensor:
         """F: ``[..., d] -> [..., h]``."""
@@ -233,13 +253,23 @@ class GATAggregator(_Aggregator):
 
         ``finite_sources``: see :func:`masked_attention` (``forward`` sets it for the sender layout).
         """
+        mask = self.source_mask(mask)
+        values = None
+        if self.values == "pair":
+            if not finite_sources:
+                source_f = source_f.masked_fill(~mask.unsqueeze(-1), 0.0)
+            values = self.pair_values(query_f, source_f)
         return masked_attention(
-            query_f, source_f, self.source_mask(mask), self.scale, finite_sources=finite_sources
+            query_f, source_f, mask, self.scale, finite_sources=finite_sources, values=values
         )
+
+    def pair_values(self, query_f: Tensor, source_f: Tensor) -> Tensor:
+        """The link features of ``values="pair"``: ``[..., h], [..., K, h] -> [..., K, h]``."""
+        return torch.relu(self.pair_query(query_f).unsqueeze(-2) + self.pair_source(source_f))
 
     def forward(self, messages: Tensor, mask: Tensor, neighbours: Tensor | None = None) -> Tensor:
         """Eq. 12-14 for every UAV: ``[*B, n, d]`` + neighbours or ``[*B, n, K, d]`` -> ``[*B, n, h]``."""
-        if neighbours is None and self.pack and can_pack(messages):
+        if neighbours is None and self.pack and self.values == "message" and can_pack(messages):
             return self.forward_received_packed(messages, mask)
         query_f, source_f, mask = self.prepare(messages, mask, neighbours)
         # sender layout: every slot (padded or lost too) indexes a real sender, whose F(m) is finite
@@ -282,10 +312,23 @@ class GATAggregator(_Aggregator):
 
     def slot_variants(self, query_f: Tensor, source_f: Tensor, new_source_f: Tensor, mask: Tensor) -> Tensor:
         """See :func:`aggregate_slot_variants`: ``-> [..., K, h]``."""
-        return aggregate_slot_variants(query_f, source_f, new_source_f, self.source_mask(mask), self.scale)
+        mask = self.source_mask(mask)
+        if self.values == "message":
+            return aggregate_slot_variants(query_f, source_f, new_source_f, mask, self.scale)
+        hide = ~mask.unsqueeze(-1)
+        source_f, new_source_f = source_f.masked_fill(hide, 0.0), new_source_f.masked_fill(hide, 0.0)
+        return aggregate_slot_variants(
+            query_f,
+            source_f,
+            new_source_f,
+            mask,
+            self.scale,
+            values=self.pair_values(query_f, source_f),
+            new_values=self.pair_values(query_f, new_source_f),
+        )
 
     def extra_repr(self) -> str:
-        return f"include_self={self.include_self}, scale={self.scale}"
+        return f"include_self={self.include_self}, scale={self.scale}, values={self.values!r}"
 
 
 class MeanAggregator(_Aggregator):

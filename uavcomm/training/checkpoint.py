@@ -109,6 +109,7 @@ ADDED_FIELDS = {
     "loss.action.demo_decay_updates": 10_000,
     "loss.action.demo_expert": "reference",
     "loss.action.demo_filter": "none",
+    "algorithm.gat_values": "message",
     **{f"loss.action.demo_params.{k}": v for k, v in asdict(ReferenceConfig()).items()},
 }
 

@@ -10,6 +10,7 @@ encoder_hidden_sizes: [64, 64]
 code_dim: 64
 gat_dim: 64                       # h, output of the GAT transform F (unused by mean / no_comm)
 scaled_attention: false           # false = plain inner product, Eq. 12
+gat_values: message               # GAT Eq. 14 values: message (F(m_j), the paper) or pair (a per-link feature, beyond the paper)
 message_bound: tanh               # squashing of the pi_c output (att_message only)
 message_norm: none                # pi_c pre-activation before the bound: none (the paper) or layernorm (no gain/bias: cannot saturate)
 message_bits: null                # null: float32 messages; 1, 2, 4, 8: 2^b levels in [-1, 1], straight-through gradient

@@ -10,6 +10,7 @@ encoder_hidden_sizes: [64, 64]
 code_dim: 64
 gat_dim: 64                       # h, output of the GAT transform F (unused by mean / no_comm)
 scaled_attention: false           # false = plain inner product, Eq. 12
+gat_values: message               # GAT Eq. 14 values: message (F(m_j), the paper) or pair (a per-link feature, beyond the paper)
 message_bound: tanh               # tanh on the published hidden layer h (the message), like att_message's pi_c output
 message_norm: none                # att_message only (normalises pi_c output); must stay none here
 message_layout: sender            # sender: ("agents","messages")+neighbours; received: ("agents","received_messages")

@@ -1,0 +1,127 @@
+"""Per-link GAT values (``algorithm.gat_values=pair``, issue 10): v_ij = ReLU(W_q F(m_i) + W_s F(m_j) + b).
+
+Eq. 14 sums F(m_j) with the attention weights, so a receiver learns where its neighbours are on
+average, not how far each one is. With ``pair`` each slot contributes a feature of the
+(receiver, sender) pair instead. The scores and weights (Eq. 12-13) are unchanged. Every path
+must agree: dense, sender and received layouts, slot variants (Eq. 22), row variants, and the
+two loss paths.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from tests.test_fast_update import assert_paths_agree, make
+from uavcomm.modules import AlgorithmConfig, build_algorithm
+from uavcomm.modules.gat import GATAggregator
+
+
+def received_set(b=3, n=4, k=6, d=5, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    msgs = torch.randn(b, n, k, d, generator=g, dtype=torch.double)
+    mask = torch.rand(b, n, k, generator=g) > 0.4
+    mask[..., 0] = True
+    return msgs, mask
+
+
+def test_pair_values_are_the_link_features_summed_with_eq13_weights():
+    torch.manual_seed(0)
+    agg = GATAggregator(5, 8, values="pair").double()
+    msgs, mask = received_set()
+    f = agg.fc(msgs)  # [b, n, k, h]
+    q = f[..., 0, :]
+    e = (q.unsqueeze(-2) * f).sum(-1).masked_fill(~mask, float("-inf"))
+    w = torch.softmax(e, -1)
+    v = torch.relu(agg.pair_query(q).unsqueeze(-2) + agg.pair_source(f))
+    torch.testing.assert_close(agg(msgs, mask), (w.unsqueeze(-1) * v).sum(-2))
+    # the link feature depends on the receiver: two receivers hearing the same sender get different values
+    plain = GATAggregator(5, 8).double()
+    plain.fc.load_state_dict(agg.fc.state_dict())
+    assert not torch.allclose(agg(msgs, mask), plain(msgs, mask))
+
+
+def test_masked_slots_never_leak_and_an_empty_set_aggregates_to_zero():
+    torch.manual_seed(1)
+    agg = GATAggregator(5, 8, values="pair", include_self=False).double()
+    msgs, mask = received_set(seed=1)
+    mask[0, 0] = False
+    mask[0, 0, 0] = True  # only the own message: no source once include_self is False
+    clean = agg(msgs, mask)
+    poisoned = msgs.clone()
+    poisoned[~mask] = float("nan")
+    poisoned[..., 0, :] = msgs[..., 0, :]  # the query is always read
+    out = agg(poisoned, mask)
+    torch.testing.assert_close(out, clean)
+    assert torch.isfinite(out).all()
+    assert out[0, 0].abs().max().item() == 0.0
+
+
+def test_sender_layout_equals_received_layout():
+    torch.manual_seed(2)
+    agg = GATAggregator(5, 8, values="pair").double()
+    b, n, k, d = 3, 5, 6, 5
+    sent = torch.randn(b, n, d, dtype=torch.double)
+    nb = torch.randint(0, n, (b, n, k))
+    nb[..., 0] = torch.arange(n)
+    mask = torch.rand(b, n, k) > 0.3
+    mask[..., 0] = True
+    received = torch.stack([sent[i][nb[i]] for i in range(b)])
+    torch.testing.assert_close(agg(sent, mask, nb), agg(received, mask))
+
+
+def test_slot_variants_equal_the_aggregate_with_that_slot_replaced():
+    torch.manual_seed(3)
+    agg = GATAggregator(5, 8, values="pair").double()
+    msgs, mask = received_set(seed=3)
+    new = torch.randn_like(msgs)
+    variants = agg.forward_slot_variants(msgs, new, mask)
+    for k in range(1, msgs.shape[-2]):  # slot 0 keeps its old query by definition
+        swapped = msgs.clone()
+        swapped[..., k, :] = new[..., k, :]
+        torch.testing.assert_close(variants[..., k, :], agg(swapped, mask))
+    assert torch.autograd.gradcheck(
+        lambda x: agg.forward_slot_variants(msgs, x, mask), (new.clone().requires_grad_(),)
+    )
+
+
+@pytest.mark.parametrize("algorithm", ["att_message", "att_hidden"])
+def test_row_variants_match_slot_variants(algorithm):
+    torch.manual_seed(4)
+    mods = build_algorithm(AlgorithmConfig.preset(algorithm, gat_values="pair"), n_actions=7)
+    net = mods.action_net
+    assert net.aggregator.values == "pair"
+    d = net.aggregator.in_dim
+    s, n, k = 3, 5, 4
+    nb = torch.randint(0, n, (s, n, k))
+    nb[..., 0] = torch.arange(n)
+    mask = torch.rand(s, n, k) < 0.7
+    mask[..., 0] = True
+    stored = torch.rand(s, n, d) * 2 - 1
+    new = (torch.rand(s, n, d) * 2 - 1).requires_grad_(True)
+    rows = (torch.rand(s, n, k) < 0.5).nonzero(as_tuple=True)
+    full = net.slot_variant_aggregates(stored, new, mask, nb)
+    direct = net.row_variant_aggregates(stored, new, mask, nb, rows)
+    torch.testing.assert_close(direct, full[rows], rtol=1e-4, atol=1e-5)
+
+
+def test_losses_with_pair_values_equal_on_both_paths():
+    learner = make(
+        "att_message",
+        alg_overrides={"gat_values": "pair"},
+        loss={"action": {"target": "mode", "actor_objective": "expected"}},
+    )
+    assert learner.modules.q_net.aggregator.values == "pair"
+    assert learner.modules.comm_net.aggregator.values == "pair"
+    assert_paths_agree(learner)
+
+
+def test_bad_gat_values_name_the_field():
+    with pytest.raises(ValueError, match=r"algorithm.gat_values must be one of \('message', 'pair'\)"):
+        AlgorithmConfig(gat_values="edge").validate()
+    with pytest.raises(ValueError, match="algorithm.gat_values='pair'.*'mean' aggregator"):
+        AlgorithmConfig.preset("local_commnet", gat_values="pair").validate()
+    with pytest.raises(ValueError, match="algorithm.gat_values='pair'.*'none' aggregator"):
+        AlgorithmConfig.preset("no_comm", gat_values="pair").validate()
+    with pytest.raises(ValueError, match="GATAggregator: values must be one of"):
+        GATAggregator(4, 4, values="edge")
