@@ -82,8 +82,9 @@ def _episode_actions(name: str, steps: int = 5) -> dict[str, torch.Tensor]:
 def test_shipped_policies_load_and_give_the_recorded_actions():
     names = shipped_policies()
     # the first preset's 12 policies (recorded before issue 12), issue 10's 12 `ctde_*` ones and
-    # its 3 `ctde_demo_att_message_*` (the demonstration-regularised preset)
-    assert len(names) == 27
+    # its 3 `ctde_demo_att_message_*` (the demonstration-regularised preset) and 3
+    # `ctde_demo_pair_att_message_*` (the same with per-link GAT values)
+    assert len(names) == 30
     got = {name: _episode_actions(name) for name in names}
     fixture = FIXTURES / "shipped_policy_actions.pt"
     if RECORD or NEW_SHIPPED:

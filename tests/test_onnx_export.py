@@ -197,6 +197,8 @@ VARIANTS = {
     "observation": ("att_message", dict(message_source="observation")),
     "received_layout": ("local_commnet", dict(message_layout="received", received_count=True)),
     "no_comm_flat": ("no_comm", dict(encoder="flat")),
+    "pair_values": ("att_message", dict(gat_values="pair")),
+    "pair_values_received": ("att_hidden", dict(gat_values="pair", message_layout="received")),
 }
 
 
@@ -273,6 +275,10 @@ def test_cost_counts_the_layer_shapes(graphs):
     assert counter.get_total_flops() == 2 * (cost["macs"] - 2 * attention)
     nc = decision_cost(UAVDecision(graphs["no_comm"][0].modules.action_net), slots=17, target_slots=10)
     assert nc["macs"] == enc + trunk - 64 * 128 + 100 * 7 and nc["message_out_bytes"] == 0
+    # per-link GAT values (algorithm.gat_values=pair): W_q on the query plus W_s on every slot
+    pair = build_algorithm(AlgorithmConfig.preset("att_message", gat_values="pair"), n_actions=7, seed=0)
+    pc = decision_cost(UAVDecision(pair.action_net), slots=17, target_slots=10)
+    assert pc["macs"] == enc + gat + 64 * 64 + 17 * 64 * 64 + trunk + 100 * 7
 
 
 @pytest.mark.parametrize("runtime", ["torch", "onnx"])

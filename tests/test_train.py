@@ -402,7 +402,7 @@ TRAIN_PRESETS = sorted(p.stem for p in group_dir("preset").glob("*.yaml"))
 def test_training_presets_compose_and_validate(preset):
     """Every training preset composes with train.yaml into a valid TrainConfig."""
     expected = {"quickstart", "quickstart_v1", "smoke", "time_to_coverage", "ctde", "ctde_demo"}
-    expected |= {"bandwidth_sweep"}
+    expected |= {"bandwidth_sweep", "ctde_demo_pair"}
     assert expected == set(TRAIN_PRESETS)
     from hydra import compose, initialize_config_dir
 
@@ -418,6 +418,10 @@ def test_training_presets_compose_and_validate(preset):
     if preset == "ctde_demo":  # preset=ctde plus the demonstration term (issue 10)
         assert cfg.loss.action.demo_coeff == 0.3 and cfg.algorithm.critic_peers
         assert cfg.loss.comm.message_aux.decoder == "padded"
+    if preset == "ctde_demo_pair":  # preset=ctde_demo plus per-link GAT values (issue 10)
+        assert cfg.loss.action.demo_coeff == 0.3 and cfg.algorithm.gat_values == "pair"
+    else:
+        assert cfg.algorithm.gat_values == "message"  # the paper's Eq. 14 everywhere else
 
 
 def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp_path):

@@ -67,6 +67,9 @@ def network_cost(net: AgentNet, slots: int, target_slots: int) -> dict[str, int]
         h = agg.out_dim
         agg_macs = slots * agg.in_dim * h + 2 * slots * h  # F on every slot (Eq. 12); scores + sum (12, 14)
         agg_act = slots * h + 2 * slots + h
+        if agg.values == "pair":  # W_q on the query, W_s on every slot (the link features)
+            agg_macs += h * h + slots * h * h
+            agg_act += slots * h
     elif isinstance(agg, MeanAggregator):
         agg_act = agg.out_dim
     elif agg is not None:  # pragma: no cover
