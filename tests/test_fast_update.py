@@ -333,4 +333,14 @@ def test_learner_benchmark_prints_every_field():
     assert res["ms_update"] == pytest.approx(
         sum(res[f"ms_{p}"] for p in ("sample", "eq17_20", "eq22", "optim", "other")), rel=1e-2
     )
-    assert res["n_uavs"] == 4 and res["update_path"] == "tensors"
+    assert res["n_uavs"] == 4 and res["update_path"] == "tensors" and res["gat_values"] == "message"
+
+
+def test_learner_benchmark_times_per_link_gat_values():
+    from uavcomm.benchmark.learner import run_learner_benchmark
+
+    res = run_learner_benchmark(
+        batch_size=16, comm_batch_size=4, updates=2, warmup_updates=1, num_envs=2, fill_steps=12,
+        scenario={"n_uavs": 4, "n_targets": 4, "map_size": 1000.0}, gat_values="pair",
+    )  # fmt: skip
+    assert res["gat_values"] == "pair" and res["updates_per_s"] > 0

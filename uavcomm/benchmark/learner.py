@@ -66,16 +66,22 @@ def _sync(device: str) -> None:
 
 
 def build_learner(
-    algorithm: str, num_envs: int, device: str, seed: int, scenario: dict | None = None, **overrides
+    algorithm: str,
+    num_envs: int,
+    device: str,
+    seed: int,
+    scenario: dict | None = None,
+    algorithm_overrides: dict | None = None,
+    **overrides,
 ):
-    """A Learner of ``algorithm`` on the paper scenario (``scenario`` overrides Table 1 fields);
-    returns ``(learner, env, dropped_fields)``."""
+    """A Learner of ``algorithm`` on the paper scenario (``scenario`` overrides Table 1 fields,
+    ``algorithm_overrides`` AlgorithmConfig fields); returns ``(learner, env, dropped_fields)``."""
     from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
     from uavcomm.modules import AlgorithmConfig, env_overrides
     from uavcomm.training.config import TrainConfig
     from uavcomm.training.learner import Learner
 
-    alg = AlgorithmConfig.preset(algorithm)
+    alg = AlgorithmConfig.preset(algorithm, **(algorithm_overrides or {}))
     known = {f.name for f in fields(TrainConfig)}
     if "trainer" in known:  # the nested layout (issue 12): the flat settings go to their new keys
         from uavcomm.training.legacy import MOVED, upgrade_config
@@ -169,12 +175,17 @@ def run_learner_benchmark(
     device: str = "cpu",
     seed: int = 0,
     scenario: dict | None = None,
+    gat_values: str = "message",
     **overrides,
 ) -> dict:
-    """Time ``updates`` learner updates and their bound; see the module docstring."""
+    """Time ``updates`` learner updates and their bound; see the module docstring.
+
+    ``gat_values``: ``algorithm.gat_values`` (``"pair"``: per-link GAT values, issue 10).
+    """
     settings = {**QUICKSTART, **overrides, "batch_size": batch_size, "comm_batch_size": comm_batch_size}
     settings["warmup_agent_steps"] = 0
-    learner, env, dropped = build_learner(algorithm, num_envs, device, seed, scenario, **settings)
+    alg_over = {} if gat_values == "message" else {"gat_values": gat_values}  # an old checkout lacks it
+    learner, env, dropped = build_learner(algorithm, num_envs, device, seed, scenario, alg_over, **settings)
     fill_replay(learner, env, fill_steps)
     timed_parts = "timer" in inspect.signature(learner.update).parameters
     totals = dict.fromkeys(PARTS, 0.0)
@@ -217,6 +228,7 @@ def run_learner_benchmark(
     out = {
         "benchmark": "learner",
         "algorithm": algorithm,
+        "gat_values": gat_values,
         "batch_size": batch_size,
         "comm_batch_size": comm_batch_size if has_comm else 0,
         "updates": updates,
@@ -259,6 +271,11 @@ def add_arguments(p) -> None:
     from uavcomm.objectives.action import TARGETS as TD_TARGETS
     from uavcomm.training.config import OPTIMIZER_IMPLS, UPDATE_PATHS
 
+    try:
+        from uavcomm.modules.gat import GAT_VALUES
+    except ImportError:  # an older checkout on PYTHONPATH (script mode): Eq. 14's values only
+        GAT_VALUES = ("message",)
+
     p.add_argument("--algorithm", default="att_message")
     p.add_argument("--batch-size", type=int, default=512, help="B_1 (default: the quickstart preset's)")
     p.add_argument("--comm-batch-size", type=int, default=128, help="B_2")
@@ -272,6 +289,7 @@ def add_arguments(p) -> None:
     p.add_argument("--update-path", default="tensors", choices=UPDATE_PATHS)
     p.add_argument("--optimizer-impl", default="fused", choices=OPTIMIZER_IMPLS)
     p.add_argument("--policy-ema", type=float, default=None)
+    p.add_argument("--gat-values", default="message", choices=GAT_VALUES, help="algorithm.gat_values")
     p.add_argument("--n-uavs", type=int, default=None, help="scenario override (default Table 1: 10)")
     p.add_argument("--n-targets", type=int, default=None, help="scenario override (default Table 1: 10)")
     p.add_argument("--map-size", type=float, default=None, help="scenario override (default Table 1: 2000 m)")
@@ -294,6 +312,7 @@ def from_args(args, device: str) -> dict:
         update_path=args.update_path,
         optimizer_impl=args.optimizer_impl,
         policy_ema=args.policy_ema,
+        gat_values=args.gat_values,
         scenario={
             k: v
             for k, v in (("n_uavs", args.n_uavs), ("n_targets", args.n_targets), ("map_size", args.map_size))
