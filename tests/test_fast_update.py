@@ -280,10 +280,21 @@ def test_packed_received_attention_equals_dense(include_self, scale):
         torch.testing.assert_close(a, b, **TOL)
 
 
-@pytest.mark.parametrize("algorithm", ["att_message", "local_commnet", "att_hidden"])
-def test_row_variants_equal_the_slot_variants_at_those_rows(algorithm):
+ROW_VARIANT_CASES = [
+    ("att_message", {}),
+    ("local_commnet", {}),
+    ("att_hidden", {}),
+    ("att_message", {"gat_values": "pair"}),  # per-link GAT values (tests/test_gat_pair_values.py)
+    ("att_hidden", {"gat_values": "pair"}),
+]
+
+
+@pytest.mark.parametrize(("algorithm", "overrides"), ROW_VARIANT_CASES)
+def test_row_variants_equal_the_slot_variants_at_those_rows(algorithm, overrides):
     torch.manual_seed(2)
-    mods = build_algorithm(AlgorithmConfig.preset(algorithm), n_actions=7)
+    mods = build_algorithm(AlgorithmConfig.preset(algorithm, **overrides), n_actions=7)
+    if overrides:
+        assert mods.action_net.aggregator.values == overrides["gat_values"]
     d = mods.action_net.aggregator.in_dim
     s, n, k = 3, 5, 4
     nb = torch.randint(0, n, (s, n, k))

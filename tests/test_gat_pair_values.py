@@ -3,7 +3,8 @@
 Eq. 14 sums F(m_j) with the attention weights, so a receiver learns where its neighbours are on
 average, not how far each one is. With ``pair`` each slot contributes a feature of the
 (receiver, sender) pair instead. The scores and weights (Eq. 12-13) are unchanged. Every path
-must agree: dense, sender and received layouts, slot variants (Eq. 22), row variants, and the
+must agree: dense, sender and received layouts, slot variants (Eq. 22), row variants
+(``tests/test_fast_update.py::test_row_variants_equal_the_slot_variants_at_those_rows``), and the
 two loss paths.
 """
 
@@ -13,7 +14,7 @@ import pytest
 import torch
 
 from tests.test_fast_update import assert_paths_agree, make
-from uavcomm.modules import AlgorithmConfig, build_algorithm
+from uavcomm.modules import AlgorithmConfig
 from uavcomm.modules.gat import GATAggregator
 
 
@@ -83,26 +84,6 @@ def test_slot_variants_equal_the_aggregate_with_that_slot_replaced():
     assert torch.autograd.gradcheck(
         lambda x: agg.forward_slot_variants(msgs, x, mask), (new.clone().requires_grad_(),)
     )
-
-
-@pytest.mark.parametrize("algorithm", ["att_message", "att_hidden"])
-def test_row_variants_match_slot_variants(algorithm):
-    torch.manual_seed(4)
-    mods = build_algorithm(AlgorithmConfig.preset(algorithm, gat_values="pair"), n_actions=7)
-    net = mods.action_net
-    assert net.aggregator.values == "pair"
-    d = net.aggregator.in_dim
-    s, n, k = 3, 5, 4
-    nb = torch.randint(0, n, (s, n, k))
-    nb[..., 0] = torch.arange(n)
-    mask = torch.rand(s, n, k) < 0.7
-    mask[..., 0] = True
-    stored = torch.rand(s, n, d) * 2 - 1
-    new = (torch.rand(s, n, d) * 2 - 1).requires_grad_(True)
-    rows = (torch.rand(s, n, k) < 0.5).nonzero(as_tuple=True)
-    full = net.slot_variant_aggregates(stored, new, mask, nb)
-    direct = net.row_variant_aggregates(stored, new, mask, nb, rows)
-    torch.testing.assert_close(direct, full[rows], rtol=1e-4, atol=1e-5)
 
 
 def test_losses_with_pair_values_equal_on_both_paths():
