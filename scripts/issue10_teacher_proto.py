@@ -57,47 +57,32 @@ class Proto(ReferenceController):
         ncnt = cnt.index_select(0, idx).view(bf, n, k)
         return d, valid, ncnt, batch, n
 
-    def desired_rate(self, td):
-        p = self.params
+    def steering(self, td):
+        """The controller's steering vector plus the two terms for the UAVs with nothing in view."""
+        x, y = super().steering(td)
+        if self.hw == 0 and self.iw == 0:
+            return x, y
         boundary = td.get(K.OBS_BOUNDARY)
         ch, sh = boundary[..., 4], boundary[..., 5]
-        tx, ty, count = self._track(td.get(K.OBS_TARGETS), td.get(K.OBS_TARGETS_MASK))
-        tracking = (count > 0).to(tx.dtype)
-        x = p.target_weight * tracking * tx
-        y = p.target_weight * tracking * ty
-        spread = self._spread(td, ch, sh)
-        scale = p.repulsion_weight * (1.0 - tracking * (1.0 - p.tracking_repulsion))
-        x = x + scale * spread[0]
-        y = y + scale * spread[1]
-        if self.hw > 0 or self.iw > 0:
-            d, valid, ncnt, batch, n = self._rel(td)
-            dist = torch.sqrt((d * d).sum(-1) + 1e-12)
-            idle = (1 - tracking).reshape(-1, n)
-            vx = torch.zeros_like(idle)
-            vy = torch.zeros_like(idle)
-            if self.hw > 0:  # idle UAV drawn toward neighbours with >= help_min targets, beyond 2 d_o
-                w = (
-                    (ncnt - (self.hmin - 1)).clamp(min=0)
-                    * valid.to(dist.dtype)
-                    * (dist > 2 * self.cfg.obs_range)
-                ) / dist
-                vx = vx + self.hw * (d[..., 0] * w).sum(-1) * idle
-                vy = vy + self.hw * (d[..., 1] * w).sum(-1) * idle
-            if self.iw > 0:  # idle UAV repelled by all neighbours within idle_range d_o
-                r = self.ir * self.cfg.obs_range
-                w = ((r - dist) / r).clamp(min=0) * valid.to(dist.dtype) / dist
-                vx = vx - self.iw * (d[..., 0] * w).sum(-1) * idle
-                vy = vy - self.iw * (d[..., 1] * w).sum(-1) * idle
-            hx, hy = self._to_heading_frame(vx.view(*batch, n), vy.view(*batch, n), ch, sh)
-            x = x + hx
-            y = y + hy
-        bx, by = self._stay_in(boundary, ch, sh)
-        x = x + p.boundary_weight * bx
-        y = y + p.boundary_weight * by
-        angle = torch.atan2(y, x)
-        rate = (angle / self.cfg.dt).clamp(-self._max_rate, self._max_rate)
-        idle_ = (x * x + y * y) < 1e-8
-        return torch.where(idle_, torch.full_like(rate, math.radians(p.sweep_rate)), rate)
+        tracking = td.get(K.OBS_TARGETS_MASK).any(-1).to(x.dtype)
+        d, valid, ncnt, batch, n = self._rel(td)
+        dist = torch.sqrt((d * d).sum(-1) + 1e-12)
+        idle = (1 - tracking).reshape(-1, n)
+        vx = torch.zeros_like(idle)
+        vy = torch.zeros_like(idle)
+        if self.hw > 0:  # idle UAV drawn toward neighbours with >= help_min targets, beyond 2 d_o
+            w = (
+                (ncnt - (self.hmin - 1)).clamp(min=0) * valid.to(dist.dtype) * (dist > 2 * self.cfg.obs_range)
+            ) / dist
+            vx = vx + self.hw * (d[..., 0] * w).sum(-1) * idle
+            vy = vy + self.hw * (d[..., 1] * w).sum(-1) * idle
+        if self.iw > 0:  # idle UAV repelled by all neighbours within idle_range d_o
+            r = self.ir * self.cfg.obs_range
+            w = ((r - dist) / r).clamp(min=0) * valid.to(dist.dtype) / dist
+            vx = vx - self.iw * (d[..., 0] * w).sum(-1) * idle
+            vy = vy - self.iw * (d[..., 1] * w).sum(-1) * idle
+        hx, hy = self._to_heading_frame(vx.view(*batch, n), vy.view(*batch, n), ch, sh)
+        return x + hx, y + hy
 
 
 torch.set_num_threads(1)

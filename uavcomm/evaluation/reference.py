@@ -155,8 +155,8 @@ class ReferenceController(TensorDictModuleBase):
         return self._to_heading_frame(vx, vy, ch, sh)
 
     # ------------------------------------------------------------------ policy
-    def desired_rate(self, td: TensorDictBase) -> torch.Tensor:
-        """Desired heading rate in rad/s ``[*B, n]`` (before quantisation to Eq. 5's levels)."""
+    def steering(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """The weighted sum of the three steering vectors, heading frame (ahead, left) ``[*B, n]`` ×2."""
         p = self.params
         boundary = td.get(K.OBS_BOUNDARY)
         ch, sh = boundary[..., 4], boundary[..., 5]
@@ -170,12 +170,15 @@ class ReferenceController(TensorDictModuleBase):
             x = x + scale * spread[0]
             y = y + scale * spread[1]
         bx, by = self._stay_in(boundary, ch, sh)
-        x = x + p.boundary_weight * bx
-        y = y + p.boundary_weight * by
+        return x + p.boundary_weight * bx, y + p.boundary_weight * by
+
+    def desired_rate(self, td: TensorDictBase) -> torch.Tensor:
+        """Desired heading rate in rad/s ``[*B, n]`` (before quantisation to Eq. 5's levels)."""
+        x, y = self.steering(td)
         angle = torch.atan2(y, x)  # heading change toward the desired direction, (-π, π]
         rate = (angle / self.cfg.dt).clamp(-self._max_rate, self._max_rate)
         idle = (x * x + y * y) < 1e-8
-        return torch.where(idle, torch.full_like(rate, math.radians(p.sweep_rate)), rate)
+        return torch.where(idle, torch.full_like(rate, math.radians(self.params.sweep_rate)), rate)
 
     def quantize(self, rate: torch.Tensor) -> torch.Tensor:
         """Index of the nearest of the ``N_a`` heading-rate levels of Eq. 5 (int64)."""
