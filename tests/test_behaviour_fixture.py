@@ -1,8 +1,9 @@
 """Behaviour fixtures: same seed, same numbers across refactors (issue 12).
 
 * a short seeded training run (``tests.test_train.tiny``) writes a ``metrics.csv`` and an
-  ``eval.csv`` identical to the ones recorded under ``tests/fixtures/`` (wall-clock columns
-  excluded), for the update paths ``tensors`` (Att-Message) and ``tensordict`` (Local-CommNet);
+  ``eval.csv`` equal to the ones recorded under ``tests/fixtures/`` (wall-clock columns
+  excluded; integers exactly, floats to 1e-6 relative: another CPU's kernels round the last
+  bits differently), for the update paths ``tensors`` (Att-Message) and ``tensordict`` (Local-CommNet);
 * every shipped policy file (``uavcomm/shipped_policies/*.pt``) still loads and gives the recorded
   deterministic actions ``[T, B, n]`` (and messages) on a fixed seeded episode.
 
@@ -13,6 +14,7 @@ fixtures (only when a change of numbers is intended).
 from __future__ import annotations
 
 import csv
+import math
 import os
 from dataclasses import asdict
 from pathlib import Path
@@ -39,9 +41,32 @@ RUNS = {
 }
 
 
+#: float columns may differ in the last bits across CPUs (another BLAS kernel, AVX2 against
+#: AVX-512, sums in another order: seen at 1e-8 relative on an AMD EPYC); a change of behaviour
+#: moves them by far more than this
+REL_TOL = 1e-6
+
+
 def _rows(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as f:
         return [{k: v for k, v in r.items() if k not in WALL_CLOCK} for r in csv.DictReader(f)]
+
+
+def _same(got: list[dict[str, str]], want: list[dict[str, str]]) -> bool:
+    """The same rows and columns; integers and text exactly, floats to ``REL_TOL``."""
+    if len(got) != len(want) or any(g.keys() != w.keys() for g, w in zip(got, want, strict=True)):
+        return False
+    for g, w in zip(got, want, strict=True):
+        for k, v in g.items():
+            if v == w[k]:
+                continue
+            try:
+                a, b = float(v), float(w[k])
+            except ValueError:
+                return False
+            if not math.isclose(a, b, rel_tol=REL_TOL, abs_tol=1e-12):
+                return False
+    return True
 
 
 @pytest.mark.parametrize("run", sorted(RUNS))
@@ -52,7 +77,7 @@ def test_seeded_training_run_gives_the_recorded_metrics(tmp_path, run):
         if RECORD:
             FIXTURES.mkdir(exist_ok=True)
             fixture.write_bytes((tmp_path / name).read_bytes())
-        assert _rows(tmp_path / name) == _rows(fixture), f"{name} of {run} differs from {fixture}"
+        assert _same(_rows(tmp_path / name), _rows(fixture)), f"{name} of {run} differs from {fixture}"
 
 
 def _episode_actions(name: str, steps: int = 5) -> dict[str, torch.Tensor]:

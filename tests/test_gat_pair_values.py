@@ -3,7 +3,8 @@
 Eq. 14 sums F(m_j) with the attention weights, so a receiver learns where its neighbours are on
 average, not how far each one is. With ``pair`` each slot contributes a feature of the
 (receiver, sender) pair instead. The scores and weights (Eq. 12-13) are unchanged. Every path
-must agree: dense, sender and received layouts, slot variants (Eq. 22), row variants
+must agree: dense and packed received sets, sender and received layouts (the sender layout applies
+W_s once per sender before the gather), slot variants (Eq. 22), row variants
 (``tests/test_fast_update.py::test_row_variants_equal_the_slot_variants_at_those_rows``), and the
 two loss paths.
 """
@@ -86,6 +87,35 @@ def test_slot_variants_equal_the_aggregate_with_that_slot_replaced():
     )
 
 
+def test_sender_layout_slot_variants_apply_w_s_per_sender_with_the_same_result():
+    """The sender layout applies W_s once per sender, then gathers (``link_values``); the received
+    layout applies it on every slot (``pair_values``): the same variants and gradients."""
+    torch.manual_seed(4)
+    agg = GATAggregator(5, 8, values="pair").double()
+    b, n, k, d = 3, 5, 6, 5
+    sent, new_sent = torch.randn(b, n, d, dtype=torch.double), torch.randn(b, n, d, dtype=torch.double)
+    nb = torch.randint(0, n, (b, n, k))
+    nb[..., 0] = torch.arange(n)
+    mask = torch.rand(b, n, k) > 0.3
+    mask[..., 0] = True
+
+    def gathered(x):
+        return torch.stack([x[i][nb[i]] for i in range(b)])
+
+    torch.testing.assert_close(
+        agg.forward_slot_variants(sent, new_sent, mask, nb),
+        agg.forward_slot_variants(gathered(sent), gathered(new_sent), mask),
+    )
+    rows = mask.nonzero(as_tuple=True)
+    torch.testing.assert_close(
+        agg.forward_row_variants(sent, new_sent, mask, nb, rows),
+        agg.forward_slot_variants(gathered(sent), gathered(new_sent), mask)[rows],
+    )
+    assert torch.autograd.gradcheck(
+        lambda x: agg.forward_row_variants(sent, x, mask, nb, rows), (new_sent.clone().requires_grad_(),)
+    )
+
+
 def test_losses_with_pair_values_equal_on_both_paths():
     learner = make(
         "att_message",
@@ -106,3 +136,23 @@ def test_bad_gat_values_name_the_field():
         AlgorithmConfig.preset("no_comm", gat_values="pair").validate()
     with pytest.raises(ValueError, match="GATAggregator: values must be one of"):
         GATAggregator(4, 4, values="edge")
+
+
+def test_packed_received_set_equals_the_dense_one_with_gradients():
+    """``pack=True`` computes v_ij on the received links only; ``pack=False`` on every slot."""
+    torch.manual_seed(5)
+    packed = GATAggregator(5, 8, values="pair").double()
+    dense = GATAggregator(5, 8, values="pair", pack=False).double()
+    dense.load_state_dict(packed.state_dict())
+    msgs, mask = received_set(seed=5)
+    mask[1, 2, 1:] = False  # a receiver that heard nobody
+    torch.testing.assert_close(packed(msgs, mask), dense(msgs, mask))
+    x = msgs.clone().requires_grad_()
+    y = msgs.clone().requires_grad_()
+    packed(x, mask).square().sum().backward()
+    dense(y, mask).square().sum().backward()
+    keep = mask.clone()
+    keep[..., 0] = True  # the query is read even where slot 0 is no source
+    torch.testing.assert_close(x.grad[keep], y.grad[keep])
+    for p, q in zip(packed.parameters(), dense.parameters(), strict=True):
+        torch.testing.assert_close(p.grad, q.grad)

@@ -171,6 +171,21 @@ class _Aggregator(nn.Module):
         return self.aggregate(query_f[receiver], src, mask[receiver])
 
 
+def _row_sources(x: Tensor, new_x: Tensor, neighbours: Tensor, rows: tuple[Tensor, ...]) -> Tensor:
+    """The sources of the (receiver, slot) pairs ``rows``, slot k's the new one: ``[R, K, h]``.
+
+    ``x``, ``new_x``: ``[*B, n, h]`` per sender; ``neighbours [*B, n, K]``; ``rows`` indexes
+    ``[*B, n, K]``.  Row r is ``gather_senders(x, neighbours)[rows[:-1]][r]`` with slot
+    ``rows[-1][r]`` replaced by ``new_x`` of that slot's sender: only the R rows are gathered.
+    """
+    receiver, slot, lead = rows[:-1], rows[-1], rows[:-2]
+    nb = neighbours[receiver]  # [R, K]
+    src = x[(*(i.unsqueeze(-1) for i in lead), nb)]  # [R, K, h]
+    new = new_x[(*lead, neighbours[rows])]  # [R, h]
+    hit = (torch.arange(nb.shape[-1], device=slot.device) == slot.unsqueeze(-1)).unsqueeze(-1)
+    return torch.where(hit, new.unsqueeze(-2), src)
+
+
 class GATAggregator(_Aggregator):
     """Graph-attention aggregation of the received messages, Eq. 12-14.
 
@@ -265,12 +280,39 @@ class GATAggregator(_Aggregator):
 
     def pair_values(self, query_f: Tensor, source_f: Tensor) -> Tensor:
         """The link features of ``values="pair"``: ``[..., h], [..., K, h] -> [..., K, h]``."""
-        return torch.relu(self.pair_query(query_f).unsqueeze(-2) + self.pair_source(source_f))
+        return self.link_values(query_f, self.pair_source(source_f))
+
+    def link_values(self, query_f: Tensor, source_s: Tensor) -> Tensor:
+        """Link features ``v_ij = ReLU(W_q F(m_i) + b + s_j)`` from ``s_j = W_s F(m_j)``.
+
+        Shapes: ``query_f [..., h]``, ``source_s [..., K, h]`` -> ``[..., K, h]``.
+
+        The sender layout applies W_s once per sender and gathers ``s`` (W_s is linear, so
+        W_s of the gathered F is the gathered W_s F): K times fewer products than
+        :meth:`pair_values` on every slot.
+        """
+        return torch.relu(self.pair_query(query_f).unsqueeze(-2) + source_s)
+
+    def _sender_features(self, messages: Tensor) -> tuple[Tensor, Tensor | None]:
+        """Per sender: ``F(m) [*B, n, h]`` and, with ``values="pair"``, ``W_s F(m) [*B, n, h]`` (or None)."""
+        f = self.fc(messages)
+        return f, (self.pair_source(f) if self.values == "pair" else None)
 
     def forward(self, messages: Tensor, mask: Tensor, neighbours: Tensor | None = None) -> Tensor:
         """Eq. 12-14 for every UAV: ``[*B, n, d]`` + neighbours or ``[*B, n, K, d]`` -> ``[*B, n, h]``."""
-        if neighbours is None and self.pack and self.values == "message" and can_pack(messages):
+        if neighbours is None and self.pack and can_pack(messages):
             return self.forward_received_packed(messages, mask)
+        if neighbours is not None and self.values == "pair":  # W_s per sender, then gathered
+            f, s = self._sender_features(messages)
+            values = self.link_values(f, gather_senders(s, neighbours))
+            return masked_attention(
+                f,
+                gather_senders(f, neighbours),
+                self.source_mask(mask),
+                self.scale,
+                finite_sources=True,
+                values=values,
+            )
         query_f, source_f, mask = self.prepare(messages, mask, neighbours)
         # sender layout: every slot (padded or lost too) indexes a real sender, whose F(m) is finite
         # whenever the messages are, so the masking pass over [*B, n, K, h] can be skipped
@@ -282,7 +324,8 @@ class GATAggregator(_Aggregator):
         The same aggregate as the dense path (tested): q = F(m_own) from slot 0; F, the
         scores e = <q, F_k>, the masked softmax (max-subtracted per receiver, the max a
         constant) and the weighted sum run over the R received sources as packed rows
-        (segment max / sum by receiver), never over the K padded slots.
+        (segment max / sum by receiver), never over the K padded slots.  With
+        ``values="pair"`` the link features v_ij are computed on those R rows too.
         """
         _check_received(messages, mask)
         *lead, k, d = messages.shape
@@ -306,9 +349,63 @@ class GATAggregator(_Aggregator):
         top = e.new_zeros(rows).scatter_reduce_(0, receiver, e.detach(), "amax", include_self=False)
         w = torch.exp(e - top.index_select(0, receiver))  # Eq. 13 numerator, <= 1
         z = e.new_zeros(rows).index_add_(0, receiver, w)
-        out = source_f.new_zeros(rows, self.out_dim).index_add_(0, receiver, w.unsqueeze(-1) * source_f)
+        values = source_f
+        if self.values == "pair":  # v_ij on the R received links only (W_s once per row, never on padding)
+            values = torch.relu(
+                self.pair_query(query_f).index_select(0, receiver) + self.pair_source(source_f)
+            )
+        out = source_f.new_zeros(rows, self.out_dim).index_add_(0, receiver, w.unsqueeze(-1) * values)
         out = out / _safe_den(z).unsqueeze(-1)  # Eq. 14; no source: exact zeros
         return out.view(*lead, self.out_dim)
+
+    def forward_slot_variants(
+        self,
+        messages: Tensor,
+        new_messages: Tensor,
+        mask: Tensor,
+        neighbours: Tensor | None = None,
+    ) -> Tensor:
+        """See :meth:`_Aggregator.forward_slot_variants`; ``values="pair"`` in the sender layout
+        applies W_s once per sender (:meth:`link_values`)."""
+        if neighbours is None or self.values != "pair":
+            return super().forward_slot_variants(messages, new_messages, mask, neighbours)
+        f, s = self._sender_features(messages)
+        new_f, new_s = self._sender_features(new_messages)
+        return aggregate_slot_variants(
+            f,
+            gather_senders(f, neighbours),
+            gather_senders(new_f, neighbours),
+            self.source_mask(mask),
+            self.scale,
+            values=self.link_values(f, gather_senders(s, neighbours)),
+            new_values=self.link_values(f, gather_senders(new_s, neighbours)),
+        )
+
+    def forward_row_variants(
+        self,
+        messages: Tensor,
+        new_messages: Tensor,
+        mask: Tensor,
+        neighbours: Tensor,
+        rows: tuple[Tensor, ...],
+    ) -> Tensor:
+        """See :meth:`_Aggregator.forward_row_variants`: ``[R, h]``.
+
+        With ``values="pair"`` W_s is applied once per sender, only the rows' sources are
+        gathered (``[R, K, h]``, not ``[*B, n, K, h]``) and, every slot pointing at a real
+        sender, the masking pass is skipped (``finite_sources``).  ``values="message"`` keeps
+        the shared path, so its numbers stay those of the earlier runs to the last bit (the
+        backward of a different gather sums in a different order).
+        """
+        if self.values != "pair":
+            return super().forward_row_variants(messages, new_messages, mask, neighbours, rows)
+        f, s = self._sender_features(messages)
+        new_f, new_s = self._sender_features(new_messages)
+        source_f = _row_sources(f, new_f, neighbours, rows)
+        receiver = rows[:-1]
+        query_f, row_mask = f[receiver], self.source_mask(mask[receiver])
+        values = self.link_values(query_f, _row_sources(s, new_s, neighbours, rows))
+        return masked_attention(query_f, source_f, row_mask, self.scale, finite_sources=True, values=values)
 
     def slot_variants(self, query_f: Tensor, source_f: Tensor, new_source_f: Tensor, mask: Tensor) -> Tensor:
         """See :func:`aggregate_slot_variants`: ``-> [..., K, h]``."""
