@@ -10,6 +10,8 @@ Policy files (``uavcomm-policy-v1``: format, export and reading) are
 * ``"reference_local"`` — the same controller without its privileged neighbour repulsion
   (``use_privileged_state=False``): what decentralised steering without any neighbour
   information achieves;
+* ``"reference_assign"`` — the reference controller plus privileged target assignment
+  (``assign_targets=True``): a UAV with nothing in view heads for an uncovered target;
 * a policy file (``*.pt``, ``uavcomm-policy-v1``);
 * a training checkpoint ``<run>/checkpoint.pt`` (``uavcomm-checkpoint-v1``,
   written by ``uavcomm-train``; format and to-policy in :mod:`uavcomm.training.checkpoint`):
@@ -64,7 +66,7 @@ __all__ = [
 
 #: where shipped policy files live (package data, ``uavcomm/shipped_policies/*.pt``).
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "shipped_policies"
-BUILTIN_POLICIES = ("random", "reference", "reference_local")
+BUILTIN_POLICIES = ("random", "reference", "reference_local", "reference_assign")
 POLICY_FILE = "policy.pt"
 
 PolicyFn = Callable[[TensorDictBase], TensorDictBase]
@@ -229,11 +231,14 @@ class LoadedPolicy:
             from uavcomm.evaluation.episodes import random_policy
 
             return random_policy(env, torch.Generator(device=env.device).manual_seed(int(seed)))
-        if self.kind in ("reference", "reference_local"):
+        if self.kind in ("reference", "reference_local", "reference_assign"):
             from uavcomm.evaluation.reference import ReferenceController
 
-            privileged = self.kind == "reference"
-            return ReferenceController(env.cfg, use_privileged_state=privileged).to(env.device)
+            return ReferenceController(
+                env.cfg,
+                use_privileged_state=self.kind != "reference_local",
+                assign_targets=self.kind == "reference_assign",
+            ).to(env.device)
         layout = message_layout or ("received" if env.cfg.materialize_received else "sender")
         if layout not in ("sender", "received"):
             raise ValueError(f"message_layout must be 'sender' or 'received', got {layout!r}")

@@ -35,8 +35,8 @@ __all__ = [
 #: ``"rollout"`` needs ``[B, T]`` rollouts, not replayed swarm transitions).
 COMM_NEXT_ACTIONS = tuple(a for a in NEXT_ACTIONS if a != "rollout")
 #: ``loss.action.demo_expert``: the demonstrators (:class:`uavcomm.evaluation.reference.ReferenceController`
-#: with and without its privileged neighbour positions).
-DEMO_EXPERTS = ("reference", "reference_local")
+#: with and without its privileged neighbour positions, and with privileged target assignment).
+DEMO_EXPERTS = ("reference", "reference_local", "reference_assign")
 
 
 @dataclass
@@ -70,7 +70,10 @@ class ActionLossConfig:
     demo_coeff_final: float | None = None
     demo_decay_updates: int = 10_000
     #: the demonstrator: "reference" (the hand-written controller with its privileged neighbour
-    #: repulsion, 0.691 coverage) or "reference_local" (the same without neighbour information, 0.615).
+    #: repulsion, 0.691 coverage), "reference_local" (the same without neighbour information, 0.615)
+    #: or "reference_assign" (the reference plus privileged target positions: a UAV with nothing in
+    #: view heads for an uncovered target, 0.805; an upper-bound teacher a decentralised π_a cannot
+    #: fully follow).
     demo_expert: str = "reference"
     #: where the term applies: "none" (every UAV-step) or "q" (only where Q(o, c, a*) > Σ_a π_a(a) Q(o, c, a),
     #: the Q-filter: RL may leave the demonstrator where its critic rates π_a's choice higher).

@@ -136,9 +136,12 @@ class Learner:
         #: loss.action.demo_coeff: the demonstrator that labels every stored UAV-step with a*
         self.demonstrator: ReferenceController | None = None
         if loss.action.uses_demo:
-            privileged = loss.action.demo_expert == "reference"
+            expert = loss.action.demo_expert
             self.demonstrator = ReferenceController(
-                env.cfg, loss.action.demo_params, use_privileged_state=privileged
+                env.cfg,
+                loss.action.demo_params,
+                use_privileged_state=expert != "reference_local",
+                assign_targets=expert == "reference_assign",
             ).to(dev)
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)
