@@ -388,6 +388,10 @@ def test_demo_term_labels_the_reference_controllers_action_and_pulls_pi_a_to_it(
     # the demonstrator's weights come from loss.action.demo_params (ReferenceConfig), checked
     tuned = tiny(loss={"action": {"demo_coeff": 1.0, "demo_params": {"repulsion_weight": 2.0}}})
     assert Learner.from_config(tuned, make_env(tuned)).demonstrator.params.repulsion_weight == 2.0
+    # the privileged-assignment demonstrator (reference_assign) reads the target positions too
+    assign = tiny(loss={"action": {"demo_coeff": 1.0, "demo_expert": "reference_assign"}})
+    demonstrator = Learner.from_config(assign, make_env(assign)).demonstrator
+    assert demonstrator.assign_targets and demonstrator.use_privileged_state
     with pytest.raises(ValueError, match="loss.action.demo_params.repulsion_range"):
         tiny(loss={"action": {"demo_coeff": 1.0, "demo_params": {"repulsion_range": 0.0}}})
     # a whole run logs the term per episode batch
