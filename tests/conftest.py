@@ -16,6 +16,7 @@ of plain functions), so the test modules never import this file directly:
 from __future__ import annotations
 
 import math
+import os
 from types import SimpleNamespace
 
 import numpy as np
@@ -25,6 +26,14 @@ from tensordict import TensorDict
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # `pytest -n 2` (the README's test command): two workers share the machine's cores, so each
+    # keeps to one torch thread. In-process training calls torch.set_num_threads(cfg.threads);
+    # with two threads per worker the workers' OpenMP pools contend, and a 4-second test takes 70.
+    _set_num_threads = torch.set_num_threads
+    torch.set_num_threads = lambda n: _set_num_threads(1)
+    _set_num_threads(1)
 
 #: distance band around a threshold inside which float32 and float64 may disagree.
 AMBIGUITY = 1e-3

@@ -32,6 +32,7 @@ def test_att_message_learns_to_beat_random(tmp_path):
             "env": env,
             "algorithm": alg,
             "logger": LoggerConfig(kind="none"),
+            "threads": 1,
             "trainer": {
                 "num_envs": 8,
                 "episodes": 96,
