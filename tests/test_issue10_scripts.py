@@ -63,3 +63,33 @@ def test_raw_weights_script_drops_only_the_averaged_weights(tmp_path):
     assert res.returncode != 0 and "policy_ema" in res.stderr and not (tmp_path / "none.pt").exists()
     res = _raw_weights(tmp_path / "missing", tmp_path / "none.pt")
     assert res.returncode != 0 and "no checkpoint" in res.stderr
+
+
+def _load_script(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_idle_script_splits_idle_steps_by_the_uavs_history():
+    import pytest
+
+    from uavcomm.envs import TrackingConfig
+    from uavcomm.evaluation.reference import ReferenceController
+
+    idle = _load_script("issue10_idle")
+    cfg = TrackingConfig(n_uavs=4, n_targets=4, map_size=800.0, max_steps=40, msg_dim=0)
+    policy = ReferenceController(cfg)
+    row = idle.idle_profile(policy, cfg, swarms=6, seed=3, recent=5)
+    parts = row["idle_lost"] + row["idle_earlier"] + row["idle_never"]
+    assert row["idle"] == pytest.approx(parts, abs=2e-4) and 0.0 < row["idle"] < 1.0
+    assert row["idle_lost"] > 0.0  # on a small map targets come and go within 5 steps
+    assert all(0.0 <= row[f"coverage_q{i}"] <= 1.0 for i in range(1, 5))
+    # with a memory as long as the episode nothing is "earlier"; the never-seen share is unchanged
+    longest = idle.idle_profile(policy, cfg, swarms=6, seed=3, recent=cfg.max_steps)
+    assert longest["idle_earlier"] == 0.0 and longest["idle_never"] == row["idle_never"]
+    with pytest.raises(SystemExit):
+        idle.main(["reference", "--swarms", "0"])
