@@ -355,3 +355,16 @@ def test_learner_benchmark_times_per_link_gat_values():
         scenario={"n_uavs": 4, "n_targets": 4, "map_size": 1000.0}, gat_values="pair",
     )  # fmt: skip
     assert res["gat_values"] == "pair" and res["updates_per_s"] > 0
+    # wider networks through --alg FIELD=VALUE (AlgorithmConfig fields); a bad item is named
+    from uavcomm.benchmark.learner import parse_algorithm_overrides
+
+    over = parse_algorithm_overrides(["gat_dim=48", "hidden_sizes=[40,40]"])
+    assert over == {"gat_dim": 48, "hidden_sizes": [40, 40]}
+    res = run_learner_benchmark(
+        batch_size=16, comm_batch_size=4, updates=2, warmup_updates=1, num_envs=2, fill_steps=12,
+        scenario={"n_uavs": 4, "n_targets": 4, "map_size": 1000.0}, algorithm_overrides=over,
+    )  # fmt: skip
+    assert res["algorithm_overrides"] == over and res["updates_per_s"] > 0
+    for bad, match in (("gat_dim", "FIELD=VALUE"), ("gat_dimm=3", "unknown algorithm field 'gat_dimm'")):
+        with pytest.raises(ValueError, match=match):
+            parse_algorithm_overrides([bad])

@@ -136,10 +136,14 @@ def main(argv: list[str] | None = None) -> int:
             neighbour_search=args.neighbour_search,
         )
     elif args.what == "learner":
-        from uavcomm.benchmark.learner import from_args
+        from uavcomm.benchmark.learner import from_args, parse_algorithm_overrides
 
         if args.warmup_updates < 0:
             parser.error(f"--warmup-updates must be >= 0, got {args.warmup_updates}")
+        try:
+            parse_algorithm_overrides(args.alg)
+        except ValueError as e:
+            parser.error(str(e))
         result = from_args(args, device)
     else:
         from uavcomm.benchmark.policy import run_policy_benchmark

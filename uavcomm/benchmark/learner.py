@@ -176,15 +176,19 @@ def run_learner_benchmark(
     seed: int = 0,
     scenario: dict | None = None,
     gat_values: str = "message",
+    algorithm_overrides: dict | None = None,
     **overrides,
 ) -> dict:
     """Time ``updates`` learner updates and their bound; see the module docstring.
 
     ``gat_values``: ``algorithm.gat_values`` (``"pair"``: per-link GAT values, issue 10).
+    ``algorithm_overrides``: more :class:`~uavcomm.modules.AlgorithmConfig` fields (e.g. the widths
+    ``hidden_sizes``, ``gat_dim``), reported back under ``"algorithm_overrides"``.
     """
     settings = {**QUICKSTART, **overrides, "batch_size": batch_size, "comm_batch_size": comm_batch_size}
     settings["warmup_agent_steps"] = 0
     alg_over = {} if gat_values == "message" else {"gat_values": gat_values}  # an old checkout lacks it
+    alg_over.update(algorithm_overrides or {})
     learner, env, dropped = build_learner(algorithm, num_envs, device, seed, scenario, alg_over, **settings)
     fill_replay(learner, env, fill_steps)
     timed_parts = "timer" in inspect.signature(learner.update).parameters
@@ -229,6 +233,7 @@ def run_learner_benchmark(
         "benchmark": "learner",
         "algorithm": algorithm,
         "gat_values": gat_values,
+        "algorithm_overrides": dict(algorithm_overrides or {}),
         "batch_size": batch_size,
         "comm_batch_size": comm_batch_size if has_comm else 0,
         "updates": updates,
@@ -290,9 +295,39 @@ def add_arguments(p) -> None:
     p.add_argument("--optimizer-impl", default="fused", choices=OPTIMIZER_IMPLS)
     p.add_argument("--policy-ema", type=float, default=None)
     p.add_argument("--gat-values", default="message", choices=GAT_VALUES, help="algorithm.gat_values")
+    p.add_argument(
+        "--alg",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="an AlgorithmConfig field (YAML value), repeatable: --alg gat_dim=128 --alg 'hidden_sizes=[256,256]'",
+    )
     p.add_argument("--n-uavs", type=int, default=None, help="scenario override (default Table 1: 10)")
     p.add_argument("--n-targets", type=int, default=None, help="scenario override (default Table 1: 10)")
     p.add_argument("--map-size", type=float, default=None, help="scenario override (default Table 1: 2000 m)")
+
+
+def parse_algorithm_overrides(items: list[str]) -> dict:
+    """``["gat_dim=128", "hidden_sizes=[256,256]"]`` -> AlgorithmConfig overrides (YAML values).
+
+    Raises ``ValueError`` naming ``--alg`` and the item for a missing ``=`` or an unknown field.
+    """
+    import dataclasses
+
+    import yaml
+
+    from uavcomm.modules import AlgorithmConfig
+
+    valid = {f.name for f in dataclasses.fields(AlgorithmConfig)}
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"--alg {item!r}: expected FIELD=VALUE")
+        if name not in valid:
+            raise ValueError(f"--alg {item!r}: unknown algorithm field {name!r}; valid: {sorted(valid)}")
+        out[name] = yaml.safe_load(value)
+    return out
 
 
 def from_args(args, device: str) -> dict:
@@ -313,6 +348,7 @@ def from_args(args, device: str) -> dict:
         optimizer_impl=args.optimizer_impl,
         policy_ema=args.policy_ema,
         gat_values=args.gat_values,
+        algorithm_overrides=parse_algorithm_overrides(getattr(args, "alg", [])),
         scenario={
             k: v
             for k, v in (("n_uavs", args.n_uavs), ("n_targets", args.n_targets), ("map_size", args.map_size))
