@@ -300,7 +300,7 @@ def add_arguments(p) -> None:
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="an AlgorithmConfig field (YAML value), repeatable: --alg gat_dim=128 --alg 'hidden_sizes=[256]'",
+        help="an AlgorithmConfig field, YAML value; repeatable: --alg gat_dim=128 --alg 'hidden_sizes=[256]'",
     )
     p.add_argument("--n-uavs", type=int, default=None, help="scenario override (default Table 1: 10)")
     p.add_argument("--n-targets", type=int, default=None, help="scenario override (default Table 1: 10)")
