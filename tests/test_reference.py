@@ -206,3 +206,24 @@ def test_assignment_beats_the_reference_on_paper_scenario():
     ref = run_episodes(load_policy("reference").make_policy(env), env, 8, seed=11)
     assign = run_episodes(load_policy("reference_assign").make_policy(env), env, 8, seed=11)
     assert float(assign["coverage"].mean()) > float(ref["coverage"].mean()) + 0.05
+
+
+def test_named_variants_set_the_privileged_flags():
+    flags = {
+        name: (c.use_privileged_state, c.assign_targets)
+        for name in ("reference", "reference_local", "reference_assign")
+        for c in [ReferenceController.named(name, CFG)]
+    }
+    assert flags == {
+        "reference": (True, False),
+        "reference_local": (False, False),
+        "reference_assign": (True, True),
+    }
+    assert (
+        ReferenceController.named(
+            "reference", CFG, ReferenceConfig(repulsion_weight=2.0)
+        ).params.repulsion_weight
+        == 2.0
+    )
+    with pytest.raises(ValueError, match="unknown reference controller 'oracle'"):
+        ReferenceController.named("oracle", CFG)

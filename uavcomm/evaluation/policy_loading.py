@@ -45,6 +45,7 @@ from uavcomm.evaluation.policy_files import (
     export_policy,
     read_policy_file,
 )
+from uavcomm.evaluation.reference import REFERENCE_CONTROLLERS, ReferenceController
 from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm, make_actor, make_communicator
 from uavcomm.modules import env_overrides as algorithm_env_overrides
 from uavcomm.training.checkpoint import CHECKPOINT_FILE
@@ -66,7 +67,7 @@ __all__ = [
 
 #: where shipped policy files live (package data, ``uavcomm/shipped_policies/*.pt``).
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "shipped_policies"
-BUILTIN_POLICIES = ("random", "reference", "reference_local", "reference_assign")
+BUILTIN_POLICIES = ("random", *REFERENCE_CONTROLLERS)
 POLICY_FILE = "policy.pt"
 
 PolicyFn = Callable[[TensorDictBase], TensorDictBase]
@@ -231,14 +232,8 @@ class LoadedPolicy:
             from uavcomm.evaluation.episodes import random_policy
 
             return random_policy(env, torch.Generator(device=env.device).manual_seed(int(seed)))
-        if self.kind in ("reference", "reference_local", "reference_assign"):
-            from uavcomm.evaluation.reference import ReferenceController
-
-            return ReferenceController(
-                env.cfg,
-                use_privileged_state=self.kind != "reference_local",
-                assign_targets=self.kind == "reference_assign",
-            ).to(env.device)
+        if self.kind in REFERENCE_CONTROLLERS:
+            return ReferenceController.named(self.kind, env.cfg).to(env.device)
         layout = message_layout or ("received" if env.cfg.materialize_received else "sender")
         if layout not in ("sender", "received"):
             raise ValueError(f"message_layout must be 'sender' or 'received', got {layout!r}")

@@ -53,7 +53,12 @@ from uavcomm import keys as K
 from uavcomm.envs import TrackingConfig, heading_rates
 from uavcomm.utils.checks import number
 
-__all__ = ["ReferenceConfig", "ReferenceController"]
+__all__ = ["REFERENCE_CONTROLLERS", "ReferenceConfig", "ReferenceController"]
+
+#: the named variants (policy names and ``loss.action.demo_expert`` values), see
+#: :meth:`ReferenceController.named`: ``reference`` (privileged neighbour repulsion),
+#: ``reference_local`` (without it), ``reference_assign`` (plus privileged target assignment).
+REFERENCE_CONTROLLERS = ("reference", "reference_local", "reference_assign")
 
 
 @dataclass
@@ -120,6 +125,20 @@ class ReferenceController(TensorDictModuleBase):
         self.register_buffer("rates", heading_rates(cfg.n_actions, math.radians(cfg.uav_max_turn_rate)))
         self._max_rate = math.radians(cfg.uav_max_turn_rate)
         self._boundary_range = cfg.boundary_obs_range or cfg.comm_range
+
+    @classmethod
+    def named(
+        cls, name: str, cfg: TrackingConfig, params: ReferenceConfig | None = None
+    ) -> ReferenceController:
+        """The variant ``name`` of :data:`REFERENCE_CONTROLLERS` (the one place names map to flags)."""
+        if name not in REFERENCE_CONTROLLERS:
+            raise ValueError(f"unknown reference controller {name!r}; valid: {list(REFERENCE_CONTROLLERS)}")
+        return cls(
+            cfg,
+            params,
+            use_privileged_state=name != "reference_local",
+            assign_targets=name == "reference_assign",
+        )
 
     # ------------------------------------------------------------------ steering terms
     @staticmethod

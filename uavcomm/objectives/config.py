@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from uavcomm.evaluation.reference import ReferenceConfig
+from uavcomm.evaluation.reference import REFERENCE_CONTROLLERS, ReferenceConfig
 from uavcomm.objectives.action import ACTOR_OBJECTIVES, DEFAULT_TARGET_UPDATE_RATE, DEMO_FILTERS, TARGETS
 from uavcomm.objectives.communication import NEXT_ACTIONS
 from uavcomm.objectives.message_aux import AUX_DECODERS
@@ -36,7 +36,7 @@ __all__ = [
 COMM_NEXT_ACTIONS = tuple(a for a in NEXT_ACTIONS if a != "rollout")
 #: ``loss.action.demo_expert``: the demonstrators (:class:`uavcomm.evaluation.reference.ReferenceController`
 #: with and without its privileged neighbour positions, and with privileged target assignment).
-DEMO_EXPERTS = ("reference", "reference_local", "reference_assign")
+DEMO_EXPERTS = REFERENCE_CONTROLLERS
 
 
 @dataclass

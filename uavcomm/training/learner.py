@@ -136,12 +136,8 @@ class Learner:
         #: loss.action.demo_coeff: the demonstrator that labels every stored UAV-step with a*
         self.demonstrator: ReferenceController | None = None
         if loss.action.uses_demo:
-            expert = loss.action.demo_expert
-            self.demonstrator = ReferenceController(
-                env.cfg,
-                loss.action.demo_params,
-                use_privileged_state=expert != "reference_local",
-                assign_targets=expert == "reference_assign",
+            self.demonstrator = ReferenceController.named(
+                loss.action.demo_expert, env.cfg, loss.action.demo_params
             ).to(dev)
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)
