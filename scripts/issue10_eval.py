@@ -88,6 +88,13 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=10_000, help="the training runs' evaluation seed (seed 0)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default="runs/issue10/eval.jsonl")
+    p.add_argument(
+        "--temperature",
+        type=float,
+        action="append",
+        default=[],
+        help="also evaluate sampled actions at this temperature (repeatable): keys coverage_t<T>, ...",
+    )
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     for spec in args.policies:
@@ -101,11 +108,17 @@ def main() -> None:
         policy = loaded.make_policy(env)
         row: dict[str, object] = {"policy": spec, "trained_msg_loss_prob": base.msg_loss_prob}
         row.update(curve_summary(Path(spec)))
-        for mode, det in (("argmax", True), ("sample", False)):
-            m = evaluate_policy(policy, env, args.episodes, seed=args.seed, deterministic=det)
+        modes = [("argmax", True, 1.0), ("sample", False, 1.0)]
+        modes += [(f"t{t:g}", False, t) for t in args.temperature]
+        for mode, det, temp in modes:
+            m = evaluate_policy(
+                policy, env, args.episodes, seed=args.seed, deterministic=det, temperature=temp
+            )
             row.update({f"{k}_{mode}": round(v, 4) for k, v in m.items()})
             if cfg.msg_dim > 0 and loaded.uses_messages:
-                gap = channel_gap(policy, env, args.episodes, args.seed, det, coverage_p0=m["coverage"])
+                gap = channel_gap(
+                    policy, env, args.episodes, args.seed, det, coverage_p0=m["coverage"], temperature=temp
+                )
                 row[f"coverage_p1_{mode}"] = round(gap["coverage_p1"], 4)
                 row[f"channel_gap_{mode}"] = round(gap["channel_gap"], 4)
         row.update(reward_terms(policy, cfg, args.seed))

@@ -149,6 +149,7 @@ def channel_gap(
     seed: int = 0,
     deterministic: bool = True,
     coverage_p0: float | None = None,
+    temperature: float = 1.0,
 ) -> dict[str, float]:
     """Coverage at message loss p = 0 minus at p = 1, on the same ``episodes`` fixed-seed episodes.
 
@@ -157,7 +158,7 @@ def channel_gap(
         env: a :class:`~uavcomm.envs.MultiTargetTrackingEnv` with messages (``msg_dim > 0``).
             Its message loss / error probabilities are set to (0, 0) and (1, 0) for the two
             evaluations and restored afterwards.  Loss never touches slot 0 (the own message).
-        episodes / seed / deterministic: as for ``evaluate_policy`` (the env and channel are
+        episodes / seed / deterministic / temperature: as for ``evaluate_policy`` (the env and channel are
             reseeded, so both evaluations see the same initial states and target motions).
         coverage_p0: the coverage of this policy on these episodes with a perfect channel, if
             already known (e.g. the regular evaluation); skips the p = 0 evaluation.
@@ -178,7 +179,9 @@ def channel_gap(
                 out["coverage_p0"] = float(coverage_p0)
                 continue
             env.set_comm_failure(loss_prob=p, error_prob=0.0)
-            metrics = evaluate_policy(policy, env, episodes, seed=seed, deterministic=deterministic)
+            metrics = evaluate_policy(
+                policy, env, episodes, seed=seed, deterministic=deterministic, temperature=temperature
+            )
             out[f"coverage_p{int(p)}"] = metrics["coverage"]
     finally:
         env.set_comm_failure(loss_prob=saved[0], error_prob=saved[1])

@@ -136,6 +136,9 @@ class EvalConfig:
     seed: int = 0
     #: argmax actions (the paper's tests) instead of sampling π_a.
     deterministic: bool = True
+    #: with deterministic=false: sample π_a at logits / temperature (> 0; 1 = π_a itself).  The
+    #: episode experiments (scalability, comm_failure, comm_delay, bandwidth) only.
+    temperature: float = 1.0
     #: torch device ("cpu", "cuda", "cuda:1").
     device: str = "cpu"
     #: torch intra-op threads on CPU.
@@ -202,6 +205,12 @@ class EvalConfig:
         if t.fps < 1 or t.max_frames < 1 or (t.tail is not None and t.tail < 1):
             raise ValueError("trajectories.fps, max_frames and tail must be >= 1")
         self.message_probe.validate()
+        if self.temperature != 1.0 and self.experiment_name in ("trajectories", "message_probe", "curves"):
+            raise ValueError(
+                f"temperature={self.temperature!r} applies to the episode experiments (scalability, "
+                f"comm_failure, comm_delay, bandwidth), not to {self.experiment_name}"
+            )
+        self.settings()  # the action-mode fields (deterministic, temperature) together
         return self
 
     def settings(self) -> EvalSettings:
@@ -210,6 +219,7 @@ class EvalConfig:
             max_steps=self.max_steps,
             seed=self.seed,
             deterministic=self.deterministic,
+            temperature=self.temperature,
             device=self.device,
             max_agents_per_batch=self.max_agents_per_batch,
             progress=self.progress,

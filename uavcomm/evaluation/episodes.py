@@ -22,6 +22,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.modules.builder import action_temperature, check_temperature
 
 METRIC_NAMES = tuple(key[-1] for key in K.METRIC_KEYS)
 
@@ -134,12 +135,15 @@ def run_episodes(
     seed: int = 0,
     deterministic: bool = True,
     progress: bool = False,
+    temperature: float = 1.0,
 ) -> dict[str, torch.Tensor]:
     """Run ``episodes`` full episodes (in batches of the env's batch size).
 
     With ``deterministic=False`` the actions are sampled with torch's global generator,
     seeded with ``seed`` for the call and restored afterwards, so a sampled evaluation is
-    reproducible too and leaves the caller's random stream as it was.
+    reproducible too and leaves the caller's random stream as it was.  ``temperature`` (sampled
+    actions only) samples pi_a at ``logits / temperature``
+    (:func:`uavcomm.modules.builder.action_temperature`); argmax actions need 1.
 
     Returns:
         metric name → ``[episodes]`` tensor of per-episode means over the
@@ -147,9 +151,12 @@ def run_episodes(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    temperature = check_temperature(temperature)
+    if deterministic and temperature != 1.0:
+        raise ValueError(f"temperature={temperature:g} needs sampled actions (deterministic=False)")
     if not deterministic:  # sampled actions draw from torch's global generator: seed it, restore it after
         devices = [env.device] if torch.device(env.device).type == "cuda" else []
-        with torch.random.fork_rng(devices=devices):
+        with torch.random.fork_rng(devices=devices), action_temperature(policy, temperature):
             torch.manual_seed(seed)
             return _run_episodes(policy, env, episodes, seed, deterministic, progress)
     return _run_episodes(policy, env, episodes, seed, deterministic, progress)
@@ -194,7 +201,10 @@ def evaluate_policy(
     episodes: int,
     seed: int = 0,
     deterministic: bool = True,
+    temperature: float = 1.0,
 ) -> dict[str, float]:
-    """Mean of each metric over ``episodes`` episodes."""
-    per_episode = run_episodes(policy, env, episodes, seed=seed, deterministic=deterministic)
+    """Mean of each metric over ``episodes`` episodes (``temperature``: :func:`run_episodes`)."""
+    per_episode = run_episodes(
+        policy, env, episodes, seed=seed, deterministic=deterministic, temperature=temperature
+    )
     return {k: float(v.mean()) for k, v in per_episode.items()}

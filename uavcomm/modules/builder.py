@@ -14,14 +14,20 @@ Keys written by the modules (not emitted by the environment):
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Iterator, Mapping
-from contextlib import nullcontext
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from typing import Any
 
 import torch
-from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
+from tensordict.nn import (
+    InteractionType,
+    ProbabilisticTensorDictModule,
+    TensorDictModule,
+    TensorDictSequential,
+)
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Categorical, Composite, OneHot
@@ -43,7 +49,10 @@ __all__ = [
     "ChosenActionValue",
     "DEFAULT_N_ACTIONS",
     "ModuleKeys",
+    "TemperedCategorical",
     "action_spec_n",
+    "action_temperature",
+    "check_temperature",
     "build_algorithm",
     "make_actor",
     "make_chosen_qvalue",
@@ -90,6 +99,67 @@ def make_actor(
         log_prob_key=keys.log_prob,
         default_interaction_type=InteractionType(default_interaction),
     )
+
+
+class TemperedCategorical(torch.distributions.Categorical):
+    """pi_a sampled at a temperature: ``Categorical(logits / temperature)``.
+
+    ``temperature`` 1 is pi_a itself (Eq. 16), below 1 sharpens it toward the argmax (its mode is
+    the argmax whatever the temperature), above 1 flattens it toward uniform.  An evaluation
+    switch (``uavcomm-eval deterministic=false temperature=T``), never used in training.
+    """
+
+    def __init__(
+        self,
+        logits: torch.Tensor | None = None,
+        probs: torch.Tensor | None = None,
+        temperature: float = 1.0,
+        validate_args: bool | None = None,
+    ) -> None:
+        check_temperature(temperature)
+        if logits is None:
+            if probs is None:
+                raise ValueError("TemperedCategorical needs logits or probs")
+            logits = probs.log()
+        super().__init__(logits=logits / float(temperature), validate_args=validate_args)
+
+
+def check_temperature(temperature: float, name: str = "temperature") -> float:
+    """``temperature`` as a float; ``ValueError`` naming ``name`` unless it is finite and > 0."""
+    if isinstance(temperature, bool) or not isinstance(temperature, numbers.Real):
+        raise ValueError(f"{name} must be a number > 0, got {temperature!r}")
+    t = float(temperature)
+    if not (math.isfinite(t) and t > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {temperature!r}")
+    return t
+
+
+@contextmanager
+def action_temperature(policy: Any, temperature: float) -> Iterator[None]:
+    """Within the block, every pi_a of ``policy`` samples from :class:`TemperedCategorical`.
+
+    ``policy`` is any module holding ``ProbabilisticTensorDictModule``s (a :func:`make_actor`
+    actor, a ``TensorDictSequential`` of pi_c and pi_a); a callable that holds none (the
+    reference controller, the random policy) is left as it is.  Temperature 1 changes nothing.
+    The distributions are restored on exit, also after an exception.
+    """
+    t = check_temperature(temperature)
+    mods = (
+        [m for m in policy.modules() if isinstance(m, ProbabilisticTensorDictModule)]
+        if isinstance(policy, nn.Module) and t != 1.0
+        else []
+    )
+    saved = [(m, m.distribution_class, m.distribution_kwargs) for m in mods]
+    try:
+        for m, cls, kwargs in saved:
+            if cls is not torch.distributions.Categorical:
+                raise ValueError(f"temperature needs a Categorical pi_a, this policy samples {cls.__name__}")
+            m.distribution_class = TemperedCategorical
+            m.distribution_kwargs = {**kwargs, "temperature": t}
+        yield
+    finally:
+        for m, cls, kwargs in saved:
+            m.distribution_class, m.distribution_kwargs = cls, kwargs
 
 
 def make_communicator(

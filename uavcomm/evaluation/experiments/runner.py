@@ -87,7 +87,9 @@ def run_chunk(
     devices = [] if torch.device(settings.device).type == "cpu" else [torch.device(settings.device)]
     with torch.random.fork_rng(devices=devices):
         torch.manual_seed(seed)
-        out = run_episodes(act, env, size, seed=seed, deterministic=settings.deterministic)
+        out = run_episodes(
+            act, env, size, seed=seed, deterministic=settings.deterministic, temperature=settings.temperature
+        )
     return {k: out[k].to(torch.float64) for k in METRIC_NAMES}
 
 

@@ -28,6 +28,7 @@ import torch
 from uavcomm.evaluation.experiments.runner import ScenarioRunner, worker_pool
 from uavcomm.evaluation.experiments.settings import (
     EvalSettings,
+    action_mode,
     load_policies,
     make_progress,
     scenario_config,
@@ -191,7 +192,7 @@ def run_scalability(
     header = (
         f"Scalability test (section 6.4, Table 3 layout): {settings.episodes} episodes × "
         f"{settings.max_steps} steps per cell, seed {settings.seed}, "
-        f"{'deterministic' if settings.deterministic else 'sampled'} actions; mean ± 95 % CI "
+        f"{action_mode(settings)} actions; mean ± 95 % CI "
         "(1.96·s/√N over episodes).\n\n"
     )
     atomic_write_text(out / "scalability.md", header + table)

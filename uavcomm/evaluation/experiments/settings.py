@@ -15,8 +15,9 @@ import torch
 
 from uavcomm.envs.scenarios import load_scenario
 from uavcomm.evaluation.policy_loading import LoadedPolicy, check_boundary_scale, load_policy
+from uavcomm.modules.builder import check_temperature
 
-__all__ = ["EvalSettings", "load_policies", "make_progress", "scenario_config"]
+__all__ = ["EvalSettings", "action_mode", "load_policies", "make_progress", "scenario_config"]
 
 
 @dataclass
@@ -31,6 +32,10 @@ class EvalSettings:
     seed: int = 0
     #: argmax actions (the paper's tests) instead of sampling π_a.
     deterministic: bool = True
+    #: with sampled actions (``deterministic=False``), sample π_a at ``logits / temperature``
+    #: (1: π_a itself; below 1 closer to the argmax; RESULTS.md, issue 10, "Sampling at a
+    #: temperature").  Argmax actions need 1.
+    temperature: float = 1.0
     #: torch device of envs and networks.
     device: str = "cpu"
     #: memory budget: UAVs stepped together (episodes per chunk = budget // n_uavs).
@@ -49,6 +54,12 @@ class EvalSettings:
 
     def validate(self) -> EvalSettings:
         check_boundary_scale(self.boundary_scale)
+        check_temperature(self.temperature)
+        if self.deterministic and self.temperature != 1.0:
+            raise ValueError(
+                f"temperature={self.temperature!r} needs sampled actions: set deterministic=false "
+                "(argmax actions need temperature=1)"
+            )
         for name in ("episodes", "max_steps", "max_agents_per_batch", "workers", "worker_threads"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -56,6 +67,13 @@ class EvalSettings:
         if self.workers > 1 and torch.device(self.device).type != "cpu":
             raise ValueError(f"workers > 1 is for CPU runs; use workers=1 on {self.device!r}")
         return self
+
+
+def action_mode(settings: EvalSettings) -> str:
+    """How the actions are chosen, in words: "deterministic", "sampled" or "sampled (temperature T)"."""
+    if settings.deterministic:
+        return "deterministic"
+    return "sampled" if settings.temperature == 1.0 else f"sampled (temperature {settings.temperature:g})"
 
 
 def scenario_config(name_or_fields: str | Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
