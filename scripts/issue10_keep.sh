@@ -8,5 +8,5 @@ for name in "$@"; do
   dst=$here/docs/results/issue10/$name
   mkdir -p "$dst"
   cp "$src"/metrics.csv "$src"/eval_curve.csv "$src"/eval.csv "$dst"/
-  "$here/.venv/bin/python" -m uavcomm.policies export "$src" "$dst/policy.pt" --name "$name" | tail -n 1
+  "${PYTHON:-$here/.venv/bin/python}" -m uavcomm.policies export "$src" "$dst/policy.pt" --name "$name" | tail -n 1
 done
