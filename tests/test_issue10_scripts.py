@@ -93,3 +93,18 @@ def test_idle_script_splits_idle_steps_by_the_uavs_history():
     assert longest["idle_earlier"] == 0.0 and longest["idle_never"] == row["idle_never"]
     with pytest.raises(SystemExit):
         idle.main(["reference", "--swarms", "0"])
+
+
+def test_temperature_script_pairs_argmax_and_tempered_sampling():
+    """A shipped network policy on 2 tiny episode sets: one line per (policy, seed), then the summary."""
+    cmd = [sys.executable, str(ROOT / "scripts" / "issue10_temperature.py"), "ctde_demo_pair_att_message_s0"]
+    cmd += ["--seeds", "1", "2", "--temperatures", "0.25", "1", "--episodes", "2"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    lines = [json.loads(x) for x in res.stdout.splitlines() if x.startswith("{")]
+    assert [r["seed"] for r in lines[:2]] == [1, 2]
+    assert all(0.0 <= r[k] <= 1.0 for r in lines[:2] for k in ("argmax", "t0.25", "t1"))
+    summary = lines[-1]
+    assert summary["pairs"] == 2 and "t0.25_minus_argmax" in summary and "t1_minus_argmax" in summary
+    mean = sum(r["t0.25"] - r["argmax"] for r in lines[:2]) / 2
+    assert abs(float(summary["t0.25_minus_argmax"].split(" ")[0]) - mean) < 2e-4  # rounded rows
