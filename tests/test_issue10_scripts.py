@@ -108,3 +108,28 @@ def test_temperature_script_pairs_argmax_and_tempered_sampling():
     assert summary["pairs"] == 2 and "t0.25_minus_argmax" in summary and "t1_minus_argmax" in summary
     mean = sum(r["t0.25"] - r["argmax"] for r in lines[:2]) / 2
     assert abs(float(summary["t0.25_minus_argmax"].split(" ")[0]) - mean) < 2e-4  # rounded rows
+
+
+def test_table3_four_script_averages_each_label_over_its_policies(tmp_path):
+    """One cell per (scenario, label): the mean of the per-policy means ± the 95 % t-interval."""
+    head = "policy,scenario,map_size,n_uavs,n_targets,metric,mean,ci95,std,episodes\n"
+    a = tmp_path / "a.csv"
+    a.write_text(
+        head
+        + "p0,t3_2km_10,2000,10,10,coverage,0.70,0.01,0.1,100\n"
+        + "p0,t3_2km_10,2000,10,10,avg_reward,9.0,0.01,0.1,100\n"
+        + "p1,t3_2km_10,2000,10,10,coverage,0.72,0.01,0.1,100\n"
+        + "p0,t3_1km_5,1000,5,5,coverage,0.80,0.01,0.1,100\n"
+    )
+    b = tmp_path / "b.csv"
+    b.write_text(head + "q0,t3_2km_10,2000,10,10,coverage,0.50,0.01,0.1,100\n")
+    cmd = [sys.executable, "scripts/issue10_table3_four.py", f"A={a}", f"B={b}"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    rows = {line.split(" | ")[0].strip("| "): line for line in res.stdout.splitlines()[2:]}
+    assert list(rows) == ["1km_5", "2km_10"]  # Table 3 order; scenarios no label has are left out
+    # two policies: mean 0.71, half-width t(1) * std / sqrt(2) = 12.706 * 0.01414 / 1.414 = 0.127
+    assert "0.710 ± 0.127" in rows["2km_10"] and "0.500 (1 seed)" in rows["2km_10"]
+    assert rows["1km_5"].rstrip().endswith("|  |")  # B has no 1km_5 policy: a blank cell
+    bad = subprocess.run([*cmd[:2], "no-label"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert bad.returncode != 0 and "LABEL=CSV" in bad.stderr
