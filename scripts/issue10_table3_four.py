@@ -6,8 +6,8 @@ Each ``LABEL=CSV,...`` names one algorithm and the ``scalability.csv`` files of
 ``uavcomm-eval experiment=scalability`` that hold its policies (one row per policy, scenario and
 metric; a policy's seed is its own row).  Prints one markdown table: a row per Table 3 scenario, a
 column per label, the cell the mean over that label's policies ± the 95 % t-interval of the
-per-policy means (blank where no policy of the label has the scenario), then the number of
-policies.
+per-policy means ("(1 seed)" for one policy, blank where no policy of the label has the scenario;
+a scenario no label has is left out).
 """
 
 from __future__ import annotations
