@@ -17,7 +17,7 @@ from uavcomm.envs import TrackingConfig
 from uavcomm.modules import AlgorithmConfig
 from uavcomm.training.checkpoint import load_checkpoint
 from uavcomm.training.config import LoggerConfig, TrainConfig
-from uavcomm.training.learner import Learner, NonFiniteLossError
+from uavcomm.training.learner import Learner, NonFiniteLossError, lr_scale
 from uavcomm.training.loop import CHECKPOINT, config_dict, make_env, train
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -426,6 +426,41 @@ def test_training_presets_compose_and_validate(preset):
         assert cfg.loss.action.demo_coeff == 0.3 and cfg.algorithm.gat_values == "pair"
     else:
         assert cfg.algorithm.gat_values == "message"  # the paper's Eq. 14 everywhere else
+
+
+def test_lr_schedule_multiplier_end_points_and_shape():
+    for schedule in ("linear", "cosine"):
+        assert lr_scale(schedule, 0.0, 0.1) == pytest.approx(1.0)
+        assert lr_scale(schedule, 1.0, 0.1) == pytest.approx(0.1)
+        assert lr_scale(schedule, 2.0, 0.1) == pytest.approx(0.1)  # past the budget: stays at the end
+    assert lr_scale("linear", 0.5, 0.1) == pytest.approx(0.55)
+    assert lr_scale("cosine", 0.5, 0.1) == pytest.approx(0.55)
+    assert lr_scale("cosine", 0.25, 0.0) == pytest.approx(0.5 * (1 + math.cos(math.pi / 4)))
+    assert lr_scale("constant", 0.7, 0.1) == 1.0
+    with pytest.raises(ValueError, match="lr_schedule"):
+        lr_scale("step", 0.5, 0.1)
+
+
+def test_lr_schedule_sets_every_optimiser_per_episode_and_logs_it(tmp_path):
+    sched = {"lr_schedule": "linear", "lr_final_fraction": 0.2}
+    cfg = tiny(trainer={**sched, "episodes": 6, "checkpoint_every": 6})
+    train(cfg, tmp_path / "run")
+    with open(tmp_path / "run" / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    # two swarms side by side: episodes start at 0, 2 and 4 finished episodes
+    assert [float(r["lr_scale"]) for r in rows] == pytest.approx([1.0, 1 - 0.8 / 3, 1 - 1.6 / 3])
+    state = load_checkpoint(tmp_path / "run" / CHECKPOINT, config_dict(cfg))["learner"]
+    t = cfg.trainer
+    for key, lr in (("optim_actor", t.lr_actor), ("optim_critic", t.lr_critic), ("optim_comm", t.lr_comm)):
+        assert state[key]["param_groups"][0]["lr"] == pytest.approx(lr * (1 - 1.6 / 3))
+    # the paper's fixed rates: no column, the rates untouched
+    train(tiny(), tmp_path / "const")
+    with open(tmp_path / "const" / "metrics.csv", newline="") as f:
+        assert "lr_scale" not in next(csv.reader(f))
+    with pytest.raises(ValueError, match=r"trainer.lr_schedule"):
+        tiny(trainer={"lr_schedule": "step"})
+    with pytest.raises(ValueError, match=r"trainer.lr_final_fraction.*\[0, 1\]"):
+        tiny(trainer={"lr_final_fraction": 1.5})
 
 
 def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp_path):

@@ -110,6 +110,8 @@ ADDED_FIELDS = {
     "loss.action.demo_expert": "reference",
     "loss.action.demo_filter": "none",
     "algorithm.gat_values": "message",
+    "trainer.lr_schedule": "constant",
+    "trainer.lr_final_fraction": 0.1,
     **{f"loss.action.demo_params.{k}": v for k, v in asdict(ReferenceConfig()).items()},
 }
 

@@ -41,7 +41,7 @@ from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
 from uavcomm.objectives.config import LossConfig
 from uavcomm.training.checkpoint import size_hint
-from uavcomm.training.config import OPTIMIZER_IMPLS, TrainConfig, TrainerConfig
+from uavcomm.training.config import LR_SCHEDULES, OPTIMIZER_IMPLS, TrainConfig, TrainerConfig
 from uavcomm.training.replay_snapshot import ReplaySnapshots
 
 
@@ -51,6 +51,24 @@ def make_adam(params: Iterable[torch.nn.Parameter], lr: float, impl: str = "fuse
         raise ValueError(f"trainer.optimizer_impl must be one of {OPTIMIZER_IMPLS}, got {impl!r}")
     kwargs = {"fused": True} if impl == "fused" else {"foreach": impl == "foreach"}
     return torch.optim.Adam(params, lr=lr, **kwargs)
+
+
+def lr_scale(schedule: str, progress: float, final_fraction: float) -> float:
+    """The multiplier of every learning rate at ``progress`` = finished episodes / episodes
+    (``trainer.lr_schedule``; clipped to [0, 1], so a run that goes past its budget stays at the end):
+
+    * ``"constant"``: 1 (the paper's fixed rates);
+    * ``"linear"``: 1 − (1 − f)·p, from 1 at p = 0 to f = ``final_fraction`` at p = 1;
+    * ``"cosine"``: f + (1 − f)·(1 + cos πp)/2, the same end points, flat at both ends.
+    """
+    if schedule not in LR_SCHEDULES:
+        raise ValueError(f"trainer.lr_schedule must be one of {LR_SCHEDULES}, got {schedule!r}")
+    if schedule == "constant":
+        return 1.0
+    p = min(max(float(progress), 0.0), 1.0)
+    if schedule == "linear":
+        return 1.0 - (1.0 - final_fraction) * p
+    return final_fraction + (1.0 - final_fraction) * 0.5 * (1.0 + math.cos(math.pi * p))
 
 
 def _no_timer(name: str) -> AbstractContextManager:
@@ -429,6 +447,18 @@ class Learner:
         if self.aux_loss is not None:  # a decoder missing from the checkpoint fails here, named
             load(self.aux_loss, state["message_aux"], "message_aux", source)
 
+    def set_lr_scale(self, scale: float) -> None:
+        """Set every optimiser's learning rate to its ``trainer.lr_*`` times ``scale``
+        (:func:`lr_scale`; the loop calls it at the start of every episode)."""
+        for optim, lr in (
+            (self.optim_critic, self.trainer.lr_critic),
+            (self.optim_actor, self.trainer.lr_actor),
+            (self.optim_comm, self.trainer.lr_comm),
+        ):
+            if optim is not None:
+                for group in optim.param_groups:
+                    group["lr"] = lr * scale
+
     def init_from_state(self, state: dict, source: str = "checkpoint") -> None:
         """``trainer.init_from``: start from another run's networks (:meth:`state_dict` of its
         checkpoint): π_a, π_c, Q, the target networks, the positive-signalling decoder and the
@@ -440,14 +470,7 @@ class Learner:
         """
         self._load_networks(state, source)
         # this run's learning rates, not the checkpoint's (the optimiser state carries its own)
-        for optim, lr in (
-            (self.optim_critic, self.trainer.lr_critic),
-            (self.optim_actor, self.trainer.lr_actor),
-            (self.optim_comm, self.trainer.lr_comm),
-        ):
-            if optim is not None:
-                for group in optim.param_groups:
-                    group["lr"] = lr
+        self.set_lr_scale(1.0)
         if self.ema_modules is not None:
             self._sync_ema(1.0)
         self.best = None

@@ -57,7 +57,7 @@ from uavcomm.training.checkpoint import (
     save_checkpoint,
 )
 from uavcomm.training.config import TrainConfig
-from uavcomm.training.learner import Learner
+from uavcomm.training.learner import Learner, lr_scale
 from uavcomm.utils.files import atomic_write, fault_point, remove_dir
 from uavcomm.utils.logging import (
     EVAL_CURVE_CSV,
@@ -301,6 +301,9 @@ def _train(
                 stats.add_losses(losses)
 
     while episode < t.episodes and not out_of_time and not reached:
+        scale = lr_scale(t.lr_schedule, episode / t.episodes, t.lr_final_fraction)
+        if t.lr_schedule != "constant":  # beyond the paper: the rates follow the episode budget
+            learner.set_lr_scale(scale)
         td = env.reset()
         stats = EpisodeStats()
         msg_stats = MessageStats(enabled=has_messages)
@@ -317,6 +320,8 @@ def _train(
             updates_per_s=stats.n_updates / seconds,
             wall_minutes=(train_seconds + time.perf_counter() - start) / 60.0,  # evaluations excluded
         )
+        if t.lr_schedule != "constant":
+            row["lr_scale"] = scale  # this episode's multiplier of trainer.lr_*
         msg = msg_stats.summary()
         row.update({f"msg_{k}": v for k, v in msg.items()})
         warning = None if warned else message_warning(msg, quantised=cfg.algorithm.message_bits is not None)
