@@ -463,6 +463,28 @@ def test_lr_schedule_sets_every_optimiser_per_episode_and_logs_it(tmp_path):
         tiny(trainer={"lr_final_fraction": 1.5})
 
 
+def test_a_killed_run_resumes_on_its_lr_schedule_exactly(tmp_path, monkeypatch):
+    sched = {"lr_schedule": "cosine", "lr_final_fraction": 0.0, "episodes": 6}
+    full, part = tmp_path / "full", tmp_path / "part"
+    train(tiny(trainer=sched), full)
+    original = Learner.update
+
+    def update(self):
+        out = original(self)
+        if self.updates > 40:  # in the third episode batch, after the checkpoint of episode 4
+            raise KeyboardInterrupt
+        return out
+
+    monkeypatch.setattr(Learner, "update", update)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny(trainer=sched), part)
+    monkeypatch.setattr(Learner, "update", original)
+    train(tiny(resume=str(part), trainer=sched), part)
+    a, b = rows_of(full), rows_of(part)
+    assert [float(r["lr_scale"]) for r in b] == pytest.approx([1.0, 0.75, 0.25])  # (1 + cos(pi p)) / 2
+    assert a == b  # the resumed batch ran at the schedule's rate: same losses, same metrics
+
+
 def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp_path):
     cfg = tiny(trainer={"policy_ema": 0.75})
     learner = Learner.from_config(cfg, make_env(cfg))
