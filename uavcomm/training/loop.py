@@ -302,9 +302,8 @@ def _train(
                 stats.add_losses(losses)
 
     while episode < t.episodes and not out_of_time and not reached:
-        scale = lr_scale(t.lr_schedule, episode / t.episodes, t.lr_final_fraction)
-        if t.lr_schedule != "constant":  # beyond the paper: the rates follow the episode budget
-            learner.set_lr_scale(scale)
+        scale = lr_scale(t.lr_schedule, episode / t.episodes, t.lr_final_fraction)  # 1: the paper
+        learner.set_lr_scale(scale)
         td = env.reset()
         stats = EpisodeStats()
         msg_stats = MessageStats(enabled=has_messages)
