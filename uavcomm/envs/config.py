@@ -17,6 +17,12 @@ BOUNDARY_MODES = ("clamp", "reflect")
 NEIGHBOUR_SEARCHES = ("auto", "dense", "grid")
 #: initial UAV positions (``uav_start``).
 UAV_STARTS = ("uniform", "center")
+#: entries ``search_memory`` appends to o_B (:mod:`uavcomm.envs.search`).
+SEARCH_FEATURES = 4
+#: what a UAV's search map holds (``search_share``).
+SEARCH_SHARES = ("own", "neighbours")
+#: the search memory's parameters: a policy trained with ``search_memory`` needs the same ones.
+SEARCH_FIELDS = ("search_share", "search_cell", "search_tau", "search_radius", "search_distance_cost")
 
 
 @dataclass
@@ -90,6 +96,30 @@ class TrackingConfig:
     neighbour_search: str = "auto"
     #: check every action (range, shape) and message (shape, finite: no NaN/inf) at every step.
     validate_actions: bool = True
+    #: beyond the paper (issue 10, hypothesis 3): each UAV keeps a map of where it has looked and
+    #: o_B gains :data:`SEARCH_FEATURES` = 4 entries from it: the direction to its *search cell*
+    #: (the most promising cell within ``search_radius``) in its heading frame (ahead, left), that
+    #: cell's value and its distance / search_radius (:mod:`uavcomm.envs.search`).  False = the
+    #: paper's o_B of 6 entries.
+    search_memory: bool = False
+    #: what a UAV's map holds: "own" (what it has seen itself: nothing is communicated) or
+    #: "neighbours" (also what each neighbour whose message it received saw when it sent it: a
+    #: position beacon on the message, lost with it; needs msg_dim > 0 and msg_delay = 0).
+    search_share: str = "neighbours"
+    #: cell size of the search map in metres (> 0); the map has ceil(map_size / cell)² cells.
+    search_cell: float = 100.0
+    #: seconds after which a cell looked at is worth 1 - 1/e again (> 0): the time for a target
+    #: to have moved in (d_o / v_T = 40 s by default).
+    search_tau: float = 40.0
+    #: how far the search cell may be, in metres (> obs_range).
+    search_radius: float = 600.0
+    #: value a cell loses per search_radius of distance (>= 0): nearer cells first.
+    search_distance_cost: float = 0.15
+
+    @property
+    def boundary_dim(self) -> int:
+        """Width of o_B: 6 (edge distances, cos/sin heading), plus 4 with ``search_memory``."""
+        return 6 + (SEARCH_FEATURES if self.search_memory else 0)
 
     def validate(self) -> TrackingConfig:
         """Raise ``ValueError`` naming the first invalid field and its range."""
@@ -107,6 +137,26 @@ class TrackingConfig:
             positive(name, integer=True)
         for name in ("map_size", "comm_range", "obs_range", "uav_speed", "dt", "msg_noise_std"):
             positive(name)
+        if not isinstance(self.search_memory, bool):
+            raise ValueError(f"env.search_memory must be true or false, got {self.search_memory!r}")
+        for name in ("search_cell", "search_tau", "search_radius"):
+            positive(name)
+        if self.search_radius <= self.obs_range:
+            raise ValueError(
+                f"env.search_radius must be > env.obs_range = {self.obs_range} (the search cell lies "
+                f"beyond what the UAV sees), got {self.search_radius!r}"
+            )
+        v = self.search_distance_cost
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"env.search_distance_cost must be a finite number >= 0, got {v!r}")
+        if self.search_share not in SEARCH_SHARES:
+            raise ValueError(f"env.search_share must be one of {SEARCH_SHARES}, got {self.search_share!r}")
+        if self.search_memory and self.search_share == "neighbours" and (self.msg_dim == 0 or self.msg_delay):
+            raise ValueError(
+                "env.search_share='neighbours' sends position beacons on the messages: it needs "
+                f"env.msg_dim > 0 and env.msg_delay = 0 (got msg_dim={self.msg_dim}, "
+                f"msg_delay={self.msg_delay}); use env.search_share='own'"
+            )
         if self.boundary_obs_range is not None:
             positive("boundary_obs_range")
         for name in ("uav_max_turn_rate", "target_max_turn_rate", "target_speed"):

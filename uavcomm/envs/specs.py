@@ -58,7 +58,7 @@ def make_specs(c: TrackingConfig, n: int, m: int, k: int, kt: int, dev: torch.de
     boolean = {"n": 2, "dtype": torch.bool, "device": dev}
     obs = _composite(
         {
-            K.OBS_BOUNDARY: Unbounded((n, 6), device=dev),
+            K.OBS_BOUNDARY: Unbounded((n, c.boundary_dim), device=dev),
             K.OBS_TARGETS: Unbounded((n, kt, 4), device=dev),
             K.OBS_TARGETS_MASK: Categorical(shape=(n, kt), **boolean),
             K.NEIGHBOURS: Bounded(0, n - 1, shape=(n, k), dtype=torch.int64, device=dev),

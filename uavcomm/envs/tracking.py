@@ -44,6 +44,7 @@ from uavcomm.envs.geometry import (
     pad_candidates,
     select_within,
 )
+from uavcomm.envs.search import SearchGrid, mark, search_features
 from uavcomm.envs.specs import check_action, make_specs, nested_dict
 
 #: dense search is used below this many UAV–point pairs per env (``auto``).
@@ -112,6 +113,9 @@ class MultiTargetTrackingEnv(EnvBase):
         self.delay_line = DelayLine(c.msg_delay)  # msg_delay: broadcasts in flight (channel.py)
         self._own = torch.arange(self.n, device=self.device).view(1, self.n, 1)
         self._true = torch.ones(1, 1, 1, dtype=torch.bool, device=self.device)
+        #: the search memory's grid (``search_memory``; None without it) and its d_o window.
+        self._search = SearchGrid(c.map_size, c.search_cell, self.device) if c.search_memory else None
+        self._seen_offsets = None if self._search is None else self._search.offsets(c.obs_range)
         self._make_specs()
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
@@ -169,6 +173,9 @@ class MultiTargetTrackingEnv(EnvBase):
         pending = self.delay_line.initial(bf, self.n, c.msg_dim, self.device)
         if pending is not None:  # msg_delay > 0: [Bf, k, n, d] broadcasts in flight
             state["pending"] = pending
+        if self._search is not None:  # search_memory: [Bf, n, G²] the step each cell was last seen
+            state["search_memory"] = self._search.initial(bf, self.n)
+            state["search_beacon"] = uav_pos  # [Bf, 2, n] where each UAV was when it sent its message
         return state
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -222,8 +229,50 @@ class MultiTargetTrackingEnv(EnvBase):
             "step_count": s["step_count"] + 1,
             "messages": messages,
             **({} if pending is None else {"pending": pending}),
+            **(
+                {}
+                if self._search is None
+                else {"search_memory": s["search_memory"], "search_beacon": s["uav_pos"]}
+            ),
         }
         return self._observe(reward=True)
+
+    # ------------------------------------------------------------------ search memory
+    def _search_features(
+        self, neighbours: torch.Tensor, received: torch.Tensor, error: torch.Tensor | None
+    ) -> torch.Tensor:
+        """Mark what each UAV (and, with ``search_share="neighbours"``, each neighbour it heard)
+        has seen in its map, then its four search features ``[Bf, n, 4]`` (:mod:`uavcomm.envs.search`)."""
+        c, s, grid, bf, n = self.cfg, self._state, self._search, self._bf, self.n
+        pos, heading, step = s["uav_pos"], s["uav_heading"], s["step_count"].view(bf)
+        x, y = pos[:, 0], pos[:, 1]  # [Bf, n]
+        index, _, _, valid = grid.near(x, y, self._seen_offsets, c.obs_range)
+        memory = mark(s["search_memory"], index, valid, step)
+        if c.search_share == "neighbours":  # the beacons: where each heard neighbour was when it sent
+            heard = received[..., 1:] & (step > 0).view(bf, 1, 1)  # slot 0 is the UAV itself
+            if error is not None:
+                heard = heard & ~error[..., 1:]  # an erroneous message carries no beacon
+            base = (torch.arange(bf, device=self.device) * n).view(bf, 1, 1)
+            flat = (neighbours[..., 1:] + base).reshape(-1)
+            bx = s["search_beacon"][:, 0].reshape(-1)[flat].view_as(heard)
+            by = s["search_beacon"][:, 1].reshape(-1)[flat].view_as(heard)
+            index, _, _, valid = grid.near(bx, by, self._seen_offsets, c.obs_range)  # [Bf, n, K-1, W]
+            valid = valid & heard.unsqueeze(-1)
+            memory = mark(memory, index.flatten(-2), valid.flatten(-2), step)
+        s["search_memory"] = memory
+        return search_features(
+            memory,
+            grid,
+            x,
+            y,
+            torch.cos(heading),
+            torch.sin(heading),
+            step,
+            radius=c.search_radius,
+            dt=c.dt,
+            tau=c.search_tau,
+            distance_cost=c.search_distance_cost,
+        )
 
     # ------------------------------------------------------------------ observation
     def _candidates(
@@ -302,12 +351,17 @@ class MultiTargetTrackingEnv(EnvBase):
             s["messages"], neighbours, neighbours_mask
         )
 
+        if self._search is not None:  # search_memory: mark what was seen, 4 more o_B entries
+            boundary = torch.cat(
+                [boundary, self._search_features(neighbours, received_mask, received_error)], -1
+            )
+
         r = r_tar + r_rt + r_bound  # Eq. 9, [Bf, n]
         shape = self.batch_size
         kk, kt = self.n_slots, self.n_obs
         truncated = (s["step_count"] >= c.max_steps).view(*shape, 1)
         out = {
-            K.OBS_BOUNDARY: boundary.view(*shape, n, 6),
+            K.OBS_BOUNDARY: boundary.view(*shape, n, c.boundary_dim),
             K.OBS_TARGETS: targets.view(*shape, n, kt, 4),
             K.OBS_TARGETS_MASK: sel.mask.reshape(*shape, n, kt),
             K.NEIGHBOURS: neighbours.view(*shape, n, kk),

@@ -38,6 +38,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.envs.config import SEARCH_FIELDS
 from uavcomm.evaluation.policy_files import (
     CHECKPOINT_FORMAT,
     POLICY_FORMAT,
@@ -131,8 +132,9 @@ class LoadedPolicy:
         boundary_scale: str = "policy",
     ) -> dict[str, Any]:
         """Env config fields the policy needs: ``msg_dim``, ``n_actions``, ``boundary_obs_range``
-        (o_B as the policy was trained to read it) and ``materialize_received`` for the received
-        layout, ``max_obs_targets`` for the flat encoder.
+        and ``search_memory`` (with its parameters when on: o_B as the policy was trained to read
+        it), ``materialize_received`` for the received layout, ``max_obs_targets`` for the flat
+        encoder.
 
         ``boundary_scale`` (:data:`BOUNDARY_SCALES`) says how a policy trained with a
         ``boundary_obs_range`` reads o_B on a map of another ``map_size``: ``"policy"`` divides the
@@ -158,6 +160,10 @@ class LoadedPolicy:
             out["boundary_obs_range"] = self.env.boundary_obs_range * float(map_size) / self.env.map_size
         if alg.encoder == "flat":
             out["max_obs_targets"] = min(self.env.max_obs_targets, self.env.n_targets)
+        # the search memory is part of o_B too (env.search_memory): same features on every map
+        out["search_memory"] = self.env.search_memory
+        if self.env.search_memory:
+            out.update({k: getattr(self.env, k) for k in SEARCH_FIELDS})
         return out
 
     # ----------------------------------------------------------------- networks
@@ -171,6 +177,7 @@ class LoadedPolicy:
             modules = build_algorithm(
                 self.algorithm,
                 n_actions=env.n_actions,
+                boundary_dim=env.boundary_dim,
                 max_obs_targets=min(env.max_obs_targets, env.n_targets),
                 seed=0,
             )

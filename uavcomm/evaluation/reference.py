@@ -20,6 +20,11 @@ whole batch ``[*B, n]`` at once (no Python loop over environments or agents):
 3. **stay in** — away from the edges closer than d_o (the boundary penalty of
    Eq. 8), read from the edge distances of ``o_B``.
 
+With ``search_weight > 0`` (and ``env.search_memory``) a UAV with nothing in view also steers
+for its search cell, read from o_B: the most promising cell nearby in its memory of where it (and
+the neighbours it heard) have looked (:mod:`uavcomm.envs.search`), a search that does not go back
+where the swarm has just been.
+
 With ``assign_targets=True`` (the policy name ``"reference_assign"``, a
 demonstrator of issue 10) a fourth term uses **privileged target positions**
 (``("state", "target_pos")``): a UAV with nothing in view heads for an
@@ -79,10 +84,19 @@ class ReferenceConfig:
     edge_margin: float = 1.0
     #: heading rate in deg/s when there is nothing to steer by (0 = straight flight).
     sweep_rate: float = 0.0
+    #: weight of the search term: a UAV with nothing in view also steers for its search cell,
+    #: read from o_B (needs ``env.search_memory``; 0 = off).
+    search_weight: float = 0.0
 
     def validate(self, prefix: str = "reference") -> ReferenceConfig:
         """Weights >= 0, ranges > 0, ``sweep_rate`` a number; errors name ``prefix.<field>``."""
-        for name in ("target_weight", "repulsion_weight", "tracking_repulsion", "boundary_weight"):
+        for name in (
+            "target_weight",
+            "repulsion_weight",
+            "tracking_repulsion",
+            "boundary_weight",
+            "search_weight",
+        ):
             number(f"{prefix}.{name}", getattr(self, name), 0.0)
         for name in ("repulsion_range", "edge_margin"):
             number(f"{prefix}.{name}", getattr(self, name), 0.0, low_open=True)
@@ -116,6 +130,11 @@ class ReferenceController(TensorDictModuleBase):
         self.params = params or ReferenceConfig()
         self.use_privileged_state = use_privileged_state
         self.assign_targets = assign_targets
+        if self.params.search_weight > 0 and not cfg.search_memory:
+            raise ValueError(
+                f"reference search_weight={self.params.search_weight:g} > 0 reads the search memory "
+                "from o_B: it needs env.search_memory=true (or search_weight=0)"
+            )
         self.in_keys = [K.OBS_BOUNDARY, K.OBS_TARGETS, K.OBS_TARGETS_MASK] + (
             [K.UAV_POS, K.NEIGHBOURS, K.NEIGHBOURS_MASK] if use_privileged_state else []
         )
@@ -231,6 +250,10 @@ class ReferenceController(TensorDictModuleBase):
             scale = p.repulsion_weight * (1.0 - tracking * (1.0 - p.tracking_repulsion))
             x = x + scale * spread[0]
             y = y + scale * spread[1]
+        if p.search_weight > 0:  # o_B[..., 6:8]: the direction to the search cell (zero: fly on)
+            idle = p.search_weight * (1.0 - tracking)
+            x = x + idle * boundary[..., 6]
+            y = y + idle * boundary[..., 7]
         bx, by = self._stay_in(boundary, ch, sh)
         return x + p.boundary_weight * bx, y + p.boundary_weight * by
 

@@ -32,6 +32,8 @@ from typing import Any
 
 import torch
 
+from uavcomm.envs import TrackingConfig
+from uavcomm.envs.config import SEARCH_FIELDS
 from uavcomm.evaluation.reference import ReferenceConfig
 from uavcomm.training.legacy import upgrade_config
 from uavcomm.utils.files import atomic_save
@@ -113,6 +115,7 @@ ADDED_FIELDS = {
     "trainer.lr_schedule": "constant",
     "trainer.lr_final_fraction": 0.1,
     **{f"loss.action.demo_params.{k}": v for k, v in asdict(ReferenceConfig()).items()},
+    **{f"env.{k}": getattr(TrackingConfig(), k) for k in ("search_memory", *SEARCH_FIELDS)},
 }
 
 

@@ -105,7 +105,12 @@ class Learner:
         self.env_cfg = env.cfg
         dev = torch.device(device)
         self.modules: AlgorithmModules = build_algorithm(
-            algorithm, n_actions=env.cfg.n_actions, max_obs_targets=env.n_obs, device=dev, seed=seed
+            algorithm,
+            n_actions=env.cfg.n_actions,
+            boundary_dim=env.cfg.boundary_dim,
+            max_obs_targets=env.n_obs,
+            device=dev,
+            seed=seed,
         )
         m = self.modules
         self.action_loss = ActionValueLoss(m.actor, m.qvalue, **loss.action.kwargs())
@@ -122,7 +127,10 @@ class Learner:
         aux = loss.comm.message_aux
         self.aux_loss = (
             MessageReconstructionLoss(
-                m.comm_net.msg_dim, decoder=aux.decoder, comm_network=m.communicator
+                m.comm_net.msg_dim,
+                boundary_dim=env.cfg.boundary_dim,
+                decoder=aux.decoder,
+                comm_network=m.communicator,
             ).to(dev)
             if self.comm_loss is not None and aux.coeff > 0
             else None
@@ -166,7 +174,12 @@ class Learner:
         self.ema_modules: AlgorithmModules | None = None
         if trainer.policy_ema is not None:
             self.ema_modules = build_algorithm(
-                algorithm, n_actions=env.cfg.n_actions, max_obs_targets=env.n_obs, device=dev, seed=seed
+                algorithm,
+                n_actions=env.cfg.n_actions,
+                boundary_dim=env.cfg.boundary_dim,
+                max_obs_targets=env.n_obs,
+                device=dev,
+                seed=seed,
             )
             for net in self._policy_nets(self.ema_modules):
                 net.requires_grad_(False)

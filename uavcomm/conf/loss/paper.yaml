@@ -22,6 +22,7 @@ action:                          # ActionValueLoss, Eq. 17-20 (critic Q and acto
     boundary_weight: 3.0         # away from the edges within edge_margin * d_o
     edge_margin: 1.0             # in units of d_o
     sweep_rate: 0.0              # deg/s with nothing to steer by
+    search_weight: 0.0           # toward the best cell of the search memory (needs env.search_memory)
 comm:                            # CommunicationLoss, Eq. 21-22 (pi_c, Att-Message only)
   next_action: stored            # a_{t+1} in Eq. 22: stored (D2, Algorithm 1) or sample
   score_baseline: false          # subtract V = sum pi_a Q in Eq. 22's score term (false = the paper)
