@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Issue 10, hypothesis 3 (memory and search) at the paper's 2000 episodes:
+#   preset=ctde_demo_search (ctde_demo_pair + env.search_memory with position beacons + the
+#   search demonstrator), seeds SEARCH_SEEDS (default "0 1 2"):
+#     uavcomm-train preset=ctde_demo_search trainer.episodes=2000 threads=1 seed=S
+#                                                                    -> runs/issue10/SM2k_search_sS
+#   the same with a memory of the UAV's own sweeps only (no beacons), seeds OWN_SEEDS (default "0"):
+#     uavcomm-train preset=ctde_demo_search env.search_share=own trainer.episodes=2000 threads=1 seed=S
+#                                                                    -> runs/issue10/SMo2k_search_own_sS
+# One stream per run, side by side on one thread each; MAX_MINUTES is each run's safety limit.
+set -uo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+# shellcheck source=scripts/ctde_switches.sh
+source "$here/scripts/ctde_switches.sh"  # $ctde
+export MAX_MINUTES=${MAX_MINUTES:-170}
+search="$ctde loss.action.demo_coeff=0.3 algorithm.gat_values=pair env.search_memory=true"
+search="$search loss.action.demo_params.repulsion_weight=2 loss.action.demo_params.tracking_repulsion=1"
+search="$search loss.action.demo_params.search_weight=1"
+for s in ${SEARCH_SEEDS-0 1 2}; do
+  "$here/scripts/issue10_stream.sh" e2000 "SM2k_search_s$s|$search seed=$s" &
+done
+for s in ${OWN_SEEDS-0}; do
+  "$here/scripts/issue10_stream.sh" e2000 "SMo2k_search_own_s$s|$search env.search_share=own seed=$s" &
+done
+wait
