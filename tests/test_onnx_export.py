@@ -222,6 +222,25 @@ def test_any_policy_file_exports(tmp_path, variant):
     )
 
 
+def test_a_search_memory_policy_exports_with_its_wider_o_b(tmp_path):
+    """env.search_memory: o_B is 10 wide in the graph, on random inputs and on a real rollout."""
+    cfg = AlgorithmConfig.preset("att_message", **SMALL, msg_dim=8, gat_values="pair")
+    env_cfg = TrackingConfig(**{**load_scenario("tiny"), "msg_dim": 8, "search_memory": True})
+    kt = min(env_cfg.max_obs_targets, env_cfg.n_targets)
+    mods = build_algorithm(cfg, n_actions=env_cfg.n_actions, boundary_dim=10, max_obs_targets=kt, seed=4)
+    policy = load_policy(export_policy(mods, env_cfg, tmp_path / "p.pt"))
+    graph = OnnxDecision(export_onnx(policy, tmp_path / "p.onnx"))
+    assert graph.meta["boundary_dim"] == "10"
+    x = random_decision_inputs(
+        7, msg_dim=8, slots=env_cfg.max_neighbours + 1, target_slots=kt, boundary_dim=10
+    )
+    assert x["boundary"].shape == (7, 10)
+    assert_same(graph.decide(x), torch_reference(policy, x))
+    _rollout_check(policy, graph, steps=3)
+    with pytest.raises(ValueError, match="boundary"):
+        graph.decide(random_decision_inputs(2, msg_dim=8, slots=3, target_slots=kt))  # 6 wide
+
+
 def test_cli_export_and_metadata(tmp_path, capsys):
     out = tmp_path / "a.onnx"
     main(["export", "--onnx", "att_message_s1", str(out), "--name", "mine"])

@@ -103,6 +103,7 @@ def run_decision_benchmark(
             f"target_slots: the flat encoder reads exactly K_T = {env.max_obs_targets}, got {kt}"
         )
     dims = {"msg_dim": loaded.modules.msg_dim, "slots": k, "target_slots": kt, "seed": seed}
+    dims["boundary_dim"] = env.boundary_dim
     one = random_decision_inputs(1, **dims)
     many = random_decision_inputs(swarm, **dims)
     old_threads = torch.get_num_threads()
@@ -158,5 +159,5 @@ def run_decision_benchmark(
         "swarm_ms_median": round(swarm_s * 1e3, 3),
         "decisions_per_s": round(swarm / swarm_s, 1),
         "decisions_per_s_batch1": round(1e6 / statistics.median(lat), 1),
-        **decision_cost(model, k, kt),
+        **decision_cost(model, k, kt, env.boundary_dim),
     }

@@ -86,13 +86,14 @@ def network_cost(net: AgentNet, slots: int, target_slots: int) -> dict[str, int]
     }
 
 
-def decision_cost(model: Any, slots: int, target_slots: int) -> dict[str, int]:
+def decision_cost(model: Any, slots: int, target_slots: int, boundary_dim: int = 6) -> dict[str, int]:
     """The cost of one UAV's decision with ``slots`` = K received slots and ``target_slots`` = K_T.
 
     Args:
         model: a :class:`~uavcomm.evaluation.onnx_export.UAVDecision`.
         slots: K (the env's ``max_neighbours + 1``; 0 for No-Comm is ignored).
         target_slots: K_T.
+        boundary_dim: the width of o_B (10 with ``env.search_memory``).
 
     Returns:
         ``macs``, ``flops`` (= 2 macs), ``params``, ``param_bytes``, ``activation_bytes``,
@@ -106,7 +107,7 @@ def decision_cost(model: Any, slots: int, target_slots: int) -> dict[str, int]:
     costs = {k: network_cost(v, slots, target_slots) for k, v in nets.items() if v is not None}
     d = model.action_net.aggregator.in_dim if model.uses_messages else 0
     msg_out = model.comm_net.msg_dim if model.comm_net is not None else (d if model.sends_message else 0)
-    inputs = 6 * F32 + target_slots * (4 * F32 + BOOL)
+    inputs = boundary_dim * F32 + target_slots * (4 * F32 + BOOL)
     if model.uses_messages:
         inputs += slots * (d * F32 + BOOL)
     outputs = msg_out * F32 + model.n_actions * F32 + I64

@@ -11,7 +11,7 @@ padding (``max_obs_targets``, ``max_neighbours + 1``): the graph pools and atten
 is given, so a UAV may feed only what it holds (one masked target slot when none is in view) and
 gets the same decision (tested); the ``flat`` encoder alone reads exactly the env's K_T.
 
-* ``boundary``       ``[N, 6]``         o_B (:data:`uavcomm.keys.OBS_BOUNDARY`);
+* ``boundary``       ``[N, 6]``         o_B (:data:`uavcomm.keys.OBS_BOUNDARY`; 10 wide with search memory);
 * ``targets``        ``[N, K_T, 4]``    o_T (masked slots: any value, even NaN, never read);
 * ``targets_mask``   ``[N, K_T]`` bool  True for a real target;
 * ``received``       ``[N, K, d]``      c_t^i: slot 0 is the UAV's *own* previous message
@@ -158,19 +158,22 @@ def random_decision_inputs(
     target_slots: int = 10,
     fill: float = 0.5,
     seed: int = 0,
+    boundary_dim: int = 6,
 ) -> dict[str, Tensor]:
     """Random inputs for ``n`` UAVs: ``slots`` received slots (slot 0 always received, the others with
     probability ``fill``), ``target_slots`` target slots (filled with probability ``fill``); padded
-    entries hold random values (the graph must ignore them).  ``msg_dim=0``: no message inputs."""
+    entries hold random values (the graph must ignore them).  ``msg_dim=0``: no message inputs.
+    ``boundary_dim`` > 6 (``env.search_memory``) appends that many uniform [-1, 1] entries to o_B."""
     if n < 1 or slots < 1 or target_slots < 1 or not 0.0 <= fill <= 1.0:
         raise ValueError(
             f"need n, slots, target_slots >= 1 and 0 <= fill <= 1, got {n}, {slots}, {target_slots}, {fill}"
         )
     g = torch.Generator().manual_seed(seed)
     heading = torch.rand(n, generator=g) * 2 * torch.pi
+    extra = torch.rand(n, boundary_dim - 6, generator=g) * 2 - 1
     x = {
         "boundary": torch.cat(
-            [torch.rand(n, 4, generator=g), heading.cos()[:, None], heading.sin()[:, None]], -1
+            [torch.rand(n, 4, generator=g), heading.cos()[:, None], heading.sin()[:, None], extra], -1
         ),
         "targets": torch.randn(n, target_slots, 4, generator=g),
         "targets_mask": torch.rand(n, target_slots, generator=g) < fill,
@@ -206,7 +209,9 @@ def export_onnx(policy: Any, path: str | os.PathLike, *, name: str | None = None
     env = policy.env
     flat = policy.algorithm.encoder == "flat"
     kt = min(env.max_obs_targets, env.n_targets)
-    x = random_decision_inputs(2, msg_dim=mods.msg_dim, slots=env.max_neighbours + 1, target_slots=kt)
+    x = random_decision_inputs(
+        2, msg_dim=mods.msg_dim, slots=env.max_neighbours + 1, target_slots=kt, boundary_dim=env.boundary_dim
+    )
     args = tuple(x[name] for name in model.input_names)
     axes: dict[str, dict[int, str]] = {name: {0: "N"} for name in model.input_names + model.output_names}
     if not flat:
@@ -238,6 +243,7 @@ def export_onnx(policy: Any, path: str | os.PathLike, *, name: str | None = None
         "format": DECISION_FORMAT,
         "algorithm": policy.algorithm.name,
         "msg_dim": str(mods.msg_dim),
+        "boundary_dim": str(env.boundary_dim),
         "n_actions": str(model.n_actions),
         "env_K": str(env.max_neighbours + 1),
         "env_K_T": str(kt),
@@ -298,7 +304,8 @@ class OnnxDecision:
             v = inputs[name]
             out[name] = v.detach().cpu().numpy() if isinstance(v, Tensor) else np.asarray(v)
         d = int(self.meta.get("msg_dim", 0))
-        layout = {"boundary": (np.float32, (6,)), "targets": (np.float32, (None, 4)),
+        b = int(self.meta.get("boundary_dim", 6))
+        layout = {"boundary": (np.float32, (b,)), "targets": (np.float32, (None, 4)),
                   "targets_mask": (np.bool_, (None,)), "received": (np.float32, (None, d)),
                   "received_mask": (np.bool_, (None,))}  # fmt: skip
         n = out["boundary"].shape[0] if out["boundary"].ndim else None
