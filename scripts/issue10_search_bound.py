@@ -19,8 +19,10 @@ cell with the best ``value - distance_cost * distance / map_size`` (any cell if 
 Everything is batched over swarms, UAVs and cells; the map resets with the episode
 (``("state","step_count") == 0``).
 
-Rows: the reference, the tuned reference of "Demonstration-regularised RL", and the swept-map
-search for each setting of ``--grid``; on the common evaluation episodes of
+Rows: the reference, the tuned reference of "Demonstration-regularised RL", the same two
+steering for their search cell of ``env.search_memory`` (``search_weight=1``, what a policy can read
+from o_B: the map of ``uavcomm/envs/search.py``, with ``search_share`` neighbours and own), and the
+swept-map search for each setting of ``--grid``; on the common evaluation episodes of
 ``scripts/issue10_eval.py`` (the paper scenario, seed 10000, argmax: the controllers are
 deterministic), plus the idle fraction and the coverage per episode quarter of
 ``scripts/issue10_idle.py`` (50 swarms, seed 0). One JSON line per row; the last line is the
@@ -47,10 +49,10 @@ from uavcomm.evaluation.reference import ReferenceConfig, ReferenceController
 #: the tuned reference (RESULTS.md, "Demonstration-regularised RL"): 0.715 on the common episodes.
 TUNED = {"repulsion_weight": 2.0, "tracking_repulsion": 1.0}
 GRID = {
-    "shared": ("swarm", "own"),
-    "tau": (20.0, 40.0, 80.0),
-    "distance_cost": (0.5, 2.0),
-    "voronoi": (True, False),
+    "shared": ("swarm", "neighbours", "own"),
+    "tau": (40.0,),
+    "distance_cost": (0.5,),
+    "voronoi": (False, True),
 }
 SHARED = ("swarm", "neighbours", "own")
 
@@ -183,6 +185,12 @@ def main() -> None:
     env = MultiTargetTrackingEnv(cfg, batch_size=(min(args.episodes, 100),), seed=args.seed)
     row("reference", ReferenceController(cfg), env, cfg, args)
     row("reference_tuned", ReferenceController(cfg, ReferenceConfig(**TUNED)), env, cfg, args, **TUNED)
+    for share in ("neighbours", "own"):  # env.search_memory: what a policy can read from o_B
+        scfg = TrackingConfig(search_memory=True, search_share=share, boundary_obs_range=cfg.map_size)
+        senv = MultiTargetTrackingEnv(scfg, batch_size=(min(args.episodes, 100),), seed=args.seed)
+        for base_name, base in (("reference", {}), ("reference_tuned", TUNED)):
+            ctl = ReferenceController(scfg, ReferenceConfig(**base, search_weight=1.0))
+            row(f"search_memory+{base_name}", ctl, senv, scfg, args, search_share=share)
     rows = []
     for base_name, base in (("reference", {}), ("reference_tuned", TUNED)):
         for values in itertools.product(*grid.values()):
