@@ -162,7 +162,7 @@ def row(name: str, policy, env, cfg: TrackingConfig, args, **extra) -> dict:
         "coverage": round(m["coverage"], 4),
         "avg_reward": round(m["avg_reward"], 4),
     }
-    out.update(idle_profile(policy, cfg, swarms=50, seed=0, recent=30))
+    out.update(idle_profile(policy, cfg, swarms=args.swarms, seed=0, recent=30))
     out["seconds"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(out), flush=True)
     return out
@@ -173,6 +173,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=10_000)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--swarms", type=int, default=50, help="swarms of the idle profile")
     p.add_argument(
         "--grid",
         default=None,

@@ -133,3 +133,23 @@ def test_table3_four_script_averages_each_label_over_its_policies(tmp_path):
     assert rows["1km_5"].rstrip().endswith("|  |")  # B has no 1km_5 policy: a blank cell
     bad = subprocess.run([*cmd[:2], "no-label"], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert bad.returncode != 0 and "LABEL=CSV" in bad.stderr
+
+
+def test_search_bound_script_rows_and_best_line():
+    cmd = [
+        sys.executable,
+        str(ROOT / "scripts" / "issue10_search_bound.py"),
+        "--episodes",
+        "2",
+        "--swarms",
+        "2",
+    ]
+    grid = '{"shared": ["neighbours"], "tau": [40], "distance_cost": [0.5], "voronoi": [false]}'
+    res = subprocess.run([*cmd, "--grid", grid], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    rows = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
+    names = [r["controller"] for r in rows[:-1]]
+    assert names[:2] == ["reference", "reference_tuned"]
+    assert names.count("search_memory+reference_tuned") == 2  # search_share neighbours and own
+    assert names.count("swept_map+reference_tuned") == 1 and rows[-1]["controller"].startswith("swept_map")
+    assert all(0.0 <= r["coverage"] <= 1.0 and "coverage_q4" in r for r in rows)
