@@ -80,10 +80,11 @@ class SearchGrid:
 
 
 def mark(memory: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
-    """``memory [Bf, n, G²]`` with the cells ``index [Bf, n, M]`` (where ``valid``) set to ``step [Bf]``."""
+    """Set the cells ``index [Bf, n, M]`` (where ``valid``) of ``memory [Bf, n, G²]`` to ``step [Bf]``,
+    in place (the map of a 1000-UAV swarm is 40 MB); returns ``memory``."""
     t = step.to(memory.dtype).view(-1, 1, 1).expand(index.shape)
     src = torch.where(valid, t, torch.full_like(t, -math.inf))
-    return memory.scatter_reduce(-1, index, src, reduce="amax")
+    return memory.scatter_reduce_(-1, index, src, reduce="amax")
 
 
 def search_features(
