@@ -25,7 +25,7 @@ from o_B: the map of ``uavcomm/envs/search.py``, with ``search_share`` neighbour
 swept-map search for each setting of ``--grid``; on the common evaluation episodes of
 ``scripts/issue10_eval.py`` (the paper scenario, seed 10000, argmax: the controllers are
 deterministic), plus the idle fraction and the coverage per episode quarter of
-``scripts/issue10_idle.py`` (50 swarms, seed 0). One JSON line per row; the last line is the
+``scripts/issue10_idle.py`` (the first 50 of those episodes). One JSON line per row; the last line is the
 best swept-map row as one JSON object.
 """
 
@@ -162,7 +162,7 @@ def row(name: str, policy, env, cfg: TrackingConfig, args, **extra) -> dict:
         "coverage": round(m["coverage"], 4),
         "avg_reward": round(m["avg_reward"], 4),
     }
-    out.update(idle_profile(policy, cfg, swarms=args.swarms, seed=0, recent=30))
+    out.update(idle_profile(policy, cfg, swarms=args.swarms, seed=args.seed, recent=30))
     out["seconds"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(out), flush=True)
     return out
