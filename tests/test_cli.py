@@ -33,6 +33,14 @@ def run_module(*args: str) -> str:
     return out.stdout
 
 
+def test_env_benchmark_times_the_search_memory():
+    out = run_module(
+        "uavcomm.benchmark", "env", "--num-envs", "2", "--steps", "3", "--search-memory", "neighbours"
+    )
+    res = json.loads(out.strip().splitlines()[-1])
+    assert res["search_memory"] == "neighbours" and res["env_steps_per_s"] > 0
+
+
 def test_env_benchmark_prints_json_last():
     out = run_module(
         "uavcomm.benchmark",

@@ -8,6 +8,8 @@ import sys
 
 import torch
 
+from uavcomm.benchmark.env import SEARCH_MODES
+
 
 def _env(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("env", help="environment steps through env.step_and_maybe_reset")
@@ -19,6 +21,12 @@ def _env(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument("--neighbour-search", default="auto", choices=["auto", "dense", "grid"])
+    p.add_argument(
+        "--search-memory",
+        default="off",
+        choices=list(SEARCH_MODES),
+        help="env.search_memory's share",
+    )
 
 
 def _policy(sub: argparse._SubParsersAction) -> None:
@@ -134,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
             warmup=args.warmup,
             seed=args.seed,
             neighbour_search=args.neighbour_search,
+            search_memory=args.search_memory,
         )
     elif args.what == "learner":
         from uavcomm.benchmark.learner import from_args, parse_algorithm_overrides

@@ -23,6 +23,10 @@ from uavcomm.evaluation.episodes import random_policy, run_steps
 POOL = 8
 
 
+#: ``--search-memory``: off, or the search memory's ``env.search_share``.
+SEARCH_MODES = ("off", "own", "neighbours")
+
+
 def peak_rss_mb() -> float:
     """Peak resident memory of this process in MiB (Linux ru_maxrss is KiB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -39,8 +43,15 @@ def run_env_benchmark(
     warmup: int = 5,
     seed: int = 0,
     neighbour_search: str = "auto",
+    search_memory: str = "off",
 ) -> dict:
-    """Time ``steps`` calls of ``env.step_and_maybe_reset`` and return the figures."""
+    """Time ``steps`` calls of ``env.step_and_maybe_reset`` and return the figures.
+
+    ``search_memory``: ``"off"`` (the paper's o_B), or the ``env.search_share`` of a search memory
+    (``"own"``, ``"neighbours"``; uavcomm/envs/search.py)."""
+    if search_memory not in SEARCH_MODES:
+        raise ValueError(f"search_memory must be one of {SEARCH_MODES}, got {search_memory!r}")
+    search = {} if search_memory == "off" else {"search_memory": True, "search_share": search_memory}
     batch = () if num_envs == 1 else (num_envs,)
     env = MultiTargetTrackingEnv(
         batch_size=batch,
@@ -51,6 +62,7 @@ def run_env_benchmark(
         map_size=map_size,
         msg_dim=msg_dim,
         neighbour_search=neighbour_search,
+        **search,
     )
     act = random_policy(env, torch.Generator(device=device).manual_seed(seed), pool=POOL)
     td = run_steps(env, act, warmup)
@@ -75,6 +87,7 @@ def run_env_benchmark(
         "device": device,
         "torch_threads": torch.get_num_threads(),
         "neighbour_search": "grid" if env._grid is not None else "dense",
+        "search_memory": search_memory,
         "seconds": round(seconds, 4),
         "env_steps_per_s": round(env_steps / seconds, 1),
         "agent_steps_per_s": round(env_steps * n_uavs / seconds, 1),
