@@ -153,3 +153,27 @@ def test_search_bound_script_rows_and_best_line():
     assert names.count("search_memory+reference_tuned") == 2  # search_share neighbours and own
     assert names.count("swept_map+reference_tuned") == 1 and rows[-1]["controller"].startswith("swept_map")
     assert all(0.0 <= r["coverage"] <= 1.0 and "coverage_q4" in r for r in rows)
+
+
+def test_search_channel_script_cuts_beacons_and_messages_one_at_a_time(tmp_path):
+    from uavcomm.envs import TrackingConfig
+    from uavcomm.envs.scenarios import load_scenario
+    from uavcomm.evaluation.policy_files import export_policy
+    from uavcomm.modules import build_algorithm
+
+    env = TrackingConfig(**{**load_scenario("tiny"), "msg_dim": 8, "search_memory": True})
+    mods = build_algorithm({"name": "att_message", "msg_dim": 8}, boundary_dim=env.boundary_dim, seed=0)
+    path = export_policy(mods, env, tmp_path / "p.pt")
+    plain = export_policy(
+        build_algorithm({"name": "att_message", "msg_dim": 8}, seed=0),
+        env.__class__(**{**load_scenario("tiny"), "msg_dim": 8}),
+        tmp_path / "q.pt",
+    )
+    cmd = [sys.executable, str(ROOT / "scripts" / "issue10_search_channel.py"), "--episodes", "2"]
+    res = subprocess.run([*cmd, str(path)], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    row = json.loads(res.stdout.splitlines()[-1])
+    for key in ("coverage", "coverage_no_beacons", "coverage_zero_messages", "coverage_p1"):
+        assert 0.0 <= row[key] <= 1.0
+    res = subprocess.run([*cmd, str(plain)], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode != 0 and "search_share=neighbours" in res.stderr
