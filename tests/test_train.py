@@ -406,7 +406,7 @@ TRAIN_PRESETS = sorted(p.stem for p in group_dir("preset").glob("*.yaml"))
 def test_training_presets_compose_and_validate(preset):
     """Every training preset composes with train.yaml into a valid TrainConfig."""
     expected = {"quickstart", "quickstart_v1", "smoke", "time_to_coverage", "ctde", "ctde_demo"}
-    expected |= {"bandwidth_sweep", "ctde_demo_pair"}
+    expected |= {"bandwidth_sweep", "ctde_demo_pair", "ctde_demo_search"}
     assert expected == set(TRAIN_PRESETS)
     from hydra import compose, initialize_config_dir
 
@@ -422,7 +422,13 @@ def test_training_presets_compose_and_validate(preset):
     if preset == "ctde_demo":  # preset=ctde plus the demonstration term (issue 10)
         assert cfg.loss.action.demo_coeff == 0.3 and cfg.algorithm.critic_peers
         assert cfg.loss.comm.message_aux.decoder == "padded"
-    if preset == "ctde_demo_pair":  # preset=ctde_demo plus per-link GAT values (issue 10)
+    if preset == "ctde_demo_search":  # ctde_demo_pair plus the search memory and its demonstrator
+        assert cfg.env.search_memory and cfg.env.search_share == "neighbours"
+        d = cfg.loss.action.demo_params
+        assert (d.search_weight, d.repulsion_weight, d.tracking_repulsion) == (1.0, 2.0, 1.0)
+    else:
+        assert not cfg.env.search_memory and cfg.loss.action.demo_params.search_weight == 0.0
+    if preset in ("ctde_demo_pair", "ctde_demo_search"):  # preset=ctde_demo plus per-link GAT values
         assert cfg.loss.action.demo_coeff == 0.3 and cfg.algorithm.gat_values == "pair"
     else:
         assert cfg.algorithm.gat_values == "message"  # the paper's Eq. 14 everywhere else
