@@ -252,13 +252,14 @@ class MultiTargetTrackingEnv(EnvBase):
             heard = received[..., 1:] & (step > 0).view(bf, 1, 1)  # slot 0 is the UAV itself
             if error is not None:
                 heard = heard & ~error[..., 1:]  # an erroneous message carries no beacon
+            beacon = s["search_beacon"]  # [Bf, 2, n]: each sender's window once, then gathered per link
+            index, _, _, valid = grid.near(beacon[:, 0], beacon[:, 1], self._seen_offsets, c.obs_range)
+            w = index.shape[-1]
             base = (torch.arange(bf, device=self.device) * n).view(bf, 1, 1)
             flat = (neighbours[..., 1:] + base).reshape(-1)
-            bx = s["search_beacon"][:, 0].reshape(-1)[flat].view_as(heard)
-            by = s["search_beacon"][:, 1].reshape(-1)[flat].view_as(heard)
-            index, _, _, valid = grid.near(bx, by, self._seen_offsets, c.obs_range)  # [Bf, n, K-1, W]
-            valid = valid & heard.unsqueeze(-1)
-            memory = mark(memory, index.flatten(-2), valid.flatten(-2), step)
+            index = index.reshape(bf * n, w).index_select(0, flat).view(bf, n, -1)  # [Bf, n, (K-1)·W]
+            valid = valid.reshape(bf * n, w).index_select(0, flat).view(*heard.shape, w) & heard.unsqueeze(-1)
+            memory = mark(memory, index, valid.view(bf, n, -1), step)
         s["search_memory"] = memory
         return search_features(
             memory,
