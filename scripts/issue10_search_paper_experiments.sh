@@ -5,9 +5,9 @@
 #   uavcomm-eval experiment=scalability policies=[<run>] episodes=100 threads=1 \
 #     'scalability.scenarios=[t3_1km_5,t3_1km_10,t3_2km_10,t3_2km_20,t3_2km_50,t3_5km_100,t3_5km_200]'
 # for s0 and s1 in one stream, s2 and then the channel split in the other; then 10km_1000 with
-# TEN_KM_EPISODES (default 20: the search memory makes a 1000-UAV step 3.5x dearer, 14 against 50
-# env-steps/s at B = 2, `python -m uavcomm.benchmark env --num-envs 2 --n-uavs 1000 --n-targets 1000
-# --map-size 10000 --search-memory neighbours`) episodes per policy, all three in one call.
+# TEN_KM_EPISODES (default 20: the search memory makes a 1000-UAV step 4.3x dearer, 35-37 against
+# 142-164 env-steps/s at B = 2, `python -m uavcomm.benchmark env --num-envs 2 --n-uavs 1000
+# --n-targets 1000 --map-size 10000 --search-memory neighbours`) episodes per policy, all three in one call.
 # Outputs: runs/issue10/table3_search_<run>/, table3_search_10km/, search_channel.jsonl.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
