@@ -104,14 +104,12 @@ class Learner:
         self.algorithm, self.loss, self.trainer = algorithm, loss, trainer
         self.env_cfg = env.cfg
         dev = torch.device(device)
-        self.modules: AlgorithmModules = build_algorithm(
-            algorithm,
-            n_actions=env.cfg.n_actions,
-            boundary_dim=env.cfg.boundary_dim,
-            max_obs_targets=env.n_obs,
-            device=dev,
-            seed=seed,
-        )
+        dims = {
+            "n_actions": env.cfg.n_actions,
+            "boundary_dim": env.cfg.boundary_dim,
+            "max_obs_targets": env.n_obs,
+        }
+        self.modules: AlgorithmModules = build_algorithm(algorithm, **dims, device=dev, seed=seed)
         m = self.modules
         self.action_loss = ActionValueLoss(m.actor, m.qvalue, **loss.action.kwargs())
         self.target_updater = self.action_loss.make_target_updater()
@@ -173,14 +171,7 @@ class Learner:
         # optional EMA copy of the policy networks (trainer.policy_ema): evaluated and exported
         self.ema_modules: AlgorithmModules | None = None
         if trainer.policy_ema is not None:
-            self.ema_modules = build_algorithm(
-                algorithm,
-                n_actions=env.cfg.n_actions,
-                boundary_dim=env.cfg.boundary_dim,
-                max_obs_targets=env.n_obs,
-                device=dev,
-                seed=seed,
-            )
+            self.ema_modules = build_algorithm(algorithm, **dims, device=dev, seed=seed)
             for net in self._policy_nets(self.ema_modules):
                 net.requires_grad_(False)
             self._sync_ema(1.0)
