@@ -50,6 +50,7 @@ class SearchGrid:
         self.size = map_size / self.g
         self.cells = self.g * self.g
         self.device = device
+        self._offsets: dict[float, torch.Tensor] = {}  # per radius, built once
 
     def initial(self, bf: int, n: int) -> torch.Tensor:
         """A memory that has looked nowhere: ``[Bf, n, G²]`` of ``-inf`` (the step each cell was seen)."""
@@ -57,10 +58,12 @@ class SearchGrid:
 
     def offsets(self, radius: float) -> torch.Tensor:
         """Cell offsets ``[W, 2]`` (int64) that cover a disc of ``radius`` around any point."""
-        w = math.ceil(radius / self.size) + 1
-        r = torch.arange(-w, w + 1, device=self.device)
-        oy, ox = torch.meshgrid(r, r, indexing="ij")
-        return torch.stack([ox.reshape(-1), oy.reshape(-1)], -1)
+        if radius not in self._offsets:
+            w = math.ceil(radius / self.size) + 1
+            r = torch.arange(-w, w + 1, device=self.device)
+            oy, ox = torch.meshgrid(r, r, indexing="ij")
+            self._offsets[radius] = torch.stack([ox.reshape(-1), oy.reshape(-1)], -1)
+        return self._offsets[radius]
 
     def near(self, x: torch.Tensor, y: torch.Tensor, offsets: torch.Tensor, radius: float):
         """The cells whose centre is within ``radius`` of each point ``(x, y) [...]``.

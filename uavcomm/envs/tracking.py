@@ -113,9 +113,8 @@ class MultiTargetTrackingEnv(EnvBase):
         self.delay_line = DelayLine(c.msg_delay)  # msg_delay: broadcasts in flight (channel.py)
         self._own = torch.arange(self.n, device=self.device).view(1, self.n, 1)
         self._true = torch.ones(1, 1, 1, dtype=torch.bool, device=self.device)
-        #: the search memory's grid (``search_memory``; None without it) and its d_o window.
+        #: the search memory's grid (``search_memory``; None without it).
         self._search = SearchGrid(c.map_size, c.search_cell, self.device) if c.search_memory else None
-        self._seen_offsets = None if self._search is None else self._search.offsets(c.obs_range)
         self._make_specs()
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
@@ -246,14 +245,14 @@ class MultiTargetTrackingEnv(EnvBase):
         c, s, grid, bf, n = self.cfg, self._state, self._search, self._bf, self.n
         pos, heading, step = s["uav_pos"], s["uav_heading"], s["step_count"].view(bf)
         x, y = pos[:, 0], pos[:, 1]  # [Bf, n]
-        index, _, _, valid = grid.near(x, y, self._seen_offsets, c.obs_range)
+        index, _, _, valid = grid.near(x, y, grid.offsets(c.obs_range), c.obs_range)
         memory = mark(s["search_memory"], index, valid, step)
         if c.search_share == "neighbours":  # the beacons: where each heard neighbour was when it sent
             heard = received[..., 1:] & (step > 0).view(bf, 1, 1)  # slot 0 is the UAV itself
             if error is not None:
                 heard = heard & ~error[..., 1:]  # an erroneous message carries no beacon
             beacon = s["search_beacon"]  # [Bf, 2, n]: each sender's window once, then gathered per link
-            index, _, _, valid = grid.near(beacon[:, 0], beacon[:, 1], self._seen_offsets, c.obs_range)
+            index, _, _, valid = grid.near(beacon[:, 0], beacon[:, 1], grid.offsets(c.obs_range), c.obs_range)
             w = index.shape[-1]
             base = (torch.arange(bf, device=self.device) * n).view(bf, 1, 1)
             flat = (neighbours[..., 1:] + base).reshape(-1)
