@@ -17,7 +17,9 @@ BOUNDARY_MODES = ("clamp", "reflect")
 NEIGHBOUR_SEARCHES = ("auto", "dense", "grid")
 #: initial UAV positions (``uav_start``).
 UAV_STARTS = ("uniform", "center")
-#: entries ``search_memory`` appends to o_B (:mod:`uavcomm.envs.search`).
+#: entries of the paper's o_B: the W, E, S, N edge distances, cos and sin of the heading.
+BOUNDARY_FEATURES = 6
+#: entries ``search_memory`` appends to o_B after those (:mod:`uavcomm.envs.search`).
 SEARCH_FEATURES = 4
 #: what a UAV's search map holds (``search_share``).
 SEARCH_SHARES = ("own", "neighbours")
@@ -119,7 +121,7 @@ class TrackingConfig:
     @property
     def boundary_dim(self) -> int:
         """Width of o_B: 6 (edge distances, cos/sin heading), plus 4 with ``search_memory``."""
-        return 6 + (SEARCH_FEATURES if self.search_memory else 0)
+        return BOUNDARY_FEATURES + (SEARCH_FEATURES if self.search_memory else 0)
 
     def validate(self) -> TrackingConfig:
         """Raise ``ValueError`` naming the first invalid field and its range."""

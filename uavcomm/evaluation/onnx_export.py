@@ -56,6 +56,7 @@ from tensordict import TensorDictBase
 from torch import Tensor, nn
 
 from uavcomm import keys as K
+from uavcomm.envs.config import BOUNDARY_FEATURES
 from uavcomm.modules.gat import gather_senders
 from uavcomm.modules.networks import ActionNet, CommNet
 from uavcomm.utils.files import atomic_write
@@ -170,7 +171,7 @@ def random_decision_inputs(
         )
     g = torch.Generator().manual_seed(seed)
     heading = torch.rand(n, generator=g) * 2 * torch.pi
-    extra = torch.rand(n, boundary_dim - 6, generator=g) * 2 - 1
+    extra = torch.rand(n, boundary_dim - BOUNDARY_FEATURES, generator=g) * 2 - 1
     x = {
         "boundary": torch.cat(
             [torch.rand(n, 4, generator=g), heading.cos()[:, None], heading.sin()[:, None], extra], -1
@@ -304,7 +305,7 @@ class OnnxDecision:
             v = inputs[name]
             out[name] = v.detach().cpu().numpy() if isinstance(v, Tensor) else np.asarray(v)
         d = int(self.meta.get("msg_dim", 0))
-        b = int(self.meta.get("boundary_dim", 6))
+        b = int(self.meta.get("boundary_dim", BOUNDARY_FEATURES))  # graphs written before the key: 6
         layout = {"boundary": (np.float32, (b,)), "targets": (np.float32, (None, 4)),
                   "targets_mask": (np.bool_, (None,)), "received": (np.float32, (None, d)),
                   "received_mask": (np.bool_, (None,))}  # fmt: skip

@@ -56,6 +56,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from uavcomm import keys as K
 from uavcomm.envs import TrackingConfig, heading_rates
+from uavcomm.envs.config import BOUNDARY_FEATURES
 from uavcomm.utils.checks import number
 
 __all__ = ["REFERENCE_CONTROLLERS", "ReferenceConfig", "ReferenceController"]
@@ -250,10 +251,10 @@ class ReferenceController(TensorDictModuleBase):
             scale = p.repulsion_weight * (1.0 - tracking * (1.0 - p.tracking_repulsion))
             x = x + scale * spread[0]
             y = y + scale * spread[1]
-        if p.search_weight > 0:  # o_B[..., 6:8]: the direction to the search cell (zero: fly on)
+        if p.search_weight > 0:  # after the paper's o_B: the direction to the search cell (zero: fly on)
             idle = p.search_weight * (1.0 - tracking)
-            x = x + idle * boundary[..., 6]
-            y = y + idle * boundary[..., 7]
+            x = x + idle * boundary[..., BOUNDARY_FEATURES]
+            y = y + idle * boundary[..., BOUNDARY_FEATURES + 1]
         bx, by = self._stay_in(boundary, ch, sh)
         return x + p.boundary_weight * bx, y + p.boundary_weight * by
 
