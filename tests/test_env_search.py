@@ -13,7 +13,7 @@ from torchrl.envs.utils import check_env_specs
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.envs.search import WORTH
+from uavcomm.envs.search import WORTH, SearchGrid
 from uavcomm.evaluation import evaluate_policy
 from uavcomm.evaluation.policy_files import export_policy
 from uavcomm.evaluation.policy_loading import load_policy
@@ -105,6 +105,28 @@ def test_features_match_a_brute_force_reading_of_each_map(share):
         td.set(K.ACTION, torch.randint(0, env.cfg.n_actions, (2, env.n), generator=g))
         td.set(K.MESSAGE, torch.zeros(2, env.n, env.cfg.msg_dim))
         td = env.step_and_maybe_reset(td)[1]
+
+
+@pytest.mark.parametrize(
+    ("map_size", "cell", "radius"), [(2000.0, 100.0, 600.0), (1900.0, 130.0, 450.0), (1000.0, 100.0, 200.0)]
+)
+def test_the_pruned_window_holds_every_cell_within_the_radius(map_size, cell, radius):
+    """SearchGrid.offsets leaves out the offsets that can never be within the radius: the window
+    still finds exactly the cells of the whole grid whose centre is within it, from any point of
+    the map (cell edges and corners included)."""
+    grid = SearchGrid(map_size, cell)
+    g = torch.Generator().manual_seed(0)
+    edges = torch.arange(grid.g + 1, dtype=torch.float32) * grid.size
+    x = torch.cat([torch.rand(300, generator=g) * map_size, edges, edges.clamp(max=map_size), torch.zeros(3)])
+    y = torch.cat([torch.rand(300, generator=g) * map_size, edges.flip(0), edges, torch.full((3,), map_size)])
+    near = grid.near(x, y, radius)
+    assert near.index.shape[-1] < (2 * math.ceil(radius / grid.size) + 3) ** 2  # the square's corners pruned
+    c = (torch.arange(grid.g, dtype=torch.float32) + 0.5) * grid.size
+    cy, cx = torch.meshgrid(c, c, indexing="ij")
+    cx, cy = cx.reshape(-1), cy.reshape(-1)  # flat index iy * G + ix
+    brute = ((cx - x[:, None]) ** 2 + (cy - y[:, None]) ** 2) <= radius * radius  # [P, G²]
+    found = torch.zeros(brute.shape, dtype=torch.long).scatter_add_(1, near.index, near.valid.long())
+    assert torch.equal(found, brute.long())  # each cell within the radius once, no other
 
 
 def test_a_uav_marks_the_cells_it_sees_and_keeps_the_older_ones():

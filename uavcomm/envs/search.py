@@ -20,20 +20,46 @@ own past positions: execution stays decentralised, nothing is communicated); ``"
 what each neighbour whose message it received saw when it sent it: a *position beacon* riding on
 the message (the sender's position of the previous step, a hand-designed part of the message,
 lost with it: 6.5 loss and error apply). Marking and the search cell only touch the cells near
-each point (a window of ``(2w + 1)²`` cells), so the cost is O(n · K) per step whatever the map
-size; the map itself is ``[Bf, n, G²]`` (G = ceil(L / cell)). No loop over UAVs or cells.
+each point (a window: the disc of cells that can be within the radius, :meth:`SearchGrid.offsets`,
+with its distances built per axis), and the beacons are marked per heard link only, so the cost is
+O(n · K) per step whatever the map size; the map itself is ``[Bf, n, G²]`` (G = ceil(L / cell)).
+No loop over UAVs or cells.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 
-__all__ = ["WORTH", "SearchGrid", "mark", "search_features"]
+__all__ = ["WORTH", "Near", "SearchGrid", "mark", "mark_links", "search_features"]
 
 #: a search cell worth at most this is no reason to turn: the features' direction is zero.
 WORTH = 0.05
+
+
+class Near(NamedTuple):
+    """The cells of a window around each point ``[...]`` (:meth:`SearchGrid.near`), ``W`` of them.
+
+    The distances are built per axis (``A = 2w + 1`` columns and rows) and combined once, so a
+    window costs a few passes over ``[..., W]`` instead of one per operation.
+    """
+
+    #: ``[..., W]`` flat cell index (clamped into the map where the cell is off it).
+    index: torch.Tensor
+    #: ``[..., W]`` squared distance from the point to the cell centre (``inf`` off the map).
+    d2: torch.Tensor
+    #: ``[..., W]`` whether the cell exists and its centre is within the radius.
+    valid: torch.Tensor
+    #: ``[..., A]`` cell-centre x minus point x, per column of the window.
+    dx: torch.Tensor
+    #: ``[..., A]`` cell-centre y minus point y, per row of the window.
+    dy: torch.Tensor
+    #: ``[W]`` (int64) each window cell's column in ``dx``.
+    col: torch.Tensor
+    #: ``[W]`` (int64) each window cell's row in ``dy``.
+    row: torch.Tensor
 
 
 class SearchGrid:
@@ -57,29 +83,44 @@ class SearchGrid:
         return torch.full((bf, n, self.cells), -math.inf, device=self.device)
 
     def offsets(self, radius: float) -> torch.Tensor:
-        """Cell offsets ``[W, 2]`` (int64) that cover a disc of ``radius`` around any point."""
+        """Cell offsets ``[W, 2]`` (int64, row-major) that cover a disc of ``radius`` around any point
+        of the map.
+
+        A point lies in its cell (positions are kept in the map), so the centre of the cell
+        ``(ox, oy)`` away is at least ``max(0, |o| - 1/2) · cell`` away per axis; offsets whose bound
+        exceeds ``radius`` (less 1 % of a cell for rounding at cell edges) can never be within it
+        and are left out. The rest keep their row-major order (the search cell's ties go to the
+        first, as over the full square).
+        """
         if radius not in self._offsets:
             w = math.ceil(radius / self.size) + 1
             r = torch.arange(-w, w + 1, device=self.device)
             oy, ox = torch.meshgrid(r, r, indexing="ij")
-            self._offsets[radius] = torch.stack([ox.reshape(-1), oy.reshape(-1)], -1)
+            ox, oy = ox.reshape(-1), oy.reshape(-1)
+            slack = 0.01 * self.size
+            bx = ((ox.abs().double() - 0.5) * self.size - slack).clamp(min=0.0)
+            by = ((oy.abs().double() - 0.5) * self.size - slack).clamp(min=0.0)
+            keep = bx * bx + by * by <= radius * radius
+            self._offsets[radius] = torch.stack([ox[keep], oy[keep]], -1)
         return self._offsets[radius]
 
-    def near(self, x: torch.Tensor, y: torch.Tensor, offsets: torch.Tensor, radius: float):
-        """The cells whose centre is within ``radius`` of each point ``(x, y) [...]``.
-
-        Returns ``(index [..., W], dx [..., W], dy [..., W], valid [..., W])``: flat cell indices
-        (clamped into range where not valid), centre minus point, and whether the cell exists and
-        is within ``radius``.
-        """
-        ix = torch.floor(x / self.size).long().clamp_(0, self.g - 1).unsqueeze(-1) + offsets[:, 0]
-        iy = torch.floor(y / self.size).long().clamp_(0, self.g - 1).unsqueeze(-1) + offsets[:, 1]
-        inside = (ix >= 0) & (ix < self.g) & (iy >= 0) & (iy < self.g)
+    def near(self, x: torch.Tensor, y: torch.Tensor, radius: float) -> Near:
+        """The cells of :meth:`offsets` ``(radius)`` around each point ``(x, y) [...]`` (:class:`Near`)."""
+        offsets = self.offsets(radius)
+        w = int(offsets.abs().max())
+        axis = torch.arange(-w, w + 1, device=x.device)
+        col, row = offsets[:, 0] + w, offsets[:, 1] + w
+        ix = torch.floor(x / self.size).long().clamp_(0, self.g - 1).unsqueeze(-1) + axis  # [..., A]
+        iy = torch.floor(y / self.size).long().clamp_(0, self.g - 1).unsqueeze(-1) + axis
         dx = (ix.to(x.dtype) + 0.5) * self.size - x.unsqueeze(-1)
         dy = (iy.to(x.dtype) + 0.5) * self.size - y.unsqueeze(-1)
-        valid = inside & (dx * dx + dy * dy <= radius * radius)
-        index = iy.clamp(0, self.g - 1) * self.g + ix.clamp(0, self.g - 1)
-        return index, dx, dy, valid
+        inf = torch.tensor(math.inf, dtype=x.dtype, device=x.device)
+        dx2 = torch.where((ix >= 0) & (ix < self.g), dx * dx, inf)
+        dy2 = torch.where((iy >= 0) & (iy < self.g), dy * dy, inf)
+        d2 = dx2.index_select(-1, col) + dy2.index_select(-1, row)  # [..., W]
+        rows = iy.clamp_(0, self.g - 1) * self.g
+        index = rows.index_select(-1, row) + ix.clamp_(0, self.g - 1).index_select(-1, col)
+        return Near(index, d2, d2 <= radius * radius, dx, dy, col, row)
 
 
 def mark(memory: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
@@ -88,6 +129,31 @@ def mark(memory: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, step: t
     t = step.to(memory.dtype).view(-1, 1, 1).expand(index.shape)
     src = torch.where(valid, t, torch.full_like(t, -math.inf))
     return memory.scatter_reduce_(-1, index, src, reduce="amax")
+
+
+def mark_links(
+    memory: torch.Tensor,
+    near: Near,
+    receiver: torch.Tensor,
+    sender: torch.Tensor,
+    step: torch.Tensor,
+) -> torch.Tensor:
+    """Mark, for each link ``(receiver, sender)``, the sender's window in the receiver's map.
+
+    Args:
+        memory: ``[Bf, n, G²]``, updated in place and returned.
+        near: the senders' windows ``[Bf, n, W]``.
+        receiver, sender: ``[L]`` (int64) flat UAV indices ``b · n + i`` of each link.
+        step: ``[L]`` the step to write for each link.
+    """
+    cells = memory.shape[-1]
+    w = near.index.shape[-1]
+    index = near.index.reshape(-1, w).index_select(0, sender)  # [L, W]
+    valid = near.valid.reshape(-1, w).index_select(0, sender)
+    src = torch.where(valid, step.to(memory.dtype).unsqueeze(-1), -math.inf)
+    flat = memory.view(-1)
+    flat.scatter_reduce_(0, (index + (receiver * cells).unsqueeze(-1)).view(-1), src.view(-1), reduce="amax")
+    return memory
 
 
 def search_features(
@@ -105,15 +171,17 @@ def search_features(
     distance_cost: float,
 ) -> torch.Tensor:
     """The four search features ``[Bf, n, 4]`` of UAVs at ``(x, y) [Bf, n]`` (module docstring)."""
-    index, dx, dy, valid = grid.near(x, y, grid.offsets(radius), radius)  # [Bf, n, W]
+    near = grid.near(x, y, radius)  # [Bf, n, W]
     t = step.to(memory.dtype).view(-1, 1, 1)
-    value = 1.0 - torch.exp((memory.gather(-1, index) - t) * (dt / tau))  # -inf (never): 1
-    dist = torch.sqrt(dx * dx + dy * dy)
-    score = torch.where(valid, value - distance_cost * dist / radius, torch.full_like(value, -math.inf))
+    value = 1.0 - torch.exp((memory.gather(-1, near.index) - t) * (dt / tau))  # -inf (never): 1
+    dist = torch.sqrt(near.d2)
+    score = (value - distance_cost * dist / radius).masked_fill_(~near.valid, -math.inf)
     best = score.argmax(-1, keepdim=True)
-    reach = valid.any(-1).to(x.dtype)  # some cell of the map within search_radius (always, in practice)
-    bv = value.gather(-1, best).squeeze(-1) * reach
-    bd = dist.gather(-1, best).squeeze(-1) * reach
+    # the argmax is a valid cell whenever one is (valid scores are finite)
+    reach = near.valid.gather(-1, best).squeeze(-1)
+    bv = value.gather(-1, best).squeeze(-1) * reach.to(x.dtype)
+    bd = torch.where(reach, dist.gather(-1, best).squeeze(-1), 0.0)
     go = (bv > WORTH).to(x.dtype) / bd.clamp(min=1e-6)
-    ux, uy = dx.gather(-1, best).squeeze(-1) * go, dy.gather(-1, best).squeeze(-1) * go
+    ux = near.dx.gather(-1, near.col[best]).squeeze(-1) * go
+    uy = near.dy.gather(-1, near.row[best]).squeeze(-1) * go
     return torch.stack([cos_h * ux + sin_h * uy, cos_h * uy - sin_h * ux, bv, bd / radius], -1)

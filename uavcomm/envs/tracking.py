@@ -44,7 +44,7 @@ from uavcomm.envs.geometry import (
     pad_candidates,
     select_within,
 )
-from uavcomm.envs.search import SearchGrid, mark, search_features
+from uavcomm.envs.search import SearchGrid, mark, mark_links, search_features
 from uavcomm.envs.specs import check_action, make_specs, nested_dict
 
 #: dense search is used below this many UAV–point pairs per env (``auto``).
@@ -245,20 +245,18 @@ class MultiTargetTrackingEnv(EnvBase):
         c, s, grid, bf, n = self.cfg, self._state, self._search, self._bf, self.n
         pos, heading, step = s["uav_pos"], s["uav_heading"], s["step_count"].view(bf)
         x, y = pos[:, 0], pos[:, 1]  # [Bf, n]
-        index, _, _, valid = grid.near(x, y, grid.offsets(c.obs_range), c.obs_range)
-        memory = mark(s["search_memory"], index, valid, step)
+        seen = grid.near(x, y, c.obs_range)
+        memory = mark(s["search_memory"], seen.index, seen.valid, step)
         if c.search_share == "neighbours":  # the beacons: where each heard neighbour was when it sent
             heard = received[..., 1:] & (step > 0).view(bf, 1, 1)  # slot 0 is the UAV itself
             if error is not None:
                 heard = heard & ~error[..., 1:]  # an erroneous message carries no beacon
-            beacon = s["search_beacon"]  # [Bf, 2, n]: each sender's window once, then gathered per link
-            index, _, _, valid = grid.near(beacon[:, 0], beacon[:, 1], grid.offsets(c.obs_range), c.obs_range)
-            w = index.shape[-1]
-            base = (torch.arange(bf, device=self.device) * n).view(bf, 1, 1)
-            flat = (neighbours[..., 1:] + base).reshape(-1)
-            index = index.reshape(bf * n, w).index_select(0, flat).view(bf, n, -1)  # [Bf, n, (K-1)·W]
-            valid = valid.reshape(bf * n, w).index_select(0, flat).view(*heard.shape, w) & heard.unsqueeze(-1)
-            memory = mark(memory, index, valid.view(bf, n, -1), step)
+            link = heard.nonzero()  # [L, 3]: (swarm, receiver, slot) of each beacon heard
+            b, i = link[:, 0], link[:, 1]
+            sender = neighbours[..., 1:][b, i, link[:, 2]] + b * n
+            beacon = s["search_beacon"]  # [Bf, 2, n]: each sender's window once, then marked per link
+            sent = grid.near(beacon[:, 0], beacon[:, 1], c.obs_range)
+            memory = mark_links(memory, sent, b * n + i, sender, step[b])
         s["search_memory"] = memory
         return search_features(
             memory,
