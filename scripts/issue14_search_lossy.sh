@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Issue 14, part 3, with the search memory: preset=ctde_demo_search trained with message loss
+# p = 0.5 on every link (SL2k), 2000 episodes, seeds 0-2, against the same preset on a perfect
+# channel (SM2k_search_s0..2, scripts/issue10_search.sh):
+#   uavcomm-train preset=ctde_demo_search env.msg_loss_prob=0.5 trainer.episodes=2000 threads=1 seed=S
+# With the memory a lost message also loses its position beacon, so the channel carries more
+# than with ctde_demo_pair (p = 1 costs 0.108 against 0.087). Alongside, issue 10's No-Comm with
+# the memory of its own sweeps (No-Comm sends nothing, so search_share=own; SN2k):
+#   uavcomm-train preset=ctde_demo_search algorithm=no_comm algorithm.gat_values=message env.search_share=own trainer.episodes=2000 threads=1 seed=S
+# (No-Comm has no GAT, so the preset's gat_values=pair is set back; `--cfg job` composes the same
+# config as the overrides below).
+# One stream per run, side by side on one thread each; runs land in runs/issue10/. Evaluate with
+# scripts/issue14_search_lossy_eval.sh.
+set -uo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+# shellcheck source=scripts/ctde_switches.sh
+source "$here/scripts/ctde_switches.sh"  # $ctde
+export MAX_MINUTES=${MAX_MINUTES:-120}
+demo="loss.action.demo_coeff=0.3 env.search_memory=true loss.action.demo_params.repulsion_weight=2"
+demo="$demo loss.action.demo_params.tracking_repulsion=1 loss.action.demo_params.search_weight=1"
+search="$ctde $demo algorithm.gat_values=pair"
+for s in ${LOSSY_SEEDS-0 1 2}; do
+  "$here/scripts/issue10_stream.sh" e2000 "SL2k_search_loss05_s$s|$search env.msg_loss_prob=0.5 seed=$s" &
+done
+for s in ${NOCOMM_SEEDS-0}; do
+  "$here/scripts/issue10_stream.sh" e2000 "SN2k_nocomm_search_own_s$s|algorithm=no_comm $ctde $demo env.search_share=own seed=$s" &
+done
+wait
