@@ -108,8 +108,10 @@ class SearchGrid:
         """The cells of :meth:`offsets` ``(radius)`` around each point ``(x, y) [...]`` (:class:`Near`)."""
         offsets = self.offsets(radius)
         w = int(offsets.abs().max())
+        a = 2 * w + 1
         axis = torch.arange(-w, w + 1, device=x.device)
         col, row = offsets[:, 0] + w, offsets[:, 1] + w
+        square = (row * a + col).expand(*x.shape, -1)  # each window cell in the [a, a] square (row-major)
         ix = torch.floor(x / self.size).long().clamp_(0, self.g - 1).unsqueeze(-1) + axis  # [..., A]
         iy = torch.floor(y / self.size).long().clamp_(0, self.g - 1).unsqueeze(-1) + axis
         dx = (ix.to(x.dtype) + 0.5) * self.size - x.unsqueeze(-1)
@@ -117,9 +119,11 @@ class SearchGrid:
         inf = torch.tensor(math.inf, dtype=x.dtype, device=x.device)
         dx2 = torch.where((ix >= 0) & (ix < self.g), dx * dx, inf)
         dy2 = torch.where((iy >= 0) & (iy < self.g), dy * dy, inf)
-        d2 = dx2.index_select(-1, col) + dy2.index_select(-1, row)  # [..., W]
+        # the square by broadcasting, then the window's cells of it (a gather is far cheaper than
+        # an index_select along the last dimension on CPU)
+        d2 = (dy2.unsqueeze(-1) + dx2.unsqueeze(-2)).flatten(-2).gather(-1, square)  # [..., W]
         rows = iy.clamp_(0, self.g - 1) * self.g
-        index = rows.index_select(-1, row) + ix.clamp_(0, self.g - 1).index_select(-1, col)
+        index = (rows.unsqueeze(-1) + ix.clamp_(0, self.g - 1).unsqueeze(-2)).flatten(-2).gather(-1, square)
         return Near(index, d2, d2 <= radius * radius, dx, dy, col, row)
 
 
