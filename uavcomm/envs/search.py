@@ -77,6 +77,7 @@ class SearchGrid:
         self.cells = self.g * self.g
         self.device = device
         self._offsets: dict[float, torch.Tensor] = {}  # per radius, built once
+        self._reach: dict[float, int] = {}  # per radius: the largest |offset| kept (no device sync)
 
     def initial(self, bf: int, n: int) -> torch.Tensor:
         """A memory that has looked nowhere: ``[Bf, n, G²]`` of ``-inf`` (the step each cell was seen)."""
@@ -102,12 +103,13 @@ class SearchGrid:
             by = ((oy.abs().double() - 0.5) * self.size - slack).clamp(min=0.0)
             keep = bx * bx + by * by <= radius * radius
             self._offsets[radius] = torch.stack([ox[keep], oy[keep]], -1)
+            self._reach[radius] = int(torch.maximum(ox[keep].abs(), oy[keep].abs()).max())
         return self._offsets[radius]
 
     def near(self, x: torch.Tensor, y: torch.Tensor, radius: float) -> Near:
         """The cells of :meth:`offsets` ``(radius)`` around each point ``(x, y) [...]`` (:class:`Near`)."""
         offsets = self.offsets(radius)
-        w = int(offsets.abs().max())
+        w = self._reach[radius]
         a = 2 * w + 1
         axis = torch.arange(-w, w + 1, device=x.device)
         col, row = offsets[:, 0] + w, offsets[:, 1] + w
