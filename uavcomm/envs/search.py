@@ -76,8 +76,9 @@ class SearchGrid:
         self.size = map_size / self.g
         self.cells = self.g * self.g
         self.device = device
-        self._offsets: dict[float, torch.Tensor] = {}  # per radius, built once
-        self._reach: dict[float, int] = {}  # per radius: the largest |offset| kept (no device sync)
+        # per radius, built once: the offsets, their reach w (largest |offset|, kept as an int: no
+        # device sync per step), each offset's column and row in the [2w + 1]² square, its flat place
+        self._windows: dict[float, tuple[torch.Tensor, int, torch.Tensor, torch.Tensor, torch.Tensor]] = {}
 
     def initial(self, bf: int, n: int) -> torch.Tensor:
         """A memory that has looked nowhere: ``[Bf, n, G²]`` of ``-inf`` (the step each cell was seen)."""
@@ -93,7 +94,7 @@ class SearchGrid:
         and are left out. The rest keep their row-major order (the search cell's ties go to the
         first, as over the full square).
         """
-        if radius not in self._offsets:
+        if radius not in self._windows:
             w = math.ceil(radius / self.size) + 1
             r = torch.arange(-w, w + 1, device=self.device)
             oy, ox = torch.meshgrid(r, r, indexing="ij")
@@ -102,18 +103,18 @@ class SearchGrid:
             bx = ((ox.abs().double() - 0.5) * self.size - slack).clamp(min=0.0)
             by = ((oy.abs().double() - 0.5) * self.size - slack).clamp(min=0.0)
             keep = bx * bx + by * by <= radius * radius
-            self._offsets[radius] = torch.stack([ox[keep], oy[keep]], -1)
-            self._reach[radius] = int(torch.maximum(ox[keep].abs(), oy[keep].abs()).max())
-        return self._offsets[radius]
+            ox, oy = ox[keep], oy[keep]
+            w = int(torch.maximum(ox.abs(), oy.abs()).max())
+            col, row = ox + w, oy + w
+            self._windows[radius] = (torch.stack([ox, oy], -1), w, col, row, row * (2 * w + 1) + col)
+        return self._windows[radius][0]
 
     def near(self, x: torch.Tensor, y: torch.Tensor, radius: float) -> Near:
         """The cells of :meth:`offsets` ``(radius)`` around each point ``(x, y) [...]`` (:class:`Near`)."""
-        offsets = self.offsets(radius)
-        w = self._reach[radius]
-        a = 2 * w + 1
+        self.offsets(radius)
+        _, w, col, row, flat = self._windows[radius]
         axis = torch.arange(-w, w + 1, device=x.device)
-        col, row = offsets[:, 0] + w, offsets[:, 1] + w
-        square = (row * a + col).expand(*x.shape, -1)  # each window cell in the [a, a] square (row-major)
+        square = flat.expand(*x.shape, -1)  # each window cell in the [A, A] square (row-major)
         ix = torch.floor(x / self.size).long().clamp_(0, self.g - 1).unsqueeze(-1) + axis  # [..., A]
         iy = torch.floor(y / self.size).long().clamp_(0, self.g - 1).unsqueeze(-1) + axis
         dx = (ix.to(x.dtype) + 0.5) * self.size - x.unsqueeze(-1)
