@@ -11,11 +11,9 @@
 set -uo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 # shellcheck source=scripts/ctde_switches.sh
-source "$here/scripts/ctde_switches.sh"  # $ctde
+source "$here/scripts/ctde_switches.sh"  # $ctde, $search_demo
 export MAX_MINUTES=${MAX_MINUTES:-170}
-search="$ctde loss.action.demo_coeff=0.3 algorithm.gat_values=pair env.search_memory=true"
-search="$search loss.action.demo_params.repulsion_weight=2 loss.action.demo_params.tracking_repulsion=1"
-search="$search loss.action.demo_params.search_weight=1"
+search="$ctde $search_demo algorithm.gat_values=pair"
 for s in ${SEARCH_SEEDS-0 1 2}; do
   "$here/scripts/issue10_stream.sh" e2000 "SM2k_search_s$s|$search seed=$s" &
 done

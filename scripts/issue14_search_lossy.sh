@@ -14,15 +14,13 @@
 set -uo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 # shellcheck source=scripts/ctde_switches.sh
-source "$here/scripts/ctde_switches.sh"  # $ctde
+source "$here/scripts/ctde_switches.sh"  # $ctde, $search_demo
 export MAX_MINUTES=${MAX_MINUTES:-120}
-demo="loss.action.demo_coeff=0.3 env.search_memory=true loss.action.demo_params.repulsion_weight=2"
-demo="$demo loss.action.demo_params.tracking_repulsion=1 loss.action.demo_params.search_weight=1"
-search="$ctde $demo algorithm.gat_values=pair"
+search="$ctde $search_demo algorithm.gat_values=pair"
 for s in ${LOSSY_SEEDS-0 1 2}; do
   "$here/scripts/issue10_stream.sh" e2000 "SL2k_search_loss05_s$s|$search env.msg_loss_prob=0.5 seed=$s" &
 done
 for s in ${NOCOMM_SEEDS-0}; do
-  "$here/scripts/issue10_stream.sh" e2000 "SN2k_nocomm_search_own_s$s|algorithm=no_comm $ctde $demo env.search_share=own seed=$s" &
+  "$here/scripts/issue10_stream.sh" e2000 "SN2k_nocomm_search_own_s$s|algorithm=no_comm $ctde $search_demo env.search_share=own seed=$s" &
 done
 wait

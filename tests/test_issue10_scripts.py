@@ -177,3 +177,33 @@ def test_search_channel_script_cuts_beacons_and_messages_one_at_a_time(tmp_path)
         assert 0.0 <= row[key] <= 1.0
     res = subprocess.run([*cmd, str(plain)], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert res.returncode != 0 and "search_share=neighbours" in res.stderr
+
+
+def test_the_scripts_switches_say_what_the_presets_say():
+    """scripts/ctde_switches.sh spells out preset=ctde and preset=ctde_demo_search for the run
+    scripts (which start from preset=quickstart): composed, they give the presets' configs."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.training.config import register_configs
+
+    register_configs()
+    echo = f'source {ROOT / "scripts" / "ctde_switches.sh"}; echo "$ctde"; echo "$search_demo"'
+    env = subprocess.run(
+        ["bash", "-c", echo],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.splitlines()
+    ctde, search_demo = env[0].split(), env[1].split()
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+
+        def cfg(overrides):
+            c = OmegaConf.to_container(compose("train", overrides=overrides), resolve=True)
+            c["trainer"].pop("episodes")  # the presets' budgets differ; the scripts set it
+            return c
+
+        assert cfg(["preset=quickstart", *ctde]) == cfg(["preset=ctde"])
+        spelled = ["preset=quickstart", *ctde, *search_demo, "algorithm.gat_values=pair"]
+        assert cfg(spelled) == cfg(["preset=ctde_demo_search"])
