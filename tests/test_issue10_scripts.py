@@ -207,3 +207,10 @@ def test_the_scripts_switches_say_what_the_presets_say():
         assert cfg(["preset=quickstart", *ctde]) == cfg(["preset=ctde"])
         spelled = ["preset=quickstart", *ctde, *search_demo, "algorithm.gat_values=pair"]
         assert cfg(spelled) == cfg(["preset=ctde_demo_search"])
+        # scripts/issue10_search_baselines.sh: the baselines under the search preset's switches
+        assert cfg([*spelled, "algorithm=att_hidden"]) == cfg(
+            ["preset=ctde_demo_search", "algorithm=att_hidden"]
+        )
+        lc = ["preset=quickstart", *ctde, *search_demo, "algorithm=local_commnet"]
+        lc_preset = ["preset=ctde_demo_search", "algorithm=local_commnet", "algorithm.gat_values=message"]
+        assert cfg(lc) == cfg(lc_preset)
