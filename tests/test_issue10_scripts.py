@@ -135,6 +135,53 @@ def test_table3_four_script_averages_each_label_over_its_policies(tmp_path):
     assert bad.returncode != 0 and "LABEL=CSV" in bad.stderr
 
 
+def test_seed_table_script_pools_seeds_and_reads_the_channel_split(tmp_path):
+    """One row per prefix: seeds pooled by their _s<seed> suffix, the last line per policy wins."""
+    base = {"coverage_sample": 0.6, "late_coverage": 0.65, "reward_rep": -0.8, "idle_fraction": 0.25}
+    ev = tmp_path / "eval.jsonl"
+    lines = [
+        {**base, "policy": "runs/issue10/X_s0", "coverage_argmax": 0.50, "channel_gap_argmax": 0.05},
+        {**base, "policy": "runs/issue10/X_s0", "coverage_argmax": 0.70, "channel_gap_argmax": 0.05},
+        {**base, "policy": "runs/issue10/X_s1", "coverage_argmax": 0.72, "channel_gap_argmax": 0.07},
+        {**base, "policy": "runs/issue10/X_long_s0", "coverage_argmax": 0.10, "channel_gap_argmax": 0.0},
+        {**base, "policy": "runs/issue10/N_s0", "coverage_argmax": 0.60},
+    ]
+    ev.write_text("".join(json.dumps(d) + "\n" for d in lines))
+    ch = tmp_path / "channel.jsonl"
+    ch.write_text(
+        json.dumps(
+            {
+                "policy": "runs/issue10/X_s0",
+                "coverage": 0.70,
+                "coverage_no_beacons": 0.64,
+                "coverage_zero_messages": 0.69,
+                "coverage_p1": 0.6,
+            }
+        )
+        + "\n"
+    )
+    cmd = [
+        sys.executable,
+        "scripts/issue10_seed_table.py",
+        str(ev),
+        "--channel",
+        str(ch),
+        "--prefix",
+        "X",
+        "N",
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    x, n = res.stdout.splitlines()[2:]
+    # seeds 0 (its last line, 0.70) and 1: mean 0.71, t(1) * 0.01414 / 1.414 = 0.127; X_long is not X
+    assert "| X | 0.710 ± 0.127 (0.700, 0.720) [2 seeds] |" in x
+    assert "+0.060 ± 0.127" in x  # the channel gap over the seeds
+    assert "−0.060 (−0.060)" in x and "−0.010 (−0.010)" in x  # only seed 0 has the split
+    assert n.startswith("| N | 0.600 (0.600) [1 seed] |") and "| — | — | — |" in n
+    bad = subprocess.run([*cmd[:5], "--prefix", "Y"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert bad.returncode != 0 and "no policy named Y_s<seed>" in bad.stderr
+
+
 def test_search_bound_script_rows_and_best_line():
     cmd = [
         sys.executable,
