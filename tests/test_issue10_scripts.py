@@ -182,6 +182,31 @@ def test_seed_table_script_pools_seeds_and_reads_the_channel_split(tmp_path):
     assert bad.returncode != 0 and "no policy named Y_s<seed>" in bad.stderr
 
 
+def test_neighbour_cap_script_changes_only_what_a_listening_policy_hears():
+    """One line per cap; the cap changes a message-reading policy's episodes, not a random policy's."""
+    script = [sys.executable, "scripts/issue10_neighbour_cap.py"]
+    args = ["t3_1km_10", "--episodes", "2", "--caps", "9", "1"]
+    res = subprocess.run(
+        [*script, "ctde_demo_search_att_message_s0", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
+    assert res.returncode == 0, res.stderr
+    rows = [json.loads(line) for line in res.stdout.splitlines()]
+    assert [r["max_neighbours"] for r in rows] == [9, 1] and all(r["scenario"] == "t3_1km_10" for r in rows)
+    assert rows[0]["coverage"] != rows[1]["coverage"]  # hearing 1 neighbour instead of all 9
+    ref = subprocess.run([*script, "random", *args], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert ref.returncode == 0, ref.stderr
+    a, b = (json.loads(line)["coverage"] for line in ref.stdout.splitlines())
+    assert a == b  # random actions read nothing: the same seeded episodes, whatever the cap
+    bad = subprocess.run(
+        [*script, "reference", "t3_1km_10", "--caps", "0"], capture_output=True, text=True, cwd=ROOT
+    )
+    assert bad.returncode != 0 and "--caps: max_neighbours must be >= 1" in bad.stderr
+
+
 def test_search_bound_script_rows_and_best_line():
     cmd = [
         sys.executable,
