@@ -10,19 +10,18 @@ whose run name is ``<prefix>_s<seed>``. Columns: coverage (argmax) as mean ± 95
 over the seeds with the seeds listed, sampled coverage, late evaluations, channel gap (p = 1,
 argmax; "—" for No-Comm), then with ``--channel`` the change when the beacons are cut and when the
 learned messages are zeroed (mean, then the seeds), and the range over seeds of Eq. 7 per UAV-step
-and of the idle fraction. The t quantile is Student's at 97.5 % with ``seeds − 1`` degrees of freedom.
+and of the idle fraction. The interval is Student's t at 97.5 %
+(:func:`uavcomm.evaluation.experiments.bandwidth.t95`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import re
 from pathlib import Path
 
-#: Student's t, 97.5 % quantile, by degrees of freedom.
-T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+from uavcomm.evaluation.experiments.bandwidth import t95
 
 
 def load(path: Path) -> dict[str, dict]:
@@ -53,14 +52,8 @@ def plain(v: float) -> str:
 
 
 def mean_ci(xs: list[float]) -> str:
-    n = len(xs)
-    mean = sum(xs) / n
-    if n < 2:
-        return plain(mean)
-    sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1))
-    if n - 1 not in T975:
-        raise ValueError(f"seed table: {n} seeds, the t table covers 2..{max(T975) + 1}")
-    return f"{plain(mean)} ± {T975[n - 1] * sd / math.sqrt(n):.3f}"
+    mean, half, _ = t95(xs)
+    return plain(mean) if len(xs) < 2 else f"{plain(mean)} ± {half:.3f}"
 
 
 def row(prefix: str, ev: dict[int, dict], ch: dict[int, dict] | None) -> str:
