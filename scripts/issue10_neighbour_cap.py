@@ -4,8 +4,8 @@
 
 The Table 3 scenarios keep the env's neighbour cap (``max_neighbours = 16``, the nearest first
 beyond it; docs/environment.md). On the training scenario (2 km, 10 UAVs) a UAV has about two
-neighbours within d_c, so the cap never binds; on 2km_50 or 10km_1000 it hears 8–10 at once, more
-than any set its attention (Eq. 13) was trained on. This script runs the Table 3 episodes
+neighbours within d_c, so the cap never binds; on 2km_50 or 10km_1000 it hears about 8–10 at once
+(by density), more than any set its attention (Eq. 13) was trained on. This script runs the Table 3 episodes
 (``uavcomm-eval experiment=scalability``'s runner, the same seeds and argmax actions, so
 ``--caps 16`` reproduces the table's cell) with ``max_neighbours`` set to each cap: fewer messages
 received, and with ``env.search_memory`` fewer beacons. A diagnostic, not a protocol: the
@@ -35,6 +35,8 @@ def main() -> None:
     bad = [k for k in a.caps if k < 1]
     if bad:
         p.error(f"--caps: max_neighbours must be >= 1, got {bad}")
+    if a.threads < 1:
+        p.error(f"--threads must be >= 1, got {a.threads}")
     torch.set_num_threads(a.threads)
     policy = load_policy(a.policy)
     name, fields = scenario_config(a.scenario)

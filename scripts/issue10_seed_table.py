@@ -51,16 +51,18 @@ def plain(v: float) -> str:
     return f"{v:.3f}".replace("-", "−")
 
 
-def mean_ci(xs: list[float]) -> str:
+def mean_ci(xs: list[float], sign: bool = False) -> str:
+    """``mean ± half-width`` over the seeds (the mean alone for one seed); ``sign``: always ±-signed."""
     mean, half, _ = t95(xs)
-    return plain(mean) if len(xs) < 2 else f"{plain(mean)} ± {half:.3f}"
+    m = signed(mean) if sign else plain(mean)
+    return m if len(xs) < 2 else f"{m} ± {half:.3f}"
 
 
 def row(prefix: str, ev: dict[int, dict], ch: dict[int, dict] | None) -> str:
     seeds = list(ev)
     cov = [ev[s]["coverage_argmax"] for s in seeds]
     gaps = [ev[s]["channel_gap_argmax"] for s in seeds if "channel_gap_argmax" in ev[s]]
-    gap = "—" if len(gaps) < len(seeds) else ("+" + mean_ci(gaps) if sum(gaps) >= 0 else mean_ci(gaps))
+    gap = "—" if len(gaps) < len(seeds) else mean_ci(gaps, sign=True)
     noun = "seeds" if len(seeds) > 1 else "seed"
     cells = [
         prefix,
