@@ -52,9 +52,30 @@ def hydra_main(cfg: DictConfig) -> float:
     return float(summary.get("eval_coverage", 0.0))
 
 
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="onpolicy")
+def onpolicy_main(cfg: DictConfig) -> float:
+    """Hydra entry point of the on-policy learner (``uavcomm-train learner=<recipe>``)."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    from uavcomm.onpolicy.config import OnPolicyTrainConfig
+    from uavcomm.onpolicy.loop import train_onpolicy
+
+    oc = OnPolicyTrainConfig.from_dict(OmegaConf.to_container(cfg, resolve=True))
+    try:
+        oc.validate()
+    except ValueError as e:
+        sys.exit(f"error: {e}")
+    run_dir = oc.resume if oc.resume is not None else HydraConfig.get().runtime.output_dir
+    return float(train_onpolicy(oc, run_dir)["validation_coverage"])
+
+
 def main() -> float | None:
-    """Console script ``uavcomm-train``: old flat names on the command line fail with their new key
-    before Hydra composes anything, then :func:`hydra_main`."""
+    """Console script ``uavcomm-train``: ``learner=<recipe>`` selects the on-policy learner
+    (:func:`onpolicy_main`); otherwise old flat names on the command line fail with their new key
+    before Hydra composes anything, then :func:`hydra_main` (Algorithm 1)."""
+    if any(arg.startswith("learner=") for arg in sys.argv[1:]):
+        return onpolicy_main()
     try:
         check_overrides(sys.argv[1:])
     except ValueError as e:

@@ -12,7 +12,12 @@ Policy files (``uavcomm-policy-v1``: format, export and reading) are
   information achieves;
 * ``"reference_assign"`` — the reference controller plus privileged target assignment
   (``assign_targets=True``): a UAV with nothing in view heads for an uncovered target;
-* a policy file (``*.pt``, ``uavcomm-policy-v1``);
+* ``"reference_search"`` — the strongest hand-written controller: the reference controller with
+  the tuned repulsion (weight 2, no relief while tracking) steering a UAV with nothing in view for
+  its search cell, from the env's search memory fed by its own track and the neighbours' position
+  beacons (``env.search_memory``, ``search_share=neighbours``: the env it drives must have them);
+* a policy file (``*.pt``, ``uavcomm-policy-v1``), or an on-policy file
+  (``uavcomm-onpolicy-v1``, :mod:`uavcomm.onpolicy.policy_file`: kind ``"recurrent"``);
 * a training checkpoint ``<run>/checkpoint.pt`` (``uavcomm-checkpoint-v1``,
   written by ``uavcomm-train``; format and to-policy in :mod:`uavcomm.training.checkpoint`):
   its ``config`` gives the env and algorithm, its ``learner`` the ``action_net`` /
@@ -46,7 +51,7 @@ from uavcomm.evaluation.policy_files import (
     export_policy,
     read_policy_file,
 )
-from uavcomm.evaluation.reference import REFERENCE_CONTROLLERS, ReferenceController
+from uavcomm.evaluation.reference import REFERENCE_CONTROLLERS, ReferenceConfig, ReferenceController
 from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm, make_actor, make_communicator
 from uavcomm.modules import env_overrides as algorithm_env_overrides
 from uavcomm.training.checkpoint import CHECKPOINT_FILE
@@ -68,7 +73,9 @@ __all__ = [
 
 #: where shipped policy files live (package data, ``uavcomm/shipped_policies/*.pt``).
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "shipped_policies"
-BUILTIN_POLICIES = ("random", *REFERENCE_CONTROLLERS)
+BUILTIN_POLICIES = ("random", *REFERENCE_CONTROLLERS, "reference_search")
+#: the tuned weights of ``reference_search`` (the demonstrator of Algorithm 1's best preset).
+SEARCH_REFERENCE = ReferenceConfig(repulsion_weight=2.0, tracking_repulsion=1.0, search_weight=1.0)
 POLICY_FILE = "policy.pt"
 
 PolicyFn = Callable[[TensorDictBase], TensorDictBase]
@@ -99,7 +106,8 @@ class LoadedPolicy:
 
     Attributes:
         name: display name (file stem, run directory name, or built-in name).
-        kind: ``"network"``, ``"random"`` or ``"reference"``.
+        kind: ``"network"`` (Algorithm 1's π_a / π_c), ``"recurrent"`` (the on-policy learner's
+            recurrent policy), ``"random"`` or a reference controller's name.
         algorithm: the :class:`AlgorithmConfig` (None for built-ins).
         env: the :class:`TrackingConfig` the policy was trained on (None for built-ins).
         meta: the file's ``meta`` entries.
@@ -117,11 +125,15 @@ class LoadedPolicy:
     action_state: dict[str, torch.Tensor] | None = field(default=None, repr=False)
     comm_state: dict[str, torch.Tensor] | None = field(default=None, repr=False)
     _modules: AlgorithmModules | None = field(default=None, repr=False)
+    #: the on-policy network (kind ``"recurrent"``), built at load time.
+    recurrent_net: Any = field(default=None, repr=False)
 
     # ----------------------------------------------------------------- env requirements
     @property
     def uses_messages(self) -> bool:
         """Whether the policy reads received messages (so message loss / error can affect it)."""
+        if self.kind == "recurrent":
+            return self.recurrent_net.msg_dim > 0
         return self.algorithm is not None and self.algorithm.aggregator_kind != "none"
 
     def env_overrides(
@@ -144,6 +156,19 @@ class LoadedPolicy:
         Built-ins need no messages (``msg_dim=0``) and work with any ``n_actions``.
         """
         check_boundary_scale(boundary_scale)
+        if self.kind == "reference_search":
+            out = {"msg_dim": 1, "search_memory": True, "search_share": "neighbours"}
+            if message_layout == "received":
+                out["materialize_received"] = True
+            return out
+        if self.kind == "recurrent":
+            out = {"msg_dim": self.recurrent_net.msg_dim, "n_actions": self.env.n_actions,
+                   "boundary_obs_range": self.env.boundary_obs_range, "search_memory": False}  # fmt: skip
+            if boundary_scale == "map" and self.env.boundary_obs_range is not None and map_size is not None:
+                out["boundary_obs_range"] = self.env.boundary_obs_range * float(map_size) / self.env.map_size
+            if message_layout == "received":
+                out["materialize_received"] = True
+            return out
         if self.algorithm is None:
             out: dict[str, Any] = {"msg_dim": 0}
             if message_layout == "received":
@@ -208,8 +233,8 @@ class LoadedPolicy:
         need = self.env_overrides(layout)
         have = env.cfg
         scaled = self.env_overrides(layout, map_size=have.map_size, boundary_scale="map")
-        if have.boundary_obs_range == scaled["boundary_obs_range"]:  # o_B scaled with the map: also valid
-            need["boundary_obs_range"] = scaled["boundary_obs_range"]
+        if "boundary_obs_range" in need and have.boundary_obs_range == scaled["boundary_obs_range"]:
+            need["boundary_obs_range"] = scaled["boundary_obs_range"]  # o_B scaled with the map: also valid
         bad = [f"{k}={getattr(have, k)!r} (needs {v!r})" for k, v in need.items() if getattr(have, k) != v]
         if bad:
             raise ValueError(
@@ -241,6 +266,15 @@ class LoadedPolicy:
             return random_policy(env, torch.Generator(device=env.device).manual_seed(int(seed)))
         if self.kind in REFERENCE_CONTROLLERS:
             return ReferenceController.named(self.kind, env.cfg).to(env.device)
+        if self.kind == "reference_search":
+            self._check_env(env, message_layout or "sender")
+            return ReferenceController(env.cfg, SEARCH_REFERENCE).to(env.device)
+        if self.kind == "recurrent":
+            from uavcomm.modules.recurrent import RecurrentPolicyStep
+            from uavcomm.onpolicy.learner import make_actor as make_recurrent_actor
+
+            self._check_env(env, message_layout or ("received" if env.cfg.materialize_received else "sender"))
+            return make_recurrent_actor(RecurrentPolicyStep(self.recurrent_net.to(env.device)))
         layout = message_layout or ("received" if env.cfg.materialize_received else "sender")
         if layout not in ("sender", "received"):
             raise ValueError(f"message_layout must be 'sender' or 'received', got {layout!r}")
@@ -278,6 +312,17 @@ def _builtin(name: str) -> LoadedPolicy:
 
 
 def _from_file(path: Path, name: str | None, device: torch.device) -> LoadedPolicy:
+    from uavcomm.onpolicy.policy_file import ONPOLICY_FORMAT, read_onpolicy_file
+
+    raw = torch.load(path, map_location="cpu", weights_only=True) if path.suffix == ".pt" else None
+    if isinstance(raw, dict) and raw.get("format") == ONPOLICY_FORMAT:
+        rec = read_onpolicy_file(path, raw)
+        if name is None:
+            name = str(rec["meta"].get("name") or path.stem)
+        return LoadedPolicy(
+            name=name, kind="recurrent", env=rec["env"], meta=rec["meta"], source=str(path),
+            device=device, recurrent_net=rec["net"].to(device),
+        )  # fmt: skip
     data = read_policy_file(path)
     meta = data["meta"]
     if name is None:

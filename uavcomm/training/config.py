@@ -294,3 +294,6 @@ def _build(cls: type, data: Mapping[str, Any] | Any, prefix: str) -> Any:
 def register_configs() -> None:
     """Put the schemas into Hydra's ConfigStore (idempotent)."""
     ConfigStore.instance().store(name="train_schema", node=TrainConfig)
+    from uavcomm.onpolicy.config import OnPolicyTrainConfig
+
+    ConfigStore.instance().store(name="onpolicy_schema", node=OnPolicyTrainConfig)

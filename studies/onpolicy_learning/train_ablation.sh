@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Question: what does each part of the on-policy learner buy? Trains the headline recipe
+# (learner=mappo) and its one-switch ablations at the same budget (the recipe's 45 iterations of
+# 32 swarms), seeds 0-2, two runs side by side on one thread each, into runs/onpolicy/<row>_s<seed>.
+# Run again after a kill: finished runs are skipped, killed ones resume from their checkpoint.
+#   studies/onpolicy_learning/train_ablation.sh            # every row, seeds 0 1 2
+#   ROWS="full nocomm" SEEDS="0" studies/onpolicy_learning/train_ablation.sh
+#   studies/onpolicy_learning/train_ablation.sh one nodiff 1   # one run
+set -uo pipefail
+cd "$(dirname "$0")/../.."
+UT=${UT:-.venv/bin/uavcomm-train}
+if [ "${1:-}" = one ]; then
+  row=$2; s=$3; dir=runs/onpolicy/${row}_s${s}
+  case $row in
+    full) ovr="" ;;
+    nocomm) ovr="learner.comm=none learner.msg_dim=0" ;;
+    nodiff) ovr="learner.differentiable=false" ;;
+    nogru) ovr="learner.gru=false" ;;
+    local) ovr="learner.critic=local" ;;
+    *) echo "unknown row $row" >&2; exit 2 ;;
+  esac
+  [ -f "$dir/policy.pt" ] && exit 0
+  extra=""; [ -f "$dir/checkpoint.pt" ] && extra="resume=$dir"
+  mkdir -p "$dir"
+  # shellcheck disable=SC2086
+  $UT learner=mappo $ovr seed="$s" threads=1 hydra.run.dir="$dir" $extra > "$dir/stdout.log" 2>&1
+  echo "finished $dir rc=$?"
+  exit 0
+fi
+for row in ${ROWS:-full nocomm nodiff nogru local}; do
+  for s in ${SEEDS:-0 1 2}; do echo "$row $s"; done
+done | xargs -P 2 -L 1 "$0" one

@@ -1,0 +1,339 @@
+"""The on-policy learner's networks: a recurrent UAV policy with learned messages, and its critics.
+
+One UAV's decision at step t (shared parameters across UAVs; shapes ``[*B, n, ·]``)::
+
+    x_t   = SetEncoder(o_B, o_T, mask)                      # section 5.1, [27]
+    q_t   = W_q [x_t, h_{t-1}]                              # the receiver's query
+    c_t   = {m_{t-1}^j : j in N_t^i, received}              # slot 0 = its own m_{t-1}^i
+    g_t   = sum_k softmax_k(<q_t, W_k m^k> / sqrt(H)) W_v m^k   # Eq. 12-14, learned projections
+    h_t   = GRU([x_t, g_t], h_{t-1})                        # the learned memory
+    π_a   = softmax(MLP(h_t))        (Eq. 16)               # heading-rate level
+    m_t   = tanh(W_c h_t)            (Eq. 15)               # the broadcast message
+
+Eq. 12-14 as the paper writes them score ``<F(m^i), F(m^j)>`` with one shared F; here the query
+comes from the receiver's own observation and memory and the keys/values are separate projections
+of the received messages (the TarMAC form): without a learned query a receiver cannot ask for what
+it needs, and the paper is silent on F.  ``comm="none"`` drops the channel (No-Comm with the same
+learner); ``gru=False`` replaces the GRU by a feed-forward layer (``h_t = ReLU(W [x_t, g_t])``).
+
+:class:`RecurrentCommNet.unroll` runs the same :meth:`~RecurrentCommNet.step` over a chunk of T
+steps and feeds each step's messages to the next step's receivers **with gradient** (the
+differentiable channel of DIAL / CommNet / TarMAC: backpropagation through the channel in time), so
+the PPO policy loss trains π_c through the receivers' π_a.  ``detach_messages=True`` cuts that
+path (the "nothing learned to say" ablation: π_c then gets no gradient at all).
+
+The critics (:class:`CentralCritic`) are training-time objects.  ``central=True`` reads the whole
+swarm's state (every UAV and every target, in the UAV's heading frame): privileged, allowed in
+training only (MAPPO).  ``central=False`` reads the UAV's own o^i (IPPO).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import Tensor, nn
+
+from uavcomm import keys as K
+from uavcomm.modules.attention_ops import gather_senders, masked_attention
+from uavcomm.modules.encoders import SetEncoder
+
+__all__ = [
+    "RNN_STATE",
+    "STATE_VALUE",
+    "CentralCritic",
+    "CriticModule",
+    "RecurrentCommNet",
+    "RecurrentPolicyStep",
+    "RecurrentPolicyUnroll",
+]
+
+#: the UAV's memory h_t ``[*B, n, H]`` (written by the step module, read at the next step).
+RNN_STATE = (K.AGENTS, "rnn_state")
+#: h_{t-1} as the policy read it at collection (the unroll's initial state at a chunk's start).
+RNN_STATE_PREV = (K.AGENTS, "rnn_state_prev")
+#: the received messages c_t at collection, sender layout (the unroll's initial messages).
+STATE_VALUE = (K.AGENTS, "state_value")
+COMM_KINDS = ("gat", "none")
+
+
+class RecurrentCommNet(nn.Module):
+    """π_a and π_c of one UAV with a learned memory (see the module docstring).
+
+    Args:
+        boundary_dim: width of o_B.
+        n_actions: N_a.
+        msg_dim: d, the message width (ignored with ``comm="none"``).
+        hidden: H, the width of x_t, g_t and h_t.
+        target_hidden: width of the per-target MLP of the set encoder.
+        gru: a GRU core (True) or a feed-forward one.
+        comm: ``"gat"`` (learned messages, attention over the received set) or ``"none"``.
+    """
+
+    def __init__(
+        self,
+        boundary_dim: int,
+        n_actions: int,
+        msg_dim: int = 16,
+        hidden: int = 128,
+        target_hidden: int = 64,
+        gru: bool = True,
+        comm: str = "gat",
+    ) -> None:
+        super().__init__()
+        if comm not in COMM_KINDS:
+            raise ValueError(f"comm must be one of {COMM_KINDS}, got {comm!r}")
+        self.comm, self.gru, self.hidden = comm, bool(gru), int(hidden)
+        self.msg_dim = int(msg_dim) if comm != "none" else 0
+        self.encoder = SetEncoder(
+            boundary_dim, 4, out_dim=hidden, hidden_sizes=(target_hidden, target_hidden)
+        )
+        core_in = hidden
+        if self.msg_dim:
+            self.query = nn.Linear(2 * hidden, hidden)
+            self.key = nn.Linear(self.msg_dim, hidden)
+            self.value = nn.Linear(self.msg_dim, hidden)
+            self.comm_head = nn.Linear(hidden, self.msg_dim)
+            core_in = 2 * hidden
+        self.core = nn.GRUCell(core_in, hidden) if self.gru else nn.Linear(core_in, hidden)
+        self.action_head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, n_actions))
+        self._scale = 1.0 / math.sqrt(hidden)
+
+    def initial_state(self, shape: tuple[int, ...], device: torch.device | str) -> Tensor:
+        """h_{-1} = 0, ``[*shape, H]``."""
+        return torch.zeros((*shape, self.hidden), device=device)
+
+    def step(
+        self,
+        boundary: Tensor,
+        targets: Tensor,
+        targets_mask: Tensor,
+        received: Tensor | None,
+        received_mask: Tensor | None,
+        h_prev: Tensor,
+    ) -> tuple[Tensor, Tensor | None, Tensor]:
+        """One decision: ``o_t, c_t [*B, n, K, d] (mask [*B, n, K]), h_{t-1} [*B, n, H]`` ->
+        ``logits [*B, n, N_a], m_t [*B, n, d] (None without a channel), h_t [*B, n, H]``."""
+        x = self.encoder(boundary, targets, targets_mask)
+        if self.msg_dim:
+            q = self.query(torch.cat([x, h_prev], -1))
+            g = masked_attention(
+                q, self.key(received), received_mask, self._scale, values=self.value(received)
+            )
+            z = torch.cat([x, g], -1)
+        else:
+            z = x
+        lead = z.shape[:-1]
+        if self.gru:
+            h = self.core(z.reshape(-1, z.shape[-1]), h_prev.reshape(-1, self.hidden)).reshape(
+                *lead, self.hidden
+            )
+        else:
+            h = torch.relu(self.core(z))
+        logits = self.action_head(h)
+        message = torch.tanh(self.comm_head(h)) if self.msg_dim else None
+        return logits, message, h
+
+    def unroll(
+        self,
+        boundary: Tensor,
+        targets: Tensor,
+        targets_mask: Tensor,
+        neighbours: Tensor,
+        received_mask: Tensor,
+        messages0: Tensor | None,
+        h0: Tensor,
+        detach_messages: bool = False,
+    ) -> Tensor:
+        """A chunk of T steps, time on dim 1: ``boundary [C, T, n, ·]`` …, ``neighbours`` /
+        ``received_mask [C, T, n, K]``, the messages received at the chunk's first step in sender
+        layout ``messages0 [C, n, d]`` and ``h0 [C, n, H]`` (both from collection) -> ``logits
+        [C, T, n, N_a]``.  Step t+1's receivers read step t's m_t with gradient unless
+        ``detach_messages``."""
+        h, msgs, out = h0, messages0, []
+        for t in range(boundary.shape[1]):
+            received = gather_senders(msgs, neighbours[:, t]) if self.msg_dim else None
+            logits, m, h = self.step(
+                boundary[:, t], targets[:, t], targets_mask[:, t], received, received_mask[:, t], h
+            )
+            out.append(logits)
+            if self.msg_dim:
+                msgs = m.detach() if detach_messages else m
+        return torch.stack(out, 1)
+
+
+def _received(td: TensorDictBase, msg_dim: int) -> tuple[Tensor | None, Tensor | None]:
+    """c_t and its mask from the env's keys: the received layout when the env materialises it (so
+    message error reaches the policy), else the sender layout gathered along the graph."""
+    if not msg_dim:
+        return None, None
+    mask = td.get(K.RECEIVED_MASK)
+    received = td.get(K.RECEIVED_MESSAGES, None)
+    if received is None:
+        received = gather_senders(td.get(K.MESSAGES), td.get(K.NEIGHBOURS))
+    return received, mask
+
+
+class RecurrentPolicyStep(TensorDictModuleBase):
+    """One step of :class:`RecurrentCommNet` on env TensorDicts: reads o_t, the received messages
+    and ``("agents","rnn_state")`` (h_{t-1}; zeros when absent or at an episode's first step),
+    writes ``("agents","logits")``, ``("agents","message")`` and the new ``("agents","rnn_state")``.
+    Wrap it in a ``ProbabilisticActor`` (Categorical on the logits) to act."""
+
+    def __init__(self, net: RecurrentCommNet) -> None:
+        super().__init__()
+        self.net = net
+        self.in_keys = [*K.OBS_KEYS, K.STEP_COUNT, RNN_STATE] + (
+            [K.MESSAGES, K.NEIGHBOURS, K.RECEIVED_MASK] if net.msg_dim else []
+        )
+        self.out_keys = [K.LOGITS, RNN_STATE] + ([K.MESSAGE] if net.msg_dim else [])
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        boundary = td.get(K.OBS_BOUNDARY)
+        h = td.get(RNN_STATE, None)
+        fresh = (td.get(K.STEP_COUNT) == 0).unsqueeze(-1)  # [*B, 1, 1]: a new episode forgets
+        if h is None:
+            h = self.net.initial_state(boundary.shape[:-1], boundary.device)
+        else:
+            h = torch.where(fresh, torch.zeros((), device=h.device), h)
+        received, mask = _received(td, self.net.msg_dim)
+        logits, m, h = self.net.step(
+            boundary, td.get(K.OBS_TARGETS), td.get(K.OBS_TARGETS_MASK), received, mask, h
+        )
+        td.set(K.LOGITS, logits)
+        td.set(RNN_STATE, h)
+        if m is not None:
+            td.set(K.MESSAGE, m)
+        return td
+
+
+class RecurrentPolicyUnroll(TensorDictModuleBase):
+    """:meth:`RecurrentCommNet.unroll` on a ``[C, T]`` TensorDict of collected steps: the loss's
+    view of the policy.  Reads the stored ``rnn_state_prev`` and messages at each chunk's first
+    step, recomputes every later message with the current weights, writes ``("agents","logits")``
+    ``[C, T, n, N_a]``."""
+
+    def __init__(self, net: RecurrentCommNet, detach_messages: bool = False) -> None:
+        super().__init__()
+        self.net = net
+        self.detach_messages = bool(detach_messages)
+        self.in_keys = [*K.OBS_KEYS, RNN_STATE_PREV] + (
+            [K.MESSAGES, K.NEIGHBOURS, K.RECEIVED_MASK] if net.msg_dim else []
+        )
+        self.out_keys = [K.LOGITS]
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        if td.batch_dims != 2:
+            raise ValueError(
+                f"the unroll takes a [chunks, T] TensorDict, got batch size {tuple(td.batch_size)}"
+            )
+        has = self.net.msg_dim > 0
+        logits = self.net.unroll(
+            td.get(K.OBS_BOUNDARY),
+            td.get(K.OBS_TARGETS),
+            td.get(K.OBS_TARGETS_MASK),
+            td.get(K.NEIGHBOURS) if has else None,
+            td.get(K.RECEIVED_MASK) if has else None,
+            td.get(K.MESSAGES)[:, 0] if has else None,
+            td.get(RNN_STATE_PREV)[:, 0],
+            detach_messages=self.detach_messages,
+        )
+        td.set(K.LOGITS, logits)
+        return td
+
+
+class _PairSet(nn.Module):
+    """Masked mean + max of an MLP over a set ``[..., S, f] (mask [..., S]) -> [..., 2p]``."""
+
+    def __init__(self, in_dim: int, width: int) -> None:
+        super().__init__()
+        self.mlp = nn.Sequential(nn.Linear(in_dim, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
+
+    def forward(self, x: Tensor, mask: Tensor) -> Tensor:
+        f = self.mlp(x) * mask.unsqueeze(-1)
+        count = mask.sum(-1, keepdim=True).clamp_min(1)
+        return torch.cat([f.sum(-2) / count, f.amax(-2)], -1)
+
+
+class CentralCritic(nn.Module):
+    """V(s) per UAV ``[*B, n, 1]``, a training-time object.
+
+    ``central=True`` (MAPPO): the UAV's o^i plus the whole swarm's state in its heading frame —
+    every other UAV (relative position / ``scale``, relative heading cos/sin) and every target
+    (relative position / ``scale``, within-d_o flag) as masked sets — its position / map size and
+    the episode clock.  ``central=False`` (IPPO): o^i and the clock only.
+    """
+
+    def __init__(
+        self,
+        boundary_dim: int,
+        map_size: float,
+        obs_range: float,
+        max_steps: int,
+        hidden: int = 128,
+        central: bool = True,
+    ) -> None:
+        super().__init__()
+        self.central = bool(central)
+        self.map_size, self.obs_range, self.max_steps = float(map_size), float(obs_range), int(max_steps)
+        self.encoder = SetEncoder(boundary_dim, 4, out_dim=hidden, hidden_sizes=(64, 64))
+        width = hidden + 1
+        if self.central:
+            self.uavs = _PairSet(4, 64)
+            self.targets = _PairSet(3, 64)
+            width += 4 * 64 + 2
+        self.head = nn.Sequential(nn.Linear(width, 2 * hidden), nn.ReLU(), nn.Linear(2 * hidden, 1))
+
+    def forward(
+        self,
+        boundary: Tensor,
+        targets: Tensor,
+        targets_mask: Tensor,
+        step_count: Tensor,
+        uav_pos: Tensor | None = None,
+        uav_heading: Tensor | None = None,
+        target_pos: Tensor | None = None,
+    ) -> Tensor:
+        x = self.encoder(boundary, targets, targets_mask)
+        n = x.shape[-2]
+        clock = (step_count.to(x.dtype) / self.max_steps).unsqueeze(-1).expand(*x.shape[:-1], 1)
+        parts = [x, clock]
+        if self.central:
+            c, s = torch.cos(uav_heading).unsqueeze(-1), torch.sin(uav_heading).unsqueeze(-1)  # [*B, n, 1]
+
+            def frame(rel: Tensor) -> Tensor:  # rel [*B, n, S, 2] -> heading frame of each UAV i
+                return torch.stack(
+                    [c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1
+                )
+
+            du = frame(uav_pos.unsqueeze(-3) - uav_pos.unsqueeze(-2)) / self.obs_range  # [*B, n, n, 2]
+            dpsi = uav_heading.unsqueeze(-2) - uav_heading.unsqueeze(-1)
+            pairs = torch.cat(
+                [du.clamp(-20, 20) / 5, torch.cos(dpsi).unsqueeze(-1), torch.sin(dpsi).unsqueeze(-1)], -1
+            )
+            others = ~torch.eye(n, dtype=torch.bool, device=x.device).expand(pairs.shape[:-1])
+            dt = frame(target_pos.unsqueeze(-3) - uav_pos.unsqueeze(-2)) / self.obs_range  # [*B, n, m, 2]
+            seen = (dt.square().sum(-1, keepdim=True) <= 1.0).to(x.dtype)
+            tfeat = torch.cat([dt.clamp(-20, 20) / 5, seen], -1)
+            tmask = torch.ones(tfeat.shape[:-1], dtype=torch.bool, device=x.device)
+            parts += [self.uavs(pairs, others), self.targets(tfeat, tmask), uav_pos / self.map_size]
+        return self.head(torch.cat(parts, -1))
+
+
+class CriticModule(TensorDictModuleBase):
+    """:class:`CentralCritic` on TensorDicts of any batch shape: writes ``("agents","state_value")``."""
+
+    def __init__(self, net: CentralCritic) -> None:
+        super().__init__()
+        self.net = net
+        self.in_keys = [*K.OBS_KEYS, K.STEP_COUNT] + (
+            [K.UAV_POS, K.UAV_HEADING, K.TARGET_POS] if net.central else []
+        )
+        self.out_keys = [STATE_VALUE]
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        args = [td.get(k) for k in self.in_keys]
+        td.set(STATE_VALUE, self.net(*args))
+        return td

@@ -1,0 +1,191 @@
+"""Config of the on-policy learner (``uavcomm-train learner=mappo``): :class:`PPOConfig` (the
+networks and the PPO update, group ``learner``), :class:`BudgetConfig` and :class:`OnPolicyTrainConfig`.
+
+Every field is checked by ``validate()`` before anything is written; errors name the dotted key
+(``learner.lr``) and the valid range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from uavcomm.envs import TrackingConfig
+from uavcomm.modules.recurrent import COMM_KINDS
+from uavcomm.utils.checks import boolean, choice, integer, number
+
+__all__ = ["CRITICS", "REWARDS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
+
+#: ``central``: the critic reads the whole swarm's state (MAPPO); ``local``: the UAV's o^i (IPPO).
+CRITICS = ("central", "local")
+#: ``individual``: each UAV's Eq. 9 reward (the paper); ``team``: the swarm's mean of Eq. 9 for everyone.
+REWARDS = ("individual", "team")
+
+
+@dataclass
+class PPOConfig:
+    """The recurrent communicating policy (:mod:`uavcomm.modules.recurrent`) and its PPO update."""
+
+    #: H, the width of the encoder output, the attention read-out and the memory h_t.
+    hidden: int = 128
+    #: width of the per-target MLP of the set encoder.
+    target_hidden: int = 64
+    #: d, the learned message width (the env's ``msg_dim`` is set from it; 0 with ``comm=none``).
+    msg_dim: int = 16
+    #: ``gat``: learned messages read by attention; ``none``: No-Comm with the same learner.
+    comm: str = "gat"
+    #: a GRU memory (True) or a feed-forward core.
+    gru: bool = True
+    #: the receivers' loss trains π_c through the channel (False: messages detached in the update).
+    differentiable: bool = True
+    #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
+    critic: str = "central"
+    #: ``individual`` (Eq. 9 per UAV) or ``team`` reward.
+    reward: str = "individual"
+    #: B, swarms collected side by side; each iteration is one full episode of each.
+    num_envs: int = 64
+    #: T, the length of the backpropagation-through-time chunks (divides the episode length).
+    chunk: int = 20
+    #: passes over each iteration's data.
+    epochs: int = 4
+    #: agent samples per minibatch (rounded to whole chunks of whole swarms).
+    minibatch: int = 16384
+    #: Adam learning rate (policy and critic).
+    lr: float = 1e-3
+    #: PPO ratio clip ε.
+    clip_epsilon: float = 0.2
+    #: entropy bonus coefficient.
+    entropy_coeff: float = 0.003
+    #: critic loss coefficient.
+    critic_coeff: float = 0.5
+    #: discount γ and GAE λ.
+    gamma: float = 0.99
+    lmbda: float = 0.95
+    #: gradient-norm clip.
+    max_grad_norm: float = 1.0
+    #: normalise the critic's targets with a running mean and variance (TorchRL's ``RunningValueNorm``).
+    value_norm: bool = True
+
+    def validate(self, prefix: str = "learner") -> PPOConfig:
+        for name in ("hidden", "target_hidden", "num_envs", "chunk", "epochs", "minibatch"):
+            integer(f"{prefix}.{name}", getattr(self, name), 1)
+        integer(f"{prefix}.msg_dim", self.msg_dim, 0)
+        choice(f"{prefix}.comm", self.comm, COMM_KINDS)
+        choice(f"{prefix}.critic", self.critic, CRITICS)
+        choice(f"{prefix}.reward", self.reward, REWARDS)
+        for name in ("gru", "differentiable", "value_norm"):
+            boolean(f"{prefix}.{name}", getattr(self, name))
+        if self.comm == "gat" and self.msg_dim < 1:
+            raise ValueError(f"{prefix}.msg_dim must be >= 1 with {prefix}.comm=gat, got {self.msg_dim}")
+        if self.comm == "none" and self.msg_dim != 0:
+            raise ValueError(f"{prefix}.msg_dim must be 0 with {prefix}.comm=none, got {self.msg_dim}")
+        number(f"{prefix}.lr", self.lr, 0.0, low_open=True)
+        number(f"{prefix}.clip_epsilon", self.clip_epsilon, 0.0, 1.0, low_open=True)
+        for name in ("entropy_coeff", "critic_coeff"):
+            number(f"{prefix}.{name}", getattr(self, name), 0.0)
+        number(f"{prefix}.gamma", self.gamma, 0.0, 1.0)
+        number(f"{prefix}.lmbda", self.lmbda, 0.0, 1.0)
+        number(f"{prefix}.max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
+        return self
+
+
+@dataclass
+class BudgetConfig:
+    """When a run stops (the first limit reached) and how it is watched."""
+
+    #: training iterations (each: ``num_envs`` episodes collected, then the update).
+    iterations: int = 200
+    #: wall-clock limit in minutes (null: none).
+    minutes: float | None = None
+    #: evaluate on the validation stream every this many iterations (0: only at the end).
+    eval_every: int = 10
+    #: validation episodes per periodic evaluation.
+    eval_episodes: int = 50
+    #: episodes of the final evaluation (validation stream; the sealed test set is for RESULTS only).
+    final_episodes: int = 100
+
+    def validate(self, prefix: str = "budget") -> BudgetConfig:
+        integer(f"{prefix}.iterations", self.iterations, 1)
+        number(f"{prefix}.minutes", self.minutes, 0.0, low_open=True, optional=True)
+        integer(f"{prefix}.eval_every", self.eval_every, 0)
+        integer(f"{prefix}.eval_episodes", self.eval_episodes, 1)
+        integer(f"{prefix}.final_episodes", self.final_episodes, 1)
+        return self
+
+
+def _env_default() -> dict[str, Any]:
+    return asdict(TrackingConfig())
+
+
+@dataclass
+class OnPolicyTrainConfig:
+    """One on-policy training run: the env, the learner, the budget, seed, device and threads."""
+
+    env: dict[str, Any] = field(default_factory=_env_default)
+    learner: PPOConfig = field(default_factory=PPOConfig)
+    budget: BudgetConfig = field(default_factory=BudgetConfig)
+    seed: int = 0
+    device: str = "cpu"
+    #: torch threads (0: torch's default).
+    threads: int = 0
+    #: continue the run in this directory from its checkpoint (null: a new run).
+    resume: str | None = None
+    progress: bool = True
+
+    def validate(self) -> OnPolicyTrainConfig:
+        self.learner.validate()
+        self.budget.validate()
+        integer("seed", self.seed, 0)
+        integer("threads", self.threads, 0)
+        boolean("progress", self.progress)
+        if not isinstance(self.device, str) or not self.device:
+            raise ValueError(
+                f"device must be a torch device string such as 'cpu' or 'cuda', got {self.device!r}"
+            )
+        self.tracking_config()  # env fields checked by the env's own config
+        return self
+
+    def tracking_config(self) -> TrackingConfig:
+        """The env config with the message width decided by the learner (one place: a user's
+        ``env.msg_dim`` that disagrees with ``learner.msg_dim`` is refused, naming both)."""
+        env = dict(self.env)
+        user = env.get("msg_dim")
+        want = self.learner.msg_dim
+        default = TrackingConfig().msg_dim
+        if user not in (None, want, default):
+            raise ValueError(
+                f"env.msg_dim={user} conflicts with learner.msg_dim={want}: set learner.msg_dim only"
+            )
+        env["msg_dim"] = want
+        for name, bad in (("msg_delay", 0), ("msg_error_prob", 0.0)):
+            if env.get(name, bad) != bad:
+                raise ValueError(
+                    f"env.{name} must be {bad} for the on-policy learner's training, got {env[name]!r}"
+                )
+        if env.get("search_memory"):
+            raise ValueError(
+                "env.search_memory must be false for the on-policy learner (its memory is learned)"
+            )
+        cfg = TrackingConfig.from_kwargs(**env)
+        if self.learner.chunk > cfg.max_steps or cfg.max_steps % self.learner.chunk:
+            raise ValueError(
+                f"learner.chunk must divide env.max_steps={cfg.max_steps}, got {self.learner.chunk}"
+            )
+        return cfg
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> OnPolicyTrainConfig:
+        """From plain containers (Hydra's resolved config or a checkpoint), unknown keys refused."""
+        data = dict(data)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown on-policy config key(s) {unknown}; valid: {sorted(known)}")
+        learner = dict(data.pop("learner", {}) or {})
+        budget = dict(data.pop("budget", {}) or {})
+        for key, sub, klass in (("learner", learner, PPOConfig), ("budget", budget, BudgetConfig)):
+            names = {f.name for f in fields(klass)}
+            bad = sorted(set(sub) - names)
+            if bad:
+                raise ValueError(f"unknown {key} key(s) {bad}; valid: {sorted(names)}")
+        return cls(learner=PPOConfig(**learner), budget=BudgetConfig(**budget), **data)

@@ -1,0 +1,256 @@
+"""The on-policy learner: collection on B swarms, MultiAgentGAE, and PPO epochs over BPTT chunks.
+
+One iteration (:meth:`OnPolicyLearner.iteration`):
+
+1. **collect** (:meth:`OnPolicyLearner.collect`): every swarm plays one full episode (``max_steps``
+   steps) with π_a sampled; each step keeps o_t, the graph, the messages received, h_{t-1}, the
+   action and its log-probability, the reward and the critic's inputs.  A ``[B, T_ep]`` TensorDict.
+2. **advantages**: TorchRL's :class:`~torchrl.objectives.value.MultiAgentGAE` (γ, λ) with the
+   critic on the root and ``"next"`` (episodes truncate at ``max_steps``: bootstrapped, not
+   terminated).
+3. **update**: the episodes are cut into chunks of T steps (``[B·T_ep/T, T]``: whole swarms, so the
+   channel between UAVs stays inside a chunk) and shuffled into minibatches for ``epochs`` passes
+   of TorchRL's :class:`~torchrl.objectives.multiagent.MAPPOLoss` (clipped ratio, entropy bonus,
+   critic loss through :class:`~torchrl.modules.RunningValueNorm`).  The actor inside the loss is
+   :class:`~uavcomm.modules.recurrent.RecurrentPolicyUnroll`: it re-runs the chunk from the stored
+   h and messages of its first step, so the ratio's gradient reaches π_c through the neighbours'
+   next decisions (backpropagation through the channel in time) unless ``differentiable=False``.
+
+Parameters are shared across UAVs; execution is decentralised (π reads o^i, the received messages
+and h^i); only the ``central`` critic reads the swarm's state, and only in training.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import InteractionType, set_interaction_type
+from torchrl.envs.utils import step_mdp
+from torchrl.modules import ProbabilisticActor, RunningValueNorm
+from torchrl.objectives.multiagent import MAPPOLoss
+from torchrl.objectives.utils import ValueEstimators
+
+from uavcomm import keys as K
+from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.modules.recurrent import (
+    RNN_STATE,
+    RNN_STATE_PREV,
+    STATE_VALUE,
+    CentralCritic,
+    CriticModule,
+    RecurrentCommNet,
+    RecurrentPolicyStep,
+    RecurrentPolicyUnroll,
+)
+from uavcomm.onpolicy.config import PPOConfig
+
+__all__ = ["OnPolicyLearner", "build_policy_net", "make_actor"]
+
+#: the keys one collected step keeps (root), besides the critic's and the ``next`` entries.
+_STEP_KEYS = (*K.OBS_KEYS, K.STEP_COUNT, K.ACTION, K.ACTION_LOG_PROB, RNN_STATE_PREV)
+_GRAPH_KEYS = (K.MESSAGES, K.NEIGHBOURS, K.RECEIVED_MASK)
+_STATE_KEYS = (K.UAV_POS, K.UAV_HEADING, K.TARGET_POS)
+
+
+def build_policy_net(cfg: PPOConfig, env: TrackingConfig) -> RecurrentCommNet:
+    """π_a + π_c of ``cfg`` for an env of ``env``'s o_B width and N_a."""
+    return RecurrentCommNet(
+        env.boundary_dim,
+        env.n_actions,
+        msg_dim=cfg.msg_dim,
+        hidden=cfg.hidden,
+        target_hidden=cfg.target_hidden,
+        gru=cfg.gru,
+        comm=cfg.comm,
+    )
+
+
+def make_actor(module: torch.nn.Module) -> ProbabilisticActor:
+    """A Categorical ``ProbabilisticActor`` on ``("agents","logits")`` writing the action and its
+    log-probability (argmax under ``InteractionType.DETERMINISTIC``)."""
+    return ProbabilisticActor(
+        module,
+        in_keys={"logits": K.LOGITS},
+        out_keys=[K.ACTION],
+        distribution_class=torch.distributions.Categorical,
+        return_log_prob=True,
+        log_prob_key=K.ACTION_LOG_PROB,
+        default_interaction_type=InteractionType.RANDOM,
+    )
+
+
+@dataclass
+class IterationStats:
+    """What one iteration did (logged per iteration)."""
+
+    coverage: float
+    reward: float
+    loss_objective: float
+    loss_critic: float
+    entropy: float
+    kl_approx: float
+    clip_fraction: float
+    collect_s: float
+    update_s: float
+
+
+class OnPolicyLearner:
+    """Networks, loss, optimiser and one training iteration (see the module docstring)."""
+
+    def __init__(self, cfg: PPOConfig, env: MultiTargetTrackingEnv, seed: int = 0) -> None:
+        self.cfg = cfg
+        self.env = env
+        self.device = torch.device(env.device)
+        torch.manual_seed(seed)
+        ec = env.cfg
+        self.net = build_policy_net(cfg, ec).to(self.device)
+        self.critic_net = CentralCritic(
+            ec.boundary_dim,
+            ec.map_size,
+            ec.obs_range,
+            ec.max_steps,
+            hidden=cfg.hidden,
+            central=cfg.critic == "central",
+        ).to(self.device)
+        self.actor = make_actor(RecurrentPolicyStep(self.net))
+        self.unroll_actor = make_actor(
+            RecurrentPolicyUnroll(self.net, detach_messages=not cfg.differentiable)
+        )
+        self.critic = CriticModule(self.critic_net)
+        self.loss = MAPPOLoss(
+            self.unroll_actor,
+            self.critic,
+            value_norm=RunningValueNorm(shape=1).to(self.device) if cfg.value_norm else None,
+            clip_epsilon=cfg.clip_epsilon,
+            entropy_coeff=cfg.entropy_coeff,
+            critic_coeff=cfg.critic_coeff,
+            normalize_advantage=True,
+        )
+        self.loss.set_keys(
+            reward=K.REWARD,
+            action=K.ACTION,
+            sample_log_prob=K.ACTION_LOG_PROB,
+            value=STATE_VALUE,
+            done=K.DONE,
+            terminated=K.TERMINATED,
+        )
+        self.loss.make_value_estimator(
+            ValueEstimators.MAGAE, gamma=cfg.gamma, lmbda=cfg.lmbda, deactivate_vmap=True
+        )
+        params = list(self.net.parameters()) + list(self.critic_net.parameters())
+        self.optim = torch.optim.Adam(params, lr=cfg.lr)
+        self._params = params
+        self.iterations = 0
+
+    # ------------------------------------------------------------------ collection
+    def _keep(self, td: TensorDictBase) -> TensorDictBase:
+        keys = list(_STEP_KEYS) + list(_STATE_KEYS)
+        if self.net.msg_dim:
+            keys += list(_GRAPH_KEYS)
+        return td.select(*keys)
+
+    @torch.no_grad()
+    def collect(self) -> TensorDictBase:
+        """One full episode of every swarm (actions sampled): ``[B, max_steps]`` steps."""
+        env = self.env
+        td = env.reset()
+        steps = []
+        with set_interaction_type(InteractionType.RANDOM):
+            for _ in range(env.cfg.max_steps):
+                h_prev = td.get(RNN_STATE, None)
+                if h_prev is None:
+                    h_prev = self.net.initial_state((*env.batch_size, env.n), self.device)
+                td.set(RNN_STATE_PREV, h_prev)
+                td = self.actor(td)
+                td = env.step(td)
+                nxt = td.get(K.NEXT)
+                kept = self._keep(td)
+                kept.set(
+                    K.NEXT,
+                    nxt.select(
+                        K.REWARD,
+                        K.DONE,
+                        K.TERMINATED,
+                        K.TRUNCATED,
+                        K.COVERAGE,
+                        *K.OBS_KEYS,
+                        K.STEP_COUNT,
+                        *_STATE_KEYS,
+                    ),
+                )
+                steps.append(kept)
+                td = step_mdp(td, keep_other=True)
+        data = torch.stack(steps, dim=1)  # [B, T_ep]
+        if self.cfg.reward == "team":
+            r = data.get((K.NEXT, *K.REWARD))
+            data.set((K.NEXT, *K.REWARD), r.mean(-2, keepdim=True).expand_as(r).clone())
+        return data
+
+    # ------------------------------------------------------------------ update
+    def update(self, data: TensorDictBase) -> dict[str, float]:
+        """GAE on ``data`` ``[B, T_ep]``, then ``epochs`` passes of minibatches of chunks."""
+        cfg = self.cfg
+        with torch.no_grad():
+            self.loss.value_estimator(data)
+        b, t_ep = data.batch_size
+        chunks = data.reshape(b, t_ep // cfg.chunk, cfg.chunk).reshape(-1, cfg.chunk)
+        n_chunks = chunks.batch_size[0]
+        per_chunk = cfg.chunk * self.env.n
+        mb = max(1, min(n_chunks, round(cfg.minibatch / per_chunk)))
+        sums: dict[str, float] = {}
+        count = 0
+        for _ in range(cfg.epochs):
+            order = torch.randperm(n_chunks, device=self.device)
+            for start in range(0, n_chunks - mb + 1, mb):
+                batch = chunks[order[start : start + mb]]
+                out = self.loss(batch)
+                total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                self.optim.zero_grad(set_to_none=True)
+                total.backward()
+                torch.nn.utils.clip_grad_norm_(self._params, cfg.max_grad_norm)
+                self.optim.step()
+                for key in ("loss_objective", "loss_critic", "entropy", "kl_approx", "clip_fraction"):
+                    if key in out.keys():
+                        sums[key] = sums.get(key, 0.0) + float(out[key].detach().mean())
+                count += 1
+        return {k: v / max(count, 1) for k, v in sums.items()}
+
+    def iteration(self) -> IterationStats:
+        """Collect, then update; returns the iteration's figures."""
+        t0 = time.perf_counter()
+        data = self.collect()
+        t1 = time.perf_counter()
+        losses = self.update(data)
+        t2 = time.perf_counter()
+        self.iterations += 1
+        return IterationStats(
+            coverage=float(data.get((K.NEXT, *K.COVERAGE)).float().mean()),
+            reward=float(data.get((K.NEXT, *K.REWARD)).mean()),
+            loss_objective=losses.get("loss_objective", float("nan")),
+            loss_critic=losses.get("loss_critic", float("nan")),
+            entropy=losses.get("entropy", float("nan")),
+            kl_approx=losses.get("kl_approx", float("nan")),
+            clip_fraction=losses.get("clip_fraction", float("nan")),
+            collect_s=t1 - t0,
+            update_s=t2 - t1,
+        )
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict:
+        return {
+            "net": self.net.state_dict(),
+            "critic": self.critic_net.state_dict(),
+            "loss": self.loss.state_dict(),
+            "optim": self.optim.state_dict(),
+            "iterations": self.iterations,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.critic_net.load_state_dict(state["critic"])
+        self.loss.load_state_dict(state["loss"])
+        self.optim.load_state_dict(state["optim"])
+        self.iterations = int(state["iterations"])

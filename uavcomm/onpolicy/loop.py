@@ -1,0 +1,153 @@
+"""The on-policy run loop, read top to bottom: iterations, validation evaluations, checkpoints.
+
+``train_onpolicy(cfg, run_dir)`` writes into ``run_dir``:
+
+* ``metrics.csv``: one row per iteration (wall-clock minutes, env steps, training coverage,
+  losses, approximate KL, clip fraction) and the validation coverage where one was measured;
+* ``checkpoint.pt``: learner, optimiser and RNG states after the last iteration (atomic), so
+  ``resume=<run_dir>`` continues the run with the same numbers as an uninterrupted one;
+* ``policy.pt``: the final policy (``uavcomm-onpolicy-v1``), and ``summary.json``.
+
+Every evaluation here runs on the **validation** stream (:mod:`uavcomm.envs.streams`); the sealed
+test stream is used only by the studies that write the final tables.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.envs.streams import stream_seed
+from uavcomm.evaluation.episodes import evaluate_policy
+from uavcomm.onpolicy.config import OnPolicyTrainConfig
+from uavcomm.onpolicy.learner import OnPolicyLearner
+from uavcomm.onpolicy.policy_file import save_onpolicy_policy
+from uavcomm.utils.files import atomic_save, atomic_write_text
+
+__all__ = ["CHECKPOINT_FORMAT", "evaluate_learner", "train_onpolicy"]
+
+CHECKPOINT_FORMAT = "uavcomm-onpolicy-checkpoint-v1"
+COLUMNS = (
+    "iteration", "minutes", "env_steps", "train_coverage", "train_reward", "loss_objective",
+    "loss_critic", "entropy", "kl_approx", "clip_fraction", "collect_s", "update_s", "val_coverage",
+)  # fmt: skip
+
+
+def evaluate_learner(
+    learner: OnPolicyLearner, env_cfg: TrackingConfig, episodes: int, stream: str = "validation"
+) -> float:
+    """Mean coverage (Eq. 30) of the current policy, argmax, over ``episodes`` of ``stream``."""
+    env = MultiTargetTrackingEnv(env_cfg, batch_size=(min(episodes, 100),), device=learner.device)
+    learner.net.eval()
+    try:
+        out = evaluate_policy(learner.actor, env, episodes, seed=stream_seed(stream), deterministic=True)
+    finally:
+        learner.net.train()
+    return out["coverage"]
+
+
+def _load_checkpoint(run_dir: Path) -> dict:
+    path = run_dir / "checkpoint.pt"
+    if not path.is_file():
+        raise ValueError(f"resume={run_dir}: no checkpoint.pt there")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:
+        raise ValueError(f"resume={run_dir}: checkpoint.pt is not readable ({type(e).__name__})") from e
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"resume={run_dir}: checkpoint.pt is not a {CHECKPOINT_FORMAT!r} file")
+    return ckpt
+
+
+def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike) -> dict:
+    """Run (or resume) one on-policy training job into ``run_dir``; returns the summary."""
+    cfg.validate()
+    run_dir = Path(run_dir)
+    ckpt = _load_checkpoint(run_dir) if cfg.resume is not None else None  # refuse before touching
+    if ckpt is not None:
+        cfg = OnPolicyTrainConfig.from_dict({**ckpt["config"], "resume": cfg.resume})
+    env_cfg = cfg.tracking_config()
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    env = MultiTargetTrackingEnv(
+        env_cfg, batch_size=(cfg.learner.num_envs,), device=cfg.device, seed=cfg.seed
+    )
+    learner = OnPolicyLearner(cfg.learner, env, seed=cfg.seed)
+    elapsed = 0.0
+    if ckpt is not None:
+        learner.load_state_dict(ckpt["learner"])
+        env.load_rng_state_dict(ckpt["env_rng"])
+        torch.set_rng_state(ckpt["torch_rng"])
+        elapsed = float(ckpt["minutes"]) * 60.0
+    metrics_path = run_dir / "metrics.csv"
+    if ckpt is None or not metrics_path.is_file():
+        atomic_write_text(metrics_path, ",".join(COLUMNS) + "\n")
+    budget = cfg.budget
+    steps_per_iter = cfg.learner.num_envs * env_cfg.max_steps
+    best = None
+    start = time.perf_counter() - elapsed
+    while learner.iterations < budget.iterations:
+        stats = learner.iteration()
+        minutes = (time.perf_counter() - start) / 60.0
+        last = learner.iterations >= budget.iterations or (
+            budget.minutes is not None and minutes >= budget.minutes
+        )
+        val = float("nan")
+        if budget.eval_every and learner.iterations % budget.eval_every == 0 and not last:
+            val = evaluate_learner(learner, env_cfg, budget.eval_episodes)
+        row = {
+            "iteration": learner.iterations,
+            "minutes": round(minutes, 4),
+            "env_steps": learner.iterations * steps_per_iter,
+            "train_coverage": stats.coverage,
+            "train_reward": stats.reward,
+            "loss_objective": stats.loss_objective,
+            "loss_critic": stats.loss_critic,
+            "entropy": stats.entropy,
+            "kl_approx": stats.kl_approx,
+            "clip_fraction": stats.clip_fraction,
+            "collect_s": round(stats.collect_s, 3),
+            "update_s": round(stats.update_s, 3),
+            "val_coverage": "" if math.isnan(val) else val,
+        }
+        with metrics_path.open("a", newline="") as f:
+            csv.writer(f).writerow([row[c] for c in COLUMNS])
+        if cfg.progress:
+            extra = "" if math.isnan(val) else f" val {val:.3f}"
+            print(
+                f"it {learner.iterations} {minutes:.1f} min cov {stats.coverage:.3f} ent {stats.entropy:.2f} "
+                f"kl {stats.kl_approx:.4f} clip {stats.clip_fraction:.3f}{extra}",
+                flush=True,
+            )
+        atomic_save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "config": asdict(cfg),
+                "learner": learner.state_dict(),
+                "env_rng": env.rng_state_dict(),
+                "torch_rng": torch.get_rng_state(),
+                "minutes": minutes,
+            },
+            run_dir / "checkpoint.pt",
+        )
+        if last:
+            break
+    minutes = (time.perf_counter() - start) / 60.0
+    final = evaluate_learner(learner, env_cfg, budget.final_episodes)
+    meta = {"name": run_dir.name, "seed": cfg.seed, "iterations": learner.iterations, "minutes": minutes,
+            "validation_coverage": final, "learner": cfg.learner.comm}  # fmt: skip
+    save_onpolicy_policy(learner.net, cfg.learner, env_cfg, run_dir / "policy.pt", meta)
+    summary = {**meta, "env_steps": learner.iterations * steps_per_iter, "best": best}
+    atomic_write_text(run_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
+    print(f"validation coverage {final:.4f} after {learner.iterations} iterations, {minutes:.1f} min")
+    print(json.dumps(summary))
+    return summary

@@ -1,0 +1,71 @@
+"""What the learned messages carry beyond a hand-designed one: the fixed-message swap.
+
+The receivers of a recurrent policy were trained on π_c's messages, so broadcasting the raw
+hand-designed summary s(o) (:func:`uavcomm.modules.networks.observation_summary`, 11 numbers) in
+their place would only measure a distribution shift.  The swap here broadcasts instead the **best
+affine function of s(o)**: ``m̂ = A s(o) + b``, fitted by least squares to π_c's own messages on
+validation episodes (:func:`fit_summary_map`).  Whatever the learned message carries that a fixed
+function of the sender's current observation cannot (what it remembers, what it heard) is lost in
+the swap; what s(o) carries is kept.  ``SummaryMessage`` is the policy wrapper that broadcasts m̂.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import InteractionType, TensorDictModuleBase
+from torch import Tensor
+
+from uavcomm import keys as K
+from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.evaluation.episodes import run_steps
+from uavcomm.modules.networks import observation_summary
+
+__all__ = ["SummaryMessage", "fit_summary_map"]
+
+
+def _summary(td: TensorDictBase) -> Tensor:
+    s = observation_summary(td.get(K.OBS_BOUNDARY), td.get(K.OBS_TARGETS), td.get(K.OBS_TARGETS_MASK))
+    return torch.cat([s, torch.ones_like(s[..., :1])], -1)  # [*B, n, 12]: s(o) and the constant
+
+
+@torch.no_grad()
+def fit_summary_map(
+    policy: TensorDictModuleBase, env: MultiTargetTrackingEnv, seed: int, steps: int | None = None
+) -> tuple[Tensor, float]:
+    """Least-squares ``[A; b]`` (``[12, d]``) from s(o) to the policy's messages over ``steps`` steps
+    of ``env`` (default: one episode of each swarm) from ``env.set_seed(seed)``; and R², the share
+    of the message variance an affine function of s(o) explains."""
+    env.set_seed(seed)
+    xs, ys = [], []
+
+    def keep(step: TensorDictBase) -> None:
+        xs.append(_summary(step).reshape(-1, 12))
+        ys.append(step.get(K.MESSAGE).reshape(-1, step.get(K.MESSAGE).shape[-1]))
+
+    run_steps(
+        env, policy, steps or env.cfg.max_steps, on_step=keep, interaction=InteractionType.DETERMINISTIC
+    )
+    x, y = torch.cat(xs), torch.cat(ys)
+    w = torch.linalg.lstsq(x, y).solution
+    resid = (y - x @ w).square().sum()
+    total = (y - y.mean(0)).square().sum().clamp_min(1e-12)
+    return w, float(1.0 - resid / total)
+
+
+class SummaryMessage(TensorDictModuleBase):
+    """Runs ``policy`` (π_a and π_c as they are), then broadcasts ``A s(o) + b`` instead of π_c's
+    message, kept in π_c's range [-1, 1] (its tanh bound); its own memory keeps h_t: only what goes
+    on the air changes."""
+
+    def __init__(self, policy: TensorDictModuleBase, weights: Tensor) -> None:
+        super().__init__()
+        self.policy = policy
+        self.register_buffer("weights", weights)
+        self.in_keys = list(policy.in_keys)
+        self.out_keys = list(policy.out_keys)
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        td = self.policy(td)
+        td.set(K.MESSAGE, (_summary(td) @ self.weights).clamp(-1.0, 1.0))
+        return td
