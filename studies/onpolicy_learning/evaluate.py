@@ -66,7 +66,9 @@ def main() -> None:
             else:
                 continue
             line = {"spec": str(spec), "name": pol.name, "kind": pol.kind, "mode": mode}
-            line.update(stream=a.stream, episodes=a.episodes, coverage=res["coverage"], avg_reward=res["avg_reward"])
+            line.update(
+                stream=a.stream, episodes=a.episodes, coverage=res["coverage"], avg_reward=res["avg_reward"]
+            )
             if mode == "summary":
                 line["summary_r2"] = r2
             print(json.dumps(line), flush=True)

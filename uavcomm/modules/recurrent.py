@@ -156,7 +156,12 @@ class RecurrentCommNet(nn.Module):
         for t in range(boundary.shape[1]):
             received = gather_senders(msgs, neighbours[:, t]) if self.msg_dim else None
             logits, m, h = self.step(
-                boundary[:, t], targets[:, t], targets_mask[:, t], received, received_mask[:, t], h
+                boundary[:, t],
+                targets[:, t],
+                targets_mask[:, t],
+                received,
+                received_mask[:, t] if self.msg_dim else None,
+                h,
             )
             out.append(logits)
             if self.msg_dim:

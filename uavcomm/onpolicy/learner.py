@@ -116,9 +116,8 @@ class OnPolicyLearner:
             central=cfg.critic == "central",
         ).to(self.device)
         self.actor = make_actor(RecurrentPolicyStep(self.net))
-        self.unroll_actor = make_actor(
-            RecurrentPolicyUnroll(self.net, detach_messages=not cfg.differentiable)
-        )
+        self.unroll = RecurrentPolicyUnroll(self.net, detach_messages=not cfg.differentiable)
+        self.unroll_actor = make_actor(self.unroll)
         self.critic = CriticModule(self.critic_net)
         self.loss = MAPPOLoss(
             self.unroll_actor,

@@ -5,7 +5,9 @@
 * ``metrics.csv``: one row per iteration (wall-clock minutes, env steps, training coverage,
   losses, approximate KL, clip fraction) and the validation coverage where one was measured;
 * ``checkpoint.pt``: learner, optimiser and RNG states after the last iteration (atomic), so
-  ``resume=<run_dir>`` continues the run with the same numbers as an uninterrupted one;
+  ``resume=<run_dir>`` continues the run with the same numbers as an uninterrupted one (the env
+  and learner come from the checkpoint, the budget from the command: a finished run can be
+  extended);
 * ``policy.pt``: the final policy (``uavcomm-onpolicy-v1``), and ``summary.json``.
 
 Every evaluation here runs on the **validation** stream (:mod:`uavcomm.envs.streams`); the sealed
@@ -45,12 +47,14 @@ def evaluate_learner(
     learner: OnPolicyLearner, env_cfg: TrackingConfig, episodes: int, stream: str = "validation"
 ) -> float:
     """Mean coverage (Eq. 30) of the current policy, argmax, over ``episodes`` of ``stream``."""
-    env = MultiTargetTrackingEnv(env_cfg, batch_size=(min(episodes, 100),), device=learner.device)
-    learner.net.eval()
-    try:
-        out = evaluate_policy(learner.actor, env, episodes, seed=stream_seed(stream), deterministic=True)
-    finally:
-        learner.net.train()
+    devices = [learner.device] if learner.device.type == "cuda" else []
+    with torch.random.fork_rng(devices=devices):  # evaluating never moves the training's random stream
+        env = MultiTargetTrackingEnv(env_cfg, batch_size=(min(episodes, 100),), device=learner.device)
+        learner.net.eval()
+        try:
+            out = evaluate_policy(learner.actor, env, episodes, seed=stream_seed(stream), deterministic=True)
+        finally:
+            learner.net.train()
     return out["coverage"]
 
 
@@ -72,8 +76,9 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike) -> dict
     cfg.validate()
     run_dir = Path(run_dir)
     ckpt = _load_checkpoint(run_dir) if cfg.resume is not None else None  # refuse before touching
-    if ckpt is not None:
-        cfg = OnPolicyTrainConfig.from_dict({**ckpt["config"], "resume": cfg.resume})
+    if ckpt is not None:  # the run's env and learner; the command's budget (a finished run can be extended)
+        saved = {**ckpt["config"], "resume": cfg.resume, "budget": asdict(cfg.budget), "progress": cfg.progress}
+        cfg = OnPolicyTrainConfig.from_dict(saved).validate()
     env_cfg = cfg.tracking_config()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)

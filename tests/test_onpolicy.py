@@ -1,0 +1,137 @@
+"""The on-policy learner: the unroll reproduces collection, messages carry gradient through the
+channel (and not when detached), config refusals, the CLI run, resume, loading and the streams."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from uavcomm import keys as K
+from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.envs.streams import STREAMS, stream_seed
+from uavcomm.evaluation.episodes import evaluate_policy
+from uavcomm.evaluation.policy_loading import load_policy
+from uavcomm.modules.recurrent import RecurrentCommNet
+from uavcomm.onpolicy.config import OnPolicyTrainConfig, PPOConfig
+from uavcomm.onpolicy.learner import OnPolicyLearner
+from uavcomm.onpolicy.probes import SummaryMessage, fit_summary_map
+
+SMALL = dict(hidden=16, target_hidden=16, msg_dim=4, num_envs=3, chunk=5, epochs=1, minibatch=100)
+
+
+def _env(**kw) -> MultiTargetTrackingEnv:
+    base = dict(map_size=1000.0, n_uavs=4, n_targets=4, max_steps=20, msg_dim=4)
+    return MultiTargetTrackingEnv(batch_size=(3,), seed=0, **{**base, **kw})
+
+
+@pytest.mark.parametrize("gru", [True, False])
+def test_unroll_reproduces_the_collected_log_probs(gru):
+    learner = OnPolicyLearner(PPOConfig(**SMALL, gru=gru), _env(), seed=0)
+    data = learner.collect()
+    chunks = data.reshape(3, 4, 5).reshape(-1, 5)
+    dist = learner.unroll_actor.get_dist(chunks.clone())
+    lp = dist.log_prob(chunks.get(K.ACTION))
+    torch.testing.assert_close(lp, chunks.get(K.ACTION_LOG_PROB), atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("differentiable", [True, False])
+def test_messages_train_pi_c_through_the_receivers_only_when_differentiable(differentiable):
+    learner = OnPolicyLearner(PPOConfig(**SMALL, differentiable=differentiable), _env(), seed=0)
+    data = learner.collect()
+    chunk = data.reshape(3, 4, 5).reshape(-1, 5)[:3]
+    out = learner.unroll(chunk.clone()).get(K.LOGITS)
+    out.logsumexp(-1).sum().backward()  # a loss of pi_a alone: pi_c is reached through the channel
+    g = learner.net.comm_head.weight.grad
+    if differentiable:
+        assert g is not None and g.abs().sum() > 0
+    else:
+        assert g is None or g.abs().sum() == 0
+
+
+def test_no_comm_has_no_channel():
+    net = RecurrentCommNet(6, 7, msg_dim=0, hidden=8, target_hidden=8, comm="none")
+    assert net.msg_dim == 0 and not hasattr(net, "comm_head")
+    learner = OnPolicyLearner(PPOConfig(**{**SMALL, "msg_dim": 0}, comm="none"), _env(msg_dim=0), seed=0)
+    stats = learner.iteration()
+    assert 0.0 <= stats.coverage <= 1.0 and stats.update_s > 0
+
+
+@pytest.mark.parametrize(
+    "override, field",
+    [
+        ({"learner": {"chunk": 7}}, "learner.chunk"),
+        ({"learner": {"comm": "none"}}, "learner.msg_dim"),
+        ({"learner": {"lr": 0}}, "learner.lr"),
+        ({"learner": {"critic": "global"}}, "learner.critic"),
+        ({"env": {"msg_dim": 8}}, "env.msg_dim"),
+        ({"env": {"search_memory": True}}, "env.search_memory"),
+        ({"budget": {"iterations": 0}}, "budget.iterations"),
+    ],
+)
+def test_bad_config_names_the_field(override, field):
+    data = {"env": {"max_steps": 20}, "learner": {}, "budget": {}}
+    for k, v in override.items():
+        data[k] = {**data[k], **v}
+    with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+        OnPolicyTrainConfig.from_dict(data).validate()
+
+
+def test_streams_are_disjoint_and_checked():
+    assert stream_seed("validation") != stream_seed("test")
+    assert abs(STREAMS["test"] - STREAMS["validation"]) > 100_000
+    with pytest.raises(ValueError, match="stream"):
+        stream_seed("train")
+
+
+def _train(tmp_path: Path, name: str, *extra: str) -> dict:
+    run = tmp_path / name
+    cmd = [sys.executable, "-m", "uavcomm.train", "learner=mappo_smoke", f"hydra.run.dir={run}", *extra]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_cli_trains_resumes_identically_and_loads(tmp_path):
+    full = _train(tmp_path, "full", "budget.iterations=3")
+    _train(tmp_path, "cut", "budget.iterations=2")
+    resumed = _train(tmp_path, "cut", f"resume={tmp_path / 'cut'}", "budget.iterations=3")
+    assert resumed["iterations"] == 3
+    a = (tmp_path / "full" / "metrics.csv").read_text().splitlines()
+    b = (tmp_path / "cut" / "metrics.csv").read_text().splitlines()
+    assert len(a) == len(b) == 4
+    strip = lambda rows: [",".join(r.split(",")[2:10]) for r in rows]  # noqa: E731 - drop wall-clock
+    assert strip(a) == strip(b)
+    pol = load_policy(tmp_path / "full" / "policy.pt")
+    assert pol.kind == "recurrent" and pol.uses_messages
+    env = MultiTargetTrackingEnv(batch_size=(4,), n_uavs=6, n_targets=3, map_size=1000.0, max_steps=10,
+                                 **pol.env_overrides())  # fmt: skip
+    act = pol.make_policy(env)
+    r1 = evaluate_policy(act, env, 4, seed=stream_seed("validation"))
+    r2 = evaluate_policy(act, env, 4, seed=stream_seed("validation"))
+    assert r1 == r2 and 0.0 <= r1["coverage"] <= 1.0
+    w, r2_fit = fit_summary_map(act, env, seed=1, steps=10)
+    assert w.shape == (12, pol.recurrent_net.msg_dim) and r2_fit <= 1.0
+    swapped = evaluate_policy(SummaryMessage(act, w), env, 4, seed=stream_seed("validation"))
+    assert 0.0 <= swapped["coverage"] <= 1.0
+
+
+def test_cli_refuses_bad_value_before_writing(tmp_path):
+    run = tmp_path / "bad"
+    cmd = [sys.executable, "-m", "uavcomm.train", "learner=mappo_smoke", "learner.chunk=3", f"hydra.run.dir={run}"]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert res.returncode != 0 and "learner.chunk" in res.stderr
+    assert not (run / "metrics.csv").exists()
+
+
+def test_reference_search_needs_its_memory():
+    pol = load_policy("reference_search")
+    env = MultiTargetTrackingEnv(batch_size=(2,), n_uavs=4, n_targets=4, map_size=1000.0, max_steps=10,
+                                 **pol.env_overrides())  # fmt: skip
+    assert evaluate_policy(pol.make_policy(env), env, 2)["coverage"] >= 0.0
+    with pytest.raises(ValueError, match="search_memory"):
+        pol.make_policy(MultiTargetTrackingEnv(batch_size=(2,), n_uavs=4, n_targets=4, msg_dim=1))
