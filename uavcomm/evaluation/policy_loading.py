@@ -48,6 +48,7 @@ from uavcomm.evaluation.policy_files import (
     CHECKPOINT_FORMAT,
     POLICY_FORMAT,
     PolicyFileError,
+    _torch_load,
     export_policy,
     read_policy_file,
 )
@@ -314,9 +315,12 @@ def _builtin(name: str) -> LoadedPolicy:
 def _from_file(path: Path, name: str | None, device: torch.device) -> LoadedPolicy:
     from uavcomm.onpolicy.policy_file import ONPOLICY_FORMAT, read_onpolicy_file
 
-    raw = torch.load(path, map_location="cpu", weights_only=True) if path.suffix == ".pt" else None
+    raw = _torch_load(path, "uavcomm policy file")
     if isinstance(raw, dict) and raw.get("format") == ONPOLICY_FORMAT:
-        rec = read_onpolicy_file(path, raw)
+        try:
+            rec = read_onpolicy_file(path, raw)
+        except ValueError as e:
+            raise PolicyFileError(str(e)) from e
         if name is None:
             name = str(rec["meta"].get("name") or path.stem)
         return LoadedPolicy(
