@@ -97,7 +97,7 @@ def _train(tmp_path: Path, name: str, *extra: str) -> dict:
 
 
 def test_cli_trains_resumes_identically_and_loads(tmp_path):
-    full = _train(tmp_path, "full", "budget.iterations=3")
+    _train(tmp_path, "full", "budget.iterations=3")
     _train(tmp_path, "cut", "budget.iterations=2")
     resumed = _train(tmp_path, "cut", f"resume={tmp_path / 'cut'}", "budget.iterations=3")
     assert resumed["iterations"] == 3
@@ -122,7 +122,14 @@ def test_cli_trains_resumes_identically_and_loads(tmp_path):
 
 def test_cli_refuses_bad_value_before_writing(tmp_path):
     run = tmp_path / "bad"
-    cmd = [sys.executable, "-m", "uavcomm.train", "learner=mappo_smoke", "learner.chunk=3", f"hydra.run.dir={run}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "uavcomm.train",
+        "learner=mappo_smoke",
+        "learner.chunk=3",
+        f"hydra.run.dir={run}",
+    ]
     res = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert res.returncode != 0 and "learner.chunk" in res.stderr
     assert not (run / "metrics.csv").exists()
