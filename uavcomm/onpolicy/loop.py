@@ -77,7 +77,12 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike) -> dict
     run_dir = Path(run_dir)
     ckpt = _load_checkpoint(run_dir) if cfg.resume is not None else None  # refuse before touching
     if ckpt is not None:  # the run's env and learner; the command's budget (a finished run can be extended)
-        saved = {**ckpt["config"], "resume": cfg.resume, "budget": asdict(cfg.budget), "progress": cfg.progress}
+        saved = {
+            **ckpt["config"],
+            "resume": cfg.resume,
+            "budget": asdict(cfg.budget),
+            "progress": cfg.progress,
+        }
         cfg = OnPolicyTrainConfig.from_dict(saved).validate()
     env_cfg = cfg.tracking_config()
     if cfg.threads:
