@@ -132,7 +132,28 @@ def test_cli_refuses_bad_value_before_writing(tmp_path):
     ]
     res = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert res.returncode != 0 and "learner.chunk" in res.stderr
-    assert not (run / "metrics.csv").exists()
+    assert len(res.stderr.strip().splitlines()) == 1 and not run.exists()  # one line, nothing written
+
+
+def test_cli_refuses_a_bad_resume_before_touching_it(tmp_path):
+    run = tmp_path / "foreign"
+    run.mkdir()
+    (run / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    before = sorted(p.name for p in run.iterdir())
+    cmd = [
+        sys.executable,
+        "-m",
+        "uavcomm.train",
+        "learner=mappo_smoke",
+        f"resume={run}",
+        f"hydra.run.dir={run}",
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert res.returncode != 0 and "checkpoint.pt" in res.stderr
+    assert (
+        sorted(p.name for p in run.iterdir()) == before
+        and (run / "checkpoint.pt").read_bytes() == b"not a checkpoint"
+    )
 
 
 def test_reference_search_needs_its_memory():

@@ -70,11 +70,40 @@ def onpolicy_main(cfg: DictConfig) -> float:
     return float(train_onpolicy(oc, run_dir)["validation_coverage"])
 
 
+def _check_onpolicy(args: list[str]) -> None:
+    """Compose and validate the on-policy config (and a ``resume=`` checkpoint) before Hydra creates
+    any directory: a bad value is refused with one line naming the field, leaving nothing behind.
+    Sweeps (``-m``) and other Hydra flags are left to Hydra."""
+    if any(a.startswith("-") for a in args):
+        return
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from uavcomm.onpolicy.config import OnPolicyTrainConfig
+    from uavcomm.onpolicy.loop import check_resume
+
+    overrides = [a for a in args if not a.startswith("hydra.")]
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose(config_name="onpolicy", overrides=overrides)
+    except (HydraException, OmegaConfBaseException) as e:
+        raise ValueError(str(e).splitlines()[0]) from None
+    oc = OnPolicyTrainConfig.from_dict(OmegaConf.to_container(cfg, resolve=True)).validate()
+    if oc.resume is not None:
+        check_resume(oc.resume)
+
+
 def main() -> float | None:
     """Console script ``uavcomm-train``: ``learner=<recipe>`` selects the on-policy learner
     (:func:`onpolicy_main`); otherwise old flat names on the command line fail with their new key
     before Hydra composes anything, then :func:`hydra_main` (Algorithm 1)."""
     if any(arg.startswith("learner=") for arg in sys.argv[1:]):
+        try:
+            _check_onpolicy(sys.argv[1:])
+        except ValueError as e:
+            sys.exit(f"error: {e}")
         return onpolicy_main()
     try:
         check_overrides(sys.argv[1:])

@@ -34,7 +34,7 @@ from uavcomm.onpolicy.learner import OnPolicyLearner
 from uavcomm.onpolicy.policy_file import save_onpolicy_policy
 from uavcomm.utils.files import atomic_save, atomic_write_text
 
-__all__ = ["CHECKPOINT_FORMAT", "evaluate_learner", "train_onpolicy"]
+__all__ = ["CHECKPOINT_FORMAT", "check_resume", "evaluate_learner", "train_onpolicy"]
 
 CHECKPOINT_FORMAT = "uavcomm-onpolicy-checkpoint-v1"
 COLUMNS = (
@@ -56,6 +56,12 @@ def evaluate_learner(
         finally:
             learner.net.train()
     return out["coverage"]
+
+
+def check_resume(run_dir: str | os.PathLike) -> None:
+    """Refuse a ``resume=`` directory whose checkpoint is missing or not an on-policy checkpoint
+    (one line naming it), touching nothing."""
+    _load_checkpoint(Path(run_dir))
 
 
 def _load_checkpoint(run_dir: Path) -> dict:
