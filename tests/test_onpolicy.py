@@ -15,11 +15,11 @@ from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.envs.streams import STREAMS, stream_seed
 from uavcomm.evaluation.episodes import evaluate_policy
+from uavcomm.evaluation.message_swap import SummaryMessage, fit_summary_map
 from uavcomm.evaluation.policy_loading import load_policy
 from uavcomm.modules.recurrent import RecurrentCommNet
 from uavcomm.onpolicy.config import OnPolicyTrainConfig, PPOConfig
 from uavcomm.onpolicy.learner import OnPolicyLearner
-from uavcomm.onpolicy.probes import SummaryMessage, fit_summary_map
 
 SMALL = dict(hidden=16, target_hidden=16, msg_dim=4, num_envs=3, chunk=5, epochs=1, minibatch=100)
 

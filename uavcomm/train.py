@@ -59,7 +59,7 @@ def onpolicy_main(cfg: DictConfig) -> float:
     from omegaconf import OmegaConf
 
     from uavcomm.onpolicy.config import OnPolicyTrainConfig
-    from uavcomm.onpolicy.loop import train_onpolicy
+    from uavcomm.training.onpolicy_loop import train_onpolicy
 
     oc = OnPolicyTrainConfig.from_dict(OmegaConf.to_container(cfg, resolve=True))
     try:
@@ -82,7 +82,7 @@ def _check_onpolicy(args: list[str]) -> None:
     from omegaconf.errors import OmegaConfBaseException
 
     from uavcomm.onpolicy.config import OnPolicyTrainConfig
-    from uavcomm.onpolicy.loop import check_resume
+    from uavcomm.training.onpolicy_loop import check_resume
 
     overrides = [a for a in args if not a.startswith("hydra.")]
     try:

@@ -4,7 +4,7 @@ shipped family compare on the sealed test episodes, and what do the learned mess
 For each policy spec: coverage (Eq. 30, argmax) on ``--episodes`` episodes of ``--stream``
 (uavcomm.envs.streams), and for message-sending recurrent policies also
   * ``summary``: π_c's messages replaced by the best affine function of s(o), fitted on one
-    validation batch (uavcomm.onpolicy.probes);
+    validation batch (uavcomm.evaluation.message_swap);
   * ``lost``: every neighbour's message lost (message loss p = 1; the UAV's own slot is kept).
 One JSON line per (policy, mode) appended to ``--out``.
 
@@ -22,8 +22,8 @@ import torch
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.envs.streams import stream_seed
 from uavcomm.evaluation.episodes import evaluate_policy
+from uavcomm.evaluation.message_swap import SummaryMessage, fit_summary_map
 from uavcomm.evaluation.policy_loading import load_policy
-from uavcomm.onpolicy.probes import SummaryMessage, fit_summary_map
 
 
 def main() -> None:
