@@ -18,8 +18,9 @@ __all__ = ["CRITICS", "REWARDS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConf
 
 #: ``central``: the critic reads the whole swarm's state (MAPPO); ``local``: the UAV's o^i (IPPO).
 CRITICS = ("central", "local")
-#: ``individual``: each UAV's Eq. 9 reward (the paper); ``team``: the swarm's mean of Eq. 9 for everyone.
-REWARDS = ("individual", "team")
+#: ``individual``: each UAV's Eq. 9 reward (the paper); ``team``: the swarm's mean of Eq. 9 for
+#: everyone; ``coverage``: the step's coverage (Eq. 30, the metric itself) for everyone.
+REWARDS = ("individual", "team", "coverage")
 
 
 @dataclass
@@ -40,7 +41,7 @@ class PPOConfig:
     differentiable: bool = True
     #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
     critic: str = "central"
-    #: ``individual`` (Eq. 9 per UAV) or ``team`` reward.
+    #: ``individual`` (Eq. 9 per UAV), ``team`` or ``coverage`` reward (:data:`REWARDS`).
     reward: str = "individual"
     #: B, swarms collected side by side; each iteration is one full episode of each.
     num_envs: int = 64
