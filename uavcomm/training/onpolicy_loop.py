@@ -33,6 +33,7 @@ from uavcomm.onpolicy.config import OnPolicyTrainConfig
 from uavcomm.onpolicy.learner import OnPolicyLearner
 from uavcomm.onpolicy.policy_file import save_onpolicy_policy
 from uavcomm.utils.files import atomic_save, atomic_write_text
+from uavcomm.utils.logging import RunLog
 
 __all__ = ["CHECKPOINT_FORMAT", "check_resume", "evaluate_learner", "train_onpolicy"]
 
@@ -107,6 +108,9 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike) -> dict
     metrics_path = run_dir / "metrics.csv"
     if ckpt is None or not metrics_path.is_file():
         atomic_write_text(metrics_path, ",".join(COLUMNS) + "\n")
+    log = RunLog(run_dir)
+    if ckpt is not None:
+        log(f"resumed {run_dir} at iteration {learner.iterations}")
     budget = cfg.budget
     steps_per_iter = cfg.learner.num_envs * env_cfg.max_steps
     best = None
@@ -137,13 +141,12 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike) -> dict
         }
         with metrics_path.open("a", newline="") as f:
             csv.writer(f).writerow([row[c] for c in COLUMNS])
-        if cfg.progress:
-            extra = "" if math.isnan(val) else f" val {val:.3f}"
-            print(
-                f"it {learner.iterations} {minutes:.1f} min cov {stats.coverage:.3f} ent {stats.entropy:.2f} "
-                f"kl {stats.kl_approx:.4f} clip {stats.clip_fraction:.3f}{extra}",
-                flush=True,
-            )
+        extra = "" if math.isnan(val) else f" val {val:.3f}"
+        log(
+            f"it {learner.iterations} {minutes:.1f} min cov {stats.coverage:.3f} ent {stats.entropy:.2f} "
+            f"kl {stats.kl_approx:.4f} clip {stats.clip_fraction:.3f}{extra}",
+            console=cfg.progress,
+        )
         atomic_save(
             {
                 "format": CHECKPOINT_FORMAT,
@@ -164,6 +167,7 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike) -> dict
     save_onpolicy_policy(learner.net, cfg.learner, env_cfg, run_dir / "policy.pt", meta)
     summary = {**meta, "env_steps": learner.iterations * steps_per_iter, "best": best}
     atomic_write_text(run_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
-    print(f"validation coverage {final:.4f} after {learner.iterations} iterations, {minutes:.1f} min")
-    print(json.dumps(summary))
+    log(f"validation coverage {final:.4f} after {learner.iterations} iterations, {minutes:.1f} min")
+    log(json.dumps(summary))
+    log.close()
     return summary
