@@ -113,7 +113,6 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike) -> dict
         log(f"resumed {run_dir} at iteration {learner.iterations}")
     budget = cfg.budget
     steps_per_iter = cfg.learner.num_envs * env_cfg.max_steps
-    best = None
     start = time.perf_counter() - elapsed
     while learner.iterations < budget.iterations:
         stats = learner.iteration()
@@ -165,7 +164,7 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike) -> dict
     meta = {"name": run_dir.name, "seed": cfg.seed, "iterations": learner.iterations, "minutes": minutes,
             "validation_coverage": final, "learner": cfg.learner.comm}  # fmt: skip
     save_onpolicy_policy(learner.net, cfg.learner, env_cfg, run_dir / "policy.pt", meta)
-    summary = {**meta, "env_steps": learner.iterations * steps_per_iter, "best": best}
+    summary = {**meta, "env_steps": learner.iterations * steps_per_iter}
     atomic_write_text(run_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
     log(f"validation coverage {final:.4f} after {learner.iterations} iterations, {minutes:.1f} min")
     log(json.dumps(summary))
