@@ -1,5 +1,5 @@
 # @package _global_
-# uavcomm-eval: message length and bandwidth (issue 14, part 1). Every run of bandwidth.runs (run
+# uavcomm-eval: message length and bandwidth. Every run of bandwidth.runs (run
 # directories, multirun directories, policy files or shipped names) is evaluated on the same fixed
 # episodes; bandwidth.csv + bandwidth.png: coverage (mean ± 95 % interval over seeds) against bits
 # per UAV per step, with No-Comm and the 32-bit-float 100-dim Att-Message as reference lines.

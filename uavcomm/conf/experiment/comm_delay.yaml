@@ -1,5 +1,5 @@
 # @package _global_
-# uavcomm-eval: the message delay sweep (issue 14, beyond section 6.5): the policies run with
+# uavcomm-eval: the message delay sweep (beyond section 6.5): the policies run with
 # env.msg_delay = k (c_t^i holds the neighbours' m_{t-1-k}) for k in comm_delay.delays on the
 # training scenario; CSV + one 4-panel PNG against k.  Loss / error on top of a delay:
 # experiment=comm_failure comm_failure.msg_delay=k.

@@ -1,5 +1,5 @@
 # @package _global_
-# uavcomm-eval: what the messages say (issue 14, part 2). Each policy is rolled out on its own
+# uavcomm-eval: what the messages say. Each policy is rolled out on its own
 # training scenario; linear (ridge) and MLP probes from every UAV-step's broadcast message to the
 # sender's state, fitted on the first episodes and scored by R² on the held-out last ones, with
 # random and shuffled messages as the floor (uavcomm/evaluation/experiments/message_probe.py).

@@ -1,5 +1,5 @@
 # @package _global_
-# Issue 14, part 1: Att-Message on the ctde preset with d in {1, 2, 4, 8, 16, 32, 100} and
+# The bandwidth sweep: Att-Message on the ctde preset with d in {1, 2, 4, 8, 16, 32, 100} and
 # quantised messages b in {1, 2, 4, 8} bits per component, 2 seeds each: a 56-run multirun
 # (hydra.sweeper.params below). On a Ray cluster (Slurm: hydra/launcher=slurm):
 #   uavcomm-train -m preset=bandwidth_sweep hydra/launcher=ray_cluster 'hydra.sweep.subdir=${algorithm.name}_d${algorithm.msg_dim}_b${algorithm.message_bits}_s${seed}'
@@ -13,7 +13,7 @@
 # sweep uses "projected", which *is* "padded" for d >= 11 and for d < 11 pulls the message onto a
 # fixed orthonormal projection of s(o): every point is the ctde preset with only d (and b) changed,
 # and the float d = 100 point is `preset=ctde` itself.  (A first sweep with the learned "linear"
-# decoder had a dead channel at every d, the d = 100 reference included: RESULTS.md, issue 14.)
+# decoder had a dead channel at every d, the d = 100 reference included: RESULTS.md, "Message length and bandwidth".)
 defaults:
   - ctde
 

@@ -1,5 +1,5 @@
 # @package _global_
-# Issue 10's preset: the quickstart settings plus what made learned communication pay in the
+# The CTDE preset: the quickstart settings plus what made learned communication pay in the
 # ablation (RESULTS.md, "Learned messages that are listened to"):
 #   * a centralised critic (CTDE): Q also reads the neighbours' geometry within d_c (training
 #     only; pi_a and pi_c never see it), so it can tell which action causes Eq. 7's penalty;

@@ -1,9 +1,9 @@
 # @package _global_
-# Issue 10: preset=ctde_demo with per-link GAT values. Each received message contributes a
+# preset=ctde_demo with per-link GAT values. Each received message contributes a
 # feature of the link, ReLU(W_q F(m_i) + W_s F(m_j) + b), to the attention-weighted sum of Eq. 14,
 # instead of F(m_j) itself. Eq. 12-13 (scores, weights) are unchanged. Eq. 14's weighted mean
 # tells a receiver where its neighbours are on average; the link feature can tell how far each one
-# is, which the demonstrator's repulsion needs (RESULTS.md, issue 10, "Per-link GAT values").
+# is, which the demonstrator's repulsion needs (RESULTS.md, "Per-link GAT values").
 defaults:
   - ctde_demo
 
