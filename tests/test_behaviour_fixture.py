@@ -109,8 +109,9 @@ def test_shipped_policies_load_and_give_the_recorded_actions():
     # the first preset's 12 policies (recorded before issue 12), issue 10's 12 `ctde_*` ones and
     # its 3 `ctde_demo_att_message_*` (the demonstration-regularised preset) and 3
     # `ctde_demo_pair_att_message_*` (the same with per-link GAT values) and 3
-    # `ctde_demo_search_att_message_*` (plus the search memory, env.search_memory)
-    assert len(names) == 33
+    # `ctde_demo_search_att_message_*` (plus the search memory, env.search_memory), and the
+    # on-policy learner's 3 `mappo_*` (recurrent, learned messages)
+    assert len(names) == 36
     got = {name: _episode_actions(name) for name in names}
     fixture = FIXTURES / "shipped_policy_actions.pt"
     if RECORD or NEW_SHIPPED:

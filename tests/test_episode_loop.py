@@ -76,5 +76,5 @@ def test_old_import_paths_still_work():
     assert importlib.import_module("uavcomm.evaluate") is importlib.import_module("uavcomm.eval_cli")
     from uavcomm.evaluation.policy_loading import SHIPPED_DIR, load_policy, shipped_policies
 
-    assert SHIPPED_DIR.name == "shipped_policies" and len(shipped_policies()) == 33
+    assert SHIPPED_DIR.name == "shipped_policies" and len(shipped_policies()) == 36
     assert load_policy("no_comm_s0").name == "no_comm_s0"
