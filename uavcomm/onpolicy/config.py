@@ -14,13 +14,10 @@ from uavcomm.envs import TrackingConfig
 from uavcomm.modules.recurrent import COMM_KINDS
 from uavcomm.utils.checks import boolean, choice, integer, number
 
-__all__ = ["CRITICS", "REWARDS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
+__all__ = ["CRITICS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
 
 #: ``central``: the critic reads the whole swarm's state (MAPPO); ``local``: the UAV's o^i (IPPO).
 CRITICS = ("central", "local")
-#: ``individual``: each UAV's Eq. 9 reward (the paper); ``team``: the swarm's mean of Eq. 9 for
-#: everyone; ``coverage``: the step's coverage (Eq. 30, the metric itself) for everyone.
-REWARDS = ("individual", "team", "coverage")
 
 
 @dataclass
@@ -41,8 +38,6 @@ class PPOConfig:
     differentiable: bool = True
     #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
     critic: str = "central"
-    #: ``individual`` (Eq. 9 per UAV), ``team`` or ``coverage`` reward (:data:`REWARDS`).
-    reward: str = "individual"
     #: B, swarms collected side by side; each iteration is one full episode of each.
     num_envs: int = 64
     #: T, the length of the backpropagation-through-time chunks (divides the episode length).
@@ -73,7 +68,6 @@ class PPOConfig:
         integer(f"{prefix}.msg_dim", self.msg_dim, 0)
         choice(f"{prefix}.comm", self.comm, COMM_KINDS)
         choice(f"{prefix}.critic", self.critic, CRITICS)
-        choice(f"{prefix}.reward", self.reward, REWARDS)
         for name in ("gru", "differentiable", "value_norm"):
             boolean(f"{prefix}.{name}", getattr(self, name))
         if self.comm == "gat" and self.msg_dim < 1:

@@ -183,12 +183,6 @@ class OnPolicyLearner:
                 steps.append(kept)
                 td = step_mdp(td, keep_other=True)
         data = torch.stack(steps, dim=1)  # [B, T_ep]
-        r = data.get((K.NEXT, *K.REWARD))
-        if self.cfg.reward == "team":
-            data.set((K.NEXT, *K.REWARD), r.mean(-2, keepdim=True).expand_as(r).clone())
-        elif self.cfg.reward == "coverage":  # Eq. 30 of the step, the same for every UAV
-            cov = data.get((K.NEXT, *K.COVERAGE)).to(r.dtype)  # [B, T]
-            data.set((K.NEXT, *K.REWARD), cov[..., None, None].expand_as(r).clone())
         return data
 
     # ------------------------------------------------------------------ update
