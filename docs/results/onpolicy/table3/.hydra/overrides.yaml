@@ -1,6 +1,0 @@
-- experiment=scalability
-- policies=[runs/onpolicy/full_s0,runs/onpolicy/full_s1,runs/onpolicy/full_s2,reference_search]
-- episodes=20
-- seed=9000000
-- progress=false
-- scalability.scenarios=[t3_1km_5,t3_1km_10,t3_2km_10,t3_2km_20,t3_2km_50,t3_5km_100,t3_5km_200]
