@@ -41,7 +41,9 @@ from uavcomm.modules.attention_ops import gather_senders, masked_attention
 from uavcomm.modules.encoders import SetEncoder
 
 __all__ = [
+    "COMM_KINDS",
     "RNN_STATE",
+    "RNN_STATE_PREV",
     "STATE_VALUE",
     "CentralCritic",
     "CriticModule",
@@ -54,7 +56,7 @@ __all__ = [
 RNN_STATE = (K.AGENTS, "rnn_state")
 #: h_{t-1} as the policy read it at collection (the unroll's initial state at a chunk's start).
 RNN_STATE_PREV = (K.AGENTS, "rnn_state_prev")
-#: the received messages c_t at collection, sender layout (the unroll's initial messages).
+#: V(s) per UAV ``[*B, n, 1]``, written by the critic.
 STATE_VALUE = (K.AGENTS, "state_value")
 COMM_KINDS = ("gat", "none")
 
