@@ -164,7 +164,10 @@ class LoadedPolicy:
             return out
         if self.kind == "recurrent":
             out = {"msg_dim": self.recurrent_net.msg_dim, "n_actions": self.env.n_actions,
-                   "boundary_obs_range": self.env.boundary_obs_range, "search_memory": False}  # fmt: skip
+                   "boundary_obs_range": self.env.boundary_obs_range,
+                   "search_memory": self.env.search_memory}  # fmt: skip
+            if self.env.search_memory:  # the hand-designed-features row: o_B holds the env's map
+                out.update({k: getattr(self.env, k) for k in SEARCH_FIELDS})
             if boundary_scale == "map" and self.env.boundary_obs_range is not None and map_size is not None:
                 out["boundary_obs_range"] = self.env.boundary_obs_range * float(map_size) / self.env.map_size
             if message_layout == "received":

@@ -22,6 +22,21 @@ differentiable channel of DIAL / CommNet / TarMAC: backpropagation through the c
 the PPO policy loss trains π_c through the receivers' π_a.  ``detach_messages=True`` cuts that
 path (the "nothing learned to say" ablation: π_c then gets no gradient at all).
 
+``map_cells > 0`` adds a *learned map memory* (beyond the paper; Neural Map, Parisotto &
+Salakhutdinov 2018): each UAV keeps its own ``G × G`` grid ``M`` of ``c``-dim cells over the area
+(``G = map_cells``), addressed by the position it reads from its unclipped o_B
+(``x / L = d_W / (d_W + d_E)``)::
+
+    r_t = ReLU(W_r [M_{t-1}[window(cell_t)], inside])     # a (2ρ+1)² window around its cell
+    h_t = GRU([x_t, g_t, r_t], h_{t-1})
+    M_t = M_{t-1} with M[cell_t] <- tanh(W_w h_t)          # a learned write, where it is
+
+What is written is learned end to end (the unroll backpropagates through the writes of a chunk);
+only the addressing by position is designed.  The env's search memory is a hand-made map of the
+same shape; this one holds whatever the policy learns to keep.  Its state travels with h_t: the
+state vector is ``[h_t, M_t]`` (width ``H + G² c``), so collection and the unroll carry it as they
+carry the GRU's.
+
 The critics (:class:`CentralCritic`) are training-time objects.  ``central=True`` reads the whole
 swarm's state (every UAV and every target, in the UAV's heading frame): privileged, allowed in
 training only (MAPPO).  ``central=False`` reads the UAV's own o^i (IPPO).
@@ -72,6 +87,9 @@ class RecurrentCommNet(nn.Module):
         target_hidden: width of the per-target MLP of the set encoder.
         gru: a GRU core (True) or a feed-forward one.
         comm: ``"gat"`` (learned messages, attention over the received set) or ``"none"``.
+        map_cells: G, the learned map's cells per side (0: no map).
+        map_channels: c, the width of a map cell.
+        map_radius: ρ, the read window's half-width in cells.
     """
 
     def __init__(
@@ -83,6 +101,9 @@ class RecurrentCommNet(nn.Module):
         target_hidden: int = 64,
         gru: bool = True,
         comm: str = "gat",
+        map_cells: int = 0,
+        map_channels: int = 8,
+        map_radius: int = 3,
     ) -> None:
         super().__init__()
         if comm not in COMM_KINDS:
@@ -99,13 +120,42 @@ class RecurrentCommNet(nn.Module):
             self.value = nn.Linear(self.msg_dim, hidden)
             self.comm_head = nn.Linear(hidden, self.msg_dim)
             core_in = 2 * hidden
+        self.map_cells, self.map_channels = int(map_cells), int(map_channels)
+        if self.map_cells:
+            window, inside = _map_windows(self.map_cells, int(map_radius))
+            self.register_buffer("_window", window, persistent=False)  # [G², W²] into G² + 1 cells
+            self.register_buffer("_inside", inside, persistent=False)  # [G², W²] 1 inside the area
+            self.map_read = nn.Linear(window.shape[1] * (self.map_channels + 1), hidden)
+            self.map_write = nn.Linear(hidden, self.map_channels)
+            core_in += hidden
         self.core = nn.GRUCell(core_in, hidden) if self.gru else nn.Linear(core_in, hidden)
         self.action_head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, n_actions))
         self._scale = 1.0 / math.sqrt(hidden)
 
+    @property
+    def state_dim(self) -> int:
+        """Width of the carried state: H, plus G² c with the learned map."""
+        return self.hidden + self.map_cells**2 * self.map_channels
+
     def initial_state(self, shape: tuple[int, ...], device: torch.device | str) -> Tensor:
-        """h_{-1} = 0, ``[*shape, H]``."""
-        return torch.zeros((*shape, self.hidden), device=device)
+        """The state before an episode's first step: h_{-1} = 0 and an empty map, ``[*shape, state_dim]``."""
+        return torch.zeros((*shape, self.state_dim), device=device)
+
+    def _cell(self, boundary: Tensor) -> Tensor:
+        """The UAV's map cell ``[*B, n]`` (row-major, y then x) from o_B's unclipped edge distances."""
+        frac = torch.stack(
+            [boundary[..., 0] / (boundary[..., 0] + boundary[..., 1]),
+             boundary[..., 2] / (boundary[..., 2] + boundary[..., 3])], -1
+        )  # fmt: skip
+        ij = (frac * self.map_cells).long().clamp_(0, self.map_cells - 1)  # x = L lies in the last cell
+        return ij[..., 1] * self.map_cells + ij[..., 0]
+
+    def _read_map(self, memory: Tensor, cell: Tensor) -> Tensor:
+        """r_t ``[*B, n, H]`` from the window of ``memory [*B, n, G², c]`` around ``cell [*B, n]``."""
+        pad = torch.cat([memory, memory.new_zeros(*memory.shape[:-2], 1, self.map_channels)], -2)
+        idx = self._window[cell]  # [*B, n, W²]
+        win = torch.gather(pad, -2, idx.unsqueeze(-1).expand(*idx.shape, self.map_channels))
+        return torch.relu(self.map_read(torch.cat([win.flatten(-2), self._inside[cell]], -1)))
 
     def step(
         self,
@@ -117,16 +167,23 @@ class RecurrentCommNet(nn.Module):
         h_prev: Tensor,
     ) -> tuple[Tensor, Tensor | None, Tensor]:
         """One decision: ``o_t, c_t [*B, n, K, d] (mask [*B, n, K]), h_{t-1} [*B, n, H]`` ->
-        ``logits [*B, n, N_a], m_t [*B, n, d] (None without a channel), h_t [*B, n, H]``."""
+        ``logits [*B, n, N_a], m_t [*B, n, d] (None without a channel), h_t [*B, n, state_dim]``
+        (the state is h_t alone, or ``[h_t, M_t]`` with the learned map)."""
         x = self.encoder(boundary, targets, targets_mask)
+        state_prev = h_prev
+        h_prev = state_prev[..., : self.hidden]
+        parts = [x]
         if self.msg_dim:
             q = self.query(torch.cat([x, h_prev], -1))
             g = masked_attention(
                 q, self.key(received), received_mask, self._scale, values=self.value(received)
             )
-            z = torch.cat([x, g], -1)
-        else:
-            z = x
+            parts.append(g)
+        if self.map_cells:
+            memory = state_prev[..., self.hidden :].unflatten(-1, (self.map_cells**2, self.map_channels))
+            cell = self._cell(boundary)
+            parts.append(self._read_map(memory, cell))
+        z = torch.cat(parts, -1)
         lead = z.shape[:-1]
         if self.gru:
             h = self.core(z.reshape(-1, z.shape[-1]), h_prev.reshape(-1, self.hidden)).reshape(
@@ -136,6 +193,10 @@ class RecurrentCommNet(nn.Module):
             h = torch.relu(self.core(z))
         logits = self.action_head(h)
         message = torch.tanh(self.comm_head(h)) if self.msg_dim else None
+        if self.map_cells:  # M[cell_t] <- tanh(W_w h_t), a one-hot blend so the write has a gradient
+            here = nn.functional.one_hot(cell, self.map_cells**2).unsqueeze(-1).to(memory.dtype)
+            memory = memory + here * (torch.tanh(self.map_write(h)).unsqueeze(-2) - memory)
+            h = torch.cat([h, memory.flatten(-2)], -1)
         return logits, message, h
 
     def unroll(
@@ -169,6 +230,18 @@ class RecurrentCommNet(nn.Module):
             if self.msg_dim:
                 msgs = m.detach() if detach_messages else m
         return torch.stack(out, 1)
+
+
+def _map_windows(cells: int, radius: int) -> tuple[Tensor, Tensor]:
+    """For each of the ``cells²`` cells, the flat indices of its ``(2ρ+1)²`` window (``cells²``, the
+    padding cell, outside the area) and a 1/0 inside flag: ``[cells², (2ρ+1)²]`` each."""
+    offsets = torch.arange(-radius, radius + 1)
+    cy, cx = torch.meshgrid(torch.arange(cells), torch.arange(cells), indexing="ij")
+    wy = cy.reshape(-1, 1, 1) + offsets.view(1, -1, 1)  # [G², W, 1]
+    wx = cx.reshape(-1, 1, 1) + offsets.view(1, 1, -1)  # [G², 1, W]
+    inside = ((wy >= 0) & (wy < cells) & (wx >= 0) & (wx < cells)).flatten(1)
+    flat = (wy * cells + wx).flatten(1)
+    return torch.where(inside, flat, torch.full_like(flat, cells * cells)), inside.float()
 
 
 def _received(td: TensorDictBase, msg_dim: int) -> tuple[Tensor | None, Tensor | None]:
