@@ -35,12 +35,10 @@ from torchrl.objectives.utils import ValueEstimators
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
+from uavcomm.modules.critic import STATE_VALUE, CentralCritic, CriticModule
 from uavcomm.modules.recurrent import (
     RNN_STATE,
     RNN_STATE_PREV,
-    STATE_VALUE,
-    CentralCritic,
-    CriticModule,
     RecurrentCommNet,
     RecurrentPolicyStep,
     RecurrentPolicyUnroll,
