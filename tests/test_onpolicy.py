@@ -182,3 +182,18 @@ def test_reference_search_needs_its_memory():
     assert evaluate_policy(pol.make_policy(env), env, 2)["coverage"] >= 0.0
     with pytest.raises(ValueError, match="search_memory"):
         pol.make_policy(MultiTargetTrackingEnv(batch_size=(2,), n_uavs=4, n_targets=4, msg_dim=1))
+
+
+def test_benchmark_times_the_onpolicy_update_against_its_bounds():
+    cmd = [sys.executable, "-m", "uavcomm.benchmark", "learner", "--learner", "mappo", "--recipe",
+           "mappo_smoke", "--updates", "2", "--warmup-updates", "0", "--threads", "1"]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["learner"] == "mappo"
+    assert res["minibatch_agent_samples"] == 4 * 10 * 4  # 4 chunks x 10 steps x 4 UAVs
+    parts = res["ms_forward"] + res["ms_backward"] + res["ms_optim"]
+    assert parts == pytest.approx(res["ms_update"], rel=0.01)
+    assert res["gflop_per_update"] > 0 and 0 < res["fraction_of_matmul_bound"]
+    bad = subprocess.run([*cmd[:8], "--set", "learner.lr=-1"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "learner.lr" in bad.stderr.strip().splitlines()[-1]

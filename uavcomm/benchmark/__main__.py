@@ -41,7 +41,21 @@ def _policy(sub: argparse._SubParsersAction) -> None:
 def _learner(sub: argparse._SubParsersAction) -> None:
     from uavcomm.benchmark.learner import add_arguments
 
-    add_arguments(sub.add_parser("learner", help="complete Algorithm 1 updates against their compute floor"))
+    p = sub.add_parser(
+        "learner", help="complete learner updates (Algorithm 1 or on-policy) against their floor"
+    )
+    add_arguments(p)
+    p.add_argument(
+        "--learner", default="algorithm1", choices=["algorithm1", "mappo"],
+        help="algorithm1: Algorithm 1's update; mappo: the on-policy learner's PPO update",
+    )  # fmt: skip
+    p.add_argument(
+        "--recipe", default="mappo", help="with --learner mappo: uavcomm/conf/learner/<recipe>.yaml"
+    )
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE",
+        help="with --learner mappo: an uavcomm-train override, e.g. --set learner.hidden=64 (repeatable)",
+    )  # fmt: skip
 
 
 def _decision(sub: argparse._SubParsersAction) -> None:
@@ -144,6 +158,18 @@ def main(argv: list[str] | None = None) -> int:
             neighbour_search=args.neighbour_search,
             search_memory=args.search_memory,
         )
+    elif args.what == "learner" and args.learner == "mappo":
+        from uavcomm.benchmark.onpolicy import run_onpolicy_benchmark
+
+        if args.warmup_updates < 0:
+            parser.error(f"--warmup-updates must be >= 0, got {args.warmup_updates}")
+        try:
+            result = run_onpolicy_benchmark(
+                args.recipe, args.set, updates=args.updates, warmup_updates=args.warmup_updates,
+                device=device, seed=args.seed,
+            )  # fmt: skip
+        except ValueError as e:
+            parser.error(str(e))
     elif args.what == "learner":
         from uavcomm.benchmark.learner import from_args, parse_algorithm_overrides
 

@@ -35,13 +35,35 @@ from uavcomm.onpolicy.policy_file import save_onpolicy_policy
 from uavcomm.utils.files import atomic_save, atomic_write_text
 from uavcomm.utils.logging import RunLog
 
-__all__ = ["CHECKPOINT_FORMAT", "check_resume", "evaluate_learner", "train_onpolicy"]
+__all__ = ["CHECKPOINT_FORMAT", "check_resume", "compose_onpolicy", "evaluate_learner", "train_onpolicy"]
 
 CHECKPOINT_FORMAT = "uavcomm-onpolicy-checkpoint-v1"
 COLUMNS = (
     "iteration", "minutes", "env_steps", "train_coverage", "train_reward", "loss_objective",
     "loss_critic", "entropy", "kl_approx", "clip_fraction", "collect_s", "update_s", "val_coverage",
 )  # fmt: skip
+
+
+def compose_onpolicy(overrides: list[str]) -> OnPolicyTrainConfig:
+    """``uavcomm-train`` overrides (``learner=mappo learner.hidden=64 …``) composed by Hydra on the
+    primary config ``onpolicy.yaml``, without creating any directory, and checked: a bad value is
+    one ``ValueError`` line naming the field."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.training.config import register_configs
+
+    register_configs()  # the ``onpolicy_schema`` the primary config names
+
+    try:
+        with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+            cfg = compose(config_name="onpolicy", overrides=list(overrides))
+    except (HydraException, OmegaConfBaseException) as e:
+        raise ValueError(str(e).splitlines()[0]) from None
+    return OnPolicyTrainConfig.from_dict(OmegaConf.to_container(cfg, resolve=True)).validate()
 
 
 def evaluate_learner(
