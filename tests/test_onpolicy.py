@@ -60,6 +60,9 @@ def test_learned_map_writes_at_the_uav_cell_and_trains_through_later_reads():
     # one UAV at x = 0.6 L, y = 0.1 L: cell (row 0, column 2) = 2 of the 4 x 4 grid
     boundary = torch.tensor([[[0.6, 0.4, 0.1, 0.9, 1.0, 0.0]]])
     targets, tmask = torch.zeros(1, 1, 10, 4), torch.zeros(1, 1, 10, dtype=torch.bool)
+    cell, offset = net._locate(boundary)
+    assert int(cell) == 2
+    torch.testing.assert_close(offset, torch.tensor([[[-0.1, -0.1]]]))  # from the cell's centre, in cells
     state = net.initial_state((1, 1), "cpu")
     assert state.shape == (1, 1, 8 + 16 * 2)
     _, _, s1 = net.step(boundary, targets, tmask, None, None, state)

@@ -27,7 +27,7 @@ Salakhutdinov 2018): each UAV keeps its own ``G × G`` grid ``M`` of ``c``-dim c
 (``G = map_cells``), addressed by the position it reads from its unclipped o_B
 (``x / L = d_W / (d_W + d_E)``)::
 
-    r_t = ReLU(W_r [M_{t-1}[window(cell_t)], inside])     # a (2ρ+1)² window around its cell
+    r_t = ReLU(W_r pool_k MLP([M_{t-1}[k], inside_k, ahead_k, left_k]))   # k in the (2ρ+1)² window
     h_t = GRU([x_t, g_t, r_t], h_{t-1})
     M_t = M_{t-1} with M[cell_t] <- tanh(W_w h_t)          # a learned write, where it is
 
@@ -115,10 +115,16 @@ class RecurrentCommNet(nn.Module):
             core_in = 2 * hidden
         self.map_cells, self.map_channels = int(map_cells), int(map_channels)
         if self.map_cells:
-            window, inside = _map_windows(self.map_cells, int(map_radius))
+            window, inside, offsets = _map_windows(self.map_cells, int(map_radius))
             self.register_buffer("_window", window, persistent=False)  # [G², W²] into G² + 1 cells
             self.register_buffer("_inside", inside, persistent=False)  # [G², W²] 1 inside the area
-            self.map_read = nn.Linear(window.shape[1] * (self.map_channels + 1), hidden)
+            self.register_buffer("_offsets", offsets, persistent=False)  # [W², 2] (dx, dy) in cells
+            self._radius = int(map_radius)
+            width = max(hidden // 4, 8)
+            self.map_cell_mlp = nn.Sequential(
+                nn.Linear(self.map_channels + 3, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU()
+            )
+            self.map_read = nn.Linear(2 * width, hidden)
             self.map_write = nn.Linear(hidden, self.map_channels)
             core_in += hidden
         self.core = nn.GRUCell(core_in, hidden) if self.gru else nn.Linear(core_in, hidden)
@@ -134,21 +140,37 @@ class RecurrentCommNet(nn.Module):
         """The state before an episode's first step: h_{-1} = 0 and an empty map, ``[*shape, state_dim]``."""
         return torch.zeros((*shape, self.state_dim), device=device)
 
-    def _cell(self, boundary: Tensor) -> Tensor:
-        """The UAV's map cell ``[*B, n]`` (row-major, y then x) from o_B's unclipped edge distances."""
+    def _locate(self, boundary: Tensor) -> tuple[Tensor, Tensor]:
+        """The UAV's map cell ``[*B, n]`` (row-major, y then x) and its offset from the cell's centre
+        ``[*B, n, 2]`` (x, y; in cells), from o_B's unclipped edge distances."""
         frac = torch.stack(
             [boundary[..., 0] / (boundary[..., 0] + boundary[..., 1]),
              boundary[..., 2] / (boundary[..., 2] + boundary[..., 3])], -1
         )  # fmt: skip
-        ij = (frac * self.map_cells).long().clamp_(0, self.map_cells - 1)  # x = L lies in the last cell
-        return ij[..., 1] * self.map_cells + ij[..., 0]
+        g = frac * self.map_cells
+        ij = g.long().clamp_(0, self.map_cells - 1)  # x = L lies in the last cell
+        return ij[..., 1] * self.map_cells + ij[..., 0], g - ij - 0.5
 
-    def _read_map(self, memory: Tensor, cell: Tensor) -> Tensor:
-        """r_t ``[*B, n, H]`` from the window of ``memory [*B, n, G², c]`` around ``cell [*B, n]``."""
+    def _read_map(self, memory: Tensor, cell: Tensor, offset: Tensor, boundary: Tensor) -> Tensor:
+        """r_t ``[*B, n, H]`` from the window of ``memory [*B, n, G², c]`` around ``cell [*B, n]``.
+
+        Each window cell is read with where it lies in the UAV's heading frame (ahead, left; in
+        window radii) and an inside-the-area flag, through one MLP shared by the cells, then masked
+        mean + max pooled (a set over the cells: the UAV need not rotate the map itself)."""
         pad = torch.cat([memory, memory.new_zeros(*memory.shape[:-2], 1, self.map_channels)], -2)
         idx = self._window[cell]  # [*B, n, W²]
         win = torch.gather(pad, -2, idx.unsqueeze(-1).expand(*idx.shape, self.map_channels))
-        return torch.relu(self.map_read(torch.cat([win.flatten(-2), self._inside[cell]], -1)))
+        rel = (self._offsets - offset.unsqueeze(-2)) / (self._radius + 1)  # [*B, n, W², 2] x, y
+        c, s = boundary[..., 4:5], boundary[..., 5:6]  # cos, sin of the heading, [*B, n, 1]
+        ahead = c * rel[..., 0] + s * rel[..., 1]
+        left = -s * rel[..., 0] + c * rel[..., 1]
+        inside = self._inside[cell]
+        f = self.map_cell_mlp(
+            torch.cat([win, inside.unsqueeze(-1), ahead.unsqueeze(-1), left.unsqueeze(-1)], -1)
+        )
+        f = f * inside.unsqueeze(-1)
+        mean = f.sum(-2) / inside.sum(-1, keepdim=True).clamp_min(1.0)
+        return torch.relu(self.map_read(torch.cat([mean, f.amax(-2)], -1)))
 
     def step(
         self,
@@ -174,8 +196,8 @@ class RecurrentCommNet(nn.Module):
             parts.append(g)
         if self.map_cells:
             memory = state_prev[..., self.hidden :].unflatten(-1, (self.map_cells**2, self.map_channels))
-            cell = self._cell(boundary)
-            parts.append(self._read_map(memory, cell))
+            cell, offset = self._locate(boundary)
+            parts.append(self._read_map(memory, cell, offset, boundary))
         z = torch.cat(parts, -1)
         lead = z.shape[:-1]
         if self.gru:
@@ -225,16 +247,19 @@ class RecurrentCommNet(nn.Module):
         return torch.stack(out, 1)
 
 
-def _map_windows(cells: int, radius: int) -> tuple[Tensor, Tensor]:
+def _map_windows(cells: int, radius: int) -> tuple[Tensor, Tensor, Tensor]:
     """For each of the ``cells²`` cells, the flat indices of its ``(2ρ+1)²`` window (``cells²``, the
-    padding cell, outside the area) and a 1/0 inside flag: ``[cells², (2ρ+1)²]`` each."""
+    padding cell, outside the area) and a 1/0 inside flag, ``[cells², (2ρ+1)²]`` each; and the
+    window's offsets ``[(2ρ+1)², 2]`` (dx, dy in cells, the same for every cell)."""
     offsets = torch.arange(-radius, radius + 1)
     cy, cx = torch.meshgrid(torch.arange(cells), torch.arange(cells), indexing="ij")
     wy = cy.reshape(-1, 1, 1) + offsets.view(1, -1, 1)  # [G², W, 1]
     wx = cx.reshape(-1, 1, 1) + offsets.view(1, 1, -1)  # [G², 1, W]
     inside = ((wy >= 0) & (wy < cells) & (wx >= 0) & (wx < cells)).flatten(1)
     flat = (wy * cells + wx).flatten(1)
-    return torch.where(inside, flat, torch.full_like(flat, cells * cells)), inside.float()
+    oy, ox = torch.meshgrid(offsets, offsets, indexing="ij")
+    rel = torch.stack([ox.flatten(), oy.flatten()], -1).float()
+    return torch.where(inside, flat, torch.full_like(flat, cells * cells)), inside.float(), rel
 
 
 def _received(td: TensorDictBase, msg_dim: int) -> tuple[Tensor | None, Tensor | None]:
