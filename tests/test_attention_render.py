@@ -12,8 +12,9 @@ from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.envs.scenarios import load_scenario
 from uavcomm.evaluation.attention import AttentionRecorder, attention_segments, link_weights
 from uavcomm.evaluation.experiments import run_trajectories
-from uavcomm.evaluation.policy_loading import export_policy, load_policy
+from uavcomm.evaluation.policy_loading import load_policy
 from uavcomm.evaluation.render import record_episode, render_snapshot
+from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 SMALL = dict(hidden_sizes=[32, 16], encoder_hidden_sizes=[16], code_dim=16, gat_dim=8)

@@ -18,7 +18,7 @@ import pytest
 
 from uavcomm.evaluation.experiments import EvalSettings, run_bandwidth
 from uavcomm.evaluation.experiments.bandwidth import expand_runs, t95
-from uavcomm.evaluation.policy_files import export_policy
+from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 SMALL = dict(hidden_sizes=[16], encoder_hidden_sizes=[8], code_dim=8, gat_dim=8, critic_hidden_sizes=[16])
@@ -126,7 +126,7 @@ def test_expand_runs_and_bad_inputs(runs, tmp_path):
 def test_eval_config_composes_and_needs_runs():
     from hydra import compose, initialize_config_dir
 
-    import uavcomm.evaluate as ev
+    import uavcomm.eval_cli as ev
 
     with initialize_config_dir(config_dir=ev.CONF_DIR, version_base="1.3"):
         ec = ev.to_eval_config(compose("eval", overrides=["experiment=bandwidth", "bandwidth.runs=[a,b]"]))
@@ -146,9 +146,11 @@ def test_training_sweep_composes_with_the_basic_launcher():
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
 
-    from uavcomm.conf import group_dir
-    from uavcomm.train import CONF_DIR, to_train_config
+    from uavcomm.conf import CONF_DIR, group_dir
+    from uavcomm.training.config import register_configs
+    from uavcomm.training.loop import to_train_config
 
+    register_configs()
     header = (group_dir("preset") / "bandwidth_sweep.yaml").read_text()
     line = next(x for x in header.splitlines() if "uavcomm-train -m preset=bandwidth_sweep" in x)
     args = shlex.split(line.split("uavcomm-train -m", 1)[1])

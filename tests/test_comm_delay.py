@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from uavcomm.evaluate import CommFailureConfig, EvalConfig, run_experiment
+from uavcomm.eval_cli import CommFailureConfig, EvalConfig, run_experiment
 from uavcomm.evaluation.experiments import EvalSettings, run_comm_delay
 from uavcomm.evaluation.experiments.comm_delay import CommDelayConfig
-from uavcomm.evaluation.policy_files import export_policy
+from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 SMALL = dict(hidden_sizes=[16], encoder_hidden_sizes=[8], code_dim=8, gat_dim=8, critic_hidden_sizes=[16])

@@ -1,9 +1,11 @@
-"""The training config per component (issue 12): the nested layout, its YAML twins, the clear errors
-for the old flat names and the translation of checkpoints written with the flat layout."""
+"""The training config per component: the nested layout, its YAML twins, the "did you mean" of a key
+given without its component, and the v1 files: refused with the converter's name, and converted by
+``tools/convert_to_v2.py`` (a checkpoint of the flat layout too) so that they resume exactly."""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import subprocess
 import sys
@@ -17,16 +19,26 @@ import yaml
 from tests.test_train import rows, tiny
 from uavcomm.conf import CONF_DIR, group_dir
 from uavcomm.data.config import ReplayConfig
-from uavcomm.evaluation.policy_files import read_policy_file
+from uavcomm.formats.checkpoint import load_checkpoint
+from uavcomm.formats.policy_file import PolicyFileError, read_policy_file
 from uavcomm.objectives.config import LossConfig
-from uavcomm.training.checkpoint import load_checkpoint
-from uavcomm.training.config import TrainConfig, TrainerConfig
-from uavcomm.training.legacy import MOVED, check_config_keys, check_overrides, upgrade_config
+from uavcomm.training.config import TrainConfig, TrainerConfig, check_overrides
 from uavcomm.training.loop import CHECKPOINT, train
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 WALL_CLOCK = {"agent_steps_per_s", "updates_per_s", "wall_minutes"}
+CONVERTER = ROOT / "tools" / "convert_to_v2.py"
+
+
+def _converter():
+    spec = importlib.util.spec_from_file_location("convert_to_v2", CONVERTER)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+MOVED = _converter().MOVED
 
 
 def _leaves(obj, prefix: str = "") -> set[str]:
@@ -48,7 +60,7 @@ def test_group_yaml_lists_every_field_with_the_schema_default(group, schema):
     assert data == json.loads(json.dumps(asdict(schema())))
 
 
-def test_every_old_name_moved_to_a_real_key_and_nothing_else_is_flat():
+def test_every_flat_name_the_converter_knows_is_a_real_key_and_nothing_else_is_flat():
     leaves = _leaves(TrainConfig())
     assert set(MOVED.values()) <= leaves
     top = {f.name for f in fields(TrainConfig)}
@@ -67,62 +79,52 @@ def test_every_old_name_moved_to_a_real_key_and_nothing_else_is_flat():
     assert not set(MOVED) & top
 
 
-def test_old_names_in_a_mapping_or_on_the_command_line_name_the_new_key():
-    with pytest.raises(ValueError, match=r"`lr_actor` moved to `trainer.lr_actor`"):
+def test_a_key_without_its_component_gets_did_you_mean():
+    with pytest.raises(ValueError, match=r"\['lr_actor'\] \(did you mean `trainer.lr_actor`\?\)"):
         TrainConfig.from_dict({"lr_actor": 3e-4})
-    with pytest.raises(ValueError, match=r"`target_tau` moved to `loss.action.target_update_rate`"):
-        check_config_keys({"target_tau": 0.1})
-    with pytest.raises(ValueError, match=r"`logger.log_every` was removed"):
-        check_config_keys({"logger": {"log_every": 5}})
+    with pytest.raises(ValueError, match=r"\['logger.log_every'\]"):
+        TrainConfig.from_dict({"logger": {"log_every": 5}})
     with pytest.raises(ValueError) as e:
-        check_overrides(["preset=quickstart", "+comm_aux_coeff=20", "batch_size=64", "experiment=ctde"])
+        check_overrides(["preset=quickstart", "+target_update_rate=0.1", "batch_size=64"])
     text = str(e.value)
-    assert (
-        "`comm_aux_coeff` moved to `loss.comm.message_aux.coeff`: write `loss.comm.message_aux.coeff=20`"
-        in text
-    )
-    assert "`batch_size` moved to `replay.batch_size`" in text and "write `preset=ctde`" in text
+    assert "`target_update_rate`: did you mean `loss.action.target_update_rate=0.1`?" in text
+    assert "`batch_size`: did you mean `replay.batch_size=64`?" in text
     check_overrides(["preset=quickstart", "trainer.lr_actor=3e-4", "-m", "seed=0,1", "hydra.run.dir=x"])
     with pytest.raises(ValueError, match=r"unknown config key\(s\) \['trainer.lr_actr'\]"):
         TrainConfig.from_dict({"trainer": {"lr_actr": 1.0}})
 
 
-def test_cli_refuses_an_old_name_before_any_work(tmp_path):
+def test_cli_refuses_a_key_without_its_component_before_any_work(tmp_path):
     run = tmp_path / "run"
     out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "uavcomm.train",
-            "experiment=quickstart",
-            "lr_actor=3e-4",
-            f"hydra.run.dir={run}",
-        ],
+        [sys.executable, "-m", "uavcomm.train", "preset=quickstart", "lr_actor=3e-4", f"hydra.run.dir={run}"],
         capture_output=True,
         text=True,
         cwd=ROOT,
         timeout=300,
     )
     assert out.returncode != 0 and not run.exists()
-    assert "`lr_actor` moved to `trainer.lr_actor`" in out.stderr and "preset=quickstart" in out.stderr
+    assert "did you mean `trainer.lr_actor=3e-4`?" in out.stderr
 
 
-def test_a_flat_config_of_before_issue_12_translates_to_the_same_preset():
-    """``experiment=ctde`` composed by the code before issue 12, translated, equals ``preset=ctde``."""
+def test_the_converter_translates_a_flat_config_to_the_same_preset():
+    """``experiment=ctde`` composed by the flat-layout code, converted, equals ``preset=ctde``."""
     from hydra import compose, initialize_config_dir
 
-    from uavcomm.train import to_train_config
+    from uavcomm.training.config import register_configs
+    from uavcomm.training.loop import to_train_config
 
+    register_configs()
     flat = json.loads((FIXTURES / "flat_config_ctde.json").read_text())
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         now = to_train_config(compose("train", overrides=["preset=ctde"]))
     # fields added after the fixture was recorded (env.msg_delay, algorithm.message_bits, ...) take
-    # their defaults, as they do when an old checkpoint is loaded
-    assert TrainConfig.from_dict(upgrade_config(flat)) == now
+    # the values such runs were made with, their defaults
+    assert TrainConfig.from_dict(_converter().upgrade_config(flat)) == now
 
 
 def _flatten_layout(config: dict) -> dict:
-    """A current config written back in the flat layout of before issue 12 (``logger.log_every`` too)."""
+    """A current config written back in the flat layout of the first v1 checkpoints (with ``log_every``)."""
     data = json.loads(json.dumps(config))
     for old, dotted in MOVED.items():
         *parents, leaf = dotted.split(".")
@@ -136,13 +138,23 @@ def _flatten_layout(config: dict) -> dict:
     return data
 
 
-def test_a_checkpoint_of_the_flat_layout_resumes_exactly_and_exports(tmp_path):
+def test_a_v1_checkpoint_of_the_flat_layout_is_refused_then_converted_resumes_exactly_and_exports(tmp_path):
     flat, nested = tmp_path / "flat", tmp_path / "nested"
     train(tiny(trainer={"episodes": 2}), flat)
     ckpt = torch.load(flat / CHECKPOINT, weights_only=True)
     ckpt["config"] = _flatten_layout(ckpt["config"])
+    ckpt["format"] = "uavcomm-checkpoint-v1"
     assert "lr_actor" in ckpt["config"] and "trainer" not in ckpt["config"]
     torch.save(ckpt, flat / CHECKPOINT)
+    for read in (load_checkpoint, read_policy_file):
+        with pytest.raises(ValueError, match=r"'uavcomm-checkpoint-v1'.*convert it once with `python tools/"):
+            read(flat / CHECKPOINT)
+    with pytest.raises(PolicyFileError, match="convert_to_v2.py"):
+        read_policy_file(flat / CHECKPOINT)
+    out = subprocess.run(
+        [sys.executable, str(CONVERTER), str(flat)], capture_output=True, text=True, cwd=ROOT, timeout=300
+    )
+    assert out.returncode == 0 and "uavcomm-checkpoint-v1 -> uavcomm-checkpoint-v2" in out.stdout, out.stderr
     assert load_checkpoint(flat / CHECKPOINT)["config"]["trainer"]["episodes"] == 2
     meta = read_policy_file(flat / CHECKPOINT)["meta"]
     assert (meta["episodes"], meta["num_envs"], meta["seed"]) == (2, 2, 0)

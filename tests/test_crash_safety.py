@@ -24,8 +24,8 @@ import torch
 from tests.test_train import merge
 from tests.test_train import tiny as train_tiny
 from uavcomm.envs import TrackingConfig
+from uavcomm.formats.checkpoint import REPLAY_DIR, load_checkpoint
 from uavcomm.modules import AlgorithmConfig
-from uavcomm.training.checkpoint import REPLAY_DIR, load_checkpoint
 from uavcomm.training.config import LoggerConfig, TrainConfig
 from uavcomm.training.learner import Learner
 from uavcomm.training.loop import CHECKPOINT, make_env, train
@@ -331,39 +331,6 @@ def test_resume_weights_that_do_not_fit_the_config_name_file_network_and_field(t
     msg = str(err.value)
     assert str(path) in msg and ("'comm_net'" in msg or "'action_net'" in msg), msg
     assert "size mismatch for" in msg and "algorithm.gat_dim=8" in msg, msg
-
-
-def test_checkpoint_of_the_previous_format_resumes_and_migrates(tmp_path):
-    """A run directory written before segments (``replay/storage.pt``, no ``ckpt["replay"]``) still
-    resumes with its replay; the next checkpoint writes it all as one segment and drops storage.pt."""
-    cfg = tiny()
-    env = make_env(cfg)
-    learner = Learner.from_config(cfg, env)
-    fill(learner, env, 40)  # wrapped: 80 written, 30 slots
-    rb = learner.replay
-    (tmp_path / REPLAY_DIR).mkdir()
-    length = len(rb.storage)  # the previous save_replay
-    data = rb.storage.get(slice(0, length)).clone()
-    cursor = int(rb.action_buffer._writer._cursor)
-    torch.save(
-        {"data": data.to_dict(), "length": length, "cursor": cursor}, tmp_path / REPLAY_DIR / "storage.pt"
-    )
-    torch.save(rb._pending.clone().to_dict(), tmp_path / REPLAY_DIR / "pending.pt")
-
-    fresh = Learner.from_config(cfg, make_env(cfg))
-    fresh.load_state_dict(learner.state_dict(), tmp_path, replay=None)
-    assert fresh.replay_restored
-    same(fresh.replay.storage._storage.to_dict(), rb.storage._storage.to_dict(), "storage")
-    assert fresh.replay.total_written % fresh.replay.max_transitions == cursor
-    manifest = fresh.save_replay(tmp_path)
-    fresh.prune_replay(tmp_path, manifest)
-    (seg,) = manifest["segments"]
-    assert seg["stop"] - seg["start"] == length
-    assert sorted(os.listdir(tmp_path / REPLAY_DIR)) == [seg["name"]]
-    again = Learner.from_config(cfg, make_env(cfg))
-    again.load_state_dict(learner.state_dict(), tmp_path, replay=manifest)
-    same(again.replay.storage._storage.to_dict(), rb.storage._storage.to_dict(), "storage")
-    assert again.replay.action_buffer._writer._cursor == cursor
 
 
 def test_a_fresh_run_never_overwrites_segments_another_checkpoint_names(tmp_path):

@@ -11,11 +11,11 @@ import pytest
 import torch
 
 from uavcomm import keys as K
-from uavcomm.diagnostics import MessageStats, channel_gap, message_stats, message_warning
+from uavcomm.diagnostics import MessageStats, message_stats, message_warning
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.evaluation.episodes import evaluate_policy
+from uavcomm.evaluation.episodes import channel_gap, evaluate_policy
+from uavcomm.formats.checkpoint import config_differences
 from uavcomm.modules import AlgorithmConfig, build_algorithm, env_overrides
-from uavcomm.training.checkpoint import config_differences
 from uavcomm.training.config import LoggerConfig, TrainConfig
 from uavcomm.training.loop import train
 
@@ -126,14 +126,22 @@ def test_bad_message_norm_names_the_field():
         AlgorithmConfig.preset("att_hidden", message_norm="layernorm")
 
 
-def test_old_configs_without_message_norm_still_load_and_resume():
+def test_v1_configs_without_message_norm_convert_and_resume():
+    import importlib.util
+    from pathlib import Path
+
+    converter = Path(__file__).resolve().parents[1] / "tools" / "convert_to_v2.py"
+    spec = importlib.util.spec_from_file_location("convert_to_v2", converter)
+    convert = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(convert)
     old = AlgorithmConfig.preset("att_message").to_dict()
     old.pop("message_norm")
     assert AlgorithmConfig.from_any(old).message_norm == "none"
+    old = {"algorithm": convert.upgrade_config({"algorithm": old})["algorithm"]}
     cur = {"algorithm": AlgorithmConfig.preset("att_message").to_dict()}
-    assert config_differences({"algorithm": old}, cur) == []
+    assert config_differences(old, cur) == []
     ln = {"algorithm": AlgorithmConfig.preset("att_message", message_norm="layernorm").to_dict()}
-    assert any("message_norm" in d for d in config_differences({"algorithm": old}, ln))
+    assert any("message_norm" in d for d in config_differences(old, ln))
 
 
 def test_shipped_policy_without_the_field_loads():

@@ -148,8 +148,11 @@ def test_delay_runs_on_the_env_device(ref):
 def test_hydra_override_reaches_the_env():
     from hydra import compose, initialize_config_dir
 
-    from uavcomm.train import CONF_DIR, to_train_config
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.training.config import register_configs
+    from uavcomm.training.loop import to_train_config
 
+    register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = to_train_config(compose("train", overrides=["env.msg_delay=2"]))
     assert cfg.env.msg_delay == 2

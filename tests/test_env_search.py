@@ -15,9 +15,9 @@ from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.envs.search import WORTH, SearchGrid
 from uavcomm.evaluation import evaluate_policy
-from uavcomm.evaluation.policy_files import export_policy
 from uavcomm.evaluation.policy_loading import load_policy
 from uavcomm.evaluation.reference import ReferenceConfig, ReferenceController
+from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import build_algorithm
 
 SEARCH = {"search_memory": True, "boundary_obs_range": 2000.0}

@@ -64,16 +64,7 @@ def test_run_episodes_is_reproducible_with_the_shared_loop():
     assert all(torch.equal(a[k], b[k]) and a[k].shape == (3,) for k in a)
 
 
-def test_old_import_paths_still_work():
-    import importlib
-
-    old = importlib.import_module("uavcomm.experiments.scalability")
-    assert old is importlib.import_module("uavcomm.evaluation.experiments.scalability")
-    common = importlib.import_module("uavcomm.experiments.common")
-    runner = importlib.import_module("uavcomm.evaluation.experiments.runner")
-    assert common.ScenarioRunner is runner.ScenarioRunner
-    assert callable(common.ci95) and callable(common.write_csv)
-    assert importlib.import_module("uavcomm.evaluate") is importlib.import_module("uavcomm.eval_cli")
+def test_the_shipped_policies_load_by_name():
     from uavcomm.evaluation.policy_loading import SHIPPED_DIR, load_policy, shipped_policies
 
     assert SHIPPED_DIR.name == "shipped_policies" and len(shipped_policies()) == 36

@@ -27,7 +27,7 @@ from uavcomm.evaluation.experiments import (
     run_scalability,
     run_trajectories,
 )
-from uavcomm.evaluation.policy_loading import export_policy
+from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -213,7 +213,7 @@ def test_message_error_reaches_the_policy(att_policy):
     from uavcomm import keys as K
     from uavcomm.evaluation.experiments import ScenarioRunner
     from uavcomm.evaluation.policy_loading import load_policy
-    from uavcomm.modules import ACTION_LOGITS, gather_senders
+    from uavcomm.modules import gather_senders
 
     loaded = load_policy(att_policy)
     runner = ScenarioRunner(
@@ -230,10 +230,10 @@ def test_message_error_reaches_the_policy(att_policy):
     links = td.get(K.RECEIVED_MASK).clone()
     links[..., 0] = False
     assert bool(links.any()) and not torch.allclose(noisy[links], clean[links])
-    logits_noisy = policy(td.clone()).get(ACTION_LOGITS)
+    logits_noisy = policy(td.clone()).get(K.LOGITS)
     td_clean = td.clone()
     td_clean.set(K.RECEIVED_MESSAGES, clean * td.get(K.RECEIVED_MASK).unsqueeze(-1))
-    assert not torch.allclose(policy(td_clean).get(ACTION_LOGITS), logits_noisy)
+    assert not torch.allclose(policy(td_clean).get(K.LOGITS), logits_noisy)
 
 
 # --------------------------------------------------------------------------- curves
@@ -331,7 +331,7 @@ def test_cli_runs_with_overrides_and_relative_paths(tmp_path, att_policy):
     (tmp_path / "pol.pt").write_bytes(att_policy.read_bytes())
     script = Path(sys.executable).parent / "uavcomm-eval"  # the console script, run outside the repo root
     cmd = [
-        *([str(script)] if script.is_file() else [sys.executable, "-m", "uavcomm.evaluate"]),
+        *([str(script)] if script.is_file() else [sys.executable, "-m", "uavcomm.eval_cli"]),
         "experiment=scalability",
         "policies=[reference,random,pol.pt]",
         "episodes=2",

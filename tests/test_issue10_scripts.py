@@ -39,7 +39,7 @@ def test_raw_weights_script_drops_only_the_averaged_weights(tmp_path):
 
     trained, averaged = {"w": torch.ones(2)}, {"w": torch.zeros(2)}
     ckpt = {
-        "format": "uavcomm-checkpoint-v1",
+        "format": "uavcomm-checkpoint-v2",
         "episode": 7,
         "learner": {
             "action_net": trained,
@@ -230,7 +230,7 @@ def test_search_bound_script_rows_and_best_line():
 def test_search_channel_script_cuts_beacons_and_messages_one_at_a_time(tmp_path):
     from uavcomm.envs import TrackingConfig
     from uavcomm.envs.scenarios import load_scenario
-    from uavcomm.evaluation.policy_files import export_policy
+    from uavcomm.formats.policy_file import export_policy
     from uavcomm.modules import build_algorithm
 
     env = TrackingConfig(**{**load_scenario("tiny"), "msg_dim": 8, "search_memory": True})

@@ -129,9 +129,13 @@ def test_bad_bits_are_refused(over, match):
 def test_hydra_override_and_policy_file_round_trip(tmp_path):
     from hydra import compose, initialize_config_dir
 
-    from uavcomm.evaluation.policy_loading import export_policy, load_policy
-    from uavcomm.train import CONF_DIR, to_train_config
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.evaluation.policy_loading import load_policy
+    from uavcomm.formats.policy_file import export_policy
+    from uavcomm.training.config import register_configs
+    from uavcomm.training.loop import to_train_config
 
+    register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = to_train_config(compose("train", overrides=["algorithm.message_bits=4", "algorithm.msg_dim=8"]))
     assert cfg.algorithm.message_bits == 4 and cfg.algorithm.bits_per_uav_step() == 32

@@ -14,8 +14,8 @@ from uavcomm.envs.scenarios import load_scenario
 from uavcomm.eval_cli import EvalConfig, run_experiment
 from uavcomm.evaluation.experiments import EvalSettings, ProbeSettings, run_message_probe
 from uavcomm.evaluation.experiments.message_probe import QUANTITIES, record_messages, sender_state
-from uavcomm.evaluation.policy_loading import export_policy
 from uavcomm.evaluation.probes import ProbeTargets, fit_mlp, fit_ridge, r2_score, standardize
+from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 

@@ -32,8 +32,10 @@ from uavcomm.evaluation.onnx_export import (  # noqa: E402
     export_onnx,
     random_decision_inputs,
 )
-from uavcomm.evaluation.policy_loading import export_policy, load_policy, main  # noqa: E402
+from uavcomm.evaluation.policy_loading import load_policy  # noqa: E402
+from uavcomm.formats.policy_file import export_policy  # noqa: E402
 from uavcomm.modules import AlgorithmConfig, build_algorithm  # noqa: E402
+from uavcomm.policies import main  # noqa: E402
 
 ALGORITHMS = ("att_message", "att_hidden", "local_commnet", "no_comm")
 TOL = 1e-5

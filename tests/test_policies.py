@@ -1,4 +1,4 @@
-"""uavcomm.policies: policy files (uavcomm-policy-v1), checkpoints, run dirs, shipped names, built-ins."""
+"""Policy loading: policy files (uavcomm-policy-v2), checkpoints, run dirs, shipped names, built-ins."""
 
 from __future__ import annotations
 
@@ -11,16 +11,9 @@ from tensordict.nn import InteractionType, set_interaction_type
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.envs.scenarios import load_scenario
-from uavcomm.evaluation.policy_loading import (
-    CHECKPOINT_FORMAT,
-    POLICY_FORMAT,
-    LoadedPolicy,
-    PolicyFileError,
-    export_policy,
-    load_policy,
-    read_policy_file,
-    shipped_policies,
-)
+from uavcomm.evaluation.policy_loading import LoadedPolicy, load_policy, shipped_policies
+from uavcomm.formats.checkpoint import CHECKPOINT_FORMAT
+from uavcomm.formats.policy_file import POLICY_FORMAT, PolicyFileError, export_policy, read_policy_file
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 SMALL = dict(

@@ -1,4 +1,4 @@
-"""The reference controller (uavcomm.reference): steering rules, batching, and that it beats random."""
+"""The reference controller (uavcomm.evaluation.reference): steering rules, batching, beating random."""
 
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ import pytest
 
 from tests.test_train import merge
 from tests.test_train import tiny as train_tiny
-from uavcomm.training.checkpoint import REPLAY_DIR
+from uavcomm.formats.checkpoint import REPLAY_DIR
 from uavcomm.training.config import LoggerConfig, TrainConfig, TrainerConfig
 from uavcomm.training.learner import Learner
 from uavcomm.training.loop import summary_lines, train
@@ -91,8 +91,11 @@ def test_keep_replay_keeps_the_snapshot(tmp_path, capsys):
 def test_keep_replay_is_a_cli_switch(tmp_path):
     from hydra import compose, initialize_config_dir
 
-    from uavcomm.train import CONF_DIR, to_train_config
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.training.config import register_configs
+    from uavcomm.training.loop import to_train_config
 
+    register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         assert to_train_config(compose("train", overrides=["preset=smoke"])).trainer.keep_replay is False
         cfg = to_train_config(compose("train", overrides=["preset=smoke", "trainer.keep_replay=true"]))

@@ -14,8 +14,8 @@ import torch
 
 from uavcomm.conf import group_dir
 from uavcomm.envs import TrackingConfig
+from uavcomm.formats.checkpoint import load_checkpoint
 from uavcomm.modules import AlgorithmConfig
-from uavcomm.training.checkpoint import load_checkpoint
 from uavcomm.training.config import LoggerConfig, TrainConfig
 from uavcomm.training.learner import Learner, NonFiniteLossError, lr_scale
 from uavcomm.training.loop import CHECKPOINT, config_dict, make_env, train
@@ -307,8 +307,10 @@ def test_launcher_configs_compose(launcher, plugin, target):
     pytest.importorskip(plugin)
     from hydra import compose, initialize_config_dir
 
-    from uavcomm.train import CONF_DIR
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.training.config import register_configs
 
+    register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=[f"hydra/launcher={launcher}"], return_hydra_config=True)
     assert cfg.hydra.launcher._target_.endswith(target)
@@ -410,8 +412,11 @@ def test_training_presets_compose_and_validate(preset):
     assert expected == set(TRAIN_PRESETS)
     from hydra import compose, initialize_config_dir
 
-    from uavcomm.train import CONF_DIR, to_train_config
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.training.config import register_configs
+    from uavcomm.training.loop import to_train_config
 
+    register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = to_train_config(compose("train", overrides=[f"preset={preset}"]))
     if preset == "time_to_coverage":  # the issue-4 measurement: ctde_demo + periodic 100-episode evaluation
@@ -653,7 +658,7 @@ def test_init_from_fine_tunes_another_runs_networks_on_another_channel(tmp_path)
 def test_init_policy_warm_starts_pi_a_and_pi_c_and_freeze_holds_them(tmp_path):
     """``trainer.init_policy``: π_a's and π_c's weights come from a policy file (Q starts fresh);
     ``trainer.policy_freeze_updates``: during the first N updates only Q learns."""
-    from uavcomm.evaluation.policy_files import export_policy
+    from uavcomm.formats.policy_file import export_policy
     from uavcomm.modules import build_algorithm
 
     cfg0 = tiny()

@@ -1,6 +1,7 @@
-"""Is the communication channel in use?  Message statistics and the message-ablation gap.
+"""Is the communication channel in use?  Message statistics and the messages' influence.
 
-Two probes (issue 10, ``shared/notes/channel-probes.md``):
+Two probes (the third, the **channel gap** that evaluates a policy with and without the neighbours'
+messages, runs episodes and lives with them: :func:`uavcomm.evaluation.episodes.channel_gap`):
 
 * **saturation and spread** of the broadcast messages ``("agents","message")``
   (:func:`message_stats`, or :class:`MessageStats` to accumulate them step by
@@ -8,21 +9,16 @@ Two probes (issue 10, ``shared/notes/channel-probes.md``):
   (``|m| > threshold``), the mean ``|m|``, and the per-dimension std over all
   UAVs and steps averaged over the d dimensions (a message that is the same
   for every UAV at every step carries nothing, whatever its values);
-* the **channel gap** (:func:`channel_gap`): deterministic coverage (Eq. 30)
-  with perfect communication minus coverage with every neighbour message lost
-  (message loss p = 1; loss never touches slot 0, the UAV's own message), on
-  the same fixed-seed episodes: what the neighbours' messages add;
 * the **influence** of the neighbours' messages on pi_a's decision
   (:func:`message_influence`): the action distribution with and without the
   neighbour slots of the received set, per UAV and step.
 
-The statistics work on plain tensors and import neither the networks nor the
-environment; :func:`channel_gap` imports the evaluation code only when called.
+They work on plain tensors and import neither the networks nor the environment.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import torch
@@ -34,7 +30,6 @@ __all__ = [
     "DIM_STD_WARN",
     "SATURATION_WARN",
     "MessageStats",
-    "channel_gap",
     "message_influence",
     "message_stats",
     "message_warning",
@@ -139,54 +134,6 @@ def message_warning(
             f"{stats['abs_mean']:.3f}: the message carries little information"
         )
     return None
-
-
-@torch.no_grad()
-def channel_gap(
-    policy: Callable | None,
-    env: Any,
-    episodes: int,
-    seed: int = 0,
-    deterministic: bool = True,
-    coverage_p0: float | None = None,
-    temperature: float = 1.0,
-) -> dict[str, float]:
-    """Coverage at message loss p = 0 minus at p = 1, on the same ``episodes`` fixed-seed episodes.
-
-    Args:
-        policy: a TensorDict policy (as for :func:`uavcomm.evaluation.episodes.evaluate_policy`).
-        env: a :class:`~uavcomm.envs.MultiTargetTrackingEnv` with messages (``msg_dim > 0``).
-            Its message loss / error probabilities are set to (0, 0) and (1, 0) for the two
-            evaluations and restored afterwards.  Loss never touches slot 0 (the own message).
-        episodes / seed / deterministic / temperature: as for ``evaluate_policy`` (the env and channel are
-            reseeded, so both evaluations see the same initial states and target motions).
-        coverage_p0: the coverage of this policy on these episodes with a perfect channel, if
-            already known (e.g. the regular evaluation); skips the p = 0 evaluation.
-
-    Returns:
-        ``{"coverage_p0", "coverage_p1", "channel_gap"}``.
-    """
-    from uavcomm.evaluation.episodes import evaluate_policy
-
-    if env.cfg.msg_dim < 1:
-        raise ValueError("channel_gap needs an env with messages (msg_dim >= 1)")
-    channel = env.channel
-    saved = (channel.loss_prob, channel.error_prob)
-    out: dict[str, float] = {}
-    try:
-        for p in (0.0, 1.0):
-            if p == 0.0 and coverage_p0 is not None:
-                out["coverage_p0"] = float(coverage_p0)
-                continue
-            env.set_comm_failure(loss_prob=p, error_prob=0.0)
-            metrics = evaluate_policy(
-                policy, env, episodes, seed=seed, deterministic=deterministic, temperature=temperature
-            )
-            out[f"coverage_p{int(p)}"] = metrics["coverage"]
-    finally:
-        env.set_comm_failure(loss_prob=saved[0], error_prob=saved[1])
-    out["channel_gap"] = out["coverage_p0"] - out["coverage_p1"]
-    return out
 
 
 @torch.no_grad()

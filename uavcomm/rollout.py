@@ -15,7 +15,7 @@ from tensordict import TensorDictBase
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
-from uavcomm.envs.scenarios import CONF_ENV, load_scenario  # noqa: F401  (re-exported for old imports)
+from uavcomm.envs.scenarios import load_scenario
 from uavcomm.evaluation.episodes import random_policy, run_steps
 
 

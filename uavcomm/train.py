@@ -1,7 +1,6 @@
 """``uavcomm-train``: Algorithm 1 (and the section-6.1 baselines), driven by Hydra.
 
-The run loop is :func:`uavcomm.training.loop.train` (its names are re-exported here for old
-imports); this module is the Hydra entry point.
+The run loop is :func:`uavcomm.training.loop.train`; this module is the Hydra entry point.
 
 Examples::
 
@@ -13,8 +12,8 @@ Examples::
     uavcomm-train preset=quickstart resume=outputs/2026-12-13/20-00-00_att_message_s0
 
 The config is nested by component (``trainer``, ``replay``, ``loss.action``, ``loss.comm``, ...;
-docs/training.md, "Config layout"); an old flat name (``lr_actor=3e-4``, ``experiment=quickstart``)
-stops at once with the new key (:func:`uavcomm.training.legacy.check_overrides`).
+docs/training.md, "Config layout"); a key without its component (``lr_actor=3e-4``) stops at once
+with the key it belongs to (:func:`uavcomm.training.config.check_overrides`).
 """
 
 from __future__ import annotations
@@ -24,19 +23,9 @@ import sys
 import hydra
 from omegaconf import DictConfig
 
-from uavcomm.conf import CONF_DIR, CONFIG_PATH  # noqa: F401  (CONF_DIR: for initialize_config_dir)
-from uavcomm.training.config import register_configs
-from uavcomm.training.legacy import check_overrides
-from uavcomm.training.loop import (  # noqa: F401  (re-exported for old imports)
-    CHECKPOINT,
-    EVAL_BATCH,
-    config_dict,
-    finish_replay,
-    make_env,
-    summary_lines,
-    to_train_config,
-    train,
-)
+from uavcomm.conf import CONFIG_PATH
+from uavcomm.training.config import check_overrides, register_configs
+from uavcomm.training.loop import to_train_config, train
 
 register_configs()
 
@@ -76,28 +65,16 @@ def _check_onpolicy(args: list[str]) -> None:
     Sweeps (``-m``) and other Hydra flags are left to Hydra."""
     if any(a.startswith("-") for a in args):
         return
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
+    from uavcomm.training.onpolicy_loop import check_resume, compose_onpolicy
 
-    from uavcomm.onpolicy.config import OnPolicyTrainConfig
-    from uavcomm.training.onpolicy_loop import check_resume
-
-    overrides = [a for a in args if not a.startswith("hydra.")]
-    try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose(config_name="onpolicy", overrides=overrides)
-    except (HydraException, OmegaConfBaseException) as e:
-        raise ValueError(str(e).splitlines()[0]) from None
-    oc = OnPolicyTrainConfig.from_dict(OmegaConf.to_container(cfg, resolve=True)).validate()
+    oc = compose_onpolicy([a for a in args if not a.startswith("hydra.")])
     if oc.resume is not None:
         check_resume(oc.resume)
 
 
 def main() -> float | None:
     """Console script ``uavcomm-train``: ``learner=<recipe>`` selects the on-policy learner
-    (:func:`onpolicy_main`); otherwise old flat names on the command line fail with their new key
+    (:func:`onpolicy_main`); otherwise a key without its component fails with the key it belongs to
     before Hydra composes anything, then :func:`hydra_main` (Algorithm 1)."""
     if any(arg.startswith("learner=") for arg in sys.argv[1:]):
         try:

@@ -21,10 +21,10 @@ import torch
 from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
-from uavcomm.diagnostics import channel_gap, message_influence, message_stats
+from uavcomm.diagnostics import message_influence, message_stats
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.evaluation import evaluate_policy
-from uavcomm.policies import load_policy
+from uavcomm.evaluation import channel_gap, evaluate_policy
+from uavcomm.evaluation.policy_loading import load_policy
 
 
 def probe_messages(policy, action_net, cfg: TrackingConfig, seed: int) -> dict[str, float]:

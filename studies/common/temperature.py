@@ -22,7 +22,7 @@ import torch
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
 from uavcomm.evaluation.experiments.bandwidth import t95
-from uavcomm.policies import load_policy
+from uavcomm.evaluation.policy_loading import load_policy
 
 
 def main() -> None:

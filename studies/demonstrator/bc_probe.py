@@ -34,10 +34,11 @@ from uavcomm import keys as K
 from uavcomm.conf import CONF_DIR
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
-from uavcomm.evaluation.policy_files import export_policy
 from uavcomm.evaluation.reference import ReferenceController
+from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import build_algorithm, env_overrides
-from uavcomm.train import to_train_config
+from uavcomm.training.config import register_configs
+from uavcomm.training.loop import to_train_config
 
 
 def main() -> None:
@@ -62,6 +63,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
+    register_configs()
     with initialize_config_dir(version_base="1.3", config_dir=CONF_DIR):
         student = {
             "none": ["algorithm=no_comm"],

@@ -31,7 +31,7 @@ from tensordict import TensorDictBase
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
-from uavcomm.policies import load_policy
+from uavcomm.evaluation.policy_loading import load_policy
 
 
 class ZeroMessages:

@@ -25,7 +25,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.policies import load_policy
+from uavcomm.evaluation.policy_loading import load_policy
 
 
 def idle_profile(policy, cfg: TrackingConfig, swarms: int, seed: int, recent: int) -> dict[str, float]:

@@ -23,41 +23,42 @@ through Eq. 22), ``ms_update`` and its parts ``ms_sample``, ``ms_eq17_20``, ``ms
 ``fraction_of_bound`` (bound time / update time).  Times are means over the timed
 updates; ``ms_update_median`` and ``fraction_of_bound_paired_median`` (median over
 iterations of bound / update, each pair timed back to back) are the load-robust versions.
-
-The module also runs as a script (``python path/to/learner.py ...``) against another
-checkout on ``PYTHONPATH`` (e.g. an older commit in a ``git worktree``): a learner whose
-``update`` takes no timer is timed as a whole (parts ``null``), and config fields that
-checkout does not know are dropped (listed under ``dropped_fields``).
 """
 
 from __future__ import annotations
 
-import inspect
 import statistics
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
-from dataclasses import fields
 
 import torch
 
 PARTS = ("sample", "eq17_20", "eq22", "optim", "other")
 
-#: the README main job's learner settings (uavcomm/conf/preset/quickstart.yaml), by their flat names
-#: (those of an older checkout; a current one moves them to their keys, uavcomm.training.legacy)
+#: the README main job's learner settings (uavcomm/conf/preset/quickstart.yaml), as TrainConfig keys
 QUICKSTART = {
-    "batch_size": 512,
-    "comm_batch_size": 128,
-    "comm_sampling": "swarms",
-    "td_target": "mode",
-    "actor_objective": "expected",
-    "entropy_coeff": 0.05,
-    "comm_score_baseline": True,
-    "target_update_interval": 1,
-    "target_tau": 0.02,
-    "lr_actor": 1e-3,
-    "lr_comm": 1e-4,
+    "replay": {"batch_size": 512, "comm_batch_size": 128, "comm_sampling": "swarms"},
+    "loss": {
+        "action": {
+            "target": "mode",
+            "actor_objective": "expected",
+            "entropy_coeff": 0.05,
+            "target_update_interval": 1,
+            "target_update_rate": 0.02,
+        },
+        "comm": {"score_baseline": True},
+    },
+    "trainer": {"lr_actor": 1e-3, "lr_comm": 1e-4},
 }
+
+
+def _merge(base: dict, over: dict) -> dict:
+    """``base`` with ``over``'s entries, nested dicts merged key by key."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def _sync(device: str) -> None:
@@ -72,32 +73,22 @@ def build_learner(
     seed: int,
     scenario: dict | None = None,
     algorithm_overrides: dict | None = None,
-    **overrides,
+    config: dict | None = None,
 ):
     """A Learner of ``algorithm`` on the paper scenario (``scenario`` overrides Table 1 fields,
-    ``algorithm_overrides`` AlgorithmConfig fields); returns ``(learner, env, dropped_fields)``."""
+    ``algorithm_overrides`` AlgorithmConfig fields, ``config`` nested TrainConfig entries such as
+    ``{"replay": {"batch_size": 64}}``); returns ``(learner, env)``."""
     from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
     from uavcomm.modules import AlgorithmConfig, env_overrides
     from uavcomm.training.config import TrainConfig
     from uavcomm.training.learner import Learner
 
     alg = AlgorithmConfig.preset(algorithm, **(algorithm_overrides or {}))
-    known = {f.name for f in fields(TrainConfig)}
-    if "trainer" in known:  # the nested layout (issue 12): the flat settings go to their new keys
-        from uavcomm.training.legacy import MOVED, upgrade_config
-
-        dropped = sorted(k for k in overrides if k not in MOVED)
-        flat = {k: v for k, v in overrides.items() if k in MOVED}
-        data = upgrade_config({**flat, "num_envs": num_envs})
-        cfg = TrainConfig.from_dict({**data, "algorithm": alg, "device": device, "seed": seed})
-    else:  # an older checkout's flat TrainConfig
-        dropped = sorted(k for k in overrides if k not in known)
-        kwargs = {k: v for k, v in overrides.items() if k in known}
-        cfg = TrainConfig(algorithm=alg, num_envs=num_envs, device=device, seed=seed, **kwargs).validate()
+    data = _merge(config or {}, {"trainer": {"num_envs": num_envs}})
+    cfg = TrainConfig.from_dict({**data, "algorithm": alg, "device": device, "seed": seed})
     env_cfg = TrackingConfig(**{**TrackingConfig().__dict__, **(scenario or {}), **env_overrides(alg)})
     env = MultiTargetTrackingEnv(env_cfg, batch_size=(num_envs,), device=device, seed=seed)
-    learner = Learner.from_config(cfg, env) if hasattr(Learner, "from_config") else Learner(cfg, env)
-    return learner, env, dropped
+    return Learner.from_config(cfg, env), env
 
 
 def fill_replay(learner, env, steps: int) -> None:
@@ -108,10 +99,8 @@ def fill_replay(learner, env, steps: int) -> None:
 
 
 def _bound_pass(learner) -> Callable[[], None] | None:
-    """The compute floor of one update (see the module docstring), or None for an old checkout."""
+    """The compute floor of one update (see the module docstring)."""
     replay = learner.replay
-    if not hasattr(replay, "sample_action_tensors"):
-        return None
     m = learner.modules
     actor, critic = m.action_net, m.q_net
     target = learner.action_loss._target_qvalue_module()
@@ -177,21 +166,22 @@ def run_learner_benchmark(
     scenario: dict | None = None,
     gat_values: str = "message",
     algorithm_overrides: dict | None = None,
-    **overrides,
+    config: dict | None = None,
 ) -> dict:
     """Time ``updates`` learner updates and their bound; see the module docstring.
 
-    ``gat_values``: ``algorithm.gat_values`` (``"pair"``: per-link GAT values, issue 10).
+    ``gat_values``: ``algorithm.gat_values`` (``"pair"``: per-link GAT values).
     ``algorithm_overrides``: more :class:`~uavcomm.modules.AlgorithmConfig` fields (e.g. the widths
     ``hidden_sizes``, ``gat_dim``), reported back under ``"algorithm_overrides"``.
+    ``config``: nested TrainConfig entries over :data:`QUICKSTART` (``{"trainer": {...}}``).
     """
-    settings = {**QUICKSTART, **overrides, "batch_size": batch_size, "comm_batch_size": comm_batch_size}
-    settings["warmup_agent_steps"] = 0
-    alg_over = {} if gat_values == "message" else {"gat_values": gat_values}  # an old checkout lacks it
-    alg_over.update(algorithm_overrides or {})
-    learner, env, dropped = build_learner(algorithm, num_envs, device, seed, scenario, alg_over, **settings)
+    batches = {"batch_size": batch_size, "comm_batch_size": comm_batch_size}
+    settings = _merge(
+        _merge(QUICKSTART, config or {}), {"replay": batches, "trainer": {"warmup_agent_steps": 0}}
+    )
+    alg_over = {"gat_values": gat_values, **(algorithm_overrides or {})}
+    learner, env = build_learner(algorithm, num_envs, device, seed, scenario, alg_over, settings)
     fill_replay(learner, env, fill_steps)
-    timed_parts = "timer" in inspect.signature(learner.update).parameters
     totals = dict.fromkeys(PARTS, 0.0)
 
     @contextmanager
@@ -203,13 +193,12 @@ def run_learner_benchmark(
         totals[name] += time.perf_counter() - t0
 
     def update():
-        return learner.update(timer=timer) if timed_parts else learner.update()
+        return learner.update(timer=timer)
 
     bound = _bound_pass(learner)
     for _ in range(warmup_updates):
         update()
-        if bound is not None:
-            bound()
+        bound()
     totals = dict.fromkeys(PARTS, 0.0)
     t_update, t_bound = [], []
     for _ in range(updates):
@@ -219,16 +208,14 @@ def run_learner_benchmark(
             raise RuntimeError("the replay is still in warm-up: raise --fill-steps")
         _sync(device)
         t1 = time.perf_counter()
-        if bound is not None:
-            bound()
-            _sync(device)
+        bound()
+        _sync(device)
         t2 = time.perf_counter()
         t_update.append(t1 - t0)
         t_bound.append(t2 - t1)
     ms_update = 1e3 * sum(t_update) / updates
     per_update = 1.0 / (sum(t_update) / updates)
     has_comm = learner.comm_loss is not None
-    trainer = getattr(learner, "trainer", getattr(learner, "cfg", None))  # an older checkout: the flat cfg
     out = {
         "benchmark": "learner",
         "algorithm": algorithm,
@@ -242,8 +229,8 @@ def run_learner_benchmark(
         "replay_agent_transitions": len(learner.replay),
         "device": device,
         "torch_threads": torch.get_num_threads(),
-        "update_path": getattr(trainer, "update_path", "tensordict (old checkout)"),
-        "optimizer_impl": getattr(trainer, "optimizer_impl", "loop (old checkout)"),
+        "update_path": learner.trainer.update_path,
+        "optimizer_impl": learner.trainer.optimizer_impl,
         "updates_per_s": round(per_update, 2),
         "agent_samples_per_s": round(per_update * batch_size, 1),
         "senders_per_s": round(per_update * comm_batch_size, 1) if has_comm else 0.0,
@@ -251,35 +238,26 @@ def run_learner_benchmark(
         "ms_update_median": round(1e3 * statistics.median(t_update), 3),
     }
     for name in PARTS:
-        out[f"ms_{name}"] = round(1e3 * totals[name] / updates, 3) if timed_parts else None
-    if timed_parts:  # whatever the timer did not cover (the call itself, warm-up checks)
-        out["ms_other"] = round(ms_update - sum(out[f"ms_{n}"] for n in PARTS if n != "other"), 3)
-    if bound is not None:
-        ms_bound = 1e3 * sum(t_bound) / updates
-        out["ms_bound"] = round(ms_bound, 3)
-        out["bound_agent_samples_per_s"] = round(batch_size / (ms_bound / 1e3), 1)
-        out["fraction_of_bound"] = round(ms_bound / ms_update, 3)
-        out["fraction_of_bound_paired_median"] = round(
-            statistics.median(b / u for b, u in zip(t_bound, t_update, strict=True)), 3
-        )
-    else:
-        out.update(ms_bound=None, bound_agent_samples_per_s=None, fraction_of_bound=None)
-    if dropped:
-        out["dropped_fields"] = dropped
+        out[f"ms_{name}"] = round(1e3 * totals[name] / updates, 3)
+    # whatever the timer did not cover (the call itself, warm-up checks)
+    out["ms_other"] = round(ms_update - sum(out[f"ms_{n}"] for n in PARTS if n != "other"), 3)
+    ms_bound = 1e3 * sum(t_bound) / updates
+    out["ms_bound"] = round(ms_bound, 3)
+    out["bound_agent_samples_per_s"] = round(batch_size / (ms_bound / 1e3), 1)
+    out["fraction_of_bound"] = round(ms_bound / ms_update, 3)
+    out["fraction_of_bound_paired_median"] = round(
+        statistics.median(b / u for b, u in zip(t_bound, t_update, strict=True)), 3
+    )
     return out
 
 
 def add_arguments(p) -> None:
     """The ``learner`` sub-command's options (also used when run as a script)."""
     from uavcomm.data.replay import COMM_SAMPLING
+    from uavcomm.modules.gat import GAT_VALUES
     from uavcomm.objectives.action import ACTOR_OBJECTIVES
     from uavcomm.objectives.action import TARGETS as TD_TARGETS
     from uavcomm.training.config import OPTIMIZER_IMPLS, UPDATE_PATHS
-
-    try:
-        from uavcomm.modules.gat import GAT_VALUES
-    except ImportError:  # an older checkout on PYTHONPATH (script mode): Eq. 14's values only
-        GAT_VALUES = ("message",)
 
     p.add_argument("--algorithm", default="att_message")
     p.add_argument("--batch-size", type=int, default=512, help="B_1 (default: the quickstart preset's)")
@@ -341,12 +319,15 @@ def from_args(args, device: str) -> dict:
         fill_steps=args.fill_steps,
         device=device,
         seed=args.seed,
-        comm_sampling=args.comm_sampling,
-        td_target=args.td_target,
-        actor_objective=args.actor_objective,
-        update_path=args.update_path,
-        optimizer_impl=args.optimizer_impl,
-        policy_ema=args.policy_ema,
+        config={
+            "replay": {"comm_sampling": args.comm_sampling},
+            "loss": {"action": {"target": args.td_target, "actor_objective": args.actor_objective}},
+            "trainer": {
+                "update_path": args.update_path,
+                "optimizer_impl": args.optimizer_impl,
+                "policy_ema": args.policy_ema,
+            },
+        },
         gat_values=args.gat_values,
         algorithm_overrides=parse_algorithm_overrides(getattr(args, "alg", [])),
         scenario={
@@ -355,17 +336,3 @@ def from_args(args, device: str) -> dict:
             if v is not None
         },
     )
-
-
-if __name__ == "__main__":  # script mode, e.g. against an older checkout on PYTHONPATH
-    import argparse
-    import json
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--device", default="cpu")
-    parser.add_argument("--seed", type=int, default=0)
-    add_arguments(parser)
-    a = parser.parse_args()
-    torch.set_num_threads(a.threads)
-    print(json.dumps(from_args(a, a.device)))

@@ -98,7 +98,7 @@ class TrackingConfig:
     neighbour_search: str = "auto"
     #: check every action (range, shape) and message (shape, finite: no NaN/inf) at every step.
     validate_actions: bool = True
-    #: beyond the paper (issue 10, hypothesis 3): each UAV keeps a map of where it has looked and
+    #: beyond the paper: each UAV keeps a map of where it has looked and
     #: o_B gains :data:`SEARCH_FEATURES` = 4 entries from it: the direction to its *search cell*
     #: (the most promising cell within ``search_radius``) in its heading frame (ahead, left), that
     #: cell's value and its distance / search_radius (:mod:`uavcomm.envs.search`).  False = the

@@ -1,9 +1,9 @@
 """A UAV's memory of where it has looked (``env.search_memory``, beyond the paper).
 
-Issue 10 found the coverage lost while UAVs with nothing in view search, and a feed-forward
-policy cannot remember where it has already looked. ``scripts/issue10_search_bound.py`` measured
-what such a memory is worth to the reference controller (RESULTS.md, issue 10, "A memory of where
-the swarm has looked"). With ``search_memory`` the environment keeps, for every UAV, a grid over
+Coverage is lost while UAVs with nothing in view search, and a feed-forward policy cannot
+remember where it has already looked. ``studies/search_memory/bound.py`` measured what such a
+memory is worth to the reference controller (RESULTS.md, "A memory of where the swarm has
+looked"). With ``search_memory`` the environment keeps, for every UAV, a grid over
 the map of the step at which each cell centre was last within d_o of that UAV, and appends
 :data:`~uavcomm.envs.config.SEARCH_FEATURES` = 4 entries to o_B:
 

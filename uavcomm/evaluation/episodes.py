@@ -9,12 +9,14 @@ benchmarks (:mod:`uavcomm.benchmark`) all step the env through it.
 A policy is any TensorDict callable that writes ``("agents","action")`` (and
 ``("agents","message")`` when the env has messages); ``None`` means uniformly random actions
 and messages (:class:`RandomPolicy`).  By default evaluation actions are deterministic (argmax
-of π_a), as in the paper's tests.
+of π_a), as in the paper's tests.  :func:`channel_gap` evaluates a policy with and without the
+neighbours' messages (is the channel in use?).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
@@ -208,3 +210,50 @@ def evaluate_policy(
         policy, env, episodes, seed=seed, deterministic=deterministic, temperature=temperature
     )
     return {k: float(v.mean()) for k, v in per_episode.items()}
+
+
+@torch.no_grad()
+def channel_gap(
+    policy: Callable | None,
+    env: Any,
+    episodes: int,
+    seed: int = 0,
+    deterministic: bool = True,
+    coverage_p0: float | None = None,
+    temperature: float = 1.0,
+) -> dict[str, float]:
+    """Coverage at message loss p = 0 minus at p = 1, on the same ``episodes`` fixed-seed episodes:
+    what the neighbours' messages add (loss never touches slot 0, the UAV's own message).
+
+    Args:
+        policy: a TensorDict policy (as for :func:`evaluate_policy`).
+        env: a :class:`~uavcomm.envs.MultiTargetTrackingEnv` with messages (``msg_dim > 0``).
+            Its message loss / error probabilities are set to (0, 0) and (1, 0) for the two
+            evaluations and restored afterwards.  Loss never touches slot 0 (the own message).
+        episodes / seed / deterministic / temperature: as for ``evaluate_policy`` (the env and channel are
+            reseeded, so both evaluations see the same initial states and target motions).
+        coverage_p0: the coverage of this policy on these episodes with a perfect channel, if
+            already known (e.g. the regular evaluation); skips the p = 0 evaluation.
+
+    Returns:
+        ``{"coverage_p0", "coverage_p1", "channel_gap"}``.
+    """
+    if env.cfg.msg_dim < 1:
+        raise ValueError("channel_gap needs an env with messages (msg_dim >= 1)")
+    channel = env.channel
+    saved = (channel.loss_prob, channel.error_prob)
+    out: dict[str, float] = {}
+    try:
+        for p in (0.0, 1.0):
+            if p == 0.0 and coverage_p0 is not None:
+                out["coverage_p0"] = float(coverage_p0)
+                continue
+            env.set_comm_failure(loss_prob=p, error_prob=0.0)
+            metrics = evaluate_policy(
+                policy, env, episodes, seed=seed, deterministic=deterministic, temperature=temperature
+            )
+            out[f"coverage_p{int(p)}"] = metrics["coverage"]
+    finally:
+        env.set_comm_failure(loss_prob=saved[0], error_prob=saved[1])
+    out["channel_gap"] = out["coverage_p0"] - out["coverage_p1"]
+    return out

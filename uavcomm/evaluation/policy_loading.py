@@ -1,7 +1,8 @@
 """Loading any policy by name: a file, a checkpoint, a run, a shipped policy, or a built-in.
 
-Policy files (``uavcomm-policy-v1``: format, export and reading) are
-:mod:`uavcomm.evaluation.policy_files`; this module resolves a name to a :class:`LoadedPolicy`.
+Policy files (``uavcomm-policy-v2``: format, export and reading) are
+:mod:`uavcomm.formats.policy_file`; this module resolves a name to a :class:`LoadedPolicy`.  The
+command line (``python -m uavcomm.policies list`` / ``export``) is :mod:`uavcomm.policies`.
 
 **Policy specs** accepted by :func:`load_policy`:
 
@@ -16,10 +17,10 @@ Policy files (``uavcomm-policy-v1``: format, export and reading) are
   the tuned repulsion (weight 2, no relief while tracking) steering a UAV with nothing in view for
   its search cell, from the env's search memory fed by its own track and the neighbours' position
   beacons (``env.search_memory``, ``search_share=neighbours``: the env it drives must have them);
-* a policy file (``*.pt``, ``uavcomm-policy-v1``), or an on-policy file
+* a policy file (``*.pt``, ``uavcomm-policy-v2``), or an on-policy file
   (``uavcomm-onpolicy-v1``, :mod:`uavcomm.onpolicy.policy_file`: kind ``"recurrent"``);
-* a training checkpoint ``<run>/checkpoint.pt`` (``uavcomm-checkpoint-v1``,
-  written by ``uavcomm-train``; format and to-policy in :mod:`uavcomm.training.checkpoint`):
+* a training checkpoint ``<run>/checkpoint.pt`` (``uavcomm-checkpoint-v2``,
+  written by ``uavcomm-train``; format in :mod:`uavcomm.formats.checkpoint`):
   its ``config`` gives the env and algorithm, its ``learner`` the ``action_net`` /
   ``comm_net`` weights;
 * a run directory (its ``policy.pt`` if present, else its ``checkpoint.pt``);
@@ -44,31 +45,20 @@ from tensordict.nn import TensorDictSequential
 
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.envs.config import SEARCH_FIELDS
-from uavcomm.evaluation.policy_files import (
-    CHECKPOINT_FORMAT,
-    POLICY_FORMAT,
-    PolicyFileError,
-    _torch_load,
-    export_policy,
-    read_policy_file,
-)
 from uavcomm.evaluation.reference import REFERENCE_CONTROLLERS, ReferenceConfig, ReferenceController
+from uavcomm.formats.checkpoint import CHECKPOINT_FILE
+from uavcomm.formats.policy_file import PolicyFileError, _torch_load, export_policy, read_policy_file
 from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm, make_actor, make_communicator
 from uavcomm.modules import env_overrides as algorithm_env_overrides
-from uavcomm.training.checkpoint import CHECKPOINT_FILE
 
 __all__ = [
     "BOUNDARY_SCALES",
     "BUILTIN_POLICIES",
-    "CHECKPOINT_FORMAT",
-    "POLICY_FORMAT",
+    "POLICY_FILE",
     "SHIPPED_DIR",
     "LoadedPolicy",
-    "PolicyFileError",
     "check_boundary_scale",
-    "export_policy",
     "load_policy",
-    "read_policy_file",
     "shipped_policies",
 ]
 
@@ -183,7 +173,7 @@ class LoadedPolicy:
         out = algorithm_env_overrides(alg)
         out["n_actions"] = self.env.n_actions
         # o_B's scale is part of the observation model: a policy trained on unclipped edge
-        # distances (issue 10) must read them on every map it is evaluated on (Table 3)
+        # distances (env.boundary_obs_range) must read them on every map it is evaluated on (Table 3)
         out["boundary_obs_range"] = self.env.boundary_obs_range
         if boundary_scale == "map" and self.env.boundary_obs_range is not None and map_size is not None:
             out["boundary_obs_range"] = self.env.boundary_obs_range * float(map_size) / self.env.map_size
@@ -307,7 +297,7 @@ class LoadedPolicy:
         return state
 
     def save(self, path: str | os.PathLike, meta: Mapping[str, Any] | None = None) -> Path:
-        """Write this (network) policy as a ``uavcomm-policy-v1`` file (e.g. to ship a checkpoint)."""
+        """Write this (network) policy as a ``uavcomm-policy-v2`` file (e.g. to ship a checkpoint)."""
         return export_policy(self.modules, self.env, path, {**self.meta, **(meta or {})})
 
 
@@ -388,40 +378,3 @@ def load_policy(
         f"unknown policy {text!r}: not a built-in {list(BUILTIN_POLICIES)}, not a file or run directory "
         f"(looked at {path}), not a shipped policy {shipped_policies()}"
     )
-
-
-def main(argv: list[str] | None = None) -> None:
-    """``python -m uavcomm.policies list`` / ``export SPEC OUT.pt`` (e.g. a run directory → a file) /
-    ``export --onnx SPEC OUT.onnx`` (one UAV's decision, :mod:`uavcomm.evaluation.onnx_export`)."""
-    import argparse
-
-    p = argparse.ArgumentParser(prog="python -m uavcomm.policies", description=main.__doc__)
-    sub = p.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("list", help="list the built-in and shipped policies")
-    ex = sub.add_parser("export", help="write a policy file from a checkpoint, run directory or policy file")
-    ex.add_argument("spec")
-    ex.add_argument("out")
-    ex.add_argument("--name", default=None, help="meta name (default: the spec's name)")
-    ex.add_argument("--onnx", action="store_true", help="write one UAV's decision graph (ONNX) instead")
-    a = p.parse_args(argv)
-    if a.cmd == "list":
-        for name in BUILTIN_POLICIES:
-            print(f"{name}\t(built-in)")
-        for name in shipped_policies():
-            print(f"{name}\t{SHIPPED_DIR / (name + '.pt')}")
-        return
-    loaded = load_policy(a.spec)
-    if loaded.kind != "network":
-        p.error(f"{a.spec!r} is a built-in policy; there is nothing to export")
-    if a.onnx:
-        from uavcomm.evaluation.onnx_export import export_onnx
-
-        out = export_onnx(loaded, a.out, name=a.name)
-        print(f"wrote {out} ({loaded.algorithm.name} decision graph, from {loaded.source})")
-        return
-    out = loaded.save(a.out, {"name": a.name or loaded.name})
-    print(f"wrote {out} ({loaded.algorithm.name}, from {loaded.source})")
-
-
-if __name__ == "__main__":
-    main()

@@ -1,4 +1,4 @@
-"""Probes: how much of a set of quantities can be read off a set of feature vectors (issue 14).
+"""Probes: how much of a set of quantities can be read off a set of feature vectors .
 
 A *probe* is a small regression model from features ``x [N, D]`` (e.g. the messages a policy
 broadcasts) to a quantity ``y [N, c]`` (e.g. the sender's position), fitted on training rows and

@@ -26,7 +26,7 @@ the neighbours it heard) have looked (:mod:`uavcomm.envs.search`), a search that
 where the swarm has just been.
 
 With ``assign_targets=True`` (the policy name ``"reference_assign"``, a
-demonstrator of issue 10) a fourth term uses **privileged target positions**
+demonstrator for Algorithm 1's demonstration term) a fourth term uses **privileged target positions**
 (``("state", "target_pos")``): a UAV with nothing in view heads for an
 *uncovered* target (one no UAV holds within d_o), preferring a target for which
 it is the nearest UAV with nothing in view, else the nearest uncovered one.  It

@@ -266,7 +266,7 @@ class CommNet(AgentNet):
     ``norm="layernorm"`` normalises the pre-activation over the ``msg_dim`` components
     (``nn.LayerNorm`` without gain and bias: no parameters, so the state dict is the same as
     with ``"none"``) before the bound.  Every message then has zero mean and unit variance over
-    its components, so the tanh cannot be pinned at ±1 (issue 10: trained pi_c's messages were
+    its components, so the tanh cannot be pinned at ±1 (trained pi_c's messages were found to be
     saturated constants, and tanh' ≈ 0 left Eq. 22 no gradient).  ``"none"`` is the paper.
 
     ``bits`` (None: float) rounds the bounded message to 2^b levels in [-1, 1] with a

@@ -1,4 +1,4 @@
-"""Quantised messages (issue 14, beyond the paper): b bits per message component.
+"""Quantised messages (beyond the paper): b bits per message component.
 
 pi_c's bounded message (Eq. 15, tanh in [-1, 1]) is rounded to the nearest of the 2^b uniform
 levels ``-1 + 2 j / (2^b - 1)``, ``j = 0 .. 2^b - 1``, in the forward pass (1 bit: {-1, 1}).

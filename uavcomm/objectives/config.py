@@ -80,7 +80,8 @@ class ActionLossConfig:
     demo_filter: str = "none"
     #: the demonstrator's weights (:class:`~uavcomm.evaluation.reference.ReferenceConfig`; the defaults
     #: are the reference controller every table reports).  ``repulsion_weight=2, tracking_repulsion=1``
-    #: is the tuned one of ``scripts/issue10_reference_tune.py`` (0.700 against 0.675 on held-out episodes).
+    #: is the tuned one of ``studies/demonstrator/reference_tune.py`` (0.700 against 0.675 on held-out
+    #: episodes).
     demo_params: ReferenceConfig = field(default_factory=ReferenceConfig)
 
     def kwargs(self) -> dict:

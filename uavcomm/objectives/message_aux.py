@@ -1,6 +1,6 @@
 r"""Auxiliary message loss (beyond the paper, off by default): messages that describe the sender.
 
-Issue 10 found pi_c's messages to be saturated constants: while no receiver listens, Eq. 22
+Trained pi_c's messages were found to be saturated constants: while no receiver listens, Eq. 22
 gives a sender no reason to say anything, and while nothing is said there is nothing to
 listen to (the cold start of learned communication).  A *positive-signalling* remedy
 (in the spirit of Eccles et al., 2019) makes the message informative from the start: a
@@ -24,7 +24,7 @@ stays decentralised (a UAV still sends pi_c(o, c) and reads its received set).
   any basis, and the basis may drift as pi_c trains;
 * ``"identity"``: no parameters, D(m) = m[:11], so the first 11 components of the message are
   pulled onto s(o) itself, in a fixed basis, and the other d - 11 are left to Eq. 22 alone.
-  Issue 10 found that receivers learn to use the fixed message s(o) (``message_source=
+  Receivers were found to learn to use the fixed message s(o) (``message_source=
   observation``) but not a learned pi_c under the linear decoder; the identity decoder asks
   whether a learned pi_c whose target is stationary and grounded does as well;
 * ``"padded"``: no parameters, the whole message is pulled onto s(o) zero-padded to d (the
@@ -33,7 +33,7 @@ stays decentralised (a UAV still sends pi_c(o, c) and reads its received set).
   ``algorithm.message_norm=none``: a layer norm forces unit variance over the d components, so
   the message cannot be near a zero-padded s(o), and with ``"identity"`` it makes the d - 11
   free components large;
-* ``"projected"``: ``"padded"`` for any d (issue 14's bandwidth sweep).  For d >= 11 it *is*
+* ``"projected"``: ``"padded"`` for any d (the bandwidth sweep's short messages).  For d >= 11 it *is*
   ``"padded"``.  For d < 11 the message is pulled onto P s(o), with P a fixed ``[d, 11]`` matrix of
   orthonormal rows (the QR factor of a Gaussian drawn from a fixed seed, 0): the grounded anchor
   squeezed into d numbers, every row mixing all of s(o), so that a short message still starts out

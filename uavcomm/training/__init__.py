@@ -1,11 +1,10 @@
-"""Training: Algorithm 1 (the learner, the run loop, its config and the checkpoint format) and the
-on-policy learner's run loop (:mod:`uavcomm.training.onpolicy_loop`, ``uavcomm-train learner=…``).
+"""Training: Algorithm 1 (the learner, the run loop and its config) and the on-policy learner's run
+loop (:mod:`uavcomm.training.onpolicy_loop`, ``uavcomm-train learner=…``).
 
-* :mod:`uavcomm.training.checkpoint`: ``checkpoint.pt`` (``uavcomm-checkpoint-v1``) and the
-  replay segments: file names, format strings, save, load, resume checks, to-policy;
+* :mod:`uavcomm.training.config`: the run config, nested by component, and its checks;
 * :mod:`uavcomm.training.learner` (``Learner``: networks, losses, optimisers, replay, one update) and
-  :mod:`uavcomm.train` (the run loop, ``uavcomm-train``).
+  :mod:`uavcomm.training.loop` (the run loop; ``uavcomm-train`` is :mod:`uavcomm.train`).
 
-Nothing is imported eagerly here, so that the evaluation layer can read checkpoints without
-building the training stack.
+The files a run writes (``checkpoint.pt``, the replay segments, policy files) are
+:mod:`uavcomm.formats`.  Nothing is imported eagerly here.
 """

@@ -16,8 +16,8 @@ plus the run-wide ``seed``, ``device``, ``threads`` and ``resume``.  The schema 
 ConfigStore, so ``uavcomm-train trainer.lr_actor=abc`` or a misspelt key fails at start with a
 message naming the field; every group has YAML twins under ``uavcomm/conf/`` (``env/``,
 ``algorithm/``, ``loss/``, ``replay/``, ``trainer/``, ``logger/``; the training presets such as
-``quickstart`` in ``preset/``).  An old flat name (``lr_actor=3e-4``) fails with the new key
-(:mod:`uavcomm.training.legacy`).
+``quickstart`` in ``preset/``).  A key given without its component (``lr_actor=3e-4``) fails with
+the one it belongs to (``did you mean `trainer.lr_actor`?``, :func:`check_overrides`).
 
 Defaults are Table 2 of the paper: 2000 episodes of 200 steps, replay of 5 × 10^5 agent
 transitions, batch 64, target interval 100, learning rates 1e-4 (π_a) and 5e-5 (π_c), 100-dim
@@ -37,7 +37,6 @@ from uavcomm.envs.config import TrackingConfig
 from uavcomm.evaluation.reference import ReferenceConfig
 from uavcomm.modules.config import AlgorithmConfig
 from uavcomm.objectives.config import ActionLossConfig, CommLossConfig, LossConfig, MessageAuxConfig
-from uavcomm.training.legacy import check_config_keys
 from uavcomm.utils.checks import boolean, choice, integer, number
 
 LOGGERS = ("csv", "tensorboard", "wandb", "none")
@@ -137,7 +136,7 @@ class TrainerConfig:
     #: checkpoint holds the weights).  None = train from a fresh initialisation (the paper).
     init_from: str | None = None
     #: warm start from a policy file (beyond the paper; e.g. one cloned from a controller by
-    #: ``scripts/issue10_bc_probe.py --export``): π_a's (and π_c's) weights are loaded, Q, the
+    #: ``studies/demonstrator/bc_probe.py --export``): π_a's (and π_c's) weights are loaded, Q, the
     #: optimisers and the replay start fresh.  The file's ``algorithm`` must equal this run's.
     #: Exclusive with ``init_from``; a resume ignores it.  None = a fresh initialisation.
     init_policy: str | None = None
@@ -250,9 +249,8 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
         """From nested plain containers (``asdict`` of a config, a composed Hydra config), validated.
-        A component may also be given as its dataclass.  An old flat name (``lr_actor``) raises a
-        ``ValueError`` naming its new key; an unknown key raises one listing the valid keys."""
-        check_config_keys(data)
+        A component may also be given as its dataclass.  An unknown key raises a ``ValueError``
+        listing the valid keys (and the component's key of the same name: ``did you mean``)."""
         return _build(cls, data, "").validate()
 
 
@@ -280,8 +278,9 @@ def _build(cls: type, data: Mapping[str, Any] | Any, prefix: str) -> Any:
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(data) - known)
     if unknown:
+        hints = "".join(f" (did you mean `{d}`?)" for k in unknown if (d := suggest_key(k, cls)))
         raise ValueError(
-            f"unknown config key(s) {[prefix + k for k in unknown]}; valid keys of "
+            f"unknown config key(s) {[prefix + k for k in unknown]}{hints}; valid keys of "
             f"{prefix.rstrip('.') or 'the training config'}: {sorted(known)}"
         )
     kwargs = dict(data)
@@ -289,6 +288,39 @@ def _build(cls: type, data: Mapping[str, Any] | Any, prefix: str) -> Any:
         if name in kwargs:
             kwargs[name] = _build(sub, kwargs[name], f"{prefix}{name}.")
     return AlgorithmConfig.from_any(kwargs) if cls is AlgorithmConfig else cls(**kwargs)
+
+
+def _keys(cls: type, prefix: str = "") -> list[str]:
+    """The dotted keys of ``cls``'s fields, those of its components too."""
+    out = []
+    for f in fields(cls):
+        sub = _NESTED.get(cls, {}).get(f.name)
+        out += [prefix + f.name] if sub is None else _keys(sub, f"{prefix}{f.name}.")
+    return out
+
+
+def suggest_key(name: str, cls: type = TrainConfig) -> str | None:
+    """The one dotted key below ``cls`` whose last part is ``name`` (``lr_actor`` → ``trainer.lr_actor``),
+    or ``None`` (no such key, or several)."""
+    found = [k for k in _keys(cls) if k.rsplit(".", 1)[-1] == name]
+    return found[0] if len(found) == 1 else None
+
+
+def check_overrides(overrides: list[str]) -> None:
+    """``ValueError`` for a command-line override of a component's key without its component
+    (``lr_actor=3e-4``): the message names the key (``trainer.lr_actor=3e-4``).  Everything else is
+    left to Hydra (which refuses an unknown key before it creates the run directory)."""
+    top = {f.name for f in fields(TrainConfig)}
+    problems = []
+    for arg in overrides:
+        if arg.startswith("-") or "=" not in arg:
+            continue
+        key, value = arg.split("=", 1)
+        key = key.lstrip("+~").split("@", 1)[0]
+        if "." not in key and key not in top and (dotted := suggest_key(key)):
+            problems.append(f"unknown key `{key}`: did you mean `{dotted}={value}`?")
+    if problems:
+        raise ValueError("; ".join(problems))
 
 
 def register_configs() -> None:

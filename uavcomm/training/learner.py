@@ -1,7 +1,7 @@
 """The learner of Algorithm 1: networks, losses, optimisers, replay, one update.
 
 One :meth:`Learner.update` is lines 13–19 of Algorithm 1 (the replay's snapshots in the run
-directory are :class:`~uavcomm.training.replay_snapshot.ReplaySnapshots`):
+directory are :class:`~uavcomm.formats.replay_snapshot.ReplaySnapshots`):
 
 * sample B_1 agent experiences from D1 and minimise L_Q (Eq. 17, 18) with the
   critic's optimiser, while the actor ascends δ·∇log π_a (Eq. 20) with its
@@ -37,12 +37,12 @@ from uavcomm.data import SwarmReplayBuffer
 from uavcomm.data.config import ReplayConfig
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.evaluation.reference import ReferenceController
+from uavcomm.formats.checkpoint import size_hint
+from uavcomm.formats.replay_snapshot import ReplaySnapshots
 from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
 from uavcomm.objectives.config import LossConfig
-from uavcomm.training.checkpoint import size_hint
 from uavcomm.training.config import LR_SCHEDULES, OPTIMIZER_IMPLS, TrainConfig, TrainerConfig
-from uavcomm.training.replay_snapshot import ReplaySnapshots
 
 
 def make_adam(params: Iterable[torch.nn.Parameter], lr: float, impl: str = "fused") -> torch.optim.Adam:
@@ -165,9 +165,7 @@ class Learner:
             ).to(dev)
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)
-        self.snapshots = ReplaySnapshots(
-            self.replay, enabled=trainer.checkpoint_replay, device=device, num_envs=trainer.num_envs
-        )
+        self.snapshots = ReplaySnapshots(self.replay, enabled=trainer.checkpoint_replay, device=device)
         # optional EMA copy of the policy networks (trainer.policy_ema): evaluated and exported
         self.ema_modules: AlgorithmModules | None = None
         if trainer.policy_ema is not None:

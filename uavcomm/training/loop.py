@@ -44,19 +44,19 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 
-from uavcomm.diagnostics import MessageStats, channel_gap, message_warning
+from uavcomm.diagnostics import MessageStats, message_warning
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.evaluation.episodes import evaluate_policy, run_steps
-from uavcomm.modules import env_overrides
-from uavcomm.training.checkpoint import (
+from uavcomm.evaluation.episodes import channel_gap, evaluate_policy, run_steps
+from uavcomm.formats.checkpoint import (
     CHECKPOINT_FILE,
     REPLAY_DIR,
     load_checkpoint,
     load_init_checkpoint,
-    load_init_policy,
     restore_rng_states,
     save_checkpoint,
 )
+from uavcomm.formats.policy_file import load_init_policy
+from uavcomm.modules import env_overrides
 from uavcomm.training.config import TrainConfig
 from uavcomm.training.learner import Learner, lr_scale
 from uavcomm.utils.files import atomic_write, fault_point, remove_dir
@@ -191,7 +191,7 @@ def _train(
 ) -> dict:
     """The body of :func:`train` (``log``: the run's log lines; ``init_ckpt``: the checkpoint of
     ``trainer.init_from``, ``init_policy``: the policy file of ``trainer.init_policy``, see
-    :mod:`uavcomm.training.checkpoint`'s ``load_init_checkpoint`` / ``load_init_policy``)."""
+    ``uavcomm.formats``: ``checkpoint.load_init_checkpoint`` / ``policy_file.load_init_policy``)."""
     t = cfg.trainer
     if cfg.device == "cpu":
         torch.set_num_threads(cfg.threads)

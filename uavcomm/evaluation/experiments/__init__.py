@@ -4,9 +4,9 @@
 * :func:`run_comm_failure`  — Figs. 7–8 (6.5): message loss / error at p = 0, 0.1, ..., 1.
 * :func:`run_curves`        — Fig. 5 (6.3): training curves over seeds, per algorithm.
 * :func:`run_trajectories`  — Fig. 6 (6.3): one rendered episode per policy (PNG + GIF).
-* :func:`run_message_probe` — issue 14: linear / MLP probes from the messages to the sender's state.
-* :func:`run_bandwidth`     — beyond the paper (issue 14): coverage against bits per UAV per step.
-* :func:`run_comm_delay`    — beyond the paper (issue 14): the metrics against the message delay k.
+* :func:`run_message_probe` — beyond the paper: linear / MLP probes from the messages to the sender's state.
+* :func:`run_bandwidth`     — beyond the paper: coverage against bits per UAV per step.
+* :func:`run_comm_delay`    — beyond the paper: the metrics against the message delay k.
 
 All episode batches are vectorised (one env batch per scenario, or chunks
 bounded by :attr:`EvalSettings.max_agents_per_batch`) and seeded.

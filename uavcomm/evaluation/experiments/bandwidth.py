@@ -1,4 +1,4 @@
-"""Message length and bandwidth (issue 14, part 1; the paper's "Future Works": how to set d).
+"""Message length and bandwidth (the paper's "Future Works": how to set d).
 
 Every trained policy (run directories, multirun directories, policy files, shipped names) is
 evaluated on the **same** fixed episodes (one seed, so every policy sees the same initial states
@@ -44,8 +44,8 @@ from uavcomm.evaluation.experiments.settings import (
 )
 from uavcomm.evaluation.experiments.stats import METRIC_NAMES, ci95, write_csv
 from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.formats.checkpoint import CHECKPOINT_FILE
 from uavcomm.modules.quantize import FLOAT_BITS
-from uavcomm.training.checkpoint import CHECKPOINT_FILE
 from uavcomm.utils.files import atomic_savefig, atomic_write_text
 
 __all__ = [

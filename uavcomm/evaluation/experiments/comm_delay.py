@@ -1,4 +1,4 @@
-"""Message delay sweep (issue 14, part 3; beyond the paper's section 6.5): the metrics against k.
+"""Message delay sweep (beyond the paper's section 6.5): the metrics against k.
 
 The companion of :mod:`uavcomm.evaluation.experiments.comm_failure` for the third channel failure,
 ``env.msg_delay`` k (:class:`~uavcomm.envs.channel.DelayLine`: c_t^i holds the neighbours'

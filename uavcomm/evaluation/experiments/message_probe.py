@@ -1,4 +1,4 @@
-"""What the messages say (issue 14, part 2): probes from a policy's broadcast messages to the sender's state.
+"""What the messages say: probes from a policy's broadcast messages to the sender's state.
 
 The paper leaves "the interpretability of the message" open.  For each policy, on the scenario
 it was trained on (its policy file's env config, :meth:`LoadedPolicy.env_overrides` included, e.g.

@@ -33,8 +33,8 @@ class EvalSettings:
     #: argmax actions (the paper's tests) instead of sampling π_a.
     deterministic: bool = True
     #: with sampled actions (``deterministic=False``), sample π_a at ``logits / temperature``
-    #: (1: π_a itself; below 1 closer to the argmax; RESULTS.md, issue 10, "Sampling at a
-    #: temperature").  Argmax actions need 1.
+    #: (1: π_a itself; below 1 closer to the argmax; RESULTS.md, "Sampling at a temperature").
+    #: Argmax actions need 1.
     temperature: float = 1.0
     #: torch device of envs and networks.
     device: str = "cpu"

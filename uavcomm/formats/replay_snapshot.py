@@ -1,11 +1,12 @@
 """Replay snapshots: the append-only replay segments a checkpoint names (its replay part).
 
-``<run>/replay/seg-<run>-<start>-<stop>.pt`` (:data:`~uavcomm.training.checkpoint.SEGMENT_NAME`)
+``<run>/replay/seg-<run>-<start>-<stop>.pt`` (:data:`~uavcomm.formats.checkpoint.SEGMENT_NAME`)
 holds the swarm transitions of write positions ``[start, stop)``; the manifest
-(:data:`~uavcomm.training.checkpoint.REPLAY_FORMAT`) that :meth:`ReplaySnapshots.save` returns
-goes into ``checkpoint.pt``, whose rename commits it (:mod:`uavcomm.training.checkpoint`).
+(:data:`~uavcomm.formats.checkpoint.REPLAY_FORMAT`) that :meth:`ReplaySnapshots.save` returns
+goes into ``checkpoint.pt``, whose rename commits it (:mod:`uavcomm.formats.checkpoint`).
 Everything is read and written through the replay's public state
-(:meth:`~uavcomm.data.SwarmReplayBuffer.state_dict`, ``rows`` / ``write_rows``).
+(:meth:`~uavcomm.data.SwarmReplayBuffer.state_dict`, ``rows`` / ``write_rows``), so this format
+needs nothing of the replay's code.
 """
 
 from __future__ import annotations
@@ -13,12 +14,12 @@ from __future__ import annotations
 import os
 import shutil
 from pathlib import Path
+from typing import Any
 
 import torch
 from tensordict import TensorDict
 
-from uavcomm.data import SwarmReplayBuffer
-from uavcomm.training.checkpoint import REPLAY_DIR, REPLAY_FORMAT, SEGMENT_NAME, SEGMENT_RE
+from uavcomm.formats.checkpoint import REPLAY_DIR, REPLAY_FORMAT, SEGMENT_NAME, SEGMENT_RE
 from uavcomm.utils.files import atomic_save
 
 __all__ = ["ReplaySnapshots"]
@@ -28,19 +29,15 @@ class ReplaySnapshots:
     """The snapshots of one run's replay in its run directory.
 
     Args:
-        replay: the run's buffer.
+        replay: the run's buffer (a :class:`~uavcomm.data.SwarmReplayBuffer`).
         enabled: ``checkpoint_replay`` (off: nothing is written or read).
         device: where restored rows go.
-        num_envs: B (the batch of an older checkpoint's held-back step).
     """
 
-    def __init__(
-        self, replay: SwarmReplayBuffer, *, enabled: bool, device: str | torch.device, num_envs: int
-    ) -> None:
+    def __init__(self, replay: Any, *, enabled: bool, device: str | torch.device) -> None:
         self.replay = replay
         self.enabled = enabled
         self.device = device
-        self.num_envs = num_envs
         # write position up to which the replay is on disk, and the segments of the last snapshot
         self._saved_upto = 0
         self._segments: tuple[dict, ...] = ()
@@ -90,29 +87,23 @@ class ReplaySnapshots:
     def prune(self, run_dir: str | Path, manifest: dict | None) -> None:
         """Delete what the committed checkpoint (``manifest``) does not need from ``<run>/replay``.
 
-        Segments it does not name (a killed write's, or ones overwritten since), temporary
-        files and an older checkpoint format's ``storage.pt`` / ``pending.pt`` / ``replay.tmp``
-        / ``replay.old``.  Call it only after the checkpoint naming ``manifest`` is renamed
-        into place (or after loading it).
+        Segments it does not name (a killed write's, or ones overwritten since), temporary files,
+        and ``replay.old`` (a removal killed half-way, :func:`uavcomm.utils.files.remove_dir`).  Call
+        it only after the checkpoint naming ``manifest`` is renamed into place (or after loading it).
         """
         run_dir = Path(run_dir)
-        for old in (run_dir / (REPLAY_DIR + ".tmp"), run_dir / (REPLAY_DIR + ".old")):
-            if old.exists():
-                shutil.rmtree(old)
+        if (run_dir / (REPLAY_DIR + ".old")).exists():
+            shutil.rmtree(run_dir / (REPLAY_DIR + ".old"))
         folder = run_dir / REPLAY_DIR
         if manifest is None or not folder.is_dir():
             return
         keep = {seg["name"] for seg in manifest["segments"]}
         for path in folder.iterdir():
-            if path.name not in keep and (
-                path.name.endswith(".tmp")
-                or SEGMENT_RE.fullmatch(path.name)
-                or path.name in ("storage.pt", "pending.pt")
-            ):
+            if path.name not in keep and (path.name.endswith(".tmp") or SEGMENT_RE.fullmatch(path.name)):
                 path.unlink()
 
     def load(self, run_dir: str | Path, manifest: dict | None = None) -> None:
-        """Rebuild the replay from the segments ``manifest`` names (or an older ``replay/storage.pt``).
+        """Rebuild the replay from the segments ``manifest`` names (nothing when it is ``None``).
 
         Raises:
             ValueError: a segment the checkpoint names is missing, of another size (torn or
@@ -122,7 +113,7 @@ class ReplaySnapshots:
         if not self.enabled:
             return
         if manifest is None:
-            return self._load_v0(run_dir)
+            return
         if manifest.get("format") != REPLAY_FORMAT:
             raise ValueError(
                 f"unknown replay format {manifest.get('format')!r} in the checkpoint of {run_dir}"
@@ -165,25 +156,3 @@ class ReplaySnapshots:
         self._saved_upto, self._segments = total, tuple(dict(seg) for seg in segments)
         self._run_id = manifest["run_id"]
         self.restored = True
-
-    def _load_v0(self, run_dir: str | Path) -> None:
-        """A checkpoint written before replay segments: ``replay/storage.pt`` (+ ``pending.pt``)."""
-        path = Path(run_dir) / REPLAY_DIR / "storage.pt"
-        if not path.is_file():
-            return
-        saved = torch.load(path, map_location=self.device, weights_only=True)
-        data = TensorDict(saved["data"], batch_size=[saved["length"]])
-        self.replay.empty()
-        self.replay.write_rows(data, 0)
-        length, cap = int(saved["length"]), self.replay.max_transitions
-        # a write count consistent with the ring: slot w % capacity holds write position w
-        written = length if length < cap else cap + int(saved["cursor"])
-        self.replay.load_state_dict({"written": written})
-        self.replay.set_write_position(int(saved["cursor"]))
-        self._saved_upto = written - length  # the next checkpoint writes it all
-        self._segments = ()
-        self.restored = True
-        pending = Path(run_dir) / REPLAY_DIR / "pending.pt"
-        if pending.is_file():
-            p = torch.load(pending, map_location=self.device, weights_only=True)
-            self.replay.load_state_dict({"written": written, "pending": p, "pending_batch": [self.num_envs]})

@@ -1,20 +1,21 @@
-"""Policy files (``uavcomm-policy-v1``): the format, :func:`export_policy` and :func:`read_policy_file`.
+"""Policy files (``uavcomm-policy-v2``): the format, :func:`export_policy` and :func:`read_policy_file`.
 
 Written by :func:`export_policy` with ``torch.save`` (atomically:
 :func:`uavcomm.utils.files.atomic_save`) and read with ``torch.load(weights_only=True)``
 (tensors and plain containers only)::
 
-    {"format": "uavcomm-policy-v1",
-     "algorithm": AlgorithmConfig as a dict,
-     "env": the TrackingConfig dict it was trained on,
+    {"format": "uavcomm-policy-v2",
+     "algorithm": AlgorithmConfig as a dict (every field),
+     "env": the TrackingConfig dict it was trained on (every field),
      "action_net": state_dict of pi_a,
      "comm_net": state_dict of pi_c, or None (every algorithm but att_message),
      "meta": {"name": ..., "seed": ..., "episodes": ..., ...}}
 
 Only the two policy networks are stored (the critic Q is a training-time object); that is all
-the section-6 experiments execute.  :func:`read_policy_file` also reads a training checkpoint
-(``uavcomm-checkpoint-v1``, :func:`uavcomm.training.checkpoint.policy_entries`).  A wrong or
-corrupt file raises :class:`PolicyFileError` (a ``ValueError``) naming the file and the problem.
+the section-6 experiments execute.  :func:`read_policy_file` also reads the policy of a training
+checkpoint (``uavcomm-checkpoint-v2``, :func:`policy_entries`).  A wrong or corrupt file, or one of
+an earlier format (``uavcomm-policy-v1``: the message names the converter), raises
+:class:`PolicyFileError` (a ``ValueError``) naming the file and the problem.
 """
 
 from __future__ import annotations
@@ -22,20 +23,27 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
-from dataclasses import asdict, fields, is_dataclass
+from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from uavcomm.envs import TrackingConfig
+from uavcomm.formats.checkpoint import CHECKPOINT_FORMAT, check_same_algorithm, format_error
 from uavcomm.modules import AlgorithmConfig, AlgorithmModules
-from uavcomm.training.checkpoint import CHECKPOINT_FORMAT, policy_entries
 from uavcomm.utils.files import atomic_save
 
-__all__ = ["CHECKPOINT_FORMAT", "POLICY_FORMAT", "PolicyFileError", "export_policy", "read_policy_file"]
+__all__ = [
+    "POLICY_FORMAT",
+    "PolicyFileError",
+    "export_policy",
+    "load_init_policy",
+    "policy_entries",
+    "read_policy_file",
+]
 
-POLICY_FORMAT = "uavcomm-policy-v1"
+POLICY_FORMAT = "uavcomm-policy-v2"
 
 
 class PolicyFileError(ValueError):
@@ -84,9 +92,8 @@ def _torch_load(path: Path, what: str) -> Any:
 def _env_config(path: Path, env: Any) -> TrackingConfig:
     if not isinstance(env, Mapping):
         raise PolicyFileError(f"{path}: 'env' must be a TrackingConfig dict, got {type(env).__name__}")
-    known = {f.name for f in fields(TrackingConfig)}
-    try:  # fields added to TrackingConfig after the file was written keep their defaults
-        return TrackingConfig.from_kwargs(**{k: v for k, v in env.items() if k in known})
+    try:
+        return TrackingConfig.from_kwargs(**env)
     except (TypeError, ValueError) as e:
         raise PolicyFileError(f"{path}: invalid 'env' config: {e}") from e
 
@@ -109,7 +116,7 @@ def export_policy(
     path: str | os.PathLike,
     meta: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write π_a (and π_c) of ``modules`` to a ``uavcomm-policy-v1`` file, atomically.
+    """Write π_a (and π_c) of ``modules`` to a ``uavcomm-policy-v2`` file, atomically.
 
     Args:
         modules: what :func:`~uavcomm.modules.build_algorithm` returned (trained or not).
@@ -122,7 +129,7 @@ def export_policy(
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    env = _plain(env_cfg)
+    env = _plain(TrackingConfig.from_kwargs(**_plain(env_cfg)))  # every field, defaults included
     payload = {
         "format": POLICY_FORMAT,
         "algorithm": _plain(modules.config),
@@ -150,7 +157,11 @@ def read_policy_file(path: str | os.PathLike) -> dict[str, Any]:
         raise PolicyFileError(f"{path}: expected a dict with a 'format' entry, got {type(data).__name__}")
     fmt = data.get("format")
     if fmt == CHECKPOINT_FORMAT:
-        data = _from_checkpoint(path, data)
+        data = {"format": POLICY_FORMAT, **policy_entries(path, data)}
+    elif isinstance(fmt, str) and fmt.startswith("uavcomm-checkpoint-v"):  # an earlier version
+        raise PolicyFileError(format_error(path, fmt, CHECKPOINT_FORMAT, "checkpoint"))
+    elif isinstance(fmt, str) and fmt.startswith("uavcomm-policy-v") and fmt != POLICY_FORMAT:
+        raise PolicyFileError(format_error(path, fmt, POLICY_FORMAT, "policy file"))
     elif fmt != POLICY_FORMAT:
         raise PolicyFileError(
             f"{path}: unknown format {fmt!r}; expected {POLICY_FORMAT!r} (policy file) "
@@ -186,6 +197,63 @@ def read_policy_file(path: str | os.PathLike) -> dict[str, Any]:
     }
 
 
-def _from_checkpoint(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
-    """A ``uavcomm-checkpoint-v1`` dict → the entries of a policy file."""
-    return {"format": POLICY_FORMAT, **policy_entries(path, ckpt, error=PolicyFileError)}
+def policy_entries(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
+    """A checkpoint dict → the entries of a policy file (``algorithm``, ``env``, ``action_net``,
+    ``comm_net``, ``meta``); the EMA weights when the run kept them (``policy_ema``), the selected
+    ones with ``trainer.select_best``.
+
+    Raises:
+        PolicyFileError: ``config`` / ``learner`` malformed.
+    """
+    config, learner = ckpt.get("config"), ckpt.get("learner")
+    if not isinstance(config, Mapping) or "env" not in config or "algorithm" not in config:
+        raise PolicyFileError(f"{path}: checkpoint 'config' must be a dict with 'env' and 'algorithm'")
+    trainer = config.get("trainer") if isinstance(config.get("trainer"), Mapping) else {}
+    if not isinstance(learner, Mapping) or "action_net" not in learner:
+        raise PolicyFileError(f"{path}: checkpoint 'learner' must be a dict with an 'action_net' state dict")
+    meta = {"seed": config["seed"]} if "seed" in config else {}
+    meta.update({k: trainer[k] for k in ("episodes", "num_envs") if k in trainer})
+    for key in ("init_from", "init_policy"):  # fine-tuned / warm-started: what it started from
+        if trainer.get(key):
+            meta[key] = trainer[key]
+    meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
+    meta["source"] = str(path)
+    nets = learner
+    ema = learner.get("policy_ema")
+    if isinstance(ema, Mapping) and "action_net" in ema:  # trained with policy_ema: that is the policy
+        nets = ema
+        meta["policy_ema"] = trainer.get("policy_ema")
+    best = learner.get("policy_best")
+    if isinstance(best, Mapping) and "action_net" in best:  # trainer.select_best: the selected policy
+        nets = best
+        meta["selected_episode"] = int(best["episode"])
+        meta["selected_validation_coverage"] = float(best["coverage"])
+    return {
+        "algorithm": config["algorithm"],
+        "env": config["env"],
+        "action_net": nets["action_net"],
+        "comm_net": nets.get("comm_net"),
+        "meta": meta,
+    }
+
+
+def load_init_policy(path: str | os.PathLike, current_config: Mapping[str, Any]) -> dict:
+    """The policy file ``trainer.init_policy`` names, checked before any work starts: readable,
+    and built from the run's ``algorithm``.  Returns the policy-file dict (``action_net``,
+    ``comm_net``, ``source``).
+
+    Raises:
+        FileNotFoundError / ValueError: naming ``trainer.init_policy`` (and the differing fields).
+    """
+    try:
+        data = dict(read_policy_file(path))
+    except FileNotFoundError as e:
+        raise FileNotFoundError(f"trainer.init_policy={path}: {e}") from e
+    except PolicyFileError as e:
+        raise ValueError(f"trainer.init_policy={path}: {e}") from e
+    alg = data["algorithm"]
+    check_same_algorithm(
+        asdict(alg) if is_dataclass(alg) else dict(alg), current_config, f"trainer.init_policy={path}"
+    )
+    data["source"] = str(path)
+    return data

@@ -1,24 +1,24 @@
-"""The checkpoint format: one home for its file names, format strings, save, load and to-policy.
+"""The checkpoint format (``uavcomm-checkpoint-v2``): its file names, format strings, save and load.
 
 A run directory holds ``checkpoint.pt`` (:data:`CHECKPOINT_FORMAT`, read with
 ``torch.load(weights_only=True)``: only tensors and plain containers)::
 
-    {"format": "uavcomm-checkpoint-v1",
-     "config": TrainConfig as plain containers (nested: env, algorithm, loss, replay, trainer,
-                logger, seed, ...; a checkpoint of the flat layout before issue 12 is translated
-                on load, uavcomm.training.legacy.upgrade_config),
+    {"format": "uavcomm-checkpoint-v2",
+     "config": TrainConfig as plain containers, every field (env, algorithm, loss, replay,
+                trainer, logger, seed, ...),
      "learner": Learner.state_dict() (networks, optimisers, target updater, replay RNGs, ...),
      "env_rng": ..., "env_comm_rng": ...   (MultiTargetTrackingEnv.rng_state_dict()),
      "torch_rng": torch.get_rng_state(),
      "episode": finished episodes, "env_steps": vectorised steps, "train_seconds": ...,
-     "replay": the replay manifest (REPLAY_FORMAT, see Learner.save_replay) or None}
+     "replay": the replay manifest (REPLAY_FORMAT, :mod:`uavcomm.formats.replay_snapshot`) or None}
 
 and ``replay/seg-<run>-<start>-<stop>.pt`` (:data:`SEGMENT_NAME`): the swarm transitions of
 write positions ``[start, stop)``.  :func:`save_checkpoint` writes ``checkpoint.pt``
 atomically (:func:`uavcomm.utils.files.atomic_save`); its rename is the one commit point of a
 checkpoint (the segments it names are written and fsynced before it).  :func:`load_checkpoint`
-refuses a foreign file or an incompatible config; :func:`policy_entries` turns a checkpoint
-into the entries of a policy file (:mod:`uavcomm.evaluation.policy_loading`).
+refuses a foreign file, a file of an earlier format (``uavcomm-checkpoint-v1``: it names the
+converter, :data:`CONVERTER`) or an incompatible config.  A checkpoint's policy (π_a, π_c) is read
+by :mod:`uavcomm.formats.policy_file`.
 """
 
 from __future__ import annotations
@@ -26,39 +26,36 @@ from __future__ import annotations
 import os
 import re
 from collections.abc import Iterable, Mapping
-from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from uavcomm.envs import TrackingConfig
-from uavcomm.envs.config import SEARCH_FIELDS
-from uavcomm.evaluation.reference import ReferenceConfig
-from uavcomm.training.legacy import upgrade_config
 from uavcomm.utils.files import atomic_save
 
 __all__ = [
-    "ADDED_FIELDS",
     "CHECKPOINT_FILE",
     "CHECKPOINT_FORMAT",
+    "CONVERTER",
     "REPLAY_DIR",
     "REPLAY_FORMAT",
     "RESUME_MAY_DIFFER",
     "SEGMENT_NAME",
+    "check_same_algorithm",
     "config_differences",
     "flatten",
+    "format_error",
     "load_checkpoint",
     "load_init_checkpoint",
-    "load_init_policy",
-    "policy_entries",
     "restore_rng_states",
     "save_checkpoint",
     "size_hint",
 ]
 
 CHECKPOINT_FILE = "checkpoint.pt"
-CHECKPOINT_FORMAT = "uavcomm-checkpoint-v1"
+CHECKPOINT_FORMAT = "uavcomm-checkpoint-v2"
+#: the script that rewrites a file of an earlier format (``*-v1``) in the current one
+CONVERTER = "python tools/convert_to_v2.py"
 #: the replay snapshot folder of a run directory
 REPLAY_DIR = "replay"
 #: the replay part of a checkpoint (``ckpt["replay"]``, see
@@ -88,35 +85,18 @@ RESUME_MAY_DIFFER = (
     "trainer.keep_replay",
 )
 
-#: fields added after checkpoints were first written: a checkpoint without one was made with
-#: this value (so an old run resumes while the field is at that value).
-ADDED_FIELDS = {
-    "algorithm.message_norm": "none",
-    "algorithm.critic_peers": False,
-    "algorithm.received_count": False,
-    "algorithm.message_source": "learned",
-    "env.peers": False,
-    "loss.comm.message_aux.coeff": 0.0,
-    "loss.comm.message_aux.decoder": "linear",
-    "replay.n_step": 1,
-    "trainer.select_best": False,
-    "loss.comm.coeff": 1.0,
-    "trainer.init_from": None,
-    "trainer.init_policy": None,
-    "trainer.policy_freeze_updates": 0,
-    "algorithm.message_bits": None,
-    "env.msg_delay": 0,
-    "loss.action.demo_coeff": 0.0,
-    "loss.action.demo_coeff_final": None,
-    "loss.action.demo_decay_updates": 10_000,
-    "loss.action.demo_expert": "reference",
-    "loss.action.demo_filter": "none",
-    "algorithm.gat_values": "message",
-    "trainer.lr_schedule": "constant",
-    "trainer.lr_final_fraction": 0.1,
-    **{f"loss.action.demo_params.{k}": v for k, v in asdict(ReferenceConfig()).items()},
-    **{f"env.{k}": getattr(TrackingConfig(), k) for k in ("search_memory", *SEARCH_FIELDS)},
-}
+
+def format_error(path: str | os.PathLike, found: Any, expected: str, what: str) -> str:
+    """The one-line refusal of a file whose ``format`` entry is not ``expected``: for the same format
+    of another version (``uavcomm-checkpoint-v1``) it names the converter, else it says the file is
+    foreign."""
+    family = expected.rpartition("-v")[0] + "-v"
+    if isinstance(found, str) and found.startswith(family) and found != expected:
+        return (
+            f"{path} is a {found!r} file, an earlier format than {expected!r}: "
+            f"convert it once with `{CONVERTER} {path}` (from a uavcomm checkout)"
+        )
+    return f"{path} is not a uavcomm {what}: unknown format {found!r}, expected {expected!r}"
 
 
 def save_checkpoint(
@@ -178,7 +158,6 @@ def config_differences(
 ) -> list[str]:
     """Human-readable list of fields that differ, ignoring the prefixes in ``ignore``."""
     a, b = flatten(saved), flatten(current)
-    a = {**{k: v for k, v in ADDED_FIELDS.items() if k in b}, **a}
     ignore = tuple(ignore)
 
     def ignored(key: str) -> bool:
@@ -235,9 +214,11 @@ def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] |
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # corrupt or foreign file
         raise ValueError(f"{path} is not a readable uavcomm checkpoint: {e}") from e
-    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT or "config" not in ckpt:
-        raise ValueError(f"{path} is not a uavcomm checkpoint (missing format/config entries)")
-    ckpt["config"] = upgrade_config(ckpt["config"])  # a checkpoint of the flat layout (before issue 12)
+    fmt = ckpt.get("format") if isinstance(ckpt, dict) else None
+    if fmt != CHECKPOINT_FORMAT:
+        raise ValueError(format_error(path, fmt, CHECKPOINT_FORMAT, "checkpoint"))
+    if "config" not in ckpt:
+        raise ValueError(f"{path} is not a uavcomm checkpoint (no 'config' entry)")
     if current_config is not None:
         diffs = config_differences(ckpt["config"], current_config)
         if diffs:
@@ -247,7 +228,7 @@ def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] |
     return ckpt
 
 
-def _check_same_algorithm(saved: Mapping[str, Any], current_config: Mapping[str, Any], what: str) -> None:
+def check_same_algorithm(saved: Mapping[str, Any], current_config: Mapping[str, Any], what: str) -> None:
     """Starting from saved weights needs the networks' architecture: the saved ``algorithm``
     section must equal the run's (``what`` names the switch in the error)."""
     diffs = config_differences(
@@ -280,74 +261,8 @@ def load_init_checkpoint(path: str | os.PathLike, current_config: Mapping[str, A
         ckpt = load_checkpoint(file)
     except ValueError as e:
         raise ValueError(f"trainer.init_from={path}: {e}") from e
-    _check_same_algorithm(ckpt["config"].get("algorithm", {}), current_config, f"trainer.init_from={path}")
+    check_same_algorithm(ckpt["config"].get("algorithm", {}), current_config, f"trainer.init_from={path}")
     if not isinstance(ckpt.get("learner"), Mapping) or "action_net" not in ckpt["learner"]:
         raise ValueError(f"trainer.init_from={path}: the checkpoint holds no 'learner' state")
     ckpt["source"] = str(file)
     return ckpt
-
-
-def load_init_policy(path: str | os.PathLike, current_config: Mapping[str, Any]) -> dict:
-    """The policy file ``trainer.init_policy`` names, checked before any work starts: readable,
-    and built from the run's ``algorithm``.  Returns the policy-file dict (``action_net``,
-    ``comm_net``, ``source``).
-
-    Raises:
-        FileNotFoundError / ValueError: naming ``trainer.init_policy`` (and the differing fields).
-    """
-    from uavcomm.evaluation.policy_files import PolicyFileError, read_policy_file
-
-    try:
-        data = dict(read_policy_file(path))
-    except FileNotFoundError as e:
-        raise FileNotFoundError(f"trainer.init_policy={path}: {e}") from e
-    except PolicyFileError as e:
-        raise ValueError(f"trainer.init_policy={path}: {e}") from e
-    alg = data["algorithm"]
-    _check_same_algorithm(
-        asdict(alg) if is_dataclass(alg) else dict(alg), current_config, f"trainer.init_policy={path}"
-    )
-    data["source"] = str(path)
-    return data
-
-
-def policy_entries(
-    path: Path, ckpt: Mapping[str, Any], error: type[Exception] = ValueError
-) -> dict[str, Any]:
-    """A checkpoint dict → the entries of a policy file (``algorithm``, ``env``, ``action_net``,
-    ``comm_net``, ``meta``); the EMA weights when the run kept them (``policy_ema``).
-
-    Raises:
-        ``error`` (the policy loader's ``PolicyFileError``): ``config`` / ``learner`` malformed.
-    """
-    config, learner = ckpt.get("config"), ckpt.get("learner")
-    if not isinstance(config, Mapping) or "env" not in config or "algorithm" not in config:
-        raise error(f"{path}: checkpoint 'config' must be a dict with 'env' and 'algorithm'")
-    config = upgrade_config(config)  # a checkpoint of the flat layout (before issue 12)
-    trainer = config.get("trainer") if isinstance(config.get("trainer"), Mapping) else {}
-    if not isinstance(learner, Mapping) or "action_net" not in learner:
-        raise error(f"{path}: checkpoint 'learner' must be a dict with an 'action_net' state dict")
-    meta = {"seed": config["seed"]} if "seed" in config else {}
-    meta.update({k: trainer[k] for k in ("episodes", "num_envs") if k in trainer})
-    for key in ("init_from", "init_policy"):  # fine-tuned / warm-started: what it started from
-        if trainer.get(key):
-            meta[key] = trainer[key]
-    meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
-    meta["source"] = str(path)
-    nets = learner
-    ema = learner.get("policy_ema")
-    if isinstance(ema, Mapping) and "action_net" in ema:  # trained with policy_ema: that is the policy
-        nets = ema
-        meta["policy_ema"] = trainer.get("policy_ema")
-    best = learner.get("policy_best")
-    if isinstance(best, Mapping) and "action_net" in best:  # trainer.select_best: the selected policy
-        nets = best
-        meta["selected_episode"] = int(best["episode"])
-        meta["selected_validation_coverage"] = float(best["coverage"])
-    return {
-        "algorithm": config["algorithm"],
-        "env": config["env"],
-        "action_net": nets["action_net"],
-        "comm_net": nets.get("comm_net"),
-        "meta": meta,
-    }
