@@ -23,7 +23,6 @@ from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
 from uavcomm import keys as K
-from uavcomm.data import NEXT_ACTION_VALID
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.kit import (
     VIEW_ENTITIES,
@@ -324,7 +323,7 @@ def test_rollout_mode_equals_stored_on_the_shifted_actions():
     a_next, valid = rollout.rollout_next_action(td)
     ref = td.clone()
     ref.set(("next", *K.ACTION), a_next)
-    ref.set(NEXT_ACTION_VALID, valid.unsqueeze(-1))
+    ref.set(K.NEXT_ACTION_VALID, valid.unsqueeze(-1))
     out = rollout(td)
     want = stored(ref)
     for key in ("loss_communication", "objective", "n_receivers", "num_senders"):

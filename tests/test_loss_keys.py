@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from uavcomm import keys as K
-from uavcomm.data import SENDER_MASK, SwarmReplayBuffer
+from uavcomm.data import SwarmReplayBuffer
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.modules import AlgorithmConfig, build_algorithm, make_communicator
 from uavcomm.objectives import ActionValueLoss, CommunicationLoss, MessageReconstructionLoss
@@ -84,7 +84,7 @@ def test_set_keys_moves_only_what_the_modules_do_not_know():
     comm = CommunicationLoss(mods.communicator, mods.actor, mods.qvalue)
     want = comm(d2)["num_senders"]
     comm.set_keys(sender_mask=("agents", "picked"))
-    assert comm(d2.rename_key_(SENDER_MASK, ("agents", "picked")))["num_senders"] == want
+    assert comm(d2.rename_key_(K.SENDER_MASK, ("agents", "picked")))["num_senders"] == want
     assert ("agents", "picked") not in comm.in_keys  # optional: not listed
 
 
@@ -94,7 +94,7 @@ def test_message_aux_reads_the_communicators_keys():
     aux = MessageReconstructionLoss(4, comm_network=mods.communicator)
     m = CommunicationLoss(mods.communicator, mods.actor, mods.qvalue).new_messages(d2)
     obs = [d2[k] for k in K.OBS_KEYS]
-    torch.testing.assert_close(aux.forward_tensordict(d2, m), aux(m, *obs, sender_mask=d2[SENDER_MASK]))
+    torch.testing.assert_close(aux.forward_tensordict(d2, m), aux(m, *obs, sender_mask=d2[K.SENDER_MASK]))
     assert "comm_network" not in dict(aux.named_children())  # the keys only: state_dict unchanged
     with pytest.raises(ValueError, match="comm_network"):
         MessageReconstructionLoss(4).forward_tensordict(d2, m)
@@ -102,4 +102,4 @@ def test_message_aux_reads_the_communicators_keys():
     other = make_communicator(mods.comm_net, keys=K.NetworkKeys(boundary=("agents", "own")))
     aux = MessageReconstructionLoss(4, comm_network=other)
     got = aux.forward_tensordict(d2.rename_key_(K.OBS_BOUNDARY, ("agents", "own")), m)
-    torch.testing.assert_close(got, aux(m, *obs, sender_mask=d2[SENDER_MASK]))
+    torch.testing.assert_close(got, aux(m, *obs, sender_mask=d2[K.SENDER_MASK]))

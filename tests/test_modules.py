@@ -17,11 +17,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 from uavcomm import keys as K
 from uavcomm.conf import group_dir
 from uavcomm.modules import (
-    ACTION_LOG_PROB,
-    ACTION_LOGITS,
-    ACTION_VALUE,
     ALGORITHMS,
-    CHOSEN_ACTION_VALUE,
     AlgorithmConfig,
     GATAggregator,
     MeanAggregator,
@@ -420,8 +416,8 @@ def test_shapes_across_swarm_sizes(n, kn):
         mods.chosen_qvalue(td)
     assert td[K.ACTION].shape == (1, n) and td[K.ACTION].dtype == torch.int64
     assert td[K.MESSAGE].shape == (1, n, mods.msg_dim)
-    assert td[ACTION_LOG_PROB].shape == (1, n)
-    assert td[ACTION_VALUE].shape == (1, n, 7) and td[CHOSEN_ACTION_VALUE].shape == (1, n, 1)
+    assert td[K.ACTION_LOG_PROB].shape == (1, n)
+    assert td[K.ACTION_VALUE].shape == (1, n, 7) and td[K.CHOSEN_ACTION_VALUE].shape == (1, n, 1)
     assert ((td[K.ACTION] >= 0) & (td[K.ACTION] < 7)).all()
 
 
@@ -441,8 +437,8 @@ def test_shapes_property(name, batch, n, kn, kt):
         mods.policy(td)
         mods.qvalue(td)
     assert td[K.ACTION].shape == (*batch, n)
-    assert td[ACTION_LOGITS].shape == (*batch, n, 7)
-    assert td[ACTION_VALUE].shape == (*batch, n, 7)
+    assert td[K.LOGITS].shape == (*batch, n, 7)
+    assert td[K.ACTION_VALUE].shape == (*batch, n, 7)
     if mods.msg_dim:
         assert td[K.MESSAGE].shape == (*batch, n, mods.msg_dim)
     else:
@@ -456,11 +452,11 @@ def test_isolated_blind_uav_gives_finite_outputs(name):
     td = to_td(x, (2,))
     mods.policy(td)
     mods.chosen_qvalue(td)
-    for key in (ACTION_LOGITS, ACTION_LOG_PROB, ACTION_VALUE, CHOSEN_ACTION_VALUE):
+    for key in (K.LOGITS, K.ACTION_LOG_PROB, K.ACTION_VALUE, K.CHOSEN_ACTION_VALUE):
         assert torch.isfinite(td[key]).all()
     if mods.msg_dim:
         assert torch.isfinite(td[K.MESSAGE]).all()
-    loss = td[ACTION_LOG_PROB].sum() + td[CHOSEN_ACTION_VALUE].sum()
+    loss = td[K.ACTION_LOG_PROB].sum() + td[K.CHOSEN_ACTION_VALUE].sum()
     loss.backward()
     for net in nets_of(mods):
         assert all(torch.isfinite(p.grad).all() for p in net.parameters() if p.grad is not None)
@@ -491,9 +487,9 @@ def test_deterministic_mode_is_argmax_and_log_prob_key():
     td = to_td(x, (4,))
     with set_interaction_type(InteractionType.DETERMINISTIC):
         mods.policy(td)
-    assert torch.equal(td[K.ACTION], td[ACTION_LOGITS].argmax(-1))
-    torch.testing.assert_close(td[ACTION_LOG_PROB], td[ACTION_LOGITS].log_softmax(-1).max(-1).values)
-    assert mods.actor.log_prob_key == ACTION_LOG_PROB or ACTION_LOG_PROB in mods.actor.log_prob_keys
+    assert torch.equal(td[K.ACTION], td[K.LOGITS].argmax(-1))
+    torch.testing.assert_close(td[K.ACTION_LOG_PROB], td[K.LOGITS].log_softmax(-1).max(-1).values)
+    assert mods.actor.log_prob_key == K.ACTION_LOG_PROB or K.ACTION_LOG_PROB in mods.actor.log_prob_keys
 
 
 def test_hidden_baselines_publish_the_hidden_layer():
@@ -589,7 +585,7 @@ def test_algorithms_run_on_env(name):
     assert td[K.ACTION].shape == (2, 5)
     td = env.step(td)
     mods.chosen_qvalue(td)
-    assert td[CHOSEN_ACTION_VALUE].shape == (2, 5, 1)
+    assert td[K.CHOSEN_ACTION_VALUE].shape == (2, 5, 1)
     roll = env.rollout(3, mods.policy)
     assert roll.shape == (2, 3)
 
@@ -608,7 +604,7 @@ def test_collector_on_env():
     )
     batch = next(iter(coll))
     coll.shutdown()
-    assert batch[K.ACTION].shape[-1] == 5 and ACTION_LOG_PROB in batch.keys(True)
+    assert batch[K.ACTION].shape[-1] == 5 and K.ACTION_LOG_PROB in batch.keys(True)
     # the message written at step t is the one the env delivers at t+1
     torch.testing.assert_close(batch[0, 0][("next",) + K.MESSAGES], batch[0, 0][K.MESSAGE])
 

@@ -14,8 +14,8 @@ import pytest
 import torch
 
 from tests.test_fast_update import make
+from uavcomm import keys as K
 from uavcomm.data import SwarmReplayBuffer
-from uavcomm.data.replay import SUCCESSOR
 from uavcomm.training.config import TrainConfig
 
 
@@ -57,7 +57,7 @@ def test_one_step_batches_are_unchanged():
     one = make("att_message", steps=20, replay={"n_step": 1})
     batch = one.replay.sample_action_tensors()
     assert batch.discount is None
-    succ = one.replay._leaf(SUCCESSOR)
+    succ = one.replay._leaf(K.SUCCESSOR)
     length = len(one.replay.storage)
     b_env = one.trainer.num_envs
     rows = torch.arange(length - b_env)

@@ -10,7 +10,7 @@ from tensordict import TensorDict
 from torch import nn
 
 from uavcomm import keys as K
-from uavcomm.data import NEXT_ACTION_VALID, SENDER_MASK, SwarmReplayBuffer, with_next_messages
+from uavcomm.data import SwarmReplayBuffer, with_next_messages
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.modules import (
     ALGORITHMS,
@@ -339,7 +339,7 @@ def test_vectorised_objective_equals_brute_force(graph):
         td = designed_graph(td)
     sel = torch.rand(td.batch_size[0], 5, generator=torch.Generator().manual_seed(0)) < 0.7
     sel[0, 0] = True
-    td.set(SENDER_MASK, sel)
+    td.set(K.SENDER_MASK, sel)
     loss = CommunicationLoss.from_modules(mods)
     out = loss(td)
     ref = brute_force_objective(mods, td, sel)
@@ -429,7 +429,7 @@ def test_next_action_modes_and_unknown_next_action():
     assert torch.equal(o1["objective"], o2["objective"])  # same seed, same numbers
     assert ("next", *K.ACTION) not in sampled[0].in_keys
     # a transition whose a_{t+1} is unknown (episode end) is left out with "stored"
-    td.set(NEXT_ACTION_VALID, torch.tensor([[False], [True], [True]]))
+    td.set(K.NEXT_ACTION_VALID, torch.tensor([[False], [True], [True]]))
     out = stored(td)
     ref = stored(td[1:])
     torch.testing.assert_close(out["objective"], ref["objective"])

@@ -7,13 +7,7 @@ import torch
 from tensordict import TensorDict
 
 from uavcomm import keys as K
-from uavcomm.data import (
-    AGENT_INDEX,
-    NEXT_ACTION,
-    NEXT_ACTION_VALID,
-    SENDER_MASK,
-    SwarmReplayBuffer,
-)
+from uavcomm.data import SwarmReplayBuffer
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.modules import gather_senders
 
@@ -66,15 +60,15 @@ def test_round_trip_next_messages_and_next_actions():
     # a_{t+1}: the next action of the same env, unknown exactly where the episode ended
     done = rec[("next", "done")]
     assert done.any() and (~done).any()
-    assert torch.equal(stored[NEXT_ACTION_VALID], ~done)
+    assert torch.equal(stored[K.NEXT_ACTION_VALID], ~done)
     keep = ~done.squeeze(-1)
-    assert torch.equal(stored[NEXT_ACTION][keep], nxt[K.ACTION][keep])
-    assert torch.equal(stored[NEXT_ACTION][~keep], torch.zeros_like(nxt[K.ACTION][~keep]))
+    assert torch.equal(stored[K.NEXT_ACTION][keep], nxt[K.ACTION][keep])
+    assert torch.equal(stored[K.NEXT_ACTION][~keep], torch.zeros_like(nxt[K.ACTION][~keep]))
 
     # D1: per-agent rows, received sets gathered at sample time
     d1 = rb.sample_action()
     assert d1.batch_size == (16,) and d1[K.AGENTS].batch_size == (16, 1)
-    idx, agent = d1["index"], d1[AGENT_INDEX].squeeze(1)
+    idx, agent = d1["index"], d1[K.AGENT_INDEX].squeeze(1)
     src = rec[idx]
     for t, key_prefix in ((src, ()), (src["next"], ("next",))):
         nb = t[K.NEIGHBOURS][torch.arange(16), agent]  # [B, K]
@@ -98,9 +92,9 @@ def test_round_trip_next_messages_and_next_actions():
     assert d2.batch_size == (8,) and d2[K.AGENTS].batch_size == (8, N)
     src = rec[d2["index"]]
     assert torch.equal(d2[("next", *K.MESSAGES)], src[("next", *K.MESSAGES)])
-    assert d2[NEXT_ACTION_VALID].all()
-    assert torch.equal(d2[NEXT_ACTION], nxt[d2["index"]][K.ACTION])
-    assert torch.equal(d2[SENDER_MASK].sum(-1), torch.ones(8, dtype=torch.long))
+    assert d2[K.NEXT_ACTION_VALID].all()
+    assert torch.equal(d2[K.NEXT_ACTION], nxt[d2["index"]][K.ACTION])
+    assert torch.equal(d2[K.SENDER_MASK].sum(-1), torch.ones(8, dtype=torch.long))
 
 
 def test_flush_and_sequence_extend_match_stepwise():
@@ -129,7 +123,7 @@ def test_flush_and_sequence_extend_match_stepwise():
     assert (c.storage.get(torch.arange(7 * B)) == sa).all()
     # the flushed steps have no next action; other episode ends neither
     last = sa[-B:]
-    assert not last[NEXT_ACTION_VALID].any()
+    assert not last[K.NEXT_ACTION_VALID].any()
     with pytest.raises(ValueError, match="same envs"):
         a.extend(roll[:, 0])
         a.extend(roll[:2, 1])
@@ -181,8 +175,8 @@ def test_d2_waits_for_next_action_and_swarm_sampling():
     collect(env, rb, calls=3)
     d2 = rb.sample_comm()
     assert d2.batch_size == (2,)  # ceil(7 / 5) swarm transitions ...
-    assert int(d2[SENDER_MASK].sum()) == 7  # ... with exactly B_2 = 7 senders
-    assert d2[NEXT_ACTION_VALID].all()
+    assert int(d2[K.SENDER_MASK].sum()) == 7  # ... with exactly B_2 = 7 senders
+    assert d2[K.NEXT_ACTION_VALID].all()
 
 
 def test_same_seed_same_samples_and_pairs_cover_agents():
@@ -196,7 +190,7 @@ def test_same_seed_same_samples_and_pairs_cover_agents():
     assert torch.equal(rbs[0].sample_comm()["index"], rbs[1].sample_comm()["index"])
     # (transition, agent) pairs: every agent index occurs; agent rows are not all agent 0
     many = rbs[0].sample_action(2000)
-    counts = torch.bincount(many[AGENT_INDEX].view(-1), minlength=N)
+    counts = torch.bincount(many[K.AGENT_INDEX].view(-1), minlength=N)
     assert (counts > 300).all()
 
 
@@ -236,7 +230,7 @@ def test_message_delay_keeps_the_delivery_and_shifts_d2_receivers_by_k():
 
     rows = torch.arange(16)
     d1 = rb.sample_action()
-    src, agent = rec[d1["index"]], d1[AGENT_INDEX].squeeze(1)
+    src, agent = rec[d1["index"]], d1[K.AGENT_INDEX].squeeze(1)
     mask = src["next"][K.RECEIVED_MASK][rows, agent]
     want = gather_senders(src[("next", *K.MESSAGES)], src["next"][K.NEIGHBOURS])[rows, agent]
     assert torch.equal(d1[("next", *K.RECEIVED_MESSAGES)].squeeze(1), want * mask.unsqueeze(-1))
@@ -245,13 +239,13 @@ def test_message_delay_keeps_the_delivery_and_shifts_d2_receivers_by_k():
     d2 = rb.sample_comm(64)
     idx = d2["index"]
     later = idx + k * B
-    ok = d2[NEXT_ACTION_VALID].squeeze(-1)
+    ok = d2[K.NEXT_ACTION_VALID].squeeze(-1)
     assert ok.any() and (~ok).any()  # near an episode end the shifted receivers do not exist
     for key in (("next", *K.MESSAGES), ("next", *K.NEIGHBOURS), ("next", *K.RECEIVED_MASK)):
         assert torch.equal(d2[key][ok], rec[later[ok]][key])
     # the delivered set at t+1+k holds exactly what was sent at t
     assert torch.equal(d2[("next", *K.MESSAGES)][ok], rec[idx[ok]][K.MESSAGE])
-    assert torch.equal(d2[NEXT_ACTION][ok], stored[later[ok]][NEXT_ACTION])
+    assert torch.equal(d2[K.NEXT_ACTION][ok], stored[later[ok]][K.NEXT_ACTION])
 
     # D2 (tensors): the same shift
     t2 = rb.sample_comm_tensors(64)

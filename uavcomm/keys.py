@@ -58,7 +58,7 @@ Added by the learner when π_a's loss has a demonstration term (training only):
 ``EXPERT_ACTION`` ``[*B, n]`` int64, the reference controller's action for the same state.
 
 :class:`NetworkKeys` is the one record of the keys the modules read and write (the builder's
-``keys=`` argument; ``uavcomm.modules.ModuleKeys`` is its old name).  The losses take the
+``keys=`` argument).  The losses take the
 TensorDictModules and read these keys off their ``in_keys`` / ``out_keys``, as TorchRL's losses do.
 """
 

@@ -24,7 +24,7 @@ rebuilt at sample time.
 arrives at t+1 is m_{t-k}, not m_t, so the buffer keeps ``next/agents/messages`` as
 delivered and D1 (the TD target's c_{t+1}) reads it instead of the rebuild.  D2 shifts the
 receivers: sender i's m_t reaches its neighbours at t+1+k, so a D2 sample of transition t
-carries the *successor* data of transition t+k (reached along the :data:`SUCCESSOR` links):
+carries the *successor* data of transition t+k (reached along the ``K.SUCCESSOR`` links):
 its ``next`` observation, graph, received mask and delivered messages (which hold m_t, the
 message Eq. 22 recomputes) and its a_{t+1+k}.  A sample whose episode ends before t+k, or
 whose chain leaves the stored steps, gets ``next/action_valid`` False (skipped by Eq. 22).
@@ -48,7 +48,7 @@ The TensorDict forms (:meth:`sample_action`, :meth:`sample_comm`) carry the mask
 Capacity is counted in **agent** transitions (Table 2: 5 x 10^5): the storage holds
 ``capacity // n_agents`` swarm transitions (5 x 10^4 for n = 10).  For the paper scenario
 (n = m = 10, d = 100, K = K_T = 10) one swarm transition is 13 892 bytes (8 of them the
-:data:`SUCCESSOR` link of n-step returns), so a full buffer is 694.6 MB (see
+``K.SUCCESSOR`` link of n-step returns), so a full buffer is 694.6 MB (see
 :meth:`SwarmReplayBuffer.storage_nbytes`).
 
 Sampling
@@ -87,21 +87,10 @@ from uavcomm.data.replay_state import ReplayState
 from uavcomm.data.sampling import AgentTransitionSampler, check_int
 
 __all__ = [
-    "AGENT_INDEX",
     "AgentTransitionSampler",
-    "NEXT_ACTION",
-    "NEXT_ACTION_VALID",
-    "SENDER_MASK",
     "STORED_KEYS",
     "SwarmReplayBuffer",
 ]
-
-# the keys the replay adds (their home is uavcomm.keys; re-exported here)
-AGENT_INDEX = K.AGENT_INDEX
-SENDER_MASK = K.SENDER_MASK
-NEXT_ACTION = K.NEXT_ACTION
-NEXT_ACTION_VALID = K.NEXT_ACTION_VALID
-SUCCESSOR = K.SUCCESSOR
 
 _OBS = K.OBS_KEYS
 _GRAPH = (K.NEIGHBOURS, K.RECEIVED_MASK)
@@ -225,7 +214,7 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         self._gen_comm = torch.Generator(device=self.device).manual_seed(self.seed + 1)
         self._action_sampler = AgentTransitionSampler(self.n_agents)
         self._comm_sampler = AgentTransitionSampler(
-            self.n_agents, valid_key=NEXT_ACTION_VALID if comm_require_next_action else None
+            self.n_agents, valid_key=K.NEXT_ACTION_VALID if comm_require_next_action else None
         )
         self._leaves: dict[NestedKey, torch.Tensor] | None = None  # storage leaves, for the tensor path
         self.action_buffer = TensorDictReplayBuffer(
@@ -294,7 +283,7 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
     def _write(self, td: TensorDictBase, chain: bool = True) -> None:
         """Write ``[*B, T]`` (time last) in chronological order: time-major, then env.
 
-        Each transition's :data:`SUCCESSOR` is linked to the storage index of the same env's
+        Each transition's ``K.SUCCESSOR`` is linked to the storage index of the same env's
         next transition (within this write, and from the previous write's last step);
         ``chain=False`` leaves this write's last step unlinked to the next one.
         """
@@ -306,10 +295,10 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         if not flat.numel():
             return
         flat = flat.to(self.device)
-        flat.set(SUCCESSOR, torch.full((flat.numel(),), -1, dtype=torch.int64, device=self.device))
+        flat.set(K.SUCCESSOR, torch.full((flat.numel(),), -1, dtype=torch.int64, device=self.device))
         index = torch.as_tensor(self.action_buffer.extend(flat), device=self.device).view(steps, -1)
         self.total_written += flat.numel()
-        succ = self._leaf(SUCCESSOR)
+        succ = self._leaf(K.SUCCESSOR)
         if succ is None:  # a storage restored from an older checkpoint: no links, one-step returns
             return
         if steps > 1:
@@ -349,8 +338,8 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
             valid = ~head.get((K.NEXT, K.DONE)).bool()  # [*B, T-1, 1]
             a_next = follow.get(K.ACTION)
             head = head.clone(False)
-            head.set(NEXT_ACTION, torch.where(valid, a_next, torch.zeros_like(a_next)))
-            head.set(NEXT_ACTION_VALID, valid)
+            head.set(K.NEXT_ACTION, torch.where(valid, a_next, torch.zeros_like(a_next)))
+            head.set(K.NEXT_ACTION_VALID, valid)
             self._write(head)
             written = head.numel()
         else:
@@ -365,8 +354,8 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         last = self._pending.clone(False)
         self._pending = None
         a = last.get(K.ACTION)
-        last.set(NEXT_ACTION, torch.zeros_like(a))
-        last.set(NEXT_ACTION_VALID, torch.zeros_like(last.get((K.NEXT, K.DONE)), dtype=torch.bool))
+        last.set(K.NEXT_ACTION, torch.zeros_like(a))
+        last.set(K.NEXT_ACTION_VALID, torch.zeros_like(last.get((K.NEXT, K.DONE)), dtype=torch.bool))
         self._write(last.unsqueeze(-1), chain=False)
         return last.numel()
 

@@ -38,12 +38,6 @@ __all__ = ["ReplaySampling"]
 
 _OBS = K.OBS_KEYS
 _PEERS = K.PEER_KEYS
-SENDER_MASK, NEXT_ACTION, NEXT_ACTION_VALID, SUCCESSOR = (
-    K.SENDER_MASK,
-    K.NEXT_ACTION,
-    K.NEXT_ACTION_VALID,
-    K.SUCCESSOR,
-)
 
 
 class ReplaySampling:
@@ -85,7 +79,7 @@ class ReplaySampling:
             mask = torch.zeros(s * n, dtype=torch.bool, device=self.device)
             mask[order] = True
             mask = mask.view(s, n).to(swarm.device)
-        swarm.set(SENDER_MASK, mask)
+        swarm.set(K.SENDER_MASK, mask)
         if self.message_delay > 0:  # the receivers at t+1+k; the delivered messages as stored
             index = torch.as_tensor(info["index"] if self.comm_sampling == "pairs" else index)
             return self._shift_receivers(swarm, index.to(self.device))
@@ -94,7 +88,7 @@ class ReplaySampling:
     def _delayed_successor(self, index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(j, ok)``: transition t+k of each transition t along the SUCCESSOR links, and
         whether the chain got there without an episode end (``ok [S]``; ``j = index`` where not)."""
-        succ = self._leaf(SUCCESSOR)
+        succ = self._leaf(K.SUCCESSOR)
         if succ is None:  # an older checkpoint's storage: no links, t+k unknown, every sample skipped
             return index, torch.zeros_like(index, dtype=torch.bool)
         done = self._leaf((K.NEXT, K.DONE)).reshape(-1).bool()
@@ -109,9 +103,9 @@ class ReplaySampling:
         later, ok = self._delayed_successor(index)
         shifted = self.storage[later]
         swarm.set(K.NEXT, shifted.get(K.NEXT).to(swarm.device))
-        swarm.set(NEXT_ACTION, shifted.get(NEXT_ACTION).to(swarm.device))
+        swarm.set(K.NEXT_ACTION, shifted.get(K.NEXT_ACTION).to(swarm.device))
         swarm.set(
-            NEXT_ACTION_VALID, (shifted.get(NEXT_ACTION_VALID).bool() & ok.view(-1, 1)).to(swarm.device)
+            K.NEXT_ACTION_VALID, (shifted.get(K.NEXT_ACTION_VALID).bool() & ok.view(-1, 1)).to(swarm.device)
         )
         return swarm
 
@@ -156,7 +150,7 @@ class ReplaySampling:
         Only the sampled agent's rows are gathered (one index computation per key, no
         TensorDict); see :class:`~uavcomm.objectives.batches.ActionBatch`.
 
-        With ``n_step = N > 1`` each row follows its swarm's :data:`SUCCESSOR` links for up to
+        With ``n_step = N > 1`` each row follows its swarm's ``K.SUCCESSOR`` links for up to
         N transitions, stopping at an episode end (``next/done``) or at the newest stored
         step, and carries the n-step return (beyond the paper, whose Eq. 17 is one-step)
 
@@ -174,7 +168,7 @@ class ReplaySampling:
         flat = index * n + agent
         reward = self._rows((K.NEXT, *K.REWARD), flat).reshape(b)
         last, discount = index, None
-        if self.n_step > 1 and self._leaf(SUCCESSOR) is not None:
+        if self.n_step > 1 and self._leaf(K.SUCCESSOR) is not None:
             last, reward, discount = self._n_step_chain(index, agent, reward)
         flat_last = last * n + agent
 
@@ -222,7 +216,7 @@ class ReplaySampling:
 
         A loop over the N - 1 further steps (N is small), batched over the B rows.
         """
-        succ = self._leaf(SUCCESSOR)
+        succ = self._leaf(K.SUCCESSOR)
         done = self._leaf((K.NEXT, K.DONE)).reshape(-1).bool()
         n, g = self.n_agents, self.gamma
         last = index
@@ -272,7 +266,7 @@ class ReplaySampling:
             return Observation(*(get((*prefix, *key), rows) for key in keys))
 
         messages = get(K.MESSAGES)
-        valid = get(NEXT_ACTION_VALID, later).reshape(-1).bool()
+        valid = get(K.NEXT_ACTION_VALID, later).reshape(-1).bool()
         received, received_next = get(K.RECEIVED_MASK), get((K.NEXT, *K.RECEIVED_MASK), later)
         if self.store_errors:  # message error: a corrupted link did not carry the message
             received = received & ~get(K.RECEIVED_ERROR).bool()
@@ -286,7 +280,7 @@ class ReplaySampling:
             next_messages=torch.zeros_like(messages) if sent is None else sent.index_select(0, later),
             next_neighbours=get((K.NEXT, *K.NEIGHBOURS), later),
             next_received_mask=received_next,
-            next_action=get(NEXT_ACTION, later),
+            next_action=get(K.NEXT_ACTION, later),
             next_action_valid=valid if ok is None else valid & ok,
             sender_mask=mask,
         )

@@ -12,13 +12,8 @@ environment is the key layout of :mod:`uavcomm.keys`.
 """
 
 from uavcomm.modules.builder import (
-    ACTION_LOG_PROB,
-    ACTION_LOGITS,
-    ACTION_VALUE,
-    CHOSEN_ACTION_VALUE,
     AlgorithmModules,
     ChosenActionValue,
-    ModuleKeys,
     TemperedCategorical,
     action_temperature,
     build_algorithm,
@@ -44,16 +39,12 @@ from uavcomm.modules.networks import ActionNet, AgentNet, CommNet, QNet
 from uavcomm.modules.quantize import MESSAGE_BITS, bits_per_step, message_levels, quantize_message
 
 __all__ = [
-    "ACTION_LOGITS",
-    "ACTION_LOG_PROB",
-    "ACTION_VALUE",
     "ACTIVATIONS",
     "ALGORITHMS",
     "ActionNet",
     "AgentNet",
     "AlgorithmConfig",
     "AlgorithmModules",
-    "CHOSEN_ACTION_VALUE",
     "ChosenActionValue",
     "CommNet",
     "ConcatLinear",
@@ -62,7 +53,6 @@ __all__ = [
     "MESSAGE_BITS",
     "GATAggregator",
     "MeanAggregator",
-    "ModuleKeys",
     "QNet",
     "SetEncoder",
     "TemperedCategorical",

@@ -6,10 +6,12 @@ environment by passing other keys.  Nothing here imports :mod:`uavcomm.envs`.
 
 Keys written by the modules (not emitted by the environment):
 
-* :data:`ACTION_LOGITS`        ``("agents", "logits")``              ``[*B, n, N_a]``
-* :data:`ACTION_LOG_PROB`      ``("agents", "action_log_prob")``     ``[*B, n]``
-* :data:`ACTION_VALUE`         ``("agents", "action_value")``        ``[*B, n, N_a]``
-* :data:`CHOSEN_ACTION_VALUE`  ``("agents", "chosen_action_value")`` ``[*B, n, 1]``
+* ``K.LOGITS``               ``("agents", "logits")``              ``[*B, n, N_a]``
+* ``K.ACTION_LOG_PROB``      ``("agents", "action_log_prob")``     ``[*B, n]``
+* ``K.ACTION_VALUE``         ``("agents", "action_value")``        ``[*B, n, N_a]``
+* ``K.CHOSEN_ACTION_VALUE``  ``("agents", "chosen_action_value")`` ``[*B, n, 1]``
+
+(``K`` is :mod:`uavcomm.keys`, the one record of the keys.)
 """
 
 from __future__ import annotations
@@ -41,14 +43,9 @@ from uavcomm.modules.gat import GATAggregator, MeanAggregator
 from uavcomm.modules.networks import ActionNet, CommNet, QNet
 
 __all__ = [
-    "ACTION_LOGITS",
-    "ACTION_LOG_PROB",
-    "ACTION_VALUE",
-    "CHOSEN_ACTION_VALUE",
     "AlgorithmModules",
     "ChosenActionValue",
     "DEFAULT_N_ACTIONS",
-    "ModuleKeys",
     "TemperedCategorical",
     "action_spec_n",
     "action_temperature",
@@ -59,15 +56,6 @@ __all__ = [
     "make_communicator",
     "make_qvalue",
 ]
-
-ACTION_LOGITS = K.LOGITS
-ACTION_LOG_PROB = K.ACTION_LOG_PROB
-ACTION_VALUE = K.ACTION_VALUE
-CHOSEN_ACTION_VALUE = K.CHOSEN_ACTION_VALUE
-
-
-#: the old name of :class:`uavcomm.keys.NetworkKeys` (the one record of the modules' keys).
-ModuleKeys = NetworkKeys
 
 
 def make_actor(
