@@ -10,6 +10,15 @@ or to ``out_dir``.  Relative paths (policy files, run directories,
 ``out_dir``) are taken from the directory the command was started in, whatever
 ``hydra.job.chdir`` says.
 
+The one-scenario evaluation (``experiment=evaluate``): every policy on one scenario, its table
+printed (and, like every experiment's lines, written to ``evaluate.log`` in the output directory)::
+
+    uavcomm-eval experiment=evaluate policies=[ctde_demo_att_message_s0,reference] evaluate.scenario=t3_2km_10
+
+The command is composed and checked before Hydra creates any directory (the fields, and that
+every policy loads): a bad value is refused with one line naming it (``uavcomm-eval: error: ...``,
+exit status 2), leaving the working directory as it was; ``UAVCOMM_DEBUG=1`` shows the traceback.
+
 Examples::
 
     uavcomm-eval experiment=scalability policies=[reference,random] episodes=100
@@ -27,6 +36,7 @@ Examples::
 
 from __future__ import annotations
 
+import csv
 import os
 import sys
 import time
@@ -49,6 +59,7 @@ from uavcomm.evaluation.experiments import (
 )
 from uavcomm.evaluation.experiments.bandwidth import BandwidthConfig
 from uavcomm.evaluation.experiments.comm_delay import CommDelayConfig
+from uavcomm.utils.cli import compose_checked, plain_overrides, refuse, sweep_variants
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = [
@@ -56,14 +67,33 @@ __all__ = [
     "CommDelayConfig",
     "CommFailureConfig",
     "CurvesConfig",
+    "EVAL_EXPERIMENTS",
+    "EVAL_LOG",
     "EvalConfig",
+    "EvaluateConfig",
     "ScalabilityConfig",
     "TrajectoriesConfig",
+    "check_command",
     "main",
+    "result_table",
     "register_configs",
     "run_experiment",
     "to_eval_config",
 ]
+
+
+#: the experiments of ``experiment=``: section 6's and the one-scenario evaluation
+EVAL_EXPERIMENTS = ("evaluate", *EXPERIMENTS)
+#: the output directory's log: the lines ``uavcomm-eval`` prints (the table included)
+EVAL_LOG = "evaluate.log"
+
+
+@dataclass
+class EvaluateConfig:
+    """The one-scenario evaluation: every policy on one scenario (Table 3's metrics and layout)."""
+
+    #: the ``uavcomm/conf/env`` scenario (paper, tiny, t3_1km_5, t3_2km_10, ..., t3_10km_1000).
+    scenario: str = "paper"
 
 
 @dataclass
@@ -124,7 +154,8 @@ class TrajectoriesConfig:
 class EvalConfig:
     """One ``uavcomm-eval`` invocation."""
 
-    #: which experiment: scalability, comm_failure, curves, trajectories or message_probe (``experiment=``).
+    #: which experiment (``experiment=``): evaluate (one scenario), scalability, comm_failure, curves,
+    #: trajectories, message_probe, bandwidth or comm_delay.
     experiment_name: str = "scalability"
     #: policy specs: random, reference, a policy file, a checkpoint, a run directory, a shipped name.
     policies: list[str] = field(default_factory=lambda: ["reference", "random"])
@@ -157,6 +188,7 @@ class EvalConfig:
     boundary_scale: str = "policy"
     #: output directory; null = the Hydra run directory.
     out_dir: str | None = None
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     scalability: ScalabilityConfig = field(default_factory=ScalabilityConfig)
     comm_failure: CommFailureConfig = field(default_factory=CommFailureConfig)
     curves: CurvesConfig = field(default_factory=CurvesConfig)
@@ -167,8 +199,10 @@ class EvalConfig:
 
     def validate(self) -> EvalConfig:
         """Raise ``ValueError`` naming the first invalid field."""
-        if self.experiment_name not in EXPERIMENTS:
-            raise ValueError(f"experiment_name must be one of {EXPERIMENTS}, got {self.experiment_name!r}")
+        if self.experiment_name not in EVAL_EXPERIMENTS:
+            raise ValueError(
+                f"experiment_name must be one of {EVAL_EXPERIMENTS}, got {self.experiment_name!r}"
+            )
         if self.experiment_name not in ("curves", "bandwidth") and not self.policies:
             raise ValueError(f"{self.experiment_name} needs at least one entry in policies")
         for name in ("episodes", "max_steps", "threads", "max_agents_per_batch", "workers", "worker_threads"):
@@ -179,6 +213,13 @@ class EvalConfig:
             raise ValueError(f"device must be 'cpu' or 'cuda[:i]', got {self.device!r}")
         if self.experiment_name == "scalability" and not self.scalability.scenarios:
             raise ValueError("scalability.scenarios must not be empty")
+        if self.experiment_name == "evaluate":
+            from uavcomm.envs.scenarios import load_scenario
+
+            try:
+                load_scenario(self.evaluate.scenario)
+            except (FileNotFoundError, KeyError, ValueError) as e:
+                raise ValueError(f"evaluate.scenario={self.evaluate.scenario!r}: {e}") from e
         bad = [k for k in self.comm_failure.kinds if k not in FAILURE_KINDS]
         if bad or not self.comm_failure.kinds:
             raise ValueError(f"comm_failure.kinds must be a non-empty subset of {FAILURE_KINDS}, got {bad}")
@@ -270,10 +311,9 @@ def run_experiment(
         torch.set_num_threads(cfg.threads)
     t0 = time.perf_counter()
     name = cfg.experiment_name
-    if name == "scalability":
-        run_scalability(
-            cfg.policies, out, scenarios=cfg.scalability.scenarios, settings=cfg.settings(), base_dir=base_dir
-        )
+    if name in ("scalability", "evaluate"):
+        scenarios = [cfg.evaluate.scenario] if name == "evaluate" else cfg.scalability.scenarios
+        run_scalability(cfg.policies, out, scenarios=scenarios, settings=cfg.settings(), base_dir=base_dir)
     elif name == "comm_failure":
         c = cfg.comm_failure
         scenario = c.scenario  # with a delay: the scenario's fields plus env.msg_delay
@@ -336,12 +376,102 @@ def run_experiment(
     return {"experiment": name, "out_dir": str(out), "files": files, "seconds": seconds}
 
 
+#: the file holding each experiment's table (``result_table``); a CSV is shown as markdown
+_TABLE_FILES = {
+    "evaluate": "scalability.md",
+    "scalability": "scalability.md",
+    "message_probe": "message_probe.md",
+    "comm_failure": "comm_failure.csv",
+    "comm_delay": "comm_delay.csv",
+    "bandwidth": "bandwidth.csv",
+    "curves": "curves.csv",
+    "trajectories": "trajectories.csv",
+}
+#: the CSV columns a printed table leaves out (the files keep them)
+_HIDDEN = ("std", "episodes", "seeds", "min", "max", "n_runs")
+
+
+def _csv_table(path: Path, max_rows: int) -> str:
+    """A CSV as a markdown table: the coverage rows when it has a ``metric`` column, the last row of
+    each policy / algorithm for a per-episode or per-step curve."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if rows and "metric" in rows[0]:
+        rows = [r for r in rows if r["metric"] == "coverage"] or rows
+    if rows and ("step" in rows[0] or "episode" in rows[0]):
+        group = "policy" if "policy" in rows[0] else "algorithm"
+        last: dict[str, dict] = {}
+        for r in rows:
+            last[r.get(group, "")] = r
+        rows = list(last.values())
+    if not rows:
+        return f"({path.name} is empty)\n"
+    cols = [c for c in rows[0] if c not in _HIDDEN]
+
+    def cell(v: str) -> str:
+        try:
+            x = float(v)
+        except ValueError:
+            return v
+        return v if x.is_integer() and "." not in v else f"{x:.4f}"
+
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join(["---"] * len(cols)) + "|"]
+    lines += ["| " + " | ".join(cell(r[c]) for c in cols) + " |" for r in rows[:max_rows]]
+    if len(rows) > max_rows:
+        lines.append(f"({len(rows) - max_rows} more rows in {path.name})")
+    return "\n".join(lines) + "\n"
+
+
+def result_table(experiment: str, out_dir: str | os.PathLike, max_rows: int = 40) -> str:
+    """The table ``uavcomm-eval`` prints for ``experiment`` from its files in ``out_dir``: the
+    markdown table (evaluate, scalability, message_probe), else the main CSV as markdown (its
+    coverage rows; the last point of a curve).  Empty when the file is missing."""
+    path = Path(out_dir) / _TABLE_FILES[experiment]
+    if not path.is_file():
+        return ""
+    if path.suffix == ".md":
+        return path.read_text(encoding="utf-8")
+    return f"{path.name} (coverage; all metrics in the file):\n\n" + _csv_table(path, max_rows)
+
+
+def check_command(args: list[str], base_dir: str | os.PathLike | None = None) -> None:
+    """Compose and check an ``uavcomm-eval`` command line before Hydra creates anything: the fields
+    (:meth:`EvalConfig.validate`) and that every policy of ``policies`` loads (on the CPU); with
+    ``-m``, each value of each sweep.  A command left to Hydra (``--help``, ``--cfg``, ...) passes.
+
+    Raises:
+        ValueError, FileNotFoundError: one line naming the field or the policy.
+    """
+    from uavcomm.evaluation.experiments import load_policies
+
+    overrides = plain_overrides(args)
+    if overrides is None:
+        return
+    variants = sweep_variants(overrides) if any(a in ("-m", "--multirun") for a in args) else [overrides]
+    for variant in variants:
+        ec = to_eval_config(compose_checked("eval", variant))
+        if ec.experiment_name not in ("curves", "bandwidth"):
+            load_policies(ec.policies, "cpu", base_dir)
+
+
+class _Report:
+    """The lines ``uavcomm-eval`` prints, also appended to ``<out_dir>/evaluate.log``."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.path = out_dir / EVAL_LOG
+
+    def __call__(self, text: str) -> None:
+        print(text, flush=True)
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(text if text.endswith("\n") else text + "\n")
+
+
 register_configs()
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="eval")
-def main(cfg: DictConfig) -> None:
-    """Hydra entry point (console script ``uavcomm-eval``)."""
+def hydra_main(cfg: DictConfig) -> None:
+    """Hydra entry point: run the experiment, print its table and its files (and log them)."""
     from hydra.core.hydra_config import HydraConfig
     from hydra.utils import get_original_cwd
 
@@ -353,12 +483,29 @@ def main(cfg: DictConfig) -> None:
             out_dir = base / out_dir
         result = run_experiment(ec, out_dir, base_dir=base)
     except (ValueError, FileNotFoundError) as e:  # bad settings / policy spec: no traceback needed
-        print(f"uavcomm-eval: error: {e}", file=sys.stderr)
-        raise SystemExit(2) from e
-    print(
+        refuse("uavcomm-eval", e)
+    report = _Report(Path(result["out_dir"]))
+    report(
+        f"uavcomm-eval experiment={ec.experiment_name}: policies {', '.join(ec.policies)}; "
+        f"{ec.episodes} episodes x {ec.max_steps} steps, seed {ec.seed}"
+    )
+    table = result_table(result["experiment"], result["out_dir"])
+    if table:
+        report("\n" + table)
+    report(
         f"{result['experiment']}: {len(result['files'])} files in {result['out_dir']} "
         f"({result['seconds']:.1f} s): {', '.join(result['files'])}"
     )
+
+
+def main() -> None:
+    """Console script ``uavcomm-eval``: the command is checked (:func:`check_command`), then
+    :func:`hydra_main` runs it."""
+    try:
+        check_command(sys.argv[1:], base_dir=Path.cwd())
+    except (ValueError, FileNotFoundError) as e:
+        refuse("uavcomm-eval", e)
+    hydra_main()
 
 
 if __name__ == "__main__":

@@ -14,6 +14,14 @@ Examples::
 The config is nested by component (``trainer``, ``replay``, ``loss.action``, ``loss.comm``, ...;
 docs/training.md, "Config layout"); a key without its component (``lr_actor=3e-4``) stops at once
 with the key it belongs to (:func:`uavcomm.training.config.check_overrides`).
+
+Before Hydra creates any directory the command is composed and checked
+(:func:`uavcomm.training.loop.check_start`: the config, a ``resume=`` checkpoint,
+``trainer.init_from`` / ``trainer.init_policy``; with ``-m`` every value of every sweep): a bad
+value is refused with one line naming the field (``uavcomm-train: error: ...``, exit status 2),
+leaving the working directory and the run directory as they were; ``UAVCOMM_DEBUG=1`` shows the
+traceback instead.  A ``resume=`` runs without Hydra (no ``outputs/`` directory): the run
+directory is the one given.
 """
 
 from __future__ import annotations
@@ -24,21 +32,59 @@ import hydra
 from omegaconf import DictConfig
 
 from uavcomm.conf import CONFIG_PATH
-from uavcomm.training.config import check_overrides, register_configs
-from uavcomm.training.loop import to_train_config, train
+from uavcomm.training.config import TrainConfig, check_overrides, register_configs
+from uavcomm.training.loop import check_start, to_train_config, train
+from uavcomm.utils.cli import compose_checked, plain_overrides, refuse, sweep_variants
+from uavcomm.utils.runlock import RunDirInUseError
 
 register_configs()
+
+PROG = "uavcomm-train"
+#: what a refused command raises: one line, no traceback (UAVCOMM_DEBUG=1 shows it)
+REFUSALS = (ValueError, FileNotFoundError, RunDirInUseError)
+
+
+def _run(tc: TrainConfig, run_dir) -> float:
+    try:
+        summary = train(tc, run_dir)  # its last two lines: a readable summary, then the JSON line
+    except REFUSALS as e:
+        refuse(PROG, e)
+    return float(summary.get("eval_coverage", 0.0))
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
 def hydra_main(cfg: DictConfig) -> float:
     """Hydra entry point."""
-    tc = to_train_config(cfg)
     from hydra.core.hydra_config import HydraConfig
 
+    try:
+        tc = to_train_config(cfg)
+    except REFUSALS as e:
+        refuse(PROG, e)
     run_dir = tc.resume if tc.resume is not None else HydraConfig.get().runtime.output_dir
-    summary = train(tc, run_dir)  # its last two lines: a readable summary, then the JSON line
-    return float(summary.get("eval_coverage", 0.0))
+    return _run(tc, run_dir)
+
+
+def check_command(args: list[str]) -> TrainConfig | None:
+    """Compose and check the command line of Algorithm 1 before Hydra creates anything
+    (:func:`uavcomm.training.loop.check_start`); with ``-m``, each value of each sweep.  Returns
+    the config of a single run (``None`` for a sweep, or a command left to Hydra: ``--help``,
+    ``--cfg``, ...).
+
+    Raises:
+        ValueError, FileNotFoundError: one line naming the field.
+    """
+    check_overrides(args)
+    overrides = plain_overrides(args)
+    if overrides is None:
+        return None
+    multirun = any(a in ("-m", "--multirun") for a in args)
+    variants = sweep_variants(overrides) if multirun else [overrides]
+    tc = None
+    for variant in variants:
+        tc = to_train_config(compose_checked("train", variant))
+        check_start(tc)
+    return None if multirun else tc
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="onpolicy")
@@ -74,18 +120,21 @@ def _check_onpolicy(args: list[str]) -> None:
 
 def main() -> float | None:
     """Console script ``uavcomm-train``: ``learner=<recipe>`` selects the on-policy learner
-    (:func:`onpolicy_main`); otherwise a key without its component fails with the key it belongs to
-    before Hydra composes anything, then :func:`hydra_main` (Algorithm 1)."""
+    (:func:`onpolicy_main`); otherwise the command is checked (:func:`check_command`) before Hydra
+    composes anything, then a ``resume=`` runs into its directory and any other run goes to
+    :func:`hydra_main` (Algorithm 1)."""
     if any(arg.startswith("learner=") for arg in sys.argv[1:]):
         try:
             _check_onpolicy(sys.argv[1:])
         except ValueError as e:
-            sys.exit(f"error: {e}")
+            refuse(PROG, e)
         return onpolicy_main()
     try:
-        check_overrides(sys.argv[1:])
-    except ValueError as e:
-        sys.exit(f"error: {e}")
+        tc = check_command(sys.argv[1:])
+    except REFUSALS as e:
+        refuse(PROG, e)
+    if tc is not None and tc.resume is not None:  # no Hydra output directory for a resume
+        return _run(tc, tc.resume)
     return hydra_main()
 
 

@@ -24,6 +24,7 @@ by :mod:`uavcomm.formats.policy_file`.
 from __future__ import annotations
 
 import os
+import pickle
 import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -47,9 +48,11 @@ __all__ = [
     "format_error",
     "load_checkpoint",
     "load_init_checkpoint",
+    "read_torch_file",
     "restore_rng_states",
     "save_checkpoint",
     "size_hint",
+    "unreadable_reason",
 ]
 
 CHECKPOINT_FILE = "checkpoint.pt"
@@ -97,6 +100,34 @@ def format_error(path: str | os.PathLike, found: Any, expected: str, what: str) 
             f"convert it once with `{CONVERTER} {path}` (from a uavcomm checkout)"
         )
     return f"{path} is not a uavcomm {what}: unknown format {found!r}, expected {expected!r}"
+
+
+def unreadable_reason(error: BaseException) -> str:
+    """Why ``torch.load(weights_only=True)`` refused a file, in words (no torch internals)."""
+    text = str(error)
+    if isinstance(error, pickle.UnpicklingError) or "Weights only load failed" in text:
+        return (
+            "it holds pickled Python objects beyond tensors and plain containers, which uavcomm "
+            "never loads (a foreign or tampered file)"
+        )
+    if isinstance(error, EOFError) or any(
+        s in text for s in ("PytorchStreamReader", "central directory", "invalid load key", "zip archive")
+    ):
+        return "the file is truncated or not a torch file"
+    first = text.splitlines()[0].strip() if text.strip() else ""
+    return f"{type(error).__name__}{': ' + first if first else ''}"
+
+
+def read_torch_file(path: str | os.PathLike, what: str, error: type[ValueError] = ValueError) -> Any:
+    """``torch.load(path, weights_only=True)`` on the CPU: tensors and plain containers only.
+
+    The one refusal every reader shares (a resume, ``uavcomm-eval``, ``trainer.init_from``):
+    ``<path> is not a readable <what>: <reason>`` (:func:`unreadable_reason`), raised as ``error``.
+    """
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # truncated, corrupt, foreign pickle, not a torch file...
+        raise error(f"{path} is not a readable {what}: {unreadable_reason(e)}") from e
 
 
 def save_checkpoint(
@@ -210,10 +241,7 @@ def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] |
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # corrupt or foreign file
-        raise ValueError(f"{path} is not a readable uavcomm checkpoint: {e}") from e
+    ckpt = read_torch_file(path, "uavcomm checkpoint")
     fmt = ckpt.get("format") if isinstance(ckpt, dict) else None
     if fmt != CHECKPOINT_FORMAT:
         raise ValueError(format_error(path, fmt, CHECKPOINT_FORMAT, "checkpoint"))
@@ -223,7 +251,8 @@ def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] |
         diffs = config_differences(ckpt["config"], current_config)
         if diffs:
             raise ValueError(
-                f"checkpoint {path} was made with an incompatible config:\n  " + "\n  ".join(diffs)
+                f"checkpoint {path} was made with an incompatible config (only the budget and "
+                f"logging fields may change on a resume): {'; '.join(diffs)}"
             )
     return ckpt
 

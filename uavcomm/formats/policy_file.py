@@ -30,7 +30,7 @@ from typing import Any
 import torch
 
 from uavcomm.envs import TrackingConfig
-from uavcomm.formats.checkpoint import CHECKPOINT_FORMAT, check_same_algorithm, format_error
+from uavcomm.formats.checkpoint import CHECKPOINT_FORMAT, check_same_algorithm, format_error, read_torch_file
 from uavcomm.modules import AlgorithmConfig, AlgorithmModules
 from uavcomm.utils.files import atomic_save
 
@@ -80,13 +80,7 @@ def _check_state_dict(path: Path, name: str, sd: Any) -> None:
 
 
 def _torch_load(path: Path, what: str) -> Any:
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # truncated, corrupt, foreign pickle, not a torch file...
-        raise PolicyFileError(
-            f"{path} is not a readable {what} (torch.load(weights_only=True) failed: "
-            f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
-        ) from e
+    return read_torch_file(path, what, PolicyFileError)  # the refusal a resume gives too
 
 
 def _env_config(path: Path, env: Any) -> TrackingConfig:

@@ -104,6 +104,48 @@ def config_dict(cfg: TrainConfig) -> dict:
     return asdict(cfg)
 
 
+def check_resume(cfg: TrainConfig, run_dir: str | os.PathLike | None = None) -> dict | None:
+    """The checkpoint a ``resume=`` run continues from, read and checked without touching anything.
+
+    Returns ``None`` for a fresh run (``cfg.resume`` unset).
+
+    Raises:
+        FileNotFoundError: no checkpoint in the run directory (``(no such directory)`` when it
+            does not exist).
+        ValueError: a truncated or foreign file, pickled objects beyond tensors and plain containers,
+            an earlier format (naming the converter), or a config that differs in a field that must
+            match (one line naming the fields).
+    """
+    if cfg.resume is None:
+        return None
+    run_dir = Path(cfg.resume if run_dir is None else run_dir)
+    if not (run_dir / CHECKPOINT).is_file():  # creates nothing
+        missing = "" if run_dir.is_dir() else " (no such directory)"
+        raise FileNotFoundError(f"resume={cfg.resume}: no checkpoint at {run_dir / CHECKPOINT}{missing}")
+    try:
+        return load_checkpoint(run_dir / CHECKPOINT, config_dict(cfg))
+    except ValueError as e:
+        raise ValueError(f"resume={cfg.resume}: {e}") from e
+
+
+def check_start(cfg: TrainConfig, run_dir: str | os.PathLike | None = None) -> tuple[dict | None, ...]:
+    """Everything :func:`train` reads before it writes, checked: the config, the ``resume=``
+    checkpoint (:func:`check_resume`), ``trainer.init_from`` and ``trainer.init_policy`` (a resume
+    ignores both).  Touches nothing; ``uavcomm-train`` calls it before Hydra creates a directory.
+
+    Returns:
+        ``(resume checkpoint, init_from checkpoint, init_policy file)``, each ``None`` when unused.
+    """
+    cfg.validate()
+    ckpt = check_resume(cfg, run_dir)
+    init_ckpt = init_policy = None
+    if cfg.resume is None and cfg.trainer.init_from is not None:
+        init_ckpt = load_init_checkpoint(cfg.trainer.init_from, config_dict(cfg))
+    if cfg.resume is None and cfg.trainer.init_policy is not None:
+        init_policy = load_init_policy(cfg.trainer.init_policy, config_dict(cfg))
+    return ckpt, init_ckpt, init_policy
+
+
 def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     """Run one training job into ``run_dir``; returns the final summary.
 
@@ -111,31 +153,34 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     readable summary and the same summary as one JSON object (:func:`summary_lines`).  A run that
     finishes removes its replay snapshot ``<run_dir>/replay/`` (only a resume reads it) unless
     ``trainer.keep_replay``; a killed or failed run keeps it.
+
+    Nothing is written into ``run_dir`` before the config, the checkpoint (with ``resume``: its
+    format, its config, its weights against the networks and the replay segments it names), the
+    ``trainer.init_*`` sources and the run lock have been checked: a refused run leaves the
+    directory byte for byte as it was.
     """
     cfg.validate()
     run_dir = Path(run_dir)
-    if cfg.resume is not None and not (run_dir / CHECKPOINT).is_file():  # creates nothing
-        missing = "" if run_dir.is_dir() else " (no such directory)"
-        raise FileNotFoundError(f"resume={cfg.resume}: no checkpoint at {run_dir / CHECKPOINT}{missing}")
-    # trainer.init_from / init_policy, checked before the run directory is touched (a resume ignores them)
-    init_ckpt = init_policy = None
-    if cfg.resume is None and cfg.trainer.init_from is not None:
-        init_ckpt = load_init_checkpoint(cfg.trainer.init_from, config_dict(cfg))
-    if cfg.resume is None and cfg.trainer.init_policy is not None:
-        init_policy = load_init_policy(cfg.trainer.init_policy, config_dict(cfg))
-    run_dir.mkdir(parents=True, exist_ok=True)
     # one writer per run directory: a second process fails here at once, naming the holder's pid;
-    # the kernel releases the lock when this process ends, kill -9 included
-    with RunDirLock(run_dir):
+    # the kernel releases the lock when this process ends, kill -9 included.  An existing lock
+    # file is locked without being changed; the pid is written once every check has passed
+    lock = RunDirLock(run_dir).acquire(write=False)
+    try:
+        ckpt, init_ckpt, init_policy = check_start(cfg, run_dir)
+        start = _start(cfg, run_dir, ckpt, init_ckpt, init_policy)  # builds and loads, writes nothing
+        run_dir.mkdir(parents=True, exist_ok=True)
+        lock.acquire()
         log = RunLog(run_dir)
         try:
-            summary = _train(cfg, run_dir, log, init_ckpt, init_policy)
+            summary = _train(cfg, run_dir, log, start)
             replay = finish_replay(cfg, run_dir, log)
             for line in summary_lines(summary, run_dir, replay):
                 log(line)
             return summary
         finally:
             log.close()
+    finally:
+        lock.release()
 
 
 def finish_replay(cfg: TrainConfig, run_dir: Path, log: RunLog) -> str:
@@ -182,27 +227,80 @@ def summary_lines(summary: dict, run_dir: str | os.PathLike, replay: str | None 
     return [text, json.dumps(data)]
 
 
-def _train(
+class _Start:
+    """What a run starts from (:func:`_start`): the env batch, the learner (loaded, on a resume),
+    the counters, the resume checkpoint and the lines to log once the run directory is open."""
+
+    def __init__(self, env: MultiTargetTrackingEnv, learner: Learner) -> None:
+        self.env, self.learner = env, learner
+        self.episode = 0  # finished episodes
+        self.env_steps = 0  # vectorised steps (each is B env steps)
+        self.train_seconds = 0.0  # wall-clock of collection + updates + checkpoints, evaluations excluded
+        self.ckpt: dict | None = None
+        self.lines: list[str] = []
+
+
+def _start(
     cfg: TrainConfig,
     run_dir: Path,
-    log: RunLog,
+    ckpt: dict | None,
     init_ckpt: dict | None = None,
     init_policy: dict | None = None,
-) -> dict:
-    """The body of :func:`train` (``log``: the run's log lines; ``init_ckpt``: the checkpoint of
-    ``trainer.init_from``, ``init_policy``: the policy file of ``trainer.init_policy``, see
-    ``uavcomm.formats``: ``checkpoint.load_init_checkpoint`` / ``policy_file.load_init_policy``)."""
-    t = cfg.trainer
+) -> _Start:
+    """Steps 1-2 of the run, reading only: the world, networks, losses and replay buffers, then
+    (resume) the checkpoint's state and the replay segments it names, or (``trainer.init_from`` /
+    ``trainer.init_policy``) the starting weights.  Weights that do not fit, or a missing or torn
+    replay segment, raise here, before the run directory is touched."""
     if cfg.device == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-
-    # 1. world, networks, losses, replay
     env = make_env(cfg)
     learner = Learner.from_config(cfg, env)
-    episode = 0  # finished episodes
-    env_steps = 0  # vectorised steps (each is B env steps)
-    train_seconds = 0.0  # wall-clock of collection + updates + checkpoints, evaluations excluded
+    out = _Start(env, learner)
+    if init_policy is not None:
+        learner.init_policy_state(init_policy, source=init_policy["source"])
+        out.lines.append(
+            f"initialised pi_a / pi_c from the policy file {init_policy['source']} (trainer.init_policy)"
+        )
+    if init_ckpt is not None:
+        learner.init_from_state(init_ckpt["learner"], source=init_ckpt["source"])
+        at = init_ckpt.get("episode")
+        out.lines.append(
+            f"initialised the networks from {init_ckpt['source']} (episode {at}; trainer.init_from)"
+        )
+    if ckpt is not None:
+        ckpt_path = run_dir / CHECKPOINT
+        learner.load_state_dict(ckpt["learner"], run_dir, replay=ckpt.get("replay"), source=str(ckpt_path))
+        restore_rng_states(ckpt, env)
+        out.ckpt = ckpt
+        out.episode, out.env_steps = int(ckpt["episode"]), int(ckpt["env_steps"])
+        out.train_seconds = float(ckpt.get("train_seconds", 0.0))
+        out.lines.append(f"resumed {run_dir} at episode {out.episode} ({out.env_steps} vectorised steps)")
+        if not learner.replay_restored:
+            out.lines.append(empty_replay_warning(cfg, out.episode))
+    return out
+
+
+def empty_replay_warning(cfg: TrainConfig, episode: int) -> str:
+    """The one line a resume without its replay snapshot logs at start: the run goes on, but not as
+    an uninterrupted one would."""
+    why = (
+        "trainer.checkpoint_replay=false"
+        if not cfg.trainer.checkpoint_replay
+        else "replay/ is gone: a finished run removes it unless trainer.keep_replay=true"
+    )
+    return (
+        f"warning: resuming without the replay snapshot ({why}): the replay refills from empty, so "
+        f"from episode {episode} on this run differs from an uninterrupted one"
+    )
+
+
+def _train(cfg: TrainConfig, run_dir: Path, log: RunLog, start_state: _Start) -> dict:
+    """The body of :func:`train` (``log``: the run's log lines; ``start_state``: :func:`_start`)."""
+    t = cfg.trainer
+    env, learner = start_state.env, start_state.learner
+    episode, env_steps = start_state.episode, start_state.env_steps
+    train_seconds = start_state.train_seconds
     eval_env = None
     has_messages = env.cfg.msg_dim > 0
     e = env.cfg
@@ -231,29 +329,14 @@ def _train(
             metrics["channel_gap"] = gap["channel_gap"]
         return metrics
 
-    # 2. resume (or fine-tune: start from another run's networks)
+    # 2. (resume) what a killed checkpoint write left behind goes; the logs are cut back to the checkpoint
     ckpt_path = run_dir / CHECKPOINT
-    if init_policy is not None:
-        learner.init_policy_state(init_policy, source=init_policy["source"])
-        log(f"initialised pi_a / pi_c from the policy file {init_policy['source']} (trainer.init_policy)")
-    if init_ckpt is not None:
-        learner.init_from_state(init_ckpt["learner"], source=init_ckpt["source"])
-        at = init_ckpt.get("episode")
-        log(f"initialised the networks from {init_ckpt['source']} (episode {at}; trainer.init_from)")
-    if cfg.resume is not None:
-        ckpt = load_checkpoint(ckpt_path, config_dict(cfg))
-        # the replay segments ckpt names; what a killed checkpoint write left behind goes
-        learner.load_state_dict(ckpt["learner"], run_dir, replay=ckpt.get("replay"), source=str(ckpt_path))
-        learner.prune_replay(run_dir, ckpt.get("replay"))
+    if start_state.ckpt is not None:
+        learner.prune_replay(run_dir, start_state.ckpt.get("replay"))
         ckpt_path.with_name(CHECKPOINT + ".tmp").unlink(missing_ok=True)
-        restore_rng_states(ckpt, env)
-        episode, env_steps = int(ckpt["episode"]), int(ckpt["env_steps"])
-        train_seconds = float(ckpt.get("train_seconds", 0.0))
         truncate_logs(run_dir, episode)
-        replay_note = ""
-        if t.checkpoint_replay and not learner.replay_restored:
-            replay_note = " without a replay snapshot: the replay refills from empty"
-        log(f"resumed {run_dir} at episode {episode} ({env_steps} vectorised steps){replay_note}")
+    for line in start_state.lines:
+        log(line)
     logger = make_logger(cfg, run_dir)
     eval_log = RunLogger(run_dir, backend=None, filename=EVAL_CURVE_CSV)
 

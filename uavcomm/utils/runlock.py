@@ -32,28 +32,40 @@ class RunDirLock:
         self.run_dir = Path(run_dir)
         self.path = self.run_dir / LOCK_FILE
         self._fd: int | None = None
+        self._written = False
 
-    def acquire(self) -> RunDirLock:
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 200, 0).decode(errors="replace").split()
-            os.close(fd)
-            who = f"pid {holder[0]}" if holder else "a process that has not written its pid yet"
-            if len(holder) > 1 and holder[1] != socket.gethostname():
-                who += f" on host {holder[1]}"
-            raise RunDirInUseError(
-                f"run directory {self.run_dir} is in use by another uavcomm-train process ({who}, "
-                f"holding {self.path}); two runs must not write one directory: wait for it to end, "
-                "stop it, or use another directory"
-            ) from None
-        except BaseException:
-            os.close(fd)
-            raise
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
-        self._fd = fd
+    def acquire(self, *, write: bool = True) -> RunDirLock:
+        """Take the lock (at once, or :class:`RunDirInUseError`) and write this process's pid.
+
+        ``write=False`` takes the lock of an existing ``train.lock`` without changing it (or does
+        nothing when there is none): a run checks its directory this way before it writes
+        anything, and writes the pid with a later ``acquire()``.
+        """
+        if self._fd is None:
+            if not write and not self.path.is_file():
+                return self
+            fd = os.open(self.path, os.O_RDWR | (os.O_CREAT if write else 0), 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 200, 0).decode(errors="replace").split()
+                os.close(fd)
+                who = f"pid {holder[0]}" if holder else "a process that has not written its pid yet"
+                if len(holder) > 1 and holder[1] != socket.gethostname():
+                    who += f" on host {holder[1]}"
+                raise RunDirInUseError(
+                    f"run directory {self.run_dir} is in use by another uavcomm-train process ({who}, "
+                    f"holding {self.path}); two runs must not write one directory: wait for it to end, "
+                    "stop it, or use another directory"
+                ) from None
+            except BaseException:
+                os.close(fd)
+                raise
+            self._fd, self._written = fd, False
+        if write and not self._written:
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+            self._written = True
         return self
 
     def release(self) -> None:
