@@ -83,7 +83,16 @@ def evaluate_learner(
 
 def check_resume(run_dir: str | os.PathLike) -> None:
     """Refuse a ``resume=`` directory whose checkpoint is missing or not an on-policy checkpoint
-    (one line naming it), touching nothing."""
+    (one line naming it), touching nothing.  A truncated file or one holding pickled objects gets
+    the refusal a resume of Algorithm 1 and ``uavcomm-eval`` give (``read_torch_file``)."""
+    from uavcomm.formats.checkpoint import read_torch_file
+
+    path = Path(run_dir) / "checkpoint.pt"
+    if path.is_file():
+        try:
+            read_torch_file(path, "uavcomm on-policy checkpoint")
+        except ValueError as e:
+            raise ValueError(f"resume={run_dir}: {e}") from e
     _load_checkpoint(Path(run_dir))
 
 
