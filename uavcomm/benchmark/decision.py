@@ -12,6 +12,11 @@ export under onnxruntime):
   on the same number of threads;
 * the model's cost from the layer shapes (:func:`~uavcomm.benchmark.decision_cost.decision_cost`):
   ``macs``, ``flops``, ``param_bytes``, ``activation_bytes``, ``bytes_per_decision``, ...
+
+``--policy`` may also be a ``.onnx`` file that ``python -m uavcomm.policies export --onnx SPEC
+OUT.onnx`` wrote: it runs under onnxruntime (``--runtime onnx``, the default for such a file), with
+the K, K_T and message size its metadata holds; the cost figures come from the policy it was
+exported from (its ``source``) when that is at hand, and are left out otherwise.
 """
 
 from __future__ import annotations
@@ -27,14 +32,25 @@ import torch
 
 from uavcomm.benchmark.decision_cost import decision_cost
 
-__all__ = ["RUNTIMES", "add_arguments", "run_decision_benchmark"]
+__all__ = ["RUNTIMES", "add_arguments", "is_onnx_file", "run_decision_benchmark"]
 
 RUNTIMES = ("torch", "onnx")
 
 
+def is_onnx_file(policy: object) -> bool:
+    """Whether ``policy`` names an exported decision graph (a ``.onnx`` file)."""
+    return isinstance(policy, (str, Path)) and str(policy).lower().endswith(".onnx")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--runtime", default="torch", choices=RUNTIMES)
-    p.add_argument("--policy", default="att_message_s0", help="any policy spec load_policy accepts")
+    p.add_argument(
+        "--runtime", default=None, choices=RUNTIMES, help="default: onnx for a .onnx --policy, else torch"
+    )
+    p.add_argument(
+        "--policy",
+        default="att_message_s0",
+        help="a policy spec load_policy accepts, or a .onnx file (python -m uavcomm.policies export --onnx)",
+    )
     p.add_argument("--calls", type=int, default=2000, help="timed batch-1 calls")
     p.add_argument("--swarm", type=int, default=1000, help="UAVs decided in one swarm call")
     p.add_argument("--swarm-calls", type=int, default=20, help="timed swarm calls")
@@ -61,7 +77,7 @@ def _p99(xs: list[float]) -> float:
 
 def run_decision_benchmark(
     policy: str = "att_message_s0",
-    runtime: str = "torch",
+    runtime: str | None = None,
     calls: int = 2000,
     swarm: int = 1000,
     swarm_calls: int = 20,
@@ -75,15 +91,25 @@ def run_decision_benchmark(
 
     ``slots`` / ``target_slots``: K and K_T fed to the graph (default: the env's ``max_neighbours + 1``
     and ``max_obs_targets``); a UAV may feed only the slots it filled (the same decision, fewer MACs).
+    ``policy`` may be a ``.onnx`` file (:func:`~uavcomm.evaluation.onnx_export.export_onnx`): the
+    onnx runtime only (``runtime=None`` picks it).
 
     Raises:
-        ValueError: unknown runtime, a count < 1, or a built-in policy (no network).
+        ValueError: unknown runtime, a count < 1, a built-in policy (no network), or a ``.onnx``
+            file with ``runtime="torch"`` or that is not a uavcomm decision graph.
     """
     from uavcomm.evaluation.onnx_export import UAVDecision, random_decision_inputs
     from uavcomm.evaluation.policy_loading import load_policy
 
+    onnx_file = is_onnx_file(policy)
+    runtime = runtime or ("onnx" if onnx_file else "torch")
     if runtime not in RUNTIMES:
         raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
+    if onnx_file and runtime != "onnx":
+        raise ValueError(
+            f"runtime={runtime!r} cannot run the exported graph {policy}: a .onnx --policy runs under "
+            "--runtime onnx (its default)"
+        )
     counts = {"calls": calls, "swarm": swarm, "swarm_calls": swarm_calls, "threads": threads}
     counts.update({k: v for k, v in (("slots", slots), ("target_slots", target_slots)) if v is not None})
     for name, v in counts.items():
@@ -91,6 +117,9 @@ def run_decision_benchmark(
             raise ValueError(f"{name} must be >= 1, got {v}")
     if warmup < 0:
         raise ValueError(f"warmup must be >= 0, got {warmup}")
+    if onnx_file:
+        return _onnx_file_benchmark(Path(policy), calls, swarm, swarm_calls, warmup, threads, seed, slots,
+                                    target_slots)  # fmt: skip
     loaded = load_policy(policy)
     if loaded.kind != "network":
         raise ValueError(f"policy {policy!r} is a built-in ({loaded.kind}): there is no network to time")
@@ -160,4 +189,73 @@ def run_decision_benchmark(
         "decisions_per_s": round(swarm / swarm_s, 1),
         "decisions_per_s_batch1": round(1e6 / statistics.median(lat), 1),
         **decision_cost(model, k, kt, env.boundary_dim),
+    }
+
+
+def _source_cost(meta: dict, k: int, kt: int, boundary_dim: int) -> dict:
+    """The cost figures of the policy an exported graph came from (its ``source``), or ``{}`` when
+    that policy is not at hand."""
+    from uavcomm.evaluation.onnx_export import UAVDecision
+    from uavcomm.evaluation.policy_loading import load_policy
+
+    try:
+        loaded = load_policy(meta.get("source", ""))
+    except (FileNotFoundError, ValueError):
+        return {}
+    if loaded.kind != "network":
+        return {}
+    return decision_cost(UAVDecision(loaded.modules.action_net, loaded.modules.comm_net), k, kt, boundary_dim)
+
+
+def _onnx_file_benchmark(
+    path: Path,
+    calls: int,
+    swarm: int,
+    swarm_calls: int,
+    warmup: int,
+    threads: int,
+    seed: int,
+    slots: int | None,
+    target_slots: int | None,
+) -> dict:
+    """:func:`run_decision_benchmark` of an exported ``.onnx`` decision graph (onnxruntime)."""
+    import onnxruntime
+
+    from uavcomm.evaluation.onnx_export import OnnxDecision, random_decision_inputs
+
+    if not path.is_file():
+        raise FileNotFoundError(f"policy {path}: no such .onnx file")
+    graph = OnnxDecision(path, threads=threads)
+    meta = graph.meta
+    env_k, env_kt = int(meta.get("env_K", 1)), int(meta.get("env_K_T", 1))
+    boundary_dim = int(meta.get("boundary_dim", 6))
+    k, kt = slots or env_k, target_slots or env_kt
+    static_kt = next(i.shape[1] for i in graph.session.get_inputs() if i.name == "targets")
+    if isinstance(static_kt, int) and kt != static_kt:  # the flat encoder's graph reads exactly K_T
+        raise ValueError(f"target_slots: the flat encoder reads exactly K_T = {static_kt}, got {kt}")
+    dims = {"msg_dim": int(meta.get("msg_dim", 0)), "slots": k, "target_slots": kt, "seed": seed}
+    dims["boundary_dim"] = boundary_dim
+    feeds1 = graph.feeds(random_decision_inputs(1, **dims))
+    feedsn = graph.feeds(random_decision_inputs(swarm, **dims))
+    lat = _timed(lambda: graph.run_feeds(feeds1), calls, warmup)
+    swarm_us = _timed(lambda: graph.run_feeds(feedsn), swarm_calls, min(warmup, 3))
+    swarm_s = statistics.median(swarm_us) / 1e6
+    return {
+        "benchmark": "decision",
+        "runtime": "onnx",
+        "runtime_version": onnxruntime.__version__,
+        "policy": meta.get("name", path.stem),
+        "algorithm": meta.get("algorithm", ""),
+        "onnx_file": str(path),
+        "threads": threads,
+        "calls": calls,
+        "latency_us_median": round(statistics.median(lat), 2),
+        "latency_us_p99": round(_p99(lat), 2),
+        "latency_us_min": round(min(lat), 2),
+        "swarm": swarm,
+        "swarm_calls": swarm_calls,
+        "swarm_ms_median": round(swarm_s * 1e3, 3),
+        "decisions_per_s": round(swarm / swarm_s, 1),
+        "decisions_per_s_batch1": round(1e6 / statistics.median(lat), 1),
+        **_source_cost(meta, k, kt, boundary_dim),
     }

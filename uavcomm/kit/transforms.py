@@ -80,7 +80,9 @@ class MessageRelay(Transform):
     env's action spec (``[*B, n, d]``, unbounded) when the base env does not know it, so
     ``rand_action``, ``check_env_specs`` and collectors see it; the base env itself ignores it.
     UAV i then receives c_t^i = ``messages[neighbours[i]]`` under ``received_mask[i]``
-    (:class:`~uavcomm.kit.NeighbourGraph`).
+    (:class:`~uavcomm.kit.NeighbourGraph`).  The relayed messages are always detached: stored
+    data never carries π_c's graph, with or without ``torch.no_grad()`` around the rollout (π_c
+    learns through :class:`~uavcomm.objectives.CommunicationLoss`, Eq. 21-22, only).
 
     With ``delay=k`` the relay keeps the last k broadcasts in flight (a ring ``[k, *B, n, d]``,
     as :class:`~uavcomm.envs.channel.DelayLine`): ``("next", messages)`` of step t is m_{t-k},
@@ -132,7 +134,9 @@ class MessageRelay(Transform):
                 f"MessageRelay: the policy must write {self.message_key!r} [*B, n, {self.msg_dim}] before "
                 f"env.step (Att-Message's pi_c does; AlgorithmModules.policy runs it)"
             )
-        message = self._check(message)
+        # detached: a rollout run with gradients on (no torch.no_grad()) must not store the
+        # senders' graph in the receivers' inputs, where the action loss would reach pi_c
+        message = self._check(message).detach()
         if self.delay > 0:
             if self._pending is None or self._pending.shape[1:] != message.shape:
                 self.__dict__["_pending"] = message.new_zeros((self.delay, *message.shape))
