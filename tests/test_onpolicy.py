@@ -29,10 +29,9 @@ def _env(**kw) -> MultiTargetTrackingEnv:
     return MultiTargetTrackingEnv(batch_size=(3,), seed=0, **{**base, **kw})
 
 
-@pytest.mark.parametrize("gru, map_cells", [(True, 0), (False, 0), (True, 5)])
-def test_unroll_reproduces_the_collected_log_probs(gru, map_cells):
-    cfg = PPOConfig(**SMALL, gru=gru, map_cells=map_cells, map_radius=2)
-    learner = OnPolicyLearner(cfg, _env(boundary_obs_range=1000.0), seed=0)
+@pytest.mark.parametrize("gru", [True, False])
+def test_unroll_reproduces_the_collected_log_probs(gru):
+    learner = OnPolicyLearner(PPOConfig(**SMALL, gru=gru), _env(), seed=0)
     data = learner.collect()
     chunks = data.reshape(3, 4, 5).reshape(-1, 5)
     dist = learner.unroll_actor.get_dist(chunks.clone())
@@ -54,26 +53,6 @@ def test_messages_train_pi_c_through_the_receivers_only_when_differentiable(diff
         assert g is None or g.abs().sum() == 0
 
 
-def test_learned_map_writes_at_the_uav_cell_and_trains_through_later_reads():
-    net = RecurrentCommNet(6, 7, msg_dim=0, hidden=8, target_hidden=8, gru=False, comm="none",
-                           map_cells=4, map_channels=2, map_radius=1)  # fmt: skip
-    # one UAV at x = 0.6 L, y = 0.1 L: cell (row 0, column 2) = 2 of the 4 x 4 grid
-    boundary = torch.tensor([[[0.6, 0.4, 0.1, 0.9, 1.0, 0.0]]])
-    targets, tmask = torch.zeros(1, 1, 10, 4), torch.zeros(1, 1, 10, dtype=torch.bool)
-    cell, offset = net._locate(boundary)
-    assert int(cell) == 2
-    torch.testing.assert_close(offset, torch.tensor([[[-0.1, -0.1]]]))  # from the cell's centre, in cells
-    state = net.initial_state((1, 1), "cpu")
-    assert state.shape == (1, 1, 8 + 16 * 2)
-    _, _, s1 = net.step(boundary, targets, tmask, None, None, state)
-    memory = s1[..., 8:].reshape(16, 2)
-    assert memory[2].abs().sum() > 0 and memory[torch.arange(16) != 2].abs().sum() == 0
-    # the write at step 1 reaches step 2's logits through the window read: W_w gets a gradient
-    logits, _, _ = net.step(boundary, targets, tmask, None, None, s1)
-    logits.sum().backward()
-    assert net.map_write.weight.grad.abs().sum() > 0
-
-
 def test_no_comm_has_no_channel():
     net = RecurrentCommNet(6, 7, msg_dim=0, hidden=8, target_hidden=8, comm="none")
     assert net.msg_dim == 0 and not hasattr(net, "comm_head")
@@ -91,8 +70,6 @@ def test_no_comm_has_no_channel():
         ({"learner": {"critic": "global"}}, "learner.critic"),
         ({"env": {"msg_dim": 8}}, "env.msg_dim"),
         ({"budget": {"iterations": 0}}, "budget.iterations"),
-        ({"learner": {"map_cells": 4}}, "env.boundary_obs_range"),
-        ({"learner": {"map_cells": 4, "map_radius": 4}}, "learner.map_radius"),
     ],
 )
 def test_bad_config_names_the_field(override, field):

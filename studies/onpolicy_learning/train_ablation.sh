@@ -17,7 +17,6 @@ if [ "${1:-}" = one ]; then
     nodiff) ovr="learner.differentiable=false" ;;
     nogru) ovr="learner.gru=false" ;;
     local) ovr="learner.critic=local" ;;
-    map) ovr="learner.map_cells=10" ;;  # the learned map memory
     handmem) ovr="env.search_memory=true env.search_share=neighbours" ;;  # hand-designed features
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac

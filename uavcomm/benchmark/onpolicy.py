@@ -157,7 +157,6 @@ def run_onpolicy_benchmark(
         "minibatch_agent_samples": samples,
         "hidden": ppo.hidden,
         "msg_dim": net.msg_dim,
-        "map_cells": net.map_cells,
         "critic": ppo.critic,
         "updates": updates,
         "device": device,

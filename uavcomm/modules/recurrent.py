@@ -22,21 +22,6 @@ differentiable channel of DIAL / CommNet / TarMAC: backpropagation through the c
 the PPO policy loss trains π_c through the receivers' π_a.  ``detach_messages=True`` cuts that
 path (the "nothing learned to say" ablation: π_c then gets no gradient at all).
 
-``map_cells > 0`` adds a *learned map memory* (beyond the paper; Neural Map, Parisotto &
-Salakhutdinov 2018): each UAV keeps its own ``G × G`` grid ``M`` of ``c``-dim cells over the area
-(``G = map_cells``), addressed by the position it reads from its unclipped o_B
-(``x / L = d_W / (d_W + d_E)``)::
-
-    r_t = ReLU(W_r pool_k MLP([M_{t-1}[k], inside_k, ahead_k, left_k]))   # k in the (2ρ+1)² window
-    h_t = GRU([x_t, g_t, r_t], h_{t-1})
-    M_t = M_{t-1} with M[cell_t] <- tanh(W_w h_t)          # a learned write, where it is
-
-What is written is learned end to end (the unroll backpropagates through the writes of a chunk);
-only the addressing by position is designed.  The env's search memory is a hand-made map of the
-same shape; this one holds whatever the policy learns to keep.  Its state travels with h_t: the
-state vector is ``[h_t, M_t]`` (width ``H + G² c``), so collection and the unroll carry it as they
-carry the GRU's.
-
 The critics are in :mod:`uavcomm.modules.critic`.
 """
 
@@ -80,9 +65,6 @@ class RecurrentCommNet(nn.Module):
         target_hidden: width of the per-target MLP of the set encoder.
         gru: a GRU core (True) or a feed-forward one.
         comm: ``"gat"`` (learned messages, attention over the received set) or ``"none"``.
-        map_cells: G, the learned map's cells per side (0: no map).
-        map_channels: c, the width of a map cell.
-        map_radius: ρ, the read window's half-width in cells.
     """
 
     def __init__(
@@ -94,9 +76,6 @@ class RecurrentCommNet(nn.Module):
         target_hidden: int = 64,
         gru: bool = True,
         comm: str = "gat",
-        map_cells: int = 0,
-        map_channels: int = 8,
-        map_radius: int = 3,
     ) -> None:
         super().__init__()
         if comm not in COMM_KINDS:
@@ -113,64 +92,13 @@ class RecurrentCommNet(nn.Module):
             self.value = nn.Linear(self.msg_dim, hidden)
             self.comm_head = nn.Linear(hidden, self.msg_dim)
             core_in = 2 * hidden
-        self.map_cells, self.map_channels = int(map_cells), int(map_channels)
-        if self.map_cells:
-            window, inside, offsets = _map_windows(self.map_cells, int(map_radius))
-            self.register_buffer("_window", window, persistent=False)  # [G², W²] into G² + 1 cells
-            self.register_buffer("_inside", inside, persistent=False)  # [G², W²] 1 inside the area
-            self.register_buffer("_offsets", offsets, persistent=False)  # [W², 2] (dx, dy) in cells
-            self._radius = int(map_radius)
-            width = max(hidden // 4, 8)
-            self.map_cell_mlp = nn.Sequential(
-                nn.Linear(self.map_channels + 3, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU()
-            )
-            self.map_read = nn.Linear(2 * width, hidden)
-            self.map_write = nn.Linear(hidden, self.map_channels)
-            core_in += hidden
         self.core = nn.GRUCell(core_in, hidden) if self.gru else nn.Linear(core_in, hidden)
         self.action_head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, n_actions))
         self._scale = 1.0 / math.sqrt(hidden)
 
-    @property
-    def state_dim(self) -> int:
-        """Width of the carried state: H, plus G² c with the learned map."""
-        return self.hidden + self.map_cells**2 * self.map_channels
-
     def initial_state(self, shape: tuple[int, ...], device: torch.device | str) -> Tensor:
-        """The state before an episode's first step: h_{-1} = 0 and an empty map, ``[*shape, state_dim]``."""
-        return torch.zeros((*shape, self.state_dim), device=device)
-
-    def _locate(self, boundary: Tensor) -> tuple[Tensor, Tensor]:
-        """The UAV's map cell ``[*B, n]`` (row-major, y then x) and its offset from the cell's centre
-        ``[*B, n, 2]`` (x, y; in cells), from o_B's unclipped edge distances."""
-        frac = torch.stack(
-            [boundary[..., 0] / (boundary[..., 0] + boundary[..., 1]),
-             boundary[..., 2] / (boundary[..., 2] + boundary[..., 3])], -1
-        )  # fmt: skip
-        g = frac * self.map_cells
-        ij = g.long().clamp_(0, self.map_cells - 1)  # x = L lies in the last cell
-        return ij[..., 1] * self.map_cells + ij[..., 0], g - ij - 0.5
-
-    def _read_map(self, memory: Tensor, cell: Tensor, offset: Tensor, boundary: Tensor) -> Tensor:
-        """r_t ``[*B, n, H]`` from the window of ``memory [*B, n, G², c]`` around ``cell [*B, n]``.
-
-        Each window cell is read with where it lies in the UAV's heading frame (ahead, left; in
-        window radii) and an inside-the-area flag, through one MLP shared by the cells, then masked
-        mean + max pooled (a set over the cells: the UAV need not rotate the map itself)."""
-        pad = torch.cat([memory, memory.new_zeros(*memory.shape[:-2], 1, self.map_channels)], -2)
-        idx = self._window[cell]  # [*B, n, W²]
-        win = torch.gather(pad, -2, idx.unsqueeze(-1).expand(*idx.shape, self.map_channels))
-        rel = (self._offsets - offset.unsqueeze(-2)) / (self._radius + 1)  # [*B, n, W², 2] x, y
-        c, s = boundary[..., 4:5], boundary[..., 5:6]  # cos, sin of the heading, [*B, n, 1]
-        ahead = c * rel[..., 0] + s * rel[..., 1]
-        left = -s * rel[..., 0] + c * rel[..., 1]
-        inside = self._inside[cell]
-        f = self.map_cell_mlp(
-            torch.cat([win, inside.unsqueeze(-1), ahead.unsqueeze(-1), left.unsqueeze(-1)], -1)
-        )
-        f = f * inside.unsqueeze(-1)
-        mean = f.sum(-2) / inside.sum(-1, keepdim=True).clamp_min(1.0)
-        return torch.relu(self.map_read(torch.cat([mean, f.amax(-2)], -1)))
+        """h_{-1} = 0, ``[*shape, H]``."""
+        return torch.zeros((*shape, self.hidden), device=device)
 
     def step(
         self,
@@ -182,23 +110,16 @@ class RecurrentCommNet(nn.Module):
         h_prev: Tensor,
     ) -> tuple[Tensor, Tensor | None, Tensor]:
         """One decision: ``o_t, c_t [*B, n, K, d] (mask [*B, n, K]), h_{t-1} [*B, n, H]`` ->
-        ``logits [*B, n, N_a], m_t [*B, n, d] (None without a channel), h_t [*B, n, state_dim]``
-        (the state is h_t alone, or ``[h_t, M_t]`` with the learned map)."""
+        ``logits [*B, n, N_a], m_t [*B, n, d] (None without a channel), h_t [*B, n, H]``."""
         x = self.encoder(boundary, targets, targets_mask)
-        state_prev = h_prev
-        h_prev = state_prev[..., : self.hidden]
-        parts = [x]
         if self.msg_dim:
             q = self.query(torch.cat([x, h_prev], -1))
             g = masked_attention(
                 q, self.key(received), received_mask, self._scale, values=self.value(received)
             )
-            parts.append(g)
-        if self.map_cells:
-            memory = state_prev[..., self.hidden :].unflatten(-1, (self.map_cells**2, self.map_channels))
-            cell, offset = self._locate(boundary)
-            parts.append(self._read_map(memory, cell, offset, boundary))
-        z = torch.cat(parts, -1)
+            z = torch.cat([x, g], -1)
+        else:
+            z = x
         lead = z.shape[:-1]
         if self.gru:
             h = self.core(z.reshape(-1, z.shape[-1]), h_prev.reshape(-1, self.hidden)).reshape(
@@ -208,10 +129,6 @@ class RecurrentCommNet(nn.Module):
             h = torch.relu(self.core(z))
         logits = self.action_head(h)
         message = torch.tanh(self.comm_head(h)) if self.msg_dim else None
-        if self.map_cells:  # M[cell_t] <- tanh(W_w h_t), a one-hot blend so the write has a gradient
-            here = nn.functional.one_hot(cell, self.map_cells**2).unsqueeze(-1).to(memory.dtype)
-            memory = memory + here * (torch.tanh(self.map_write(h)).unsqueeze(-2) - memory)
-            h = torch.cat([h, memory.flatten(-2)], -1)
         return logits, message, h
 
     def unroll(
@@ -245,21 +162,6 @@ class RecurrentCommNet(nn.Module):
             if self.msg_dim:
                 msgs = m.detach() if detach_messages else m
         return torch.stack(out, 1)
-
-
-def _map_windows(cells: int, radius: int) -> tuple[Tensor, Tensor, Tensor]:
-    """For each of the ``cells²`` cells, the flat indices of its ``(2ρ+1)²`` window (``cells²``, the
-    padding cell, outside the area) and a 1/0 inside flag, ``[cells², (2ρ+1)²]`` each; and the
-    window's offsets ``[(2ρ+1)², 2]`` (dx, dy in cells, the same for every cell)."""
-    offsets = torch.arange(-radius, radius + 1)
-    cy, cx = torch.meshgrid(torch.arange(cells), torch.arange(cells), indexing="ij")
-    wy = cy.reshape(-1, 1, 1) + offsets.view(1, -1, 1)  # [G², W, 1]
-    wx = cx.reshape(-1, 1, 1) + offsets.view(1, 1, -1)  # [G², 1, W]
-    inside = ((wy >= 0) & (wy < cells) & (wx >= 0) & (wx < cells)).flatten(1)
-    flat = (wy * cells + wx).flatten(1)
-    oy, ox = torch.meshgrid(offsets, offsets, indexing="ij")
-    rel = torch.stack([ox.flatten(), oy.flatten()], -1).float()
-    return torch.where(inside, flat, torch.full_like(flat, cells * cells)), inside.float(), rel
 
 
 def _received(td: TensorDictBase, msg_dim: int) -> tuple[Tensor | None, Tensor | None]:

@@ -34,11 +34,6 @@ class PPOConfig:
     comm: str = "gat"
     #: a GRU memory (True) or a feed-forward core.
     gru: bool = True
-    #: G, the learned map memory's cells per side (0: none; beyond the paper, needs o_B unclipped).
-    map_cells: int = 0
-    #: c, the width of a map cell, and ρ, the half-width in cells of the window a UAV reads.
-    map_channels: int = 8
-    map_radius: int = 3
     #: the receivers' loss trains π_c through the channel (False: messages detached in the update).
     differentiable: bool = True
     #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
@@ -71,9 +66,6 @@ class PPOConfig:
         for name in ("hidden", "target_hidden", "num_envs", "chunk", "epochs", "minibatch"):
             integer(f"{prefix}.{name}", getattr(self, name), 1)
         integer(f"{prefix}.msg_dim", self.msg_dim, 0)
-        integer(f"{prefix}.map_cells", self.map_cells, 0, 64)
-        integer(f"{prefix}.map_channels", self.map_channels, 1)
-        integer(f"{prefix}.map_radius", self.map_radius, 0, self.map_cells - 1 if self.map_cells else None)
         choice(f"{prefix}.comm", self.comm, COMM_KINDS)
         choice(f"{prefix}.critic", self.critic, CRITICS)
         for name in ("gru", "differentiable", "value_norm"):
@@ -166,11 +158,6 @@ class OnPolicyTrainConfig:
                     f"env.{name} must be {bad} for the on-policy learner's training, got {env[name]!r}"
                 )
         cfg = TrackingConfig.from_kwargs(**env)
-        if self.learner.map_cells and (cfg.boundary_obs_range or cfg.comm_range) < cfg.map_size:
-            raise ValueError(
-                f"learner.map_cells > 0 needs o_B unclipped (the map is addressed by position): set "
-                f"env.boundary_obs_range >= env.map_size = {cfg.map_size}, got {cfg.boundary_obs_range}"
-            )
         if self.learner.chunk > cfg.max_steps or cfg.max_steps % self.learner.chunk:
             raise ValueError(
                 f"learner.chunk must divide env.max_steps={cfg.max_steps}, got {self.learner.chunk}"

@@ -63,9 +63,6 @@ def build_policy_net(cfg: PPOConfig, env: TrackingConfig) -> RecurrentCommNet:
         target_hidden=cfg.target_hidden,
         gru=cfg.gru,
         comm=cfg.comm,
-        map_cells=cfg.map_cells,
-        map_channels=cfg.map_channels,
-        map_radius=cfg.map_radius,
     )
 
 

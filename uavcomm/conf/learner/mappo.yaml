@@ -10,9 +10,6 @@ learner:
   msg_dim: 16
   comm: gat
   gru: true
-  map_cells: 0
-  map_channels: 8
-  map_radius: 3
   differentiable: true
   critic: central
   num_envs: 32
