@@ -3,7 +3,8 @@
 Read top to bottom, the run is:
 
 1. build the env batch, the networks, the losses and the replay buffers;
-2. (resume) load the checkpoint of the run directory, truncate the logs to it; or
+2. (resume) load the checkpoint of the run directory and check it (format, config, weights,
+   replay segments) before anything is written, then truncate the logs to it; or
    (``trainer.init_from``, fine-tuning) start from another run's networks, or
    (``trainer.init_policy``, a warm start) from a policy file's π_a / π_c;
 3. for each batch of B parallel episodes: (``trainer.lr_schedule``) set the learning rates from
