@@ -127,18 +127,21 @@ def main(argv: list[str] | None = None) -> int:
         if args.warmup < 0:
             parser.error(f"--warmup must be >= 0, got {args.warmup}")
         # one UAV's computer: one thread unless --threads says otherwise
-        result = run_decision_benchmark(
-            policy=args.policy,
-            runtime=args.runtime,
-            calls=args.calls,
-            swarm=args.swarm,
-            swarm_calls=args.swarm_calls,
-            warmup=args.warmup,
-            threads=threads,
-            seed=args.seed,
-            slots=args.slots,
-            target_slots=args.target_slots,
-        )
+        try:
+            result = run_decision_benchmark(
+                policy=args.policy,
+                runtime=args.runtime,
+                calls=args.calls,
+                swarm=args.swarm,
+                swarm_calls=args.swarm_calls,
+                warmup=args.warmup,
+                threads=threads,
+                seed=args.seed,
+                slots=args.slots,
+                target_slots=args.target_slots,
+            )
+        except (ValueError, FileNotFoundError) as e:
+            parser.error(str(e).splitlines()[0])
         print(json.dumps(result))
         return 0
     torch.set_num_threads(threads)
