@@ -10,11 +10,11 @@ from __future__ import annotations
 import csv
 import json
 import math
-import shlex
 from itertools import product
 from pathlib import Path
 
 import pytest
+from override_sets import override_set
 
 from uavcomm.evaluation.experiments import EvalSettings, run_bandwidth
 from uavcomm.evaluation.experiments.bandwidth import expand_runs, t95
@@ -141,27 +141,27 @@ def test_eval_config_composes_and_needs_runs():
 
 
 def test_training_sweep_composes_with_the_basic_launcher():
-    """The documented command (the preset's header), with hydra/launcher=basic instead of ray_cluster."""
+    """The documented command (the ``bandwidth_sweep`` override set of docs/training.md), with
+    hydra/launcher=basic instead of ray_cluster."""
     from hydra import compose, initialize_config_dir
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
 
-    from uavcomm.conf import CONF_DIR, group_dir
+    from uavcomm.conf import CONF_DIR
     from uavcomm.training.config import register_configs
     from uavcomm.training.loop import to_train_config
 
     register_configs()
-    header = (group_dir("preset") / "bandwidth_sweep.yaml").read_text()
-    line = next(x for x in header.splitlines() if "uavcomm-train -m preset=bandwidth_sweep" in x)
-    args = shlex.split(line.split("uavcomm-train -m", 1)[1])
+    args = override_set("bandwidth_sweep")
     assert "hydra/launcher=ray_cluster" in args
     args = ["hydra/launcher=basic" if a == "hydra/launcher=ray_cluster" else a for a in args]
+    parsed = OverridesParser.create().parse_overrides(args)
+    sweeps = [o for o in parsed if o.is_sweep_override()]
+    fixed = [a for a, o in zip(args, parsed, strict=True) if not o.is_sweep_override()]
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = compose("train", overrides=args, return_hydra_config=True)
+        cfg = compose("train", overrides=fixed, return_hydra_config=True)
         assert cfg.hydra.launcher._target_.endswith("BasicLauncher")
-        params = dict(cfg.hydra.sweeper.params)
-        parsed = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in params.items()])
-        grid = {o.key_or_group: list(o.sweep_iterator()) for o in parsed}
+        grid = {o.key_or_group: list(o.sweep_iterator()) for o in sweeps}
         assert grid == {
             "algorithm.msg_dim": [1, 2, 4, 8, 16, 32, 100],
             "algorithm.message_bits": [1, 2, 4, 8],
@@ -170,7 +170,7 @@ def test_training_sweep_composes_with_the_basic_launcher():
         subdir = OmegaConf.to_container(cfg.hydra.sweep)["subdir"]  # one run directory per job
         assert all(f"${{{k}}}" in subdir for k in grid)
         for d, b in ((1, 1), (100, 8)):  # the corners of the grid are valid ctde runs
-            over = ["preset=bandwidth_sweep", f"algorithm.msg_dim={d}", f"algorithm.message_bits={b}"]
+            over = [*fixed, f"algorithm.msg_dim={d}", f"algorithm.message_bits={b}"]
             tc = to_train_config(compose("train", overrides=over))
             assert tc.algorithm.bits_per_uav_step() == d * b and tc.algorithm.critic_peers  # ctde
             assert tc.env.boundary_obs_range == 2000.0

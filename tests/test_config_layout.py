@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
+from override_sets import override_set
 
 from tests.test_train import rows, tiny
 from uavcomm.conf import CONF_DIR, group_dir
@@ -108,7 +109,8 @@ def test_cli_refuses_a_key_without_its_component_before_any_work(tmp_path):
 
 
 def test_the_converter_translates_a_flat_config_to_the_same_preset():
-    """``experiment=ctde`` composed by the flat-layout code, converted, equals ``preset=ctde``."""
+    """``experiment=ctde`` composed by the flat-layout code, converted, equals the ``ctde`` override
+    set (docs/training.md) at the budget the preset had then (800 episodes, the quickstart's 15 minutes)."""
     from hydra import compose, initialize_config_dir
 
     from uavcomm.training.config import register_configs
@@ -117,7 +119,10 @@ def test_the_converter_translates_a_flat_config_to_the_same_preset():
     register_configs()
     flat = json.loads((FIXTURES / "flat_config_ctde.json").read_text())
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        now = to_train_config(compose("train", overrides=["preset=ctde"]))
+        ctde = [
+            a for a in override_set("ctde") if not a.startswith(("trainer.episodes=", "trainer.max_minutes="))
+        ]
+        now = to_train_config(compose("train", overrides=[*ctde, "trainer.episodes=800"]))
     # fields added after the fixture was recorded (env.msg_delay, algorithm.message_bits, ...) take
     # the values such runs were made with, their defaults
     assert TrainConfig.from_dict(_converter().upgrade_config(flat)) == now

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from override_sets import override_set
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -252,8 +254,9 @@ def test_search_channel_script_cuts_beacons_and_messages_one_at_a_time(tmp_path)
 
 
 def test_the_scripts_switches_say_what_the_presets_say():
-    """scripts/ctde_switches.sh spells out preset=ctde and preset=ctde_demo_search for the run
-    scripts (which start from preset=quickstart): composed, they give the presets' configs."""
+    """studies/common/ctde_switches.sh spells out the ``ctde`` override set and the search steps of
+    preset=best for the run scripts (which start from preset=quickstart): composed, they give the
+    documented set's and the preset's configs (docs/training.md, "Presets and override sets")."""
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
@@ -273,16 +276,15 @@ def test_the_scripts_switches_say_what_the_presets_say():
 
         def cfg(overrides):
             c = OmegaConf.to_container(compose("train", overrides=overrides), resolve=True)
-            c["trainer"].pop("episodes")  # the presets' budgets differ; the scripts set it
+            for budget in ("episodes", "max_minutes", "eval_every"):  # the scripts set the budget
+                c["trainer"].pop(budget)
             return c
 
-        assert cfg(["preset=quickstart", *ctde]) == cfg(["preset=ctde"])
+        assert cfg(["preset=quickstart", *ctde]) == cfg(override_set("ctde"))
         spelled = ["preset=quickstart", *ctde, *search_demo, "algorithm.gat_values=pair"]
-        assert cfg(spelled) == cfg(["preset=ctde_demo_search"])
-        # scripts/issue10_search_baselines.sh: the baselines under the search preset's switches
-        assert cfg([*spelled, "algorithm=att_hidden"]) == cfg(
-            ["preset=ctde_demo_search", "algorithm=att_hidden"]
-        )
+        assert cfg(spelled) == cfg(["preset=best"]) == cfg(override_set("ctde_demo_search"))
+        # studies/search_memory/baselines.sh: the baselines under the search preset's switches
+        assert cfg([*spelled, "algorithm=att_hidden"]) == cfg(["preset=best", "algorithm=att_hidden"])
         lc = ["preset=quickstart", *ctde, *search_demo, "algorithm=local_commnet"]
-        lc_preset = ["preset=ctde_demo_search", "algorithm=local_commnet", "algorithm.gat_values=message"]
+        lc_preset = ["preset=best", "algorithm=local_commnet", "algorithm.gat_values=message"]
         assert cfg(lc) == cfg(lc_preset)

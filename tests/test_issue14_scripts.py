@@ -38,7 +38,7 @@ def test_bandwidth_table_groups_seeds_and_draws_the_plot(tmp_path):
     rows = [ln for ln in res.stdout.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
     names = [r.split(" | ")[0][2:] for r in rows]
     # sorted by bits per UAV per step: No-Comm 0, d16 x 4 bit = 64, d1 float = 32, d100 float = 3200
-    assert names == ["No-Comm", "d = 1, float32", "d = 16, 4 bit", "d = 100, float32 (`preset=ctde`)"]
+    assert names == ["No-Comm", "d = 1, float32", "d = 16, 4 bit", "d = 100, float32 (the `ctde` set)"]
     d16 = rows[2].split(" | ")
     assert d16[1:3] == ["64", "2"] and d16[3].startswith("0.610 ± ") and d16[4].startswith("+0.070 ± ")
     assert png.stat().st_size > 5000

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from override_sets import override_set, override_sets
 
 from uavcomm.conf import group_dir
 from uavcomm.envs import TrackingConfig
@@ -402,41 +403,79 @@ def test_demo_term_labels_the_reference_controllers_action_and_pulls_pi_a_to_it(
 
 
 TRAIN_PRESETS = sorted(p.stem for p in group_dir("preset").glob("*.yaml"))
+#: every training configuration a user can name: the presets and the documented override sets
+CONFIGS = [f"preset:{p}" for p in TRAIN_PRESETS] + [f"set:{name}" for name in override_sets()]
 
 
-@pytest.mark.parametrize("preset", TRAIN_PRESETS)
-def test_training_presets_compose_and_validate(preset):
-    """Every training preset composes with train.yaml into a valid TrainConfig."""
-    expected = {"quickstart", "quickstart_v1", "smoke", "time_to_coverage", "ctde", "ctde_demo"}
-    expected |= {"bandwidth_sweep", "ctde_demo_pair", "ctde_demo_search"}
-    assert expected == set(TRAIN_PRESETS)
+@pytest.mark.parametrize("config", CONFIGS)
+def test_training_presets_and_override_sets_compose_and_validate(config):
+    """Every training preset composes with train.yaml into a valid TrainConfig, and so does every
+    override set of docs/training.md ("Presets and override sets")."""
+    assert set(TRAIN_PRESETS) == {"paper", "quickstart", "best", "smoke"}
+    expected = {"first", "ctde", "ctde_demo", "ctde_demo_pair", "ctde_demo_search"}
+    expected |= {"time_to_coverage", "bandwidth_sweep"}
+    assert expected == set(override_sets())
     from hydra import compose, initialize_config_dir
 
     from uavcomm.conf import CONF_DIR
     from uavcomm.training.config import register_configs
     from uavcomm.training.loop import to_train_config
 
+    kind, name = config.split(":")
+    overrides = [f"preset={name}"] if kind == "preset" else override_set(name)
+    # a sweep's comma lists: its first point (the sweep itself: tests/test_bandwidth.py)
+    overrides = [o.split(",")[0] if "," in o and not o.startswith("hydra.") else o for o in overrides]
+    overrides = [o for o in overrides if not o.startswith(("hydra/", "hydra."))]
     register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = to_train_config(compose("train", overrides=[f"preset={preset}"]))
-    if preset == "time_to_coverage":  # the issue-4 measurement: ctde_demo + periodic 100-episode evaluation
+        cfg = to_train_config(compose("train", overrides=overrides))
+    if (
+        name == "time_to_coverage"
+    ):  # the time-to-0.67 measurement: ctde_demo + periodic 100-episode evaluation
         t = cfg.trainer
         assert (t.target_coverage, t.eval_episodes, t.max_minutes) == (0.67, 100, 15)
         assert cfg.algorithm.name == "att_message" and cfg.loss.action.target == "mode"
-        assert cfg.loss.action.demo_coeff == 0.3  # built on preset=ctde_demo since issue 10
-    if preset == "ctde_demo":  # preset=ctde plus the demonstration term (issue 10)
+        assert cfg.loss.action.demo_coeff == 0.3  # built on ctde_demo
+    if name == "ctde_demo":  # ctde plus the demonstration term
         assert cfg.loss.action.demo_coeff == 0.3 and cfg.algorithm.critic_peers
         assert cfg.loss.comm.message_aux.decoder == "padded"
-    if preset == "ctde_demo_search":  # ctde_demo_pair plus the search memory and its demonstrator
+    if name in ("ctde_demo_search", "best"):  # ctde_demo_pair plus the search memory and its demonstrator
         assert cfg.env.search_memory and cfg.env.search_share == "neighbours"
         d = cfg.loss.action.demo_params
         assert (d.search_weight, d.repulsion_weight, d.tracking_repulsion) == (1.0, 2.0, 1.0)
     else:
         assert not cfg.env.search_memory and cfg.loss.action.demo_params.search_weight == 0.0
-    if preset in ("ctde_demo_pair", "ctde_demo_search"):  # preset=ctde_demo plus per-link GAT values
+    if name in ("ctde_demo_pair", "ctde_demo_search", "best"):  # ctde_demo plus per-link GAT values
         assert cfg.loss.action.demo_coeff == 0.3 and cfg.algorithm.gat_values == "pair"
     else:
         assert cfg.algorithm.gat_values == "message"  # the paper's Eq. 14 everywhere else
+    if name == "best":  # the full budget, every budget field explicit: 2000 episodes, no wall-clock stop
+        t = cfg.trainer
+        assert (t.episodes, t.max_minutes, t.num_envs, t.updates_per_env_step) == (2000, None, 16, 0.0625)
+    if name in ("paper", "first"):  # Table 2's values
+        assert (cfg.replay.batch_size, cfg.replay.capacity, cfg.trainer.lr_actor) == (64, 500000, 1e-4)
+        assert (cfg.loss.action.target_update_interval, cfg.loss.action.gamma) == (100, 0.95)
+        assert cfg.algorithm.msg_dim == 100 and cfg.env.max_steps == 200
+
+
+def test_the_paper_preset_is_table_2_and_the_schema_defaults():
+    """``preset=paper`` spells out Table 2 and changes nothing: the same config as no preset, and
+    ``algorithm=`` / ``env=`` still choose (the preset does not pin them)."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.training.config import register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+
+        def cfg(overrides):
+            return OmegaConf.to_container(compose("train", overrides=overrides), resolve=True)
+
+        assert cfg(["preset=paper"]) == cfg([])
+        assert cfg(["preset=paper", "algorithm=no_comm"]) == cfg(["algorithm=no_comm"])
+        assert cfg(["preset=best", "algorithm=att_hidden"])["algorithm"]["name"] == "att_hidden"
 
 
 def test_lr_schedule_multiplier_end_points_and_shape():

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # part 1: the reduced bandwidth sweep actually run (RESULTS.md, "Message length").
-# Att-Message on `preset=bandwidth_sweep` (the ctde preset with the "projected" positive-signalling
+# Att-Message with the `bandwidth_sweep` override set (docs/training.md: the ctde set with the "projected" positive-signalling
 # decoder: "padded" for d >= 11, a fixed projection of s(o) below) for 800 episodes, 2 seeds per
 # point, two trainings side by side on one torch thread each, most informative points first:
-#   float messages, d in {1, 2, 4, 8, 16, 32}                (12 runs; d = 100 is preset=ctde, PP20_*)
+#   float messages, d in {1, 2, 4, 8, 16, 32}                (12 runs; d = 100 is the ctde set, PP20_*)
 #   quantised messages at d = 8 and d = 16, b in {1, 2, 4, 8} bits
 # As run (RUNLOG): 1:f 4:f 8:1 16:f 8:2 from the first list; then, once d = 16 was the smallest
 # float message with a live channel, the queue was changed to 16:1 16:4 8:f (d1 and d4 were
@@ -16,6 +16,9 @@
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 py=${PYTHON:-$here/.venv/bin/python}
+# shellcheck source=studies/common/ctde_switches.sh
+source "$here/studies/common/ctde_switches.sh"  # $ctde
+export ctde
 out=$here/runs/issue14/bandwidth
 mkdir -p "$out"
 specs=("$@")
@@ -33,7 +36,9 @@ one() {
   fi
   mkdir -p "$dir"
   echo "$(date +%H:%M) start $name" >> "$out/RUNLOG"
-  "$py" -m uavcomm.train preset=bandwidth_sweep algorithm.msg_dim="$d" algorithm.message_bits="$bits" \
+  # shellcheck disable=SC2086
+  "$py" -m uavcomm.train preset=quickstart $ctde loss.comm.message_aux.decoder=projected \
+    algorithm.msg_dim="$d" algorithm.message_bits="$bits" \
     seed="$s" threads=1 trainer.episodes=800 trainer.max_minutes=40 trainer.eval_every=64 \
     trainer.progress=false trainer.checkpoint_replay=false trainer.checkpoint_every=512 \
     hydra.run.dir="$dir" > "$dir/train.log" 2>&1

@@ -94,7 +94,7 @@ def main() -> None:
             )
         name = "No-Comm" if role == "baseline" else f"d = {d}, {'float32' if b is None else f'{b} bit'}"
         if role == "reference":
-            name += " (`preset=ctde`)"
+            name += " (the `ctde` set)"
         per_seed = ", ".join(f"{r['eval_coverage']:.3f}/{r.get('eval_channel_gap', 0.0):+.3f}" for r in runs)
         (c, ch), (g, gh) = stats["coverage"], stats["channel_gap"]
         cells = (name, bits, len(runs), f"{c:.3f} ± {ch:.3f}", f"{g:+.3f} ± {gh:.3f}", per_seed)

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# part 3: a channel curriculum. Each preset=ctde policy trained 800 episodes on a perfect
+# part 3: a channel curriculum. Each ctde-set policy trained 800 episodes on a perfect
 # channel (PP20, seeds 0-2) is fine-tuned for 400 more episodes with message loss p = 0.5
 # (FT50), and, as the control with the same total training, for 400 more on the perfect
 # channel (FT0):
-#   uavcomm-train preset=ctde trainer.episodes=400 env.msg_loss_prob=0.5 \
+#   uavcomm-train <ctde set> trainer.episodes=400 env.msg_loss_prob=0.5 \
 #     trainer.init_from=runs/issue10/PP20_auxpad20_pos_cp_lra3_sS threads=1 seed=S
 # Two streams side by side on one thread each (FT50 in one, FT0 in the other), after any
 # replay-ratio runs still going; runs land in runs/issue10/FT*.

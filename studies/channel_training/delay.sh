@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # After the bandwidth sweep (studies/bandwidth/sweep.sh): two streams side by side, one thread
 # each, 800 episodes per run (studies/common/stream.sh; runs in runs/issue10/<name>):
-#   * issue 14, part 3: preset=ctde trained under a 2-step message delay (env.msg_delay=2),
+#   * issue 14, part 3: the ctde set trained under a 2-step message delay (env.msg_delay=2),
 #     seeds 0 and 1, with the delay-aware replay (data/replay.py, message_delay).
 # The switches are spelled out because studies/common/stream.sh starts from preset=quickstart; with them
-# it is `uavcomm-train preset=ctde [replay.n_step=3 | env.msg_delay=2] seed=S threads=1`.
+# it is `uavcomm-train <ctde set> [replay.n_step=3 | env.msg_delay=2] seed=S threads=1`.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

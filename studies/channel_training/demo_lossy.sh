@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# part 3, with the demonstration term: preset=ctde_demo trained with message loss
-# p = 0.5 on every link (LD50), 800 episodes, against preset=ctde_demo on a perfect channel at the
+# part 3, with the demonstration term: the ctde_demo set trained with message loss
+# p = 0.5 on every link (LD50), 800 episodes, against the ctde_demo set on a perfect channel at the
 # same budget (DM_c03_s0..2, studies/demonstrator/demo.sh):
-#   uavcomm-train preset=ctde_demo env.msg_loss_prob=0.5 threads=1 seed=S
+#   uavcomm-train <ctde_demo set> env.msg_loss_prob=0.5 threads=1 seed=S
 # The question: lossy training alone (L50, FT50) gave up coverage for Eq. 7's crowding penalty
 # (it keeps away from neighbours it cannot hear); does a coverage-keeping demonstrator hold it?
 # Two streams side by side on one thread each (seeds 0 then 2, and seed 1); runs land in

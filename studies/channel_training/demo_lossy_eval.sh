@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# part 3: Fig. 8 (message loss) for preset=ctde_demo trained at loss p = 0.5 (LD50,
-# studies/channel_training/demo_lossy.sh) against preset=ctde_demo on a perfect channel (DM_c03), both
+# part 3: Fig. 8 (message loss) for the ctde_demo set trained at loss p = 0.5 (LD50,
+# studies/channel_training/demo_lossy.sh) against the ctde_demo set on a perfect channel (DM_c03), both
 # 800 episodes, seeds 0-2, on the same 100 episodes per point.  Keeps the runs' artefacts first
 # (studies/common/keep.sh).  Starts when every LD50 run has been evaluated.
 set -euo pipefail

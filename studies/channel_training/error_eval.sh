@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# part 3: Fig. 7 (message error) for preset=ctde trained on a perfect channel (PP20,
+# part 3: Fig. 7 (message error) for the ctde set trained on a perfect channel (PP20,
 # seeds 0 and 1) and with message error p = 0.5 (E50, seeds 0 and 1; studies/channel_training/error.sh),
 # side by side on the same 100 episodes per point; Fig. 8 (message loss) for the same policies.
 set -euo pipefail

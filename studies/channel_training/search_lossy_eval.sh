@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# part 3: Fig. 8 (message loss) for preset=ctde_demo_search trained at loss p = 0.5
+# part 3: Fig. 8 (message loss) for preset=best trained at loss p = 0.5
 # (SL2k, studies/channel_training/search_lossy.sh) against the same preset on a perfect channel
 # (SM2k_search), both 2000 episodes, seeds 0-2, on the same 100 episodes per point. Keeps the
 # SL2k and SN2k runs' artefacts first (studies/common/keep.sh). Starts when every SL2k run has

@@ -1,7 +1,7 @@
 """Plot periodic-evaluation curves (``eval_curve.csv``) of runs, grouped by label.
 
     python studies/common/plot_curves.py --out docs/results/algorithm1/full_budget_curves.png \
-        "preset=ctde:docs/results/algorithm1/F_ctde_s0,docs/results/algorithm1/F_ctde_s1" \
+        "ctde:docs/results/algorithm1/F_ctde_s0,docs/results/algorithm1/F_ctde_s1" \
         "Table 2 as written:docs/results/algorithm1/T2_table2_as_written_s0"
 
 Each group is ``LABEL:RUN[,RUN...]``. Two panels: deterministic coverage (Eq. 30, 100 fixed

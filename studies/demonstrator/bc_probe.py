@@ -3,7 +3,8 @@
     python studies/demonstrator/bc_probe.py [--rounds 4] [--swarms 64] [--epochs 3] [--seed 0]
     python studies/demonstrator/bc_probe.py --expert reference --message-source observation
 
-Behaviour cloning (DAgger) of a hand-written controller into π_a of ``preset=ctde``.  By default
+Behaviour cloning (DAgger) of a hand-written controller into π_a of the ``ctde`` override set
+(docs/training.md).  By default
 the expert is ``reference_local``, which sees what No-Comm sees (its own o^i, no neighbour
 information; coverage 0.615 on the common episodes), and the student is No-Comm's π_a.  With
 ``--message-source observation`` the student is Att-Message's π_a receiving the fixed grounded
@@ -40,6 +41,17 @@ from uavcomm.modules import build_algorithm, env_overrides
 from uavcomm.training.config import register_configs
 from uavcomm.training.loop import to_train_config
 
+#: the ``ctde`` override set (docs/training.md, "Presets and override sets"; its 800-episode budget)
+CTDE = [
+    "preset=quickstart",
+    "env.boundary_obs_range=2000",
+    "algorithm.critic_peers=true",
+    "trainer.lr_actor=3e-4",
+    "loss.comm.message_aux.coeff=20",
+    "loss.comm.message_aux.decoder=padded",
+    "trainer.episodes=800",
+]
+
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -57,7 +69,7 @@ def main() -> None:
         choices=("none", "observation", "learned"),
         default="none",
         help="none: No-Comm's pi_a; observation: Att-Message's pi_a with the fixed s(o) messages; "
-        "learned: Att-Message's pi_a and pi_c, pi_c regressed onto s(o) (preset=ctde's anchor)",
+        "learned: Att-Message's pi_a and pi_c, pi_c regressed onto s(o) (the ctde set's anchor)",
     )
     p.add_argument("--export", default=None, help="write the cloned policy to this policy file")
     args = p.parse_args()
@@ -70,10 +82,8 @@ def main() -> None:
             "observation": ["algorithm.message_source=observation"],
             "learned": [],
         }[args.message_source]
-        cfg = to_train_config(compose("train", overrides=["preset=ctde", *student]))
-        fixed = to_train_config(
-            compose("train", overrides=["preset=ctde", "algorithm.message_source=observation"])
-        )
+        cfg = to_train_config(compose("train", overrides=[*CTDE, *student]))
+        fixed = to_train_config(compose("train", overrides=[*CTDE, "algorithm.message_source=observation"]))
     env_cfg = TrackingConfig(**{**asdict(cfg.env), **env_overrides(cfg.algorithm)})  # msg_dim 0
     env = MultiTargetTrackingEnv(env_cfg, batch_size=(args.swarms,), seed=args.seed)
     modules = build_algorithm(

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-does Eq. 22 pay? preset=ctde with Eq. 22 off (loss.comm.coeff=0): pi_c trained by the
+does Eq. 22 pay? the ctde set with Eq. 22 off (loss.comm.coeff=0): pi_c trained by the
 # positive-signalling loss alone; seeds 0 and 1 against PP20 (the preset) seeds 0 and 1.
-#   uavcomm-train preset=ctde loss.comm.coeff=0 threads=1 seed=S
+#   uavcomm-train <ctde set> loss.comm.coeff=0 threads=1 seed=S
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # deliverable 3: the full budget (Table 2's 2000 episodes) for the two hidden-layer
 # baselines with the preset's switches, 3 seeds each, next to F_ctde_* and F_nocomm_*:
-#   uavcomm-train preset=ctde algorithm=att_hidden trainer.episodes=2000 threads=1 seed=S
-#   uavcomm-train preset=ctde algorithm=local_commnet trainer.episodes=2000 threads=1 seed=S
+#   uavcomm-train <ctde set> algorithm=att_hidden trainer.episodes=2000 threads=1 seed=S
+#   uavcomm-train <ctde set> algorithm=local_commnet trainer.episodes=2000 threads=1 seed=S
 # Two streams side by side on one thread each (Att-Hidden in one, Local-CommNet in the other),
 # after the gamma runs; runs land in runs/issue10/F_atthidden_* and F_localcommnet_*.
 set -uo pipefail

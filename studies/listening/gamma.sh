@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# hypothesis 4 (the horizon): preset=ctde with a longer discount horizon than Table 2's
+# hypothesis 4 (the horizon): the ctde set with a longer discount horizon than Table 2's
 # gamma = 0.95 (20 steps, 400 m of flight at 20 m/s; a UAV with nothing in view gets no reward
 # whatever it does, so a short horizon cannot tell a search from circling on the spot).
-#   uavcomm-train preset=ctde loss.action.gamma=G threads=1 seed=S
+#   uavcomm-train <ctde set> loss.action.gamma=G threads=1 seed=S
 # Arguments GAMMA:SEED, each its own stream (run two side by side); after the curriculum runs.
 #   studies/listening/gamma.sh 0.98:0 0.99:0
 set -uo pipefail

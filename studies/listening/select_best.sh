@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-validation-based policy selection (trainer.select_best) on preset=ctde, 800 episodes.
+validation-based policy selection (trainer.select_best) on the ctde set, 800 episodes.
 # With the same seed the training is that of the PP20_* runs (the evaluations do not touch the
 # training's random streams); only which policy is kept differs, so PPS_*_sS against PP20_*_sS
 # is a paired comparison on the same final test episodes (seed + 10000).
-#   uavcomm-train preset=ctde trainer.select_best=true threads=1 seed=S
+#   uavcomm-train <ctde set> trainer.select_best=true threads=1 seed=S
 #   studies/listening/select_best.sh WAIT_PATTERN SEED...   (starts once no process matches WAIT_PATTERN)
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)

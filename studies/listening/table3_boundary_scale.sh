@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Issue 10, Table 3 with uavcomm-eval boundary_scale=map (o_B scaled with the map) for the three
-# full-budget preset=ctde policies: the 5 km maps and the 1 km maps at 100 episodes per cell, the
+# full-budget the ctde set policies: the 5 km maps and the 1 km maps at 100 episodes per cell, the
 # 10 km map at 20 (with boundary_scale=policy on the same 20 episodes for the pairing).
 cd /work/main
 P=docs/results/algorithm1

@@ -17,6 +17,7 @@ if [ "${1:-}" = one ]; then
     nodiff) ovr="learner.differentiable=false" ;;
     nogru) ovr="learner.gru=false" ;;
     local) ovr="learner.critic=local" ;;
+    long110) ovr="budget.iterations=110" ;;  # the headline at 110 iterations
     handmem) ovr="env.search_memory=true env.search_share=neighbours" ;;  # hand-designed features
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac

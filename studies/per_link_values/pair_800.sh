@@ -2,8 +2,8 @@
 per-link GAT values (algorithm.gat_values=pair) with the demonstration term, 800
 # episodes, seed 0 by default: with the plain demonstrator (PV, against DM_c03) and with the tuned
 # one (PVt, against DMt_c03):
-#   uavcomm-train preset=ctde_demo algorithm.gat_values=pair threads=1 seed=S
-#   uavcomm-train preset=ctde_demo algorithm.gat_values=pair loss.action.demo_params.repulsion_weight=2 \
+#   uavcomm-train <ctde_demo set> algorithm.gat_values=pair threads=1 seed=S
+#   uavcomm-train <ctde_demo set> algorithm.gat_values=pair loss.action.demo_params.repulsion_weight=2 \
 #     loss.action.demo_params.tracking_repulsion=1 threads=1 seed=S
 # The student agrees with the tuned demonstrator on 0.56 of the UAV-steps (0.71 with the plain one):
 # Eq. 14's weighted mean of the neighbours' messages cannot say how far each one is. Two streams

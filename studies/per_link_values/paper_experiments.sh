@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 Table 3 (100 episodes per cell) and Figs. 7-8 (message loss and error, 100 episodes per
-# point) for the three full-budget preset=ctde_demo_pair policies (PV2k_c03_pair_s0..2), after
+# point) for the three full-budget the ctde_demo_pair set policies (PV2k_c03_pair_s0..2), after
 # studies/per_link_values/pair_full.sh. Two streams on one thread each: Table 3 for s0 and s1 in one, Table 3
 # for s2 then Figs. 7-8 in the other. Outputs: runs/issue10/table3_<TAG>_*, runs/issue10/figs78_<TAG>.
 # RUN / TAG pick other runs: RUN=PW2k_c03_pair_wide TAG=wide for the wide networks.

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Issue 10 (studies/per_link_values/table3_boundary_scale.sh), Table 3 with uavcomm-eval boundary_scale=map (o_B scaled with the map) for three
-# full-budget policies: by default preset=ctde_demo_pair's (PV2k_c03_pair_s0..2; TAG=DM2k_c03 for
-# preset=ctde_demo's), on the maps where the default reading (boundary_scale=policy,
+# full-budget policies: by default the ctde_demo_pair set's (PV2k_c03_pair_s0..2; TAG=DM2k_c03 for
+# the ctde_demo set's), on the maps where the default reading (boundary_scale=policy,
 # docs/results/algorithm1/table3_pair) misses the reference controller: 5km_100 and 10km_1000 at 100
 # episodes per cell. Two streams on one thread each (seeds 0 and 1 in one, seed 2 in the other).
 # Starts when WAIT_FOR (a RUNLOG line, optional) has been written.

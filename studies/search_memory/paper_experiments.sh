@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-Table 3 for the three full-budget preset=ctde_demo_search policies (SM2k_search_s0..2,
+Table 3 for the three full-budget preset=best policies (SM2k_search_s0..2,
 # studies/search_memory/train.sh), once each run is evaluated, and the channel split of
 # studies/search_memory/channel_cuts.py. Two streams on one thread each:
 #   uavcomm-eval experiment=scalability policies=[<run>] episodes=100 threads=1 \

@@ -4,7 +4,7 @@
 # episodes; bandwidth.csv + bandwidth.png: coverage (mean ± 95 % interval over seeds) against bits
 # per UAV per step, with No-Comm and the 32-bit-float 100-dim Att-Message as reference lines.
 #   uavcomm-eval experiment=bandwidth bandwidth.runs=[multirun/<date>/<time>,<no_comm run>,<float run>]
-# The runs come from `uavcomm-train -m preset=bandwidth_sweep` (docs/training.md).
+# The runs come from the `bandwidth_sweep` override set of `uavcomm-train -m` (docs/training.md).
 experiment_name: bandwidth
 episodes: 100
 max_steps: 200

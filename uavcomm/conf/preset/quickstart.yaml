@@ -2,7 +2,8 @@
 # The README main job: Att-Message on the paper scenario (Table 1), a few minutes on a 2-core CPU.
 # Table 2's settings except the budget, the batch sizes, the learning rates and the documented
 # switches below that make a short run learn (docs/training.md, "Switches beyond the paper" and
-# "Training budget").  The first preset, used for the shipped policies, is `quickstart_v1`.
+# "Training budget").  The other recipes (the ablation families, the shipped policies' recipes)
+# are override sets on this preset or on `paper`: docs/training.md, "Presets and override sets".
 trainer:
   num_envs: 16
   episodes: 256
