@@ -25,14 +25,18 @@ command line (``python -m uavcomm.policies list`` / ``export``) is :mod:`uavcomm
   ``comm_net`` weights;
 * a run directory (its ``policy.pt`` if present, else its ``checkpoint.pt``);
 * the name of a shipped policy, a file under ``uavcomm/shipped_policies/``
-  (:func:`shipped_policies` lists them), with or without ``.pt``.
+  (:func:`shipped_policies` lists them), with or without ``.pt``;
+* ``"best"`` — the best shipped policy (:data:`BEST_POLICY`: seed 0 of the family with the highest
+  sealed-test coverage; ``python -m uavcomm.policies list`` marks it).
 
 A wrong or corrupt file raises :class:`PolicyFileError` (a ``ValueError``)
-naming the file and the problem.
+naming the file and the problem; a name that matches nothing raises a ``ValueError`` with the
+closest names ("did you mean ...").
 """
 
 from __future__ import annotations
 
+import difflib
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -52,6 +56,8 @@ from uavcomm.modules import AlgorithmConfig, AlgorithmModules, build_algorithm, 
 from uavcomm.modules import env_overrides as algorithm_env_overrides
 
 __all__ = [
+    "BEST",
+    "BEST_POLICY",
     "BOUNDARY_SCALES",
     "BUILTIN_POLICIES",
     "POLICY_FILE",
@@ -68,6 +74,11 @@ BUILTIN_POLICIES = ("random", *REFERENCE_CONTROLLERS, "reference_search")
 #: the tuned weights of ``reference_search`` (the demonstrator of Algorithm 1's best preset).
 SEARCH_REFERENCE = ReferenceConfig(repulsion_weight=2.0, tracking_repulsion=1.0, search_weight=1.0)
 POLICY_FILE = "policy.pt"
+#: the name :func:`load_policy` resolves to :data:`BEST_POLICY`.
+BEST = "best"
+#: the best shipped policy: seed 0 of the family with the highest mean sealed-test coverage
+#: (``meta["test_coverage"]``; a test checks it).  Move it when a better family is shipped.
+BEST_POLICY = "ctde_demo_search_att_message_s0"
 
 PolicyFn = Callable[[TensorDictBase], TensorDictBase]
 
@@ -339,6 +350,19 @@ def _from_file(path: Path, name: str | None, device: torch.device) -> LoadedPoli
     return loaded
 
 
+def _did_you_mean(text: str, names: list[str]) -> str:
+    """`` (did you mean 'x'?)`` for a policy name close to one of ``names``; ``""`` for a path."""
+    if "/" in text or os.sep in text:
+        return ""
+    stem = text[:-3] if text.endswith(".pt") else text
+    close = difflib.get_close_matches(stem, names, n=3, cutoff=0.6)
+    if not close:
+        return ""
+    quoted = [repr(c) for c in close]
+    names_text = quoted[0] if len(quoted) == 1 else ", ".join(quoted[:-1]) + " or " + quoted[-1]
+    return f" (did you mean {names_text}?)"
+
+
 def load_policy(
     spec: str | os.PathLike,
     device: str | torch.device = "cpu",
@@ -349,18 +373,21 @@ def load_policy(
 
     Args:
         spec: ``"random"``, ``"reference"``, a policy file, a checkpoint, a run directory,
-            or a shipped policy name.
+            a shipped policy name, or ``"best"``.
         device: device of the networks.
         base_dir: directory relative paths are taken from (default: the current directory).
 
     Raises:
-        ValueError: the spec matches nothing (the message lists the built-in and shipped names).
+        ValueError: the spec matches nothing (the message names the closest names, "did you
+            mean ...", and lists the built-in and shipped ones).
         PolicyFileError: the file it names is wrong or corrupt.
     """
     device = torch.device(device)
     text = str(spec)
     if text in BUILTIN_POLICIES:
         return _builtin(text)
+    if text == BEST:
+        return _from_file(SHIPPED_DIR / f"{BEST_POLICY}.pt", BEST_POLICY, device)
     path = Path(text).expanduser()
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
@@ -374,7 +401,10 @@ def load_policy(
     for candidate in (SHIPPED_DIR / text, SHIPPED_DIR / f"{text}.pt"):
         if "/" not in text and candidate.is_file():
             return _from_file(candidate, candidate.stem, device)
+    shipped = shipped_policies()
+    hint = _did_you_mean(text, [*BUILTIN_POLICIES, BEST, *shipped])
     raise ValueError(
-        f"unknown policy {text!r}: not a built-in {list(BUILTIN_POLICIES)}, not a file or run directory "
-        f"(looked at {path}), not a shipped policy {shipped_policies()}"
+        f"unknown policy {text!r}{hint}: not a built-in {list(BUILTIN_POLICIES)} or {BEST!r}, not a file "
+        f"or run directory (looked at {path}), not a shipped policy {shipped} "
+        "(python -m uavcomm.policies list)"
     )
