@@ -34,9 +34,9 @@ from uavcomm.objectives.networks import (
     LazyInKeys,
     OtherLayoutKeys,
     get_key,
+    network_inputs,
     next_key,
     read_module,
-    run_network,
 )
 from uavcomm.objectives.utils import (
     LAYOUTS,
@@ -45,6 +45,9 @@ from uavcomm.objectives.utils import (
     check_int,
     check_probability,
 )
+
+#: the positional inputs of (pi_a, Q) at one step
+Inputs = tuple[tuple[Tensor, ...], tuple[Tensor, ...]]
 
 __all__ = ["ACTOR_OBJECTIVES", "DEMO_FILTERS", "ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE", "TARGETS"]
 
@@ -257,31 +260,28 @@ class ActionValueLoss(LazyInKeys, LossModule):
             keys.append(k.expert_action)
         self._in_keys = sorted(set(keys), key=str)
 
-    # ------------------------------------------------------------------ maths
-    def _actor(self, td: TensorDictBase, params: TensorDictBase) -> Tensor:
-        with params.to_module(self.actor_network):
-            return run_network(self.actor_network, self._actor_io, td, self.tensor_keys, self.message_layout)
-
-    def _qvalue(self, td: TensorDictBase, params: TensorDictBase) -> Tensor:
-        net, io = self.qvalue_network, self._qvalue_io
-        with params.to_module(net):
-            return run_network(net, io, td, self.tensor_keys, self.message_layout)
+    # ------------------------------------------------------------------ maths (one copy)
+    def _target_qvalue_module(self) -> nn.Module:
+        """A copy of Q whose parameters *are* phi_Q^- (shared storage, so target updates and
+        ``load_state_dict`` reach it): Q^- without swapping parameters on every call."""
+        net = self.__dict__.get("_target_q_alias")
+        if net is None:
+            net = copy.deepcopy(self.qvalue_network)
+            self.target_qvalue_network_params.to_module(net)
+            net.requires_grad_(False)
+            self.__dict__["_target_q_alias"] = net  # not a submodule: no second copy in state_dict
+        return net
 
     @torch.no_grad()
-    def value_target(self, tensordict: TensorDictBase) -> Tensor:
-        r"""y = r + gamma (1 - terminated) Q^-(o', c', a'), ``[*B, n]``, without gradient (Eq. 17).
-
-        a' ~ pi_a(.|o', c'; theta_a) (``target="sample"``), the expectation over pi_a
-        (``"expected"``), a' = argmax pi_a (``"mode"``: the value of the deterministic policy
-        that is evaluated) or max_a' Q^- (``"max"``: Q-learning).
-        """
-        k = self.tensor_keys
-        nxt = get_key(tensordict, K.NEXT, "the next step t+1")
-        logits = self._actor(nxt, self.actor_network_params)  # [*B, n, N_a]
-        q_next = self._qvalue(nxt, self.target_qvalue_network_params)  # [*B, n, N_a]
-        reward = get_key(tensordict, next_key(k.reward), "the reward r")
-        terminated = get_key(tensordict, next_key(k.terminated), "the terminated flag")
-        return self._bootstrap(logits, q_next, reward, terminated)
+    def _target(
+        self, later: Inputs, reward: Tensor, terminated: Tensor, discount: Tensor | None = None
+    ) -> Tensor:
+        """Eq. 17's y ``[*B, n]`` from the network inputs at t+1 (``(pi_a's, Q's)``): pi_a's logits
+        and Q^-, then :func:`~uavcomm.objectives.action_terms.bootstrap` with this loss's ``target``,
+        gamma and generator; ``discount`` (per row) replaces gamma for n-step returns."""
+        logits = first(self.actor_network(*later[0]))  # [*B, n, N_a]
+        q_next = first(self._target_qvalue_module()(*later[1]))  # [*B, n, N_a]
+        return self._bootstrap(logits, q_next, reward, terminated, discount)
 
     def _bootstrap(
         self,
@@ -291,29 +291,30 @@ class ActionValueLoss(LazyInKeys, LossModule):
         terminated: Tensor,
         discount: Tensor | None = None,
     ) -> Tensor:
-        """Eq. 17's y (:func:`~uavcomm.objectives.action_terms.bootstrap`) with this loss's
-        ``target``, gamma and generator; ``discount`` (per row) replaces gamma for n-step returns."""
+        """Eq. 17's y (:func:`~uavcomm.objectives.action_terms.bootstrap`) with this loss's settings."""
         g = self.generator
         return bootstrap(self.target, self.gamma, logits, q_next, reward, terminated, discount, g)
 
-    def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        """Eq. 17-20 on a batch of agent experiences; see the class docstring for keys and shapes."""
-        action = get_key(tensordict, self.action_key, "the action a")  # [*B, n]
-        y = self.value_target(tensordict)  # [*B, n]
-        q_all = self._qvalue(tensordict, self.qvalue_network_params)  # [*B, n, N_a]
-        logits = self._actor(tensordict, self.actor_network_params)
-        key = self.tensor_keys.expert_action
-        expert = (
-            get_key(tensordict, key, "the demonstrator's action a*")
-            if self.demo_coeff > 0
-            else tensordict.get(key, None)  # logged when present
-        )
-        return TensorDict(self._losses(action, y, q_all, logits, expert), batch_size=[])
-
-    def _losses(
-        self, action: Tensor, y: Tensor, q_all: Tensor, logits: Tensor, expert: Tensor | None = None
+    def _evaluate(
+        self,
+        now: Inputs,
+        later: Inputs,
+        action: Tensor,
+        reward: Tensor,
+        terminated: Tensor,
+        discount: Tensor | None = None,
+        expert: Tensor | None = None,
     ) -> dict[str, Tensor]:
-        """Eq. 17-20 (:func:`~uavcomm.objectives.action_terms.action_losses`) with this loss's settings."""
+        """Eq. 17-20, the one implementation behind :meth:`forward` and :meth:`forward_tensors`.
+
+        ``now`` / ``later``: the positional inputs of ``(pi_a, Q)`` at t and t+1; ``action [*B, n]``,
+        ``reward [*B, n(, 1)]``, ``terminated``; ``expert`` a* ``[*B, n]`` or ``None``.  pi_a and Q
+        run as the modules themselves (whose parameters this loss shares), Q^- as a module
+        aliasing phi_Q^- (:meth:`_target_qvalue_module`).
+        """
+        y = self._target(later, reward, terminated, discount)  # [*B, n]
+        q_all = first(self.qvalue_network(*now[1]))  # [*B, n, N_a]
+        logits = first(self.actor_network(*now[0]))
         return action_losses(
             action,
             y,
@@ -327,54 +328,73 @@ class ActionValueLoss(LazyInKeys, LossModule):
             demo_filter=self.demo_filter,
         )
 
-    # ------------------------------------------------------------------ plain-tensor path
-    def _target_qvalue_module(self) -> nn.Module:
-        """A copy of Q whose parameters *are* phi_Q^- (shared storage, so target updates and
-        ``load_state_dict`` reach it): Q^- without swapping parameters on every call."""
-        net = self.__dict__.get("_target_q_alias")
-        if net is None:
-            net = copy.deepcopy(self.qvalue_network)
-            self.target_qvalue_network_params.to_module(net)
-            net.requires_grad_(False)
-            self.__dict__["_target_q_alias"] = net  # not a submodule: no second copy in state_dict
-        return net
+    # ------------------------------------------------------------------ TensorDict adapter
+    def _td_inputs(self, td: TensorDictBase) -> Inputs:
+        """``(pi_a's, Q's)`` positional inputs read from a step (or its ``"next"``) at the modules' keys."""
+        k, layout = self.tensor_keys, self.message_layout
+        return network_inputs(self._actor_io, td, k, layout), network_inputs(self._qvalue_io, td, k, layout)
+
+    def value_target(self, tensordict: TensorDictBase) -> Tensor:
+        r"""y = r + gamma (1 - terminated) Q^-(o', c', a'), ``[*B, n]``, without gradient (Eq. 17).
+
+        a' ~ pi_a(.|o', c'; theta_a) (``target="sample"``), the expectation over pi_a
+        (``"expected"``), a' = argmax pi_a (``"mode"``: the value of the deterministic policy
+        that is evaluated) or max_a' Q^- (``"max"``: Q-learning).
+        """
+        k = self.tensor_keys
+        nxt = get_key(tensordict, K.NEXT, "the next step t+1")
+        later = self._td_inputs(nxt)
+        reward = get_key(tensordict, next_key(k.reward), "the reward r")
+        terminated = get_key(tensordict, next_key(k.terminated), "the terminated flag")
+        return self._target(later, reward, terminated)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        """Eq. 17-20 on a batch of agent experiences (keys and shapes: the class docstring).
+
+        An adapter: reads the keys (the modules' and :attr:`tensor_keys`) and calls
+        :meth:`_evaluate`, as :meth:`forward_tensors` does for a plain-tensor batch.
+        """
+        k = self.tensor_keys
+        action = get_key(tensordict, self.action_key, "the action a")  # [*B, n]
+        nxt = get_key(tensordict, K.NEXT, "the next step t+1")
+        later = self._td_inputs(nxt)
+        reward = get_key(tensordict, next_key(k.reward), "the reward r")
+        terminated = get_key(tensordict, next_key(k.terminated), "the terminated flag")
+        expert = (
+            get_key(tensordict, k.expert_action, "the demonstrator's action a*")
+            if self.demo_coeff > 0
+            else tensordict.get(k.expert_action, None)  # logged when present
+        )
+        out = self._evaluate(self._td_inputs(tensordict), later, action, reward, terminated, None, expert)
+        return TensorDict(out, batch_size=[])
+
+    # ------------------------------------------------------------------ plain-tensor adapter
+    def _batch_inputs(self, obs, received: Tensor | None, mask: Tensor | None) -> Inputs:
+        """``(pi_a's, Q's)`` positional inputs of one step of an :class:`ActionBatch` (received layout)."""
+        msgs = (received, mask) if received is not None else ()
+        out = []
+        for net in (self.actor_network, self.qvalue_network):
+            o = obs.critic_args() if getattr(net, "reads_peers", False) else obs.as_args()
+            out.append(self._for(net, o + msgs))
+        return out[0], out[1]
 
     def forward_tensors(self, batch: ActionBatch) -> dict[str, Tensor]:
         """Eq. 17-20 on a plain-tensor D1 batch (:meth:`SwarmReplayBuffer.sample_action_tensors`).
 
-        The same losses and gradients as :meth:`forward` on the TensorDict of the same
-        experiences (tested), without TensorDict plumbing: pi_a and Q run as the modules
-        themselves (whose parameters this loss shares) and Q^- as a module aliasing phi_Q^-.
-        Returns the ``forward`` entries as a dict of tensors.
+        The learner's hot path: :meth:`_evaluate` on the batch's fields, without TensorDict
+        plumbing.  Returns the ``forward`` entries as a dict of tensors.
         """
-        actor, critic = self.actor_network, self.qvalue_network
-
-        central = getattr(critic, "reads_peers", False)
-
-        def inputs(obs, received, mask, net: nn.Module) -> tuple[Tensor, ...]:
-            o = obs.critic_args() if net is critic and central else obs.as_args()
-            args = o + ((received, mask) if received is not None else ())
-            return self._for(net, args)
-
-        def root(net: nn.Module) -> tuple[Tensor, ...]:
-            return inputs(batch.obs, batch.received_messages, batch.received_mask, net)
-
-        def nxt(net: nn.Module) -> tuple[Tensor, ...]:
-            return inputs(batch.next_obs, batch.next_received_messages, batch.next_received_mask, net)
-
-        with torch.no_grad():
-            logits_next = first(actor(*nxt(actor)))
-            q_next = first(self._target_qvalue_module()(*nxt(critic)))
-            y = self._bootstrap(logits_next, q_next, batch.reward, batch.terminated, batch.discount)
-        q_all = first(critic(*root(critic)))
-        logits = first(actor(*root(actor)))
         if batch.expert_action is None and self.demo_coeff > 0:
             raise ValueError(
                 "demo_coeff > 0 needs the demonstrator's action in the batch (ActionBatch.expert_action: "
                 "the replay must store uavcomm.keys.EXPERT_ACTION, as the learner does with "
                 "loss.action.demo_coeff > 0)"
             )
-        return self._losses(batch.action, y, q_all, logits, batch.expert_action)
+        now = self._batch_inputs(batch.obs, batch.received_messages, batch.received_mask)
+        later = self._batch_inputs(batch.next_obs, batch.next_received_messages, batch.next_received_mask)
+        return self._evaluate(
+            now, later, batch.action, batch.reward, batch.terminated, batch.discount, batch.expert_action
+        )
 
     @staticmethod
     def _for(net: nn.Module, args: tuple[Tensor, ...]) -> tuple[Tensor, ...]:

@@ -20,8 +20,8 @@ Design decisions
 * **Normalisation.**  |N^i| is the number of such pairs of sender i (receivers of i at
   t+1); a sender with no receiver has J_c^i = 0 but still counts in the B_2 average
   (it is a sampled experience, Algorithm 1 line 19).
-* **Frozen pi_a and Q.**  They run with detached parameters (section 5.2: the other
-  networks are frozen): gradient reaches the messages and so theta_c, never theta_a or
+* **Frozen pi_a and Q.**  They run with ``requires_grad`` off for the call (section 5.2: the
+  other networks are frozen): gradient reaches the messages and so theta_c, never theta_a or
   phi_Q (their ``.grad`` stays untouched).  Q is the current critic phi_Q, not the target.
 * **a_{t+1}^j.**  ``next_action="stored"``: the action in the data at t+1 (D2 stores
   a^{j'}, Algorithm 1 line 11); ``"sample"``: a fresh sample from pi_a under the modified
@@ -56,7 +56,7 @@ from tensordict.utils import NestedKey
 from torch import Tensor, nn
 
 from uavcomm.objectives.batches import CommBatch
-from uavcomm.objectives.networks import frozen, get_key, next_key
+from uavcomm.objectives.networks import get_key, next_key
 from uavcomm.objectives.utils import sample_categorical
 
 __all__ = [
@@ -64,14 +64,12 @@ __all__ = [
     "READS_ACTION",
     "SlotInputs",
     "SlotRows",
-    "frozen_params",
     "no_grad_params",
     "reduce_rows",
     "rollout_next_action",
     "slot_inputs",
     "slot_rows",
     "slot_table",
-    "table_rows",
 ]
 
 #: where a_{t+1}^j comes from: the data at t+1, a fresh sample of pi_a, or a rollout's next step.
@@ -121,13 +119,6 @@ def slot_inputs(batch: CommBatch) -> SlotInputs:
         next_action_valid=batch.next_action_valid,
         sender_mask=batch.sender_mask,
     )
-
-
-@contextmanager
-def frozen_params(net: nn.Module):
-    """pi_a / Q with detached parameters (TensorDict path, functional-call friendly)."""
-    with frozen(net, TensorDict.from_module(net)):
-        yield
 
 
 @contextmanager
@@ -186,18 +177,17 @@ def slot_rows(
     m_new: Tensor,
     actor: nn.Module,
     critic: nn.Module,
-    freeze,
+    freeze=no_grad_params,
     *,
     next_action: str,
     score_baseline: bool,
     generator: torch.Generator | None = None,
-    by_rows: bool = False,
 ) -> SlotRows:
-    """Eq. 21-22 on the (receiver j, slot k) pairs that carry weight (shared by both paths).
+    """Eq. 21-22 on the (receiver j, slot k) pairs that carry weight (both paths of the loss).
 
     ``m_new [*B, n, d]``: m_t = pi_c(o_t, c_t) with gradient; ``actor`` / ``critic``: the raw pi_a
-    and Q, run under ``freeze(net)`` (frozen, section 5.2); ``by_rows``: aggregate only the weighted
-    pairs (the plain-tensor path) instead of every slot.
+    and Q, run under ``freeze(net)`` (frozen, section 5.2).  Only the R weighted pairs are
+    aggregated (``row_variant_aggregates``) and go through the heads.
     """
     nb, mask = x.neighbours, x.mask
     *batch, n, kk = nb.shape
@@ -240,10 +230,7 @@ def slot_rows(
                     )
                 obs = x.critic_obs
             code = net.encode(*obs)  # [*B, n, e]
-            if by_rows:  # the R weighted pairs' aggregates directly
-                agg = net.row_variant_aggregates(x.stored, m_new, mask, nb, rows)  # [R, h]
-            else:  # every slot's variant by running sums, then the weighted rows
-                agg = net.slot_variant_aggregates(x.stored, m_new, mask, nb)[rows]  # [*B, n, K, h]
+            agg = net.row_variant_aggregates(x.stored, m_new, mask, nb, rows)  # [R, h]
             return net.head(code[rows[:-1]], agg)  # [R, N_a]
 
     logits = variant_outputs(actor)
@@ -313,19 +300,3 @@ def slot_table(r: SlotRows, x: SlotInputs, m_new: Tensor, reads_action: bool) ->
     }
     parts = {"new_messages": m_new, "selected": r.selected, "n_receivers": r.counts}
     return TensorDict({**parts, "slots": TensorDict(slots, batch_size=nb.shape)}, batch_size=nb.shape[:-2])
-
-
-def table_rows(parts: TensorDictBase) -> SlotRows:
-    """:class:`SlotRows` over every (receiver, slot) of a :func:`slot_table` (``rows`` empty)."""
-    slots = parts["slots"]
-    return SlotRows(
-        rows=(),
-        valid=slots["valid"],
-        weight=slots["weight"],
-        selected=parts["selected"],
-        counts=parts["n_receivers"],
-        action=slots["action"],
-        log_prob=slots["log_prob"],
-        q=slots["q"],
-        term=slots["term"],
-    )

@@ -17,27 +17,25 @@ from torch import Tensor, nn
 from torchrl.objectives.common import LossModule
 
 from uavcomm import keys as K
-from uavcomm.modules.encoders import critic_view
 from uavcomm.objectives.batches import CommBatch
 from uavcomm.objectives.comm_terms import (
     NEXT_ACTIONS,
     READS_ACTION,
     SlotInputs,
     SlotRows,
-    frozen_params,
     no_grad_params,
     reduce_rows,
     rollout_next_action,
     slot_inputs,
     slot_rows,
     slot_table,
-    table_rows,
 )
 from uavcomm.objectives.networks import (
     LazyInKeys,
     OtherLayoutKeys,
     get_key,
     next_key,
+    observation_inputs,
     read_module,
     run_network,
 )
@@ -207,7 +205,34 @@ class CommunicationLoss(LazyInKeys, LossModule):
             keys += [self.action_key, next_key(k.done)]
         self._in_keys = sorted(set(keys), key=str)
 
-    # ------------------------------------------------------------------ maths
+    # ------------------------------------------------------------------ maths (one copy)
+    def _rows(self, x: SlotInputs, m_new: Tensor, freeze=no_grad_params) -> SlotRows:
+        """Eq. 21-22 on the weighted (receiver, slot) pairs
+        (:func:`~uavcomm.objectives.comm_terms.slot_rows` with this loss's networks and switches);
+        pi_a and Q run under ``freeze`` (default: ``requires_grad`` off for the call, section 5.2)."""
+        return slot_rows(
+            x,
+            m_new,
+            self.actor_network,
+            self.qvalue_network,
+            freeze,
+            next_action=self.next_action,
+            score_baseline=self.score_baseline,
+            generator=self.generator,
+        )
+
+    def _evaluate(self, x: SlotInputs, m_new: Tensor) -> dict[str, Tensor]:
+        """Eq. 21-22, the one implementation behind :meth:`forward` and :meth:`forward_tensors`.
+
+        ``x``: what the receivers read at t+1 (sender layout ``[*B, n, ...]``); ``m_new [*B, n, d]``:
+        m_t = pi_c(o_t, c_t) with gradient.  ``loss_communication = -(1/B_2) sum_i J_c^i`` and the
+        diagnostics (:func:`~uavcomm.objectives.comm_terms.reduce_rows`).
+        """
+        r = self._rows(x, m_new)
+        w = r.weight[r.rows]
+        return reduce_rows(r, (w * r.term).sum(), (w * r.q).sum(), (w * r.log_prob * r.q).sum(), m_new)
+
+    # ------------------------------------------------------------------ TensorDict adapter
     def rollout_next_action(self, tensordict: TensorDictBase) -> tuple[Tensor, Tensor]:
         """a_{t+1} from a rollout's time dimension: ``(next_action [*B, T, n], valid [*B, T])``
         (:func:`~uavcomm.objectives.comm_terms.rollout_next_action` with this loss's keys)."""
@@ -215,11 +240,38 @@ class CommunicationLoss(LazyInKeys, LossModule):
 
     def new_messages(self, tensordict: TensorDictBase) -> Tensor:
         """Eq. 15: m_t = pi_c(o_t, c_t; theta_c) for every sender, with gradient: ``[*B, n, d]``."""
-        with self.comm_network_params.to_module(self.comm_network):
-            return run_network(self.comm_network, self._comm_io, tensordict, self.tensor_keys, "sender")
+        return run_network(self.comm_network, self._comm_io, tensordict, self.tensor_keys, "sender")
+
+    def _slot_inputs(self, tensordict: TensorDictBase) -> SlotInputs:
+        """What Eq. 21-22 reads at t+1, from a TensorDict batch (the modules' keys, :attr:`tensor_keys`)."""
+        k = self.tensor_keys
+        nxt = get_key(tensordict, "next", "the next step t+1")
+        messages, mask, neighbours = self._sender_keys()
+        nb = get_key(nxt, neighbours, "the neighbour indices at t+1")  # [*B, n, K]
+        ok = tensordict.get(k.next_action_valid, None)
+        if self.next_action == "rollout":
+            next_action, valid = self.rollout_next_action(tensordict)
+            ok = valid if ok is None else valid & ok.bool().reshape(valid.shape)
+        elif self.next_action == "stored":
+            next_action = get_key(nxt, self.action_key, "the stored next action a_{t+1}")
+        else:
+            next_action = None
+        critic_obs = None
+        if self._qvalue_io.peers is not None:  # a centralised critic: o_T and the peers as one set
+            critic_obs = observation_inputs(self._qvalue_io, nxt)
+        return SlotInputs(
+            obs=observation_inputs(self._actor_io, nxt),
+            stored=get_key(nxt, messages, "the stored messages m_t at t+1 (sender layout)"),
+            critic_obs=critic_obs,
+            neighbours=nb,
+            mask=get_key(nxt, mask, "the received-message mask at t+1"),
+            next_action=next_action,
+            next_action_valid=None if ok is None else ok.bool().reshape(nb.shape[:-2]),
+            sender_mask=tensordict.get(k.sender_mask, None),
+        )
 
     def slot_terms(self, tensordict: TensorDictBase) -> TensorDict:
-        """The per-(receiver, slot) pieces of Eq. 21-22.
+        """The per-(receiver, slot) pieces of Eq. 21-22 (for inspection; :meth:`forward` sums them).
 
         Returns a TensorDict ``[*B]`` with
 
@@ -234,90 +286,27 @@ class CommunicationLoss(LazyInKeys, LossModule):
 
         ``loss_communication = -(weight * term).sum() / selected.sum()``.
         """
-        k = self.tensor_keys
-        nxt = get_key(tensordict, "next", "the next step t+1")
         m_new = self.new_messages(tensordict)  # [*B, n, d]
-        messages, mask, neighbours = self._sender_keys()
-        nb = get_key(nxt, neighbours, "the neighbour indices at t+1")  # [*B, n, K]
-        selected = tensordict.get(k.sender_mask, None)
-        ok = tensordict.get(k.next_action_valid, None)
-        if self.next_action == "rollout":
-            next_action, valid = self.rollout_next_action(tensordict)
-            ok = valid if ok is None else valid & ok.bool().reshape(valid.shape)
-        elif self.next_action == "stored":
-            next_action = get_key(nxt, self.action_key, "the stored next action a_{t+1}")
-        else:
-            next_action = None
-        x = SlotInputs(
-            obs=self._observation(nxt, self._actor_io.obs),
-            stored=get_key(nxt, messages, "the stored messages m_t at t+1 (sender layout)"),
-            critic_obs=self._critic_observation(nxt),
-            neighbours=nb,
-            mask=get_key(nxt, mask, "the received-message mask at t+1"),
-            next_action=next_action,
-            next_action_valid=None if ok is None else ok.bool().reshape(nb.shape[:-2]),
-            sender_mask=selected,
-        )
-        return slot_table(self._rows(x, m_new, frozen_params), x, m_new, self.next_action in READS_ACTION)
+        x = self._slot_inputs(tensordict)
+        return slot_table(self._rows(x, m_new), x, m_new, self.next_action in READS_ACTION)
 
-    @staticmethod
-    def _observation(td: TensorDictBase, keys: tuple[NestedKey, ...]) -> tuple[Tensor, Tensor, Tensor]:
-        b, t, tm = keys
-        return (
-            get_key(td, b, "o_B at t+1"),
-            get_key(td, t, "o_T at t+1"),
-            get_key(td, tm, "the target mask at t+1"),
-        )
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        """Eq. 21-22 on a batch of swarm transitions (keys and shapes: the class docstring).
 
-    def _critic_observation(self, nxt: TensorDictBase) -> tuple[Tensor, ...] | None:
-        """A centralised critic's observation at t+1 (o_T and the peers as one set), else ``None``."""
-        io = self._qvalue_io
-        if io.peers is None:
-            return None
-        peers = get_key(nxt, io.peers[0], "the peers at t+1 (env.peers=true)")
-        peers_mask = get_key(nxt, io.peers[1], "the peers mask at t+1")
-        return critic_view(*self._observation(nxt, io.obs), peers, peers_mask)
+        An adapter: reads the keys and calls :meth:`_evaluate`, as :meth:`forward_tensors` does.
+        """
+        out = self._evaluate(self._slot_inputs(tensordict), self.new_messages(tensordict))
+        return TensorDict(out, batch_size=[])
 
-    def _rows(self, x: SlotInputs, m_new: Tensor, freeze, by_rows: bool = False) -> SlotRows:
-        """:func:`~uavcomm.objectives.comm_terms.slot_rows` with this loss's networks and switches."""
-        return slot_rows(
-            x,
-            m_new,
-            self.actor_network,
-            self.qvalue_network,
-            freeze,
-            next_action=self.next_action,
-            score_baseline=self.score_baseline,
-            generator=self.generator,
-            by_rows=by_rows,
-        )
-
+    # ------------------------------------------------------------------ plain-tensor adapter
     def forward_tensors(self, batch: CommBatch) -> dict[str, Tensor]:
         """Eq. 21-22 on a plain-tensor D2 batch (:meth:`SwarmReplayBuffer.sample_comm_tensors`).
 
-        The same loss and gradient as :meth:`forward` on the TensorDict of the same swarms
-        (tested).  pi_c runs as the module itself; pi_a and Q are frozen by switching off
-        ``requires_grad`` of their parameters for the call (no parameter swap), so their
-        ``.grad`` stays untouched.  Returns the ``forward`` entries as a dict of tensors, plus
-        ``new_messages [S, n, d]`` (m_t = pi_c(o_t, c_t) with gradient).
+        The learner's hot path: :meth:`_evaluate` on the batch's fields.  Returns the ``forward``
+        entries as a dict of tensors, plus ``new_messages [S, n, d]`` (m_t = pi_c(o_t, c_t) with
+        gradient, for an auxiliary message loss).
         """
         m_new = self.comm_network(*batch.obs.as_args(), batch.messages, batch.received_mask, batch.neighbours)
-        r = self._rows(slot_inputs(batch), m_new, no_grad_params, by_rows=True)
-        w = r.weight[r.rows]
-        out = reduce_rows(r, (w * r.term).sum(), (w * r.q).sum(), (w * r.log_prob * r.q).sum(), m_new)
-        out["new_messages"] = m_new  # m_t with gradient, for an auxiliary message loss
+        out = self._evaluate(slot_inputs(batch), m_new)
+        out["new_messages"] = m_new
         return out
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        """Eq. 21-22 on a batch of swarm transitions; see the class docstring for keys and shapes."""
-        parts = self.slot_terms(tensordict)
-        slots = parts["slots"]
-        weight = slots["weight"]
-        out = reduce_rows(
-            table_rows(parts),
-            (weight * slots["term"]).sum(),
-            (weight * slots["q"]).sum(),
-            (weight * slots["log_prob"] * slots["q"]).sum(),
-            parts["new_messages"],
-        )
-        return TensorDict(out, batch_size=[])

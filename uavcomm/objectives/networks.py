@@ -22,7 +22,6 @@ reads the observation only.
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,9 +43,9 @@ __all__ = [
     "LazyInKeys",
     "NetworkIO",
     "OtherLayoutKeys",
-    "frozen",
     "get_key",
     "network_inputs",
+    "observation_inputs",
     "next_key",
     "read_module",
     "run_network",
@@ -172,23 +171,9 @@ def get_key(td: TensorDictBase, key: NestedKey, what: str) -> Tensor:
     return value
 
 
-@contextmanager
-def frozen(net: nn.Module, params: TensorDictBase):
-    """Run ``net`` with ``params`` detached: gradients reach its inputs, never its parameters."""
-    with params.detach().to_module(net):
-        yield net
-
-
-def network_inputs(
-    io: NetworkIO, td: TensorDictBase, other: OtherLayoutKeys, layout: str = "auto"
-) -> tuple[Tensor, ...]:
-    """Positional inputs of a uavcomm network read from ``td`` (a step, or its ``"next"``).
-
-    Returns ``(boundary, targets, targets_mask)`` (for a centralised critic the targets and the
-    peers as one set, :func:`~uavcomm.modules.encoders.critic_view`) plus, when the network
-    aggregates messages, ``(messages, received_mask, neighbours)`` (sender layout) or
-    ``(received_messages, received_mask)`` (received layout).
-    """
+def observation_inputs(io: NetworkIO, td: TensorDictBase) -> tuple[Tensor, Tensor, Tensor]:
+    """``(boundary, targets, targets_mask)`` of a uavcomm network read from ``td``; for a centralised
+    critic the targets and the peers as one set (:func:`~uavcomm.modules.encoders.critic_view`)."""
     b, t, tm = io.obs
     obs = (
         get_key(td, b, "the boundary observation o_B"),
@@ -198,6 +183,19 @@ def network_inputs(
     if io.peers is not None:  # a centralised critic: o_T and the peers as one set
         peers = get_key(td, io.peers[0], "the peers (env.peers=true)")
         obs = critic_view(*obs, peers, get_key(td, io.peers[1], "the peers mask"))
+    return obs
+
+
+def network_inputs(
+    io: NetworkIO, td: TensorDictBase, other: OtherLayoutKeys, layout: str = "auto"
+) -> tuple[Tensor, ...]:
+    """Positional inputs of a uavcomm network read from ``td`` (a step, or its ``"next"``).
+
+    Returns :func:`observation_inputs` plus, when the network aggregates messages,
+    ``(messages, received_mask, neighbours)`` (sender layout) or
+    ``(received_messages, received_mask)`` (received layout).
+    """
+    obs = observation_inputs(io, td)
     if not io.uses_messages:
         return obs
     received = io.received_keys(other)
