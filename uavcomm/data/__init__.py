@@ -5,7 +5,7 @@ from uavcomm.data.replay import (
     AgentTransitionSampler,
     SwarmReplayBuffer,
 )
-from uavcomm.data.sampling import agent_rows, with_next_messages
+from uavcomm.data.sampling import with_next_messages
 from uavcomm.objectives.batches import ActionBatch, CommBatch, Observation
 
 __all__ = [
@@ -15,6 +15,5 @@ __all__ = [
     "AgentTransitionSampler",
     "STORED_KEYS",
     "SwarmReplayBuffer",
-    "agent_rows",
     "with_next_messages",
 ]

@@ -25,13 +25,14 @@ and a plain-tensor form the losses take (:meth:`~ReplaySampling.sample_action_te
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 import torch
 from tensordict import TensorDict
 from tensordict.utils import NestedKey
 
 from uavcomm import keys as K
-from uavcomm.data.sampling import agent_rows, check_int, with_next_messages
+from uavcomm.data.sampling import check_int, with_next_messages
 from uavcomm.objectives.batches import ActionBatch, CommBatch, Observation
 
 __all__ = ["ReplaySampling"]
@@ -44,45 +45,99 @@ class ReplaySampling:
     """D1 / D2 sampling of :class:`~uavcomm.data.replay.SwarmReplayBuffer` (a mixin: it reads the
     buffer's storage, samplers, generators and :meth:`_leaf`)."""
 
+    # ---------------------------------------------------------------- draws (both forms)
+    def _draw_action(self, b: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """D1's ``b`` uniform (transition, agent) pairs: ``(index [B], agent [B])``."""
+        length = len(self.storage)
+        return self._action_sampler.draw(length, b, self.n_agents, self._gen_action, device=self.device)
+
+    def _draw_comm(self, b: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """D2's draw: ``(index [S], sender_mask [S, n] bool)`` with exactly ``b`` senders marked.
+
+        ``comm_sampling="pairs"``: S = b (transition, sender) pairs; ``"swarms"``: S = ceil(b / n)
+        whole transitions (one draw per transition, O(len) not O(n len)) and b of their S n agents.
+        """
+        n, dev = self.n_agents, self.device
+        length = len(self.storage)
+        if self.comm_sampling == "pairs":
+            index, sender = self._comm_sampler.draw(length, b, n, self._gen_comm, self._valid(), dev)
+            mask = torch.zeros(b, n, dtype=torch.bool, device=dev)
+            mask[torch.arange(b, device=dev), sender] = True
+            return index, mask
+        s = math.ceil(b / n)
+        index, _ = self._comm_sampler.draw(length, s, 1, self._gen_comm, self._valid(), dev)
+        order = torch.randperm(s * n, generator=self._gen_comm, device=dev)[:b]
+        mask = torch.zeros(s * n, dtype=torch.bool, device=dev)
+        mask[order] = True
+        return index, mask.view(s, n)
+
+    # ---------------------------------------------------------------- TensorDict forms (adapters)
     def sample_action(self, batch_size: int | None = None) -> TensorDict:
         """D1: ``batch_size`` i.i.d. (transition, agent) experiences as rows ``[B]`` (agents ``[B, 1]``).
 
-        Received layout; see :func:`agent_rows` for the keys.
+        The experiences :meth:`sample_action_tensors` draws from the same state (its gather, one
+        step, clean channel), laid out as a TorchRL TensorDict in the received layout: at the root
+        ``index [B]`` and agents ``[B, 1]`` with the observation, ``received_messages [B, 1, K, d]``
+        (unreceived slots zero; not for envs without messages), ``received_mask [B, 1, K]``,
+        ``action``, ``agent_index`` (and ``expert_action`` / the peers when stored); under
+        ``"next"`` the same observation / received keys, ``reward [B, 1, 1]`` and the stored
+        ``action`` a_{t+1}, and ``done`` / ``terminated`` / ``truncated`` / ``action_valid [B, 1]``.
         """
         b = self.batch_size if batch_size is None else check_int("batch_size", batch_size)
-        swarm, info = self.action_buffer.sample(b, return_info=True)
-        agent = torch.as_tensor(info["agent_index"], device=swarm.device)
-        return agent_rows(swarm, agent)
+        index, agent = self._draw_action(b)
+        batch = self._action_batch(index, agent, n_step=1, corrupt=False)
+        flat = index * self.n_agents + agent
+        root = self._agents_td(batch.obs, batch.received_messages, batch.received_mask, K.RECEIVED_MASK, flat)
+        root.set(K.ACTION[-1], batch.action.unsqueeze(1))
+        if batch.expert_action is not None:
+            root.set(K.EXPERT_ACTION[-1], batch.expert_action.unsqueeze(1))
+        root.set(K.AGENT_INDEX[-1], agent.unsqueeze(1))
+        nxt = self._agents_td(
+            batch.next_obs,
+            batch.next_received_messages,
+            batch.next_received_mask,
+            (K.NEXT, *K.RECEIVED_MASK),
+            flat,
+        )
+        nxt.set(K.REWARD[-1], batch.reward.view(b, 1, 1))
+        if self._leaf(K.NEXT_ACTION) is not None:
+            nxt.set(K.ACTION[-1], self._rows(K.NEXT_ACTION, flat).unsqueeze(1))
+        out = TensorDict({K.AGENTS: root, K.NEXT: {K.AGENTS: nxt}, "index": index}, batch_size=[b])
+        for key in (K.DONE, K.TERMINATED, K.TRUNCATED, K.NEXT_ACTION_VALID[-1]):
+            leaf = self._leaf((K.NEXT, key))
+            if leaf is not None:
+                out.set((K.NEXT, key), leaf.index_select(0, index))
+        return out
+
+    def _agents_td(
+        self, obs: Observation, received: torch.Tensor | None, mask: torch.Tensor | None, mask_key, flat
+    ) -> TensorDict:
+        """One step of a D1 batch as the agents' TensorDict ``[B, 1]`` (the received layout)."""
+        b = flat.shape[0]
+        out = TensorDict({}, batch_size=[b, 1], device=self.device)
+        for key, value in zip(_OBS + _PEERS, (getattr(obs, f.name) for f in fields(obs)), strict=True):
+            if value is not None:
+                out.set(key[1:], value.unsqueeze(1))
+        out.set(K.RECEIVED_MASK[-1], (self._rows(mask_key, flat) if mask is None else mask).unsqueeze(1))
+        if received is not None:
+            out.set(K.RECEIVED_MESSAGES[-1], received.unsqueeze(1))
+        return out
 
     def sample_comm(self, batch_size: int | None = None) -> TensorDict:
         """D2: swarm transitions ``[S]`` (agents ``[S, n]``, sender layout), ``batch_size`` senders marked.
 
-        Adds ``next/agents/messages`` (rebuilt from ``agents/message``, unless stored) and
-        ``agents/sender_mask [S, n]``.  With ``comm_require_next_action`` only transitions
-        with a known a_{t+1} are drawn.
+        The draw of :meth:`sample_comm_tensors` (:meth:`_draw_comm`), as the stored transitions
+        themselves (every stored key, ``index [S]``) plus ``next/agents/messages`` (rebuilt from
+        ``agents/message``, unless stored) and ``agents/sender_mask [S, n]``.  With
+        ``comm_require_next_action`` only transitions with a known a_{t+1} are drawn.
         """
         b = self.comm_batch_size if batch_size is None else check_int("batch_size", batch_size)
-        n = self.n_agents
-        if self.comm_sampling == "pairs":
-            swarm, info = self.comm_buffer.sample(b, return_info=True)
-            sender = torch.as_tensor(info["agent_index"], device=swarm.device)
-            mask = torch.zeros(b, n, dtype=torch.bool, device=swarm.device)
-            mask[torch.arange(b, device=swarm.device), sender] = True
-        else:
-            s = math.ceil(b / n)
-            # whole transitions: one draw per transition (not per agent slot), O(len) not O(n len)
-            index, _ = self._comm_sampler.draw(
-                len(self.storage), s, 1, self._gen_comm, self._valid(), self.device
-            )
-            swarm = self.storage[index]
-            order = torch.randperm(s * n, generator=self._gen_comm, device=self.device)[:b]
-            mask = torch.zeros(s * n, dtype=torch.bool, device=self.device)
-            mask[order] = True
-            mask = mask.view(s, n).to(swarm.device)
-        swarm.set(K.SENDER_MASK, mask)
+        index, mask = self._draw_comm(b)
+        swarm = self.storage[index]
+        swarm.set("index", index)
+        swarm.set(K.SENDER_MASK, mask.to(swarm.device))
         if self.message_delay > 0:  # the receivers at t+1+k; the delivered messages as stored
-            index = torch.as_tensor(info["index"] if self.comm_sampling == "pairs" else index)
-            return self._shift_receivers(swarm, index.to(self.device))
+            return self._shift_receivers(swarm, index)
         return with_next_messages(swarm)
 
     def _delayed_successor(self, index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -162,13 +217,22 @@ class ReplaySampling:
         The replayed rewards come from older policies, uncorrected (as in Rainbow / R2D2).
         """
         b = self.batch_size if batch_size is None else check_int("batch_size", batch_size)
-        n = self.n_agents
-        length = len(self.storage)
-        index, agent = self._action_sampler.draw(length, b, n, self._gen_action, device=self.device)
+        index, agent = self._draw_action(b)
+        return self._action_batch(index, agent, n_step=self.n_step, corrupt=self.store_errors)
+
+    def _action_batch(
+        self, index: torch.Tensor, agent: torch.Tensor, *, n_step: int, corrupt: bool
+    ) -> ActionBatch:
+        """The D1 rows of the pairs ``(index [B], agent [B])``: the one gather of both forms.
+
+        ``n_step > 1`` follows the SUCCESSOR links (:meth:`_n_step_chain`); ``corrupt`` puts the
+        channel's message errors back (fresh noise in the corrupted slots, :meth:`_corrupt`).
+        """
+        b, n = index.shape[0], self.n_agents
         flat = index * n + agent
         reward = self._rows((K.NEXT, *K.REWARD), flat).reshape(b)
         last, discount = index, None
-        if self.n_step > 1 and self._leaf(K.SUCCESSOR) is not None:
+        if n_step > 1 and self._leaf(K.SUCCESSOR) is not None:
             last, reward, discount = self._n_step_chain(index, agent, reward)
         flat_last = last * n + agent
 
@@ -188,7 +252,7 @@ class ReplaySampling:
             received_next = self._received(delivered, last, nb_next, mask_next)
             if received_next is None:  # msg_dim = 0 envs may omit the action message
                 received_next = torch.zeros_like(received)
-            if self.store_errors:  # message error: the corrupted slots get fresh noise (module docstring)
+            if corrupt:  # message error: the corrupted slots get fresh noise (module docstring)
                 received = self._corrupt(received, self._rows(K.RECEIVED_ERROR, flat))
                 received_next = self._corrupt(
                     received_next, self._rows((K.NEXT, *K.RECEIVED_ERROR), flat_last)
@@ -234,19 +298,7 @@ class ReplaySampling:
     def sample_comm_tensors(self, batch_size: int | None = None) -> CommBatch:
         """D2 as plain tensors: the swarms and senders :meth:`sample_comm` would draw from the same state."""
         b = self.comm_batch_size if batch_size is None else check_int("batch_size", batch_size)
-        n, dev = self.n_agents, self.device
-        if self.comm_sampling == "pairs":
-            length = len(self.storage)
-            index, sender = self._comm_sampler.draw(length, b, n, self._gen_comm, self._valid(), dev)
-            mask = torch.zeros(b, n, dtype=torch.bool, device=dev)
-            mask[torch.arange(b, device=dev), sender] = True
-        else:
-            s = math.ceil(b / n)
-            index, _ = self._comm_sampler.draw(len(self.storage), s, 1, self._gen_comm, self._valid(), dev)
-            order = torch.randperm(s * n, generator=self._gen_comm, device=dev)[:b]
-            mask = torch.zeros(s * n, dtype=torch.bool, device=dev)
-            mask[order] = True
-            mask = mask.view(s, n)
+        index, mask = self._draw_comm(b)
 
         # the receivers: at t+1 (their set holds the own m_t), or with a message delay k at
         # t+1+k, the next data of transition t+k (its delivered set holds m_t)

@@ -1,23 +1,22 @@
-"""Sampling helpers of the replay (section 5.2.3): the (transition, agent) sampler and the gathering
-of one agent's row (its received set c^i = messages[neighbours[i]]) from swarm transitions.
+"""Sampling helpers of the replay (section 5.2.3): the (transition, agent) sampler and the rebuild of
+the messages received at t+1 of swarm transitions.
 
 See :mod:`uavcomm.data.replay` for the storage layout and the two buffers D1 / D2.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.data.replay_buffers.storages import Storage
 
 from uavcomm import keys as K
 
-__all__ = ["AgentTransitionSampler", "agent_rows", "with_next_messages"]
+__all__ = ["AgentTransitionSampler", "with_next_messages"]
 
 _OBS = K.OBS_KEYS
 _PEERS = K.PEER_KEYS
@@ -111,68 +110,6 @@ class AgentTransitionSampler(Sampler):
 
 
 # --------------------------------------------------------------------------- gathering
-def gather_received(messages: torch.Tensor, neighbours: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """``messages [B, n, d]``, one receiver's ``neighbours [B, K]`` and ``mask [B, K]`` -> ``[B, K, d]``.
-
-    Unreceived slots are zero (as the env's materialised ``received_messages``).
-    """
-    b, n, d = messages.shape
-    flat = (neighbours + torch.arange(b, device=neighbours.device).unsqueeze(-1) * n).reshape(-1)
-    rec = messages.reshape(b * n, d).index_select(0, flat).view(*neighbours.shape, d)
-    return rec * mask.unsqueeze(-1).to(rec.dtype)
-
-
-def agent_rows(swarm: TensorDictBase, agent: torch.Tensor) -> TensorDict:
-    """D1 rows: ``swarm`` transitions ``[B]`` (agents ``[B, n]``) and ``agent [B]`` -> per-agent ``[B]``.
-
-    Output keys (agents ``[B, 1]``, received layout): observation, ``received_mask [B, 1, K]``,
-    ``received_messages [B, 1, K, d]``, ``action [B, 1]`` (and ``expert_action [B, 1]`` when
-    stored), ``agent_index [B, 1]`` at the
-    root; the same observation / received keys and ``reward [B, 1, 1]`` under ``"next"``
-    (c^{i'} gathered from the stored m_t = ``agents/message``, or from ``next/agents/messages``
-    when the buffer keeps the delayed delivery); ``next/{done, terminated,
-    truncated} [B, 1]``.
-    """
-    b = swarm.batch_size[0]
-    rows = torch.arange(b, device=agent.device)
-    out = TensorDict({}, batch_size=[b], device=swarm.device)
-
-    def per_agent(td: TensorDictBase, keys: Sequence[NestedKey]) -> TensorDict:
-        agents = td.get(K.AGENTS).select(*(k[1:] for k in keys), strict=False)
-        # the storage keeps only the transition dim as batch: index the leaves' agent dim explicitly
-        return agents.apply(lambda x: x[rows, agent], batch_size=[b]).unsqueeze(1)  # [B, 1]
-
-    # peers and the demonstrator's action a*: only when stored
-    root = per_agent(swarm, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.ACTION, K.EXPERT_ACTION))
-    nxt = swarm.get(K.NEXT)
-    nxt_agents = per_agent(nxt, (*_OBS, *_PEERS, K.RECEIVED_MASK, K.REWARD, K.ACTION))
-    nb = swarm.get(K.NEIGHBOURS)[rows, agent]  # [B, K]
-    mask = swarm.get(K.RECEIVED_MASK)[rows, agent]
-    nb_next = nxt.get(K.NEIGHBOURS)[rows, agent]
-    mask_next = nxt.get(K.RECEIVED_MASK)[rows, agent]
-    messages = swarm.get(K.MESSAGES, None)
-    if messages is not None:
-        root.set(K.RECEIVED_MESSAGES[-1], gather_received(messages, nb, mask).unsqueeze(1))
-        # what arrives at t+1: the stored delivery (message delay) or the own m_t
-        sent = swarm.get((K.NEXT, *K.MESSAGES), None)
-        if sent is None:
-            sent = swarm.get(K.MESSAGE, None)
-        if sent is None:  # msg_dim = 0 envs may omit the action message
-            sent = messages.new_zeros(messages.shape)
-        nxt_agents.set(K.RECEIVED_MESSAGES[-1], gather_received(sent, nb_next, mask_next).unsqueeze(1))
-    root.set(K.AGENT_INDEX[-1], agent.unsqueeze(1))
-    out.set(K.AGENTS, root)
-    out.set((K.NEXT, K.AGENTS), nxt_agents)
-    for key in (K.DONE, K.TERMINATED, K.TRUNCATED, K.NEXT_ACTION_VALID[-1]):
-        value = nxt.get(key, None)
-        if value is not None:
-            out.set((K.NEXT, key), value)
-    for key in ("index",):
-        if key in swarm.keys():
-            out.set(key, swarm.get(key))
-    return out
-
-
 def with_next_messages(swarm: TensorDictBase) -> TensorDictBase:
     """Rebuild ``next/agents/messages`` (= the transition's ``agents/message``) in place and return it."""
     sent = swarm.get(K.MESSAGE, None)
