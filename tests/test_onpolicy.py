@@ -177,3 +177,18 @@ def test_benchmark_times_the_onpolicy_update_against_its_bounds():
     assert res["gflop_per_update"] > 0 and 0 < res["fraction_of_matmul_bound"]
     bad = subprocess.run([*cmd[:8], "--set", "learner.lr=-1"], capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "learner.lr" in bad.stderr.strip().splitlines()[-1]
+
+
+def test_hand_designed_features_row_keeps_its_search_memory_on_load(tmp_path):
+    from uavcomm.onpolicy.policy_file import save_onpolicy_policy
+
+    env = _env(search_memory=True)
+    learner = OnPolicyLearner(PPOConfig(**SMALL), env, seed=0)
+    path = save_onpolicy_policy(learner.net, learner.cfg, env.cfg, tmp_path / "p.pt", {})
+    pol = load_policy(path)
+    over = pol.env_overrides()
+    assert over["search_memory"] is True and over["search_share"] == env.cfg.search_share
+    env2 = MultiTargetTrackingEnv(batch_size=(2,), seed=0, map_size=1000.0, n_uavs=4, n_targets=4,
+                                  max_steps=20, **over)  # fmt: skip
+    w, _ = fit_summary_map(pol.make_policy(env2), env2, seed=1, steps=5)
+    assert w.shape[1] == 4 and w.shape[0] > 12  # s(o) reads the wider o_B of the search memory

@@ -26,21 +26,22 @@ __all__ = ["SummaryMessage", "fit_summary_map"]
 
 def _summary(td: TensorDictBase) -> Tensor:
     s = observation_summary(td.get(K.OBS_BOUNDARY), td.get(K.OBS_TARGETS), td.get(K.OBS_TARGETS_MASK))
-    return torch.cat([s, torch.ones_like(s[..., :1])], -1)  # [*B, n, 12]: s(o) and the constant
+    return torch.cat([s, torch.ones_like(s[..., :1])], -1)  # [*B, n, |s| + 1]: s(o) and the constant
 
 
 @torch.no_grad()
 def fit_summary_map(
     policy: TensorDictModuleBase, env: MultiTargetTrackingEnv, seed: int, steps: int | None = None
 ) -> tuple[Tensor, float]:
-    """Least-squares ``[A; b]`` (``[12, d]``) from s(o) to the policy's messages over ``steps`` steps
+    """Least-squares ``[A; b]`` (``[|s| + 1, d]``) from s(o) to the policy's messages over ``steps`` steps
     of ``env`` (default: one episode of each swarm) from ``env.set_seed(seed)``; and R², the share
     of the message variance an affine function of s(o) explains."""
     env.set_seed(seed)
     xs, ys = [], []
 
     def keep(step: TensorDictBase) -> None:
-        xs.append(_summary(step).reshape(-1, 12))
+        x = _summary(step)
+        xs.append(x.reshape(-1, x.shape[-1]))
         ys.append(step.get(K.MESSAGE).reshape(-1, step.get(K.MESSAGE).shape[-1]))
 
     run_steps(
