@@ -6,7 +6,8 @@ Examples::
 
     uavcomm-train                                  # Table 2 defaults, Att-Message on the paper scenario
     uavcomm-train preset=quickstart                # the README main job: minutes on a 2-core CPU
-    uavcomm-train preset=time_to_coverage          # training minutes until coverage 0.67 (ctde_demo)
+    uavcomm-train preset=best seed=0 threads=1     # the best Algorithm 1 recipe at its full budget
+    uavcomm-train learner=mappo seed=0 threads=1   # the on-policy learner (uavcomm.onpolicy)
     uavcomm-train preset=quickstart trainer.lr_actor=3e-4 loss.comm.message_aux.coeff=20
     uavcomm-train -m algorithm=no_comm,local_commnet,att_hidden,att_message seed=0,1,2
     uavcomm-train preset=quickstart resume=outputs/2026-12-13/20-00-00_att_message_s0
