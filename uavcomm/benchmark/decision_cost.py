@@ -6,10 +6,11 @@
 weighted 0):
 
 * multiply-adds (MACs) of every ``Linear`` / ``ConcatLinear``: ``rows x in x out``, where rows is
-  ``K_T`` for the per-target MLP phi of the Deep-Sets encoder, ``K`` for the GAT transform F
-  (Eq. 12) and 1 otherwise; plus the attention itself, ``2 K h`` (the scores <F_i, F_k>, Eq. 12,
-  and the weighted sum, Eq. 14).  Mean pooling (Eq. 25), pooling, activations, the softmax and the
-  bias adds are not multiply-adds and are not counted (a few thousand elementwise operations).
+  ``K_T`` for the per-target MLP phi of the Deep-Sets encoder and 1 otherwise; the aggregator
+  counts itself (``aggregator.cost(K)``: the GAT transform F on K slots, Eq. 12, plus the attention,
+  ``2 K h``: the scores <F_i, F_k>, Eq. 12, and the weighted sum, Eq. 14).  Mean pooling (Eq. 25),
+  pooling, activations, the softmax and the bias adds are not multiply-adds and are not counted
+  (a few thousand elementwise operations).
   ``flops = 2 * macs``.
 * bytes (float32 = 4, bool = 1, int64 = 8): the parameters, the inputs (o^i and the received set),
   the outputs (message, logits, action) and the activations: every layer output (and the K
@@ -28,7 +29,6 @@ from typing import Any
 from torch import nn
 
 from uavcomm.modules.encoders import FlatEncoder, SetEncoder
-from uavcomm.modules.gat import GATAggregator, MeanAggregator
 from uavcomm.modules.layers import ConcatLinear
 from uavcomm.modules.networks import AgentNet
 
@@ -63,17 +63,11 @@ def network_cost(net: AgentNet, slots: int, target_slots: int) -> dict[str, int]
     else:  # pragma: no cover - a registered third-party encoder
         raise ValueError(f"decision_cost: unknown encoder {type(enc).__name__}")
     agg_macs = agg_act = 0
-    if isinstance(agg, GATAggregator):
-        h = agg.out_dim
-        agg_macs = slots * agg.in_dim * h + 2 * slots * h  # F on every slot (Eq. 12); scores + sum (12, 14)
-        agg_act = slots * h + 2 * slots + h
-        if agg.values == "pair":  # W_q on the query, W_s on every slot (the link features)
-            agg_macs += h * h + slots * h * h
-            agg_act += slots * h
-    elif isinstance(agg, MeanAggregator):
-        agg_act = agg.out_dim
-    elif agg is not None:  # pragma: no cover
-        raise ValueError(f"decision_cost: unknown aggregator {type(agg).__name__}")
+    if agg is not None:  # the aggregator counts itself (GAT: Eq. 12-14; mean: Eq. 25)
+        if not callable(getattr(agg, "cost", None)):  # pragma: no cover - a third-party aggregator
+            raise ValueError(f"decision_cost: aggregator {type(agg).__name__} has no cost(slots)")
+        c = agg.cost(slots)
+        agg_macs, agg_act = c["macs"], c["activations"]
     head = _layers(net.trunk) + _layers(net.out)
     head_macs, head_act = sum(i * o for i, o in head), sum(o for _, o in head)
     return {

@@ -24,7 +24,6 @@ from tensordict import TensorDictBase
 from torch import Tensor, nn
 
 from uavcomm import keys as K
-from uavcomm.modules.gat import GATAggregator, MeanAggregator
 
 __all__ = ["AttentionRecorder", "attention_segments", "draw_attention", "link_weights"]
 
@@ -37,26 +36,19 @@ def link_weights(action_net: nn.Module, td: TensorDictBase) -> Tensor:
     """π_a's weight on each slot of the received set at step ``td``: ``[*B, n, K]``.
 
     Sender layout (``("agents","messages")`` + neighbours) or, when the step carries
-    ``("agents","received_messages")``, the received layout.  GAT: Eq. 12-13,
-    ``w_k = softmax_k(scale · <F(m_i), F(m_k)>)`` over the sources (the received slots, slot 0
-    only with ``include_self``); mean (Eq. 25): ``1/|sources|``.  Rows sum to 1 over the sources
-    and are 0 elsewhere (all 0 for a UAV with no source).
+    ``("agents","received_messages")``, the received layout.  The weights the aggregator itself
+    returns (``aggregator.attention``): GAT: Eq. 12-13, ``w_k = softmax_k(scale · <F(m_i), F(m_k)>)``
+    over the sources (the received slots, slot 0 only with ``include_self``); mean (Eq. 25):
+    ``1/|sources|``.  Rows sum to 1 over the sources and are 0 elsewhere (all 0 for a UAV with no
+    source).
     """
     agg = getattr(action_net, "aggregator", None)
-    if not isinstance(agg, GATAggregator | MeanAggregator):
+    if not callable(getattr(agg, "attention", None)):
         raise ValueError(f"link_weights needs a pi_a with a GAT or mean aggregator, got {type(agg).__name__}")
     mask = td.get(K.RECEIVED_MASK).bool()
     if K.RECEIVED_MESSAGES in td.keys(True):
-        query_f, source_f, mask = agg.prepare(td.get(K.RECEIVED_MESSAGES), mask)
-    else:
-        query_f, source_f, mask = agg.prepare(td.get(K.MESSAGES), mask, td.get(K.NEIGHBOURS))
-    source = agg.source_mask(mask)
-    if isinstance(agg, MeanAggregator):
-        w = source.to(source_f.dtype)
-        return w / w.sum(-1, keepdim=True).clamp_min(1.0)
-    e = (query_f.unsqueeze(-2) * source_f).sum(-1) * agg.scale  # Eq. 12, [*B, n, K]
-    w = torch.softmax(e.masked_fill(~source, float("-inf")), -1)  # Eq. 13
-    return torch.nan_to_num(w, nan=0.0)  # a receiver with no source: all -inf -> NaN -> 0
+        return agg.attention(td.get(K.RECEIVED_MESSAGES), mask)
+    return agg.attention(td.get(K.MESSAGES), mask, td.get(K.NEIGHBOURS))
 
 
 class AttentionRecorder:

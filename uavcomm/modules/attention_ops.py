@@ -14,10 +14,12 @@ from torch import Tensor
 
 __all__ = [
     "aggregate_slot_variants",
+    "attention_weights",
     "gather_senders",
     "masked_attention",
     "masked_mean",
     "mean_slot_variants",
+    "mean_weights",
 ]
 
 _NEG_INF = float("-inf")
@@ -72,6 +74,32 @@ def _scores(query_f: Tensor, source_f: Tensor, scale: float) -> Tensor:
     return e * scale if scale != 1.0 else e
 
 
+def _softmax_weights(query_f: Tensor, src: Tensor, mask: Tensor, scale: float) -> Tensor:
+    """Eq. 12-13 on sources whose masked slots are finite: ``[..., h], [..., K, h], [..., K] -> [..., K]``."""
+    e = _scores(query_f, src, scale).masked_fill(~mask, _NEG_INF)
+    m = _finite_or_zero(e.amax(-1, keepdim=True))
+    w = torch.exp(e - m)  # masked slots: exp(-inf) = 0 exactly
+    return w / _safe_den(w.sum(-1, keepdim=True))
+
+
+def attention_weights(
+    query_f: Tensor, source_f: Tensor, mask: Tensor, scale: float = 1.0, *, finite_sources: bool = False
+) -> Tensor:
+    """Eq. 12-13: w_k = softmax_k(scale * <query_f, source_f_k>) over the slots with ``mask`` True.
+
+    ``[..., h], [..., K, h], [..., K] -> [..., K]``: max-subtracted; masked slots exactly 0; a
+    receiver with no source gets all zeros.  ``finite_sources``: as in :func:`masked_attention`.
+    """
+    src = source_f if finite_sources else _zero_masked(source_f, mask)
+    return _softmax_weights(query_f, src, mask, scale)
+
+
+def mean_weights(mask: Tensor, dtype: torch.dtype = torch.float32) -> Tensor:
+    """Eq. 25's weights: ``1/|sources|`` on the slots with ``mask`` True, 0 elsewhere: ``[..., K]``."""
+    w = mask.to(dtype)
+    return w / _safe_den(w.sum(-1, keepdim=True))
+
+
 def masked_attention(
     query_f: Tensor,
     source_f: Tensor,
@@ -80,7 +108,8 @@ def masked_attention(
     *,
     finite_sources: bool = False,
     values: Tensor | None = None,
-) -> Tensor:
+    return_weights: bool = False,
+) -> Tensor | tuple[Tensor, Tensor]:
     """Eq. 12-14: inner-product attention of ``query_f`` over the received sources.
 
     e_k = scale * <query_f, source_f_k>;  w = softmax over the slots with
@@ -99,21 +128,20 @@ def masked_attention(
         values: ``[..., K, h_v]``, what each slot contributes (default: ``source_f`` itself,
             Eq. 14); the scores still come from ``source_f``.  Masked slots are zeroed unless
             ``finite_sources``.
+        return_weights: also return the weights w ``[..., K]`` of Eq. 13 (:func:`attention_weights`).
 
     Returns:
         ``[..., h]`` (``[..., h_v]`` with ``values``); exact zeros for a receiver whose mask is
-        all False.
+        all False.  With ``return_weights``: ``(out, w)``.
     """
     src = source_f if finite_sources else _zero_masked(source_f, mask)
     if values is None:
         val = src
     else:
         val = values if finite_sources else _zero_masked(values, mask)
-    e = _scores(query_f, src, scale).masked_fill(~mask, _NEG_INF)
-    m = _finite_or_zero(e.amax(-1, keepdim=True))
-    w = torch.exp(e - m)  # masked slots: exp(-inf) = 0 exactly
-    w = w / _safe_den(w.sum(-1, keepdim=True))
-    return torch.matmul(w.unsqueeze(-2), val).squeeze(-2)
+    w = _softmax_weights(query_f, src, mask, scale)  # Eq. 12-13
+    out = torch.matmul(w.unsqueeze(-2), val).squeeze(-2)  # Eq. 14
+    return (out, w) if return_weights else out
 
 
 def aggregate_slot_variants(
@@ -199,7 +227,8 @@ def aggregate_slot_variants(
 
 
 def masked_mean(source_f: Tensor, mask: Tensor) -> Tensor:
-    """Eq. 25: mean of the received sources. ``[..., K, h], [..., K] -> [..., h]``; zeros if none."""
+    """Eq. 25: mean of the received sources. ``[..., K, h], [..., K] -> [..., h]``; zeros if none
+    (the weights: :func:`mean_weights`)."""
     src = _zero_masked(source_f, mask)
     count = mask.sum(-1, keepdim=True).to(source_f.dtype)
     return src.sum(-2) / _safe_den(count)

@@ -27,7 +27,9 @@ Each aggregator exposes the pieces separately so that losses can reuse them:
   every slot k the aggregate with *only* slot k's source replaced (Eq. 21-22:
   c_{t+1}^{j/i} together with the new m_t^i), in O(K) per receiver,
 * ``prepare(messages, mask, neighbours=None) -> (query_f, source_f, mask)``,
-* ``forward(messages, mask, neighbours=None) -> [*B, n, h]``.
+* ``forward(messages, mask, neighbours=None) -> [*B, n, h]`` (``return_weights=True``: also the
+  weights ``[*B, n, K]`` it put on each slot, Eq. 13 / Eq. 25; :meth:`~_Aggregator.attention`),
+* ``cost(slots)``: the multiply-adds and activation floats of one receiver's aggregate.
 
 The module methods apply the ``include_self`` policy to the mask (slot 0 is
 the UAV's own message); the free functions :func:`masked_attention`,
@@ -51,10 +53,12 @@ from uavcomm.modules.attention_ops import (
     _exclude_self,
     _safe_den,
     aggregate_slot_variants,
+    attention_weights,
     gather_senders,
     masked_attention,
     masked_mean,
     mean_slot_variants,
+    mean_weights,
 )
 from uavcomm.modules.layers import can_pack, pack_rows, unpack_rows
 
@@ -66,10 +70,12 @@ __all__ = [
     "GATAggregator",
     "MeanAggregator",
     "aggregate_slot_variants",
+    "attention_weights",
     "gather_senders",
     "masked_attention",
     "masked_mean",
     "mean_slot_variants",
+    "mean_weights",
 ]
 
 
@@ -115,9 +121,26 @@ class _Aggregator(nn.Module):
     ) -> Tensor:  # pragma: no cover
         raise NotImplementedError
 
-    def forward(self, messages: Tensor, mask: Tensor, neighbours: Tensor | None = None) -> Tensor:
-        """Aggregate every UAV's c_t^i: ``[*B, n, d]`` + neighbours or ``[*B, n, K, d]`` -> ``[*B, n, h]``."""
-        return self.aggregate(*self.prepare(messages, mask, neighbours))
+    def forward(
+        self,
+        messages: Tensor,
+        mask: Tensor,
+        neighbours: Tensor | None = None,
+        *,
+        return_weights: bool = False,
+    ) -> Tensor | tuple[Tensor, Tensor]:
+        """Aggregate every UAV's c_t^i: ``[*B, n, d]`` + neighbours or ``[*B, n, K, d]`` -> ``[*B, n, h]``;
+        ``return_weights``: ``(aggregate, weights [*B, n, K])``."""
+        return self.aggregate(*self.prepare(messages, mask, neighbours), return_weights=return_weights)
+
+    def attention(self, messages: Tensor, mask: Tensor, neighbours: Tensor | None = None) -> Tensor:
+        """The weight :meth:`forward` puts on each slot of c_t^i: ``[*B, n, K]`` (Eq. 13, or Eq. 25's
+        ``1/|sources|``); rows sum to 1 over the sources, 0 elsewhere (all 0 with no source)."""
+        return self.forward(messages, mask, neighbours, return_weights=True)[1]
+
+    def cost(self, slots: int) -> dict[str, int]:  # pragma: no cover - overridden
+        """``{"macs", "activations"}`` of one receiver's aggregate over ``slots`` = K slots."""
+        raise NotImplementedError
 
     def forward_slot_variants(
         self,
@@ -262,11 +285,18 @@ class GATAggregator(_Aggregator):
         return unpack_rows(self.fc(real), index, mask.shape)
 
     def aggregate(
-        self, query_f: Tensor, source_f: Tensor, mask: Tensor, *, finite_sources: bool = False
-    ) -> Tensor:
+        self,
+        query_f: Tensor,
+        source_f: Tensor,
+        mask: Tensor,
+        *,
+        finite_sources: bool = False,
+        return_weights: bool = False,
+    ) -> Tensor | tuple[Tensor, Tensor]:
         """Eq. 12-14 on transformed inputs: ``[..., h], [..., K, h], [..., K] -> [..., h]``.
 
-        ``finite_sources``: see :func:`masked_attention` (``forward`` sets it for the sender layout).
+        ``finite_sources``: see :func:`masked_attention` (``forward`` sets it for the sender layout);
+        ``return_weights``: also the weights ``[..., K]`` of Eq. 13.
         """
         mask = self.source_mask(mask)
         values = None
@@ -275,8 +305,28 @@ class GATAggregator(_Aggregator):
                 source_f = source_f.masked_fill(~mask.unsqueeze(-1), 0.0)
             values = self.pair_values(query_f, source_f)
         return masked_attention(
-            query_f, source_f, mask, self.scale, finite_sources=finite_sources, values=values
+            query_f,
+            source_f,
+            mask,
+            self.scale,
+            finite_sources=finite_sources,
+            values=values,
+            return_weights=return_weights,
         )
+
+    def cost(self, slots: int) -> dict[str, int]:
+        """MACs and activation floats of Eq. 12-14 for one receiver, every one of K = ``slots`` slots
+        computed (the dense graph): F on every slot (K d h, Eq. 12), the scores and the weighted
+        sum (2 K h, Eq. 12 and 14); ``values="pair"``: W_q on the query (h^2) and W_s on every
+        slot (K h^2).  Activations: F's K h outputs, the K scores and K weights, the h aggregate
+        (and the K h link features)."""
+        h = self.out_dim
+        macs = slots * self.in_dim * h + 2 * slots * h
+        activations = slots * h + 2 * slots + h
+        if self.values == "pair":
+            macs += h * h + slots * h * h
+            activations += slots * h
+        return {"macs": macs, "activations": activations}
 
     def pair_values(self, query_f: Tensor, source_f: Tensor) -> Tensor:
         """The link features of ``values="pair"``: ``[..., h], [..., K, h] -> [..., K, h]``."""
@@ -298,8 +348,24 @@ class GATAggregator(_Aggregator):
         f = self.fc(messages)
         return f, (self.pair_source(f) if self.values == "pair" else None)
 
-    def forward(self, messages: Tensor, mask: Tensor, neighbours: Tensor | None = None) -> Tensor:
-        """Eq. 12-14 for every UAV: ``[*B, n, d]`` + neighbours or ``[*B, n, K, d]`` -> ``[*B, n, h]``."""
+    def forward(
+        self,
+        messages: Tensor,
+        mask: Tensor,
+        neighbours: Tensor | None = None,
+        *,
+        return_weights: bool = False,
+    ) -> Tensor | tuple[Tensor, Tensor]:
+        """Eq. 12-14 for every UAV: ``[*B, n, d]`` + neighbours or ``[*B, n, K, d]`` -> ``[*B, n, h]``.
+
+        ``return_weights``: ``(aggregate, weights [*B, n, K])``, the weights of Eq. 13 that the
+        aggregate is made of (the dense path: the same aggregate as the packed one, to float
+        tolerance).
+        """
+        if return_weights:
+            query_f, source_f, mask = self.prepare(messages, mask, neighbours)
+            fin = neighbours is not None
+            return self.aggregate(query_f, source_f, mask, finite_sources=fin, return_weights=True)
         if neighbours is None and self.pack and can_pack(messages):
             return self.forward_received_packed(messages, mask)
         if neighbours is not None and self.values == "pair":  # W_s per sender, then gathered
@@ -450,9 +516,18 @@ class MeanAggregator(_Aggregator):
         """Identity: ``[..., d] -> [..., d]``."""
         return messages
 
-    def aggregate(self, query_f: Tensor | None, source_f: Tensor, mask: Tensor) -> Tensor:
-        """Eq. 25: ``[..., K, h], [..., K] -> [..., h]`` (``query_f`` ignored)."""
-        return masked_mean(source_f, self.source_mask(mask))
+    def aggregate(
+        self, query_f: Tensor | None, source_f: Tensor, mask: Tensor, *, return_weights: bool = False
+    ) -> Tensor | tuple[Tensor, Tensor]:
+        """Eq. 25: ``[..., K, h], [..., K] -> [..., h]`` (``query_f`` ignored); ``return_weights``:
+        also the weights ``1/|sources|`` ``[..., K]``."""
+        source = self.source_mask(mask)
+        out = masked_mean(source_f, source)
+        return (out, mean_weights(source, source_f.dtype)) if return_weights else out
+
+    def cost(self, slots: int) -> dict[str, int]:
+        """Eq. 25 has no multiply-adds (a sum and one division); its activation is the h-wide mean."""
+        return {"macs": 0, "activations": self.out_dim}
 
     def slot_variants(
         self, query_f: Tensor | None, source_f: Tensor, new_source_f: Tensor, mask: Tensor
