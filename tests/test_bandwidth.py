@@ -126,15 +126,17 @@ def test_expand_runs_and_bad_inputs(runs, tmp_path):
 def test_eval_config_composes_and_needs_runs():
     from hydra import compose, initialize_config_dir
 
-    import uavcomm.eval_cli as ev
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.evaluation.config import register_configs, to_eval_config
 
-    with initialize_config_dir(config_dir=ev.CONF_DIR, version_base="1.3"):
-        ec = ev.to_eval_config(compose("eval", overrides=["experiment=bandwidth", "bandwidth.runs=[a,b]"]))
+    register_configs()
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        ec = to_eval_config(compose("eval", overrides=["experiment=bandwidth", "bandwidth.runs=[a,b]"]))
         assert ec.experiment_name == "bandwidth" and ec.bandwidth.runs == ["a", "b"]
         assert ec.bandwidth.reference_msg_dim == 100 and ec.bandwidth.keep_fraction == 0.95
         with pytest.raises(ValueError, match="bandwidth.runs"):
-            ev.to_eval_config(compose("eval", overrides=["experiment=bandwidth"]))
-        ec = ev.to_eval_config(
+            to_eval_config(compose("eval", overrides=["experiment=bandwidth"]))
+        ec = to_eval_config(
             compose("eval", overrides=["experiment=comm_failure", "comm_failure.msg_delay=2"])
         )
         assert ec.comm_failure.msg_delay == 2

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from uavcomm.eval_cli import CommFailureConfig, EvalConfig, run_experiment
+from uavcomm.eval_cli import run_experiment
+from uavcomm.evaluation.config import CommFailureConfig, EvalConfig
 from uavcomm.evaluation.experiments import EvalSettings, run_comm_delay
 from uavcomm.evaluation.experiments.comm_delay import CommDelayConfig
 from uavcomm.formats.policy_file import export_policy

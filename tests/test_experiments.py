@@ -313,18 +313,20 @@ def test_cli_rejects_typos_at_start():
     from hydra import compose, initialize_config_dir
     from hydra.errors import ConfigCompositionException
 
-    import uavcomm.eval_cli as ev
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.evaluation.config import register_configs, to_eval_config
 
-    with initialize_config_dir(config_dir=ev.CONF_DIR, version_base="1.3"):
+    register_configs()
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("eval", overrides=["experiment=comm_failure", "episodes=3"])
-        ec = ev.to_eval_config(cfg)
+        ec = to_eval_config(cfg)
         assert ec.experiment_name == "comm_failure" and ec.episodes == 3
         assert ec.comm_failure.probabilities == list(P_GRID)
         for bad in ("episods=3", "episodes=abc", "comm_failure.kind=[loss]", "experiment=nope"):
             with pytest.raises(ConfigCompositionException):
                 compose("eval", overrides=[bad])
         with pytest.raises(ValueError, match="experiment_name must be one of"):
-            ev.to_eval_config(compose("eval", overrides=["experiment_name=nope"]))
+            to_eval_config(compose("eval", overrides=["experiment_name=nope"]))
 
 
 def test_cli_runs_with_overrides_and_relative_paths(tmp_path, att_policy):

@@ -11,7 +11,8 @@ import torch
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.envs.scenarios import load_scenario
-from uavcomm.eval_cli import EvalConfig, run_experiment
+from uavcomm.eval_cli import run_experiment
+from uavcomm.evaluation.config import EvalConfig
 from uavcomm.evaluation.experiments import EvalSettings, ProbeSettings, run_message_probe
 from uavcomm.evaluation.experiments.message_probe import QUANTITIES, record_messages, sender_state
 from uavcomm.evaluation.probes import ProbeTargets, fit_mlp, fit_ridge, r2_score, standardize
@@ -164,16 +165,16 @@ def test_preset_composes_and_rejects_typos():
     from hydra import compose, initialize_config_dir
     from hydra.errors import ConfigCompositionException
 
-    import uavcomm.eval_cli as ev
+    from uavcomm.conf import CONF_DIR
+    from uavcomm.evaluation.config import register_configs, to_eval_config
 
-    with initialize_config_dir(config_dir=ev.CONF_DIR, version_base="1.3"):
-        ec = ev.to_eval_config(
-            compose("eval", overrides=["experiment=message_probe", "message_probe.steps=7"])
-        )
+    register_configs()
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        ec = to_eval_config(compose("eval", overrides=["experiment=message_probe", "message_probe.steps=7"]))
         assert ec.experiment_name == "message_probe" and ec.episodes == 32 and ec.message_probe.steps == 7
         with pytest.raises(ConfigCompositionException):
             compose("eval", overrides=["experiment=message_probe", "message_probe.step=7"])
         with pytest.raises(ValueError, match="message_probe.val_fraction"):
-            ev.to_eval_config(
+            to_eval_config(
                 compose("eval", overrides=["experiment=message_probe", "message_probe.val_fraction=0"])
             )

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from uavcomm.eval_cli import EVAL_LOG, result_table
+from uavcomm.evaluation.report import EVAL_LOG, result_table
 
 
 def test_one_scenario_evaluation_prints_its_table_and_logs_it(tmp_path):

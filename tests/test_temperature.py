@@ -10,7 +10,7 @@ from tensordict.nn import InteractionType, ProbabilisticTensorDictModule, set_in
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
-from uavcomm.eval_cli import EvalConfig
+from uavcomm.evaluation.config import EvalConfig
 from uavcomm.evaluation.episodes import run_episodes
 from uavcomm.evaluation.experiments import EvalSettings, run_scalability
 from uavcomm.evaluation.experiments.settings import action_mode

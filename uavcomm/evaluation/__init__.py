@@ -9,7 +9,8 @@
 * :mod:`uavcomm.evaluation.reference`: the hand-written reference controller;
 * :mod:`uavcomm.evaluation.render`: trajectories, snapshots and animations;
 * :mod:`uavcomm.evaluation.experiments`: the section-6 experiments (runner, settings, statistics;
-  CLI ``uavcomm-eval``, :mod:`uavcomm.eval_cli`).
+  CLI ``uavcomm-eval``, :mod:`uavcomm.eval_cli`; its schema :mod:`uavcomm.evaluation.config`, the
+  table it prints :mod:`uavcomm.evaluation.report`).
 
 The episode runner's names are importable from here (``from uavcomm.evaluation import
 evaluate_policy``); the other modules are imported on use.
