@@ -283,33 +283,134 @@ class MultiTargetTrackingEnv(EnvBase):
         return pad_candidates(cand, k)
 
     def _observe(self, reward: bool) -> TensorDictBase:
-        """Observation, reward terms and metrics of the current state."""
-        c, s, bf, n, m = self.cfg, self._state, self._bf, self.n, self.m
-        dev = self.device
-        r_o, v_u = c.obs_range, c.uav_speed
+        """The step's TensorDict on the current state: the observation (:meth:`_observation`), the
+        reward terms (:meth:`reward_terms`, Eq. 6-9), the metrics (:meth:`_metrics`, Eq. 27-30) and
+        the state; ``reward``: also ``("agents", "reward")`` (not at reset)."""
+        c, s, n, dev = self.cfg, self._state, self.n, self.device
         uav_pos, heading = s["uav_pos"], s["uav_heading"]  # [Bf, 2, n], [Bf, n]
-        t_pos, t_heading = s["target_pos"], s["target_heading"]
-        ch, sh = torch.cos(heading).unsqueeze(-1), torch.sin(heading).unsqueeze(-1)  # [Bf, n, 1]
+        # every target and every other UAV count (Eq. 6-7, 28-30), not only the K_T / K - 1 shown
+        tc = self._candidates(uav_pos, s["target_pos"], False, self.n_obs)
+        in_view = indicator(c.obs_range - tc.dist)  # [Bf, n, C_T] float 0/1
+        uc = self._candidates(uav_pos, uav_pos, True, self.n_slots - 1)
+        terms = self.reward_terms(tc, in_view, uc)
+        shape = self.batch_size
+        out = self._observation(tc, in_view, uc)
+        out[K.TRACKING_REWARD] = terms["tracking"].view(*shape, n, 1)
+        out[K.REPEATED_PENALTY] = terms["repeated"].view(*shape, n, 1)
+        out[K.BOUNDARY_PENALTY] = terms["boundary"].view(*shape, n, 1)
+        if reward:
+            out[K.REWARD] = terms["reward"].view(*shape, n, 1)
+        truncated = (s["step_count"] >= c.max_steps).view(*shape, 1)
+        out.update(
+            {
+                K.UAV_POS: uav_pos.transpose(1, 2).reshape(*shape, n, 2),
+                K.UAV_HEADING: heading.view(*shape, n),
+                K.TARGET_POS: s["target_pos"].transpose(1, 2).reshape(*shape, self.m, 2),
+                K.TARGET_HEADING: s["target_heading"].view(*shape, self.m),
+                K.STEP_COUNT: s["step_count"].view(*shape, 1),
+                **self._metrics(terms["reward"], tc, in_view),
+                K.DONE: truncated,
+                K.TERMINATED: torch.zeros_like(truncated),
+                K.TRUNCATED: truncated,
+            }
+        )
+        tree = nested_dict(out)
+        tree[K.AGENTS] = TensorDict(tree[K.AGENTS], batch_size=(*shape, n), device=dev)
+        return TensorDict(tree, batch_size=shape, device=dev)
 
-        # --- targets: Eq. 6, Eq. 28-30, observation 4.1.2 (every target counts, not only the K_T shown)
-        tc = self._candidates(uav_pos, t_pos, False, self.n_obs)
-        in_view = indicator(r_o - tc.dist)  # [Bf, n, C_T] float 0/1
+    # ------------------------------------------------------------------ reward and metrics
+    def reward_terms(self, tc: Candidates, in_view: torch.Tensor, uc: Candidates) -> dict[str, torch.Tensor]:
+        """The reward of every UAV, ``[Bf, n]`` each (VMAS style: the env's own method).
+
+        ``tracking``: Eq. 6 summed over the targets in view, sum_k 1 + (r_o - d_k) / r_o;
+        ``repeated``: Eq. 7 over every other UAV; ``boundary``: Eq. 8; ``reward``: their sum,
+        Eq. 9.  ``tc`` / ``in_view``: the target candidates ``[Bf, n, C_T]`` and which are in
+        view; ``uc``: the other UAVs.
+        """
+        c, r_o = self.cfg, self.cfg.obs_range
+        r_tar = (in_view * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6
+        r_rt = repeated_penalty(uc.dist, r_o)  # Eq. 7
+        pos = self._state["uav_pos"]
+        r_bound = boundary_penalty(pos[:, 0], pos[:, 1], c.map_size, r_o)  # Eq. 8
+        return {"tracking": r_tar, "repeated": r_rt, "boundary": r_bound, "reward": r_tar + r_rt + r_bound}
+
+    def _metrics(self, r: torch.Tensor, tc: Candidates, in_view: torch.Tensor) -> dict:
+        """Eq. 27-30 of this step: the average reward (Eq. 27), the targets each UAV tracks and
+        their average (Eq. 28), the distinct targets seen by the swarm (Eq. 29) and the coverage
+        (Eq. 30), at their keys, shaped ``[*B(, n, 1)]``."""
+        bf, n, m, shape = self._bf, self.n, self.m, self.batch_size
         n_tracked = in_view.sum(-1)  # [Bf, n]
-        r_tar = (in_view * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6 summed over k: Σ_k 1 + (r_o − d)/r_o
         if self._grid is None:
             seen = in_view.amax(1).sum(-1)  # [Bf]
         else:
-            env = torch.arange(bf, device=dev).view(bf, 1, 1)
-            hits = torch.zeros(bf * m, device=dev)
+            env = torch.arange(bf, device=self.device).view(bf, 1, 1)
+            hits = torch.zeros(bf * m, device=self.device)
             hits.index_add_(0, (tc.index + env * m).reshape(-1), in_view.reshape(-1))
             seen = indicator(hits.view(bf, m) - 0.5).sum(-1)
+        return {
+            K.N_TRACKED: n_tracked.view(*shape, n, 1),
+            K.AVG_REWARD: r.mean(-1).view(shape),
+            K.AVG_TARGET: n_tracked.mean(-1).view(shape),
+            K.COLLECTIVE_TARGET: seen.view(shape),
+            K.COVERAGE: (seen / m).view(shape),
+        }
+
+    # ------------------------------------------------------------------ observation
+    def _observation(self, tc: Candidates, in_view: torch.Tensor, uc: Candidates) -> dict:
+        """o^i and what the UAVs hear, at their keys: o_B ``[*B, n, 6(+4)]`` and o_T
+        ``[*B, n, K_T, 4]`` (4.1.2), the neighbour graph ``[*B, n, K]`` (4.2, nearest first over the
+        cap), the channel's delivery (5.1, failures 6.5) and, with ``env.peers``, the peers."""
+        c, s, n = self.cfg, self._state, self.n
+        heading = s["uav_heading"]
+        ch, sh = torch.cos(heading).unsqueeze(-1), torch.sin(heading).unsqueeze(-1)  # [Bf, n, 1]
+        targets, sel = self._target_view(tc, in_view, ch, sh)
+        nsel = select_within(uc, indicator(c.comm_range - uc.dist), self.n_slots - 1)
+        own = self._own.expand(self._bf, n, 1)
+        neighbours = torch.cat([own, torch.where(nsel.mask, nsel.take(uc.index), own)], -1)
+        neighbours_mask = torch.cat([self._true.expand(self._bf, n, 1), nsel.mask], -1)
+        ux, uy = s["uav_pos"][:, 0], s["uav_pos"][:, 1]
+        L = c.map_size
+        walls = (torch.stack([ux, L - ux, uy, L - uy], -1) / self._boundary_range).clamp_(max=1.0)
+        boundary = torch.cat([walls, ch, sh], -1)
+        received_mask, received_messages, received_error = self.channel.deliver(
+            s["messages"], neighbours, neighbours_mask
+        )
+        if self._search is not None:  # search_memory: mark what was seen, 4 more o_B entries
+            boundary = torch.cat(
+                [boundary, self._search_features(neighbours, received_mask, received_error)], -1
+            )
+        shape, kk, kt = self.batch_size, self.n_slots, self.n_obs
+        out = {
+            K.OBS_BOUNDARY: boundary.view(*shape, n, c.boundary_dim),
+            K.OBS_TARGETS: targets.view(*shape, n, kt, 4),
+            K.OBS_TARGETS_MASK: sel.mask.reshape(*shape, n, kt),
+            K.NEIGHBOURS: neighbours.view(*shape, n, kk),
+            K.NEIGHBOURS_MASK: neighbours_mask.view(*shape, n, kk),
+            K.RECEIVED_MASK: received_mask.view(*shape, n, kk),
+            K.MESSAGES: s["messages"].view(*shape, n, c.msg_dim),
+        }
+        if c.peers:  # privileged neighbour geometry for a centralised critic (keys.PEERS)
+            out[K.PEERS] = self._peers_view(uc, nsel, ch, sh).view(*shape, n, kk - 1, 4)
+            out[K.PEERS_MASK] = nsel.mask.reshape(*shape, n, kk - 1)
+        if received_messages is not None:
+            out[K.RECEIVED_MESSAGES] = received_messages.view(*shape, n, kk, c.msg_dim)
+            out[K.RECEIVED_ERROR] = received_error.view(*shape, n, kk)
+        return out
+
+    def _target_view(self, tc: Candidates, in_view: torch.Tensor, ch: torch.Tensor, sh: torch.Tensor):
+        """o_T (4.1.2): the K_T nearest targets in view, ``[Bf, n, K_T, 4]`` (position along / left of
+        the heading over r_o, velocity relative to the UAV over v_u; empty slots zero), and the
+        selection (its ``mask [Bf, n, K_T]``)."""
+        c, bf, m = self.cfg, self._bf, self.m
+        r_o, v_u = c.obs_range, c.uav_speed
+        t_heading = self._state["target_heading"]
         sel = select_within(tc, in_view, self.n_obs)
         tdx, tdy = sel.take(tc.dx), sel.take(tc.dy)  # [Bf, n, K_T]
         tvx, tvy = torch.cos(t_heading) * c.target_speed, torch.sin(t_heading) * c.target_speed
         if sel.slot is None and self._grid is None:  # every target, in index order
             tvx, tvy = tvx.unsqueeze(1), tvy.unsqueeze(1)
         else:
-            flat = (sel.take(tc.index) + torch.arange(bf, device=dev).view(bf, 1, 1) * m).reshape(-1)
+            flat = (sel.take(tc.index) + torch.arange(bf, device=self.device).view(bf, 1, 1) * m).reshape(-1)
             tvx, tvy = tvx.reshape(-1)[flat].view_as(tdx), tvy.reshape(-1)[flat].view_as(tdx)
         rvx, rvy = tvx - v_u * ch, tvy - v_u * sh  # target velocity relative to the UAV
         w = sel.weight
@@ -322,94 +423,24 @@ class MultiTargetTrackingEnv(EnvBase):
             ],
             -1,
         )
+        return targets, sel
 
-        # --- UAVs: Eq. 7 over every other UAV, neighbour graph 4.2 (nearest first over the cap)
-        uc = self._candidates(uav_pos, uav_pos, True, self.n_slots - 1)
-        r_rt = repeated_penalty(uc.dist, r_o)
-        nsel = select_within(uc, indicator(c.comm_range - uc.dist), self.n_slots - 1)
-        own = self._own.expand(bf, n, 1)
-        neighbours = torch.cat([own, torch.where(nsel.mask, nsel.take(uc.index), own)], -1)
-        neighbours_mask = torch.cat([self._true.expand(bf, n, 1), nsel.mask], -1)
-
-        # --- boundary: Eq. 8 and o_B
-        ux, uy = uav_pos[:, 0], uav_pos[:, 1]
-        L = c.map_size
-        r_bound = boundary_penalty(ux, uy, L, r_o)
-        boundary = torch.cat(
+    def _peers_view(self, uc: Candidates, nsel, ch: torch.Tensor, sh: torch.Tensor) -> torch.Tensor:
+        """The neighbours' geometry in the UAV's heading frame, ``[Bf, n, K-1, 4]`` (as o_T: position
+        over r_o, velocity relative to the UAV over v_u; empty slots zero), for a centralised critic."""
+        c, bf, n = self.cfg, self._bf, self.n
+        r_o, v_u = c.obs_range, c.uav_speed
+        pdx, pdy = nsel.take(uc.dx), nsel.take(uc.dy)  # [Bf, n, K-1], neighbour minus self
+        nidx = (nsel.take(uc.index) + torch.arange(bf, device=self.device).view(bf, 1, 1) * n).reshape(-1)
+        nh = self._state["uav_heading"].reshape(-1)[nidx].view_as(pdx)
+        pw = nsel.mask.to(pdx.dtype)
+        pvx, pvy = v_u * (torch.cos(nh) - ch), v_u * (torch.sin(nh) - sh)
+        return torch.stack(
             [
-                (torch.stack([ux, L - ux, uy, L - uy], -1) / self._boundary_range).clamp_(max=1.0),
-                ch,
-                sh,
+                (ch * pdx + sh * pdy) * (pw / r_o),
+                (ch * pdy - sh * pdx) * (pw / r_o),
+                (ch * pvx + sh * pvy) * (pw / v_u),
+                (ch * pvy - sh * pvx) * (pw / v_u),
             ],
             -1,
         )
-
-        # --- channel 5.1 / 6.5
-        received_mask, received_messages, received_error = self.channel.deliver(
-            s["messages"], neighbours, neighbours_mask
-        )
-
-        if self._search is not None:  # search_memory: mark what was seen, 4 more o_B entries
-            boundary = torch.cat(
-                [boundary, self._search_features(neighbours, received_mask, received_error)], -1
-            )
-
-        r = r_tar + r_rt + r_bound  # Eq. 9, [Bf, n]
-        shape = self.batch_size
-        kk, kt = self.n_slots, self.n_obs
-        truncated = (s["step_count"] >= c.max_steps).view(*shape, 1)
-        out = {
-            K.OBS_BOUNDARY: boundary.view(*shape, n, c.boundary_dim),
-            K.OBS_TARGETS: targets.view(*shape, n, kt, 4),
-            K.OBS_TARGETS_MASK: sel.mask.reshape(*shape, n, kt),
-            K.NEIGHBOURS: neighbours.view(*shape, n, kk),
-            K.NEIGHBOURS_MASK: neighbours_mask.view(*shape, n, kk),
-            K.RECEIVED_MASK: received_mask.view(*shape, n, kk),
-            K.MESSAGES: s["messages"].view(*shape, n, c.msg_dim),
-            K.TRACKING_REWARD: r_tar.view(*shape, n, 1),
-            K.REPEATED_PENALTY: r_rt.view(*shape, n, 1),
-            K.BOUNDARY_PENALTY: r_bound.view(*shape, n, 1),
-            K.N_TRACKED: n_tracked.view(*shape, n, 1),
-        }
-        if c.peers:  # privileged neighbour geometry for a centralised critic (keys.PEERS)
-            pdx, pdy = nsel.take(uc.dx), nsel.take(uc.dy)  # [Bf, n, K-1], neighbour minus self
-            nidx = (nsel.take(uc.index) + torch.arange(bf, device=dev).view(bf, 1, 1) * n).reshape(-1)
-            nh = heading.reshape(-1)[nidx].view_as(pdx)
-            pw = nsel.mask.to(pdx.dtype)
-            pvx, pvy = v_u * (torch.cos(nh) - ch), v_u * (torch.sin(nh) - sh)
-            peers = torch.stack(
-                [
-                    (ch * pdx + sh * pdy) * (pw / r_o),
-                    (ch * pdy - sh * pdx) * (pw / r_o),
-                    (ch * pvx + sh * pvy) * (pw / v_u),
-                    (ch * pvy - sh * pvx) * (pw / v_u),
-                ],
-                -1,
-            )
-            out[K.PEERS] = peers.view(*shape, n, kk - 1, 4)
-            out[K.PEERS_MASK] = nsel.mask.reshape(*shape, n, kk - 1)
-        if received_messages is not None:
-            out[K.RECEIVED_MESSAGES] = received_messages.view(*shape, n, kk, c.msg_dim)
-            out[K.RECEIVED_ERROR] = received_error.view(*shape, n, kk)
-        if reward:
-            out[K.REWARD] = r.view(*shape, n, 1)
-        out.update(
-            {
-                K.UAV_POS: uav_pos.transpose(1, 2).reshape(*shape, n, 2),
-                K.UAV_HEADING: heading.view(*shape, n),
-                K.TARGET_POS: t_pos.transpose(1, 2).reshape(*shape, m, 2),
-                K.TARGET_HEADING: t_heading.view(*shape, m),
-                K.STEP_COUNT: s["step_count"].view(*shape, 1),
-                # Eq. 27-30 for this step
-                K.AVG_REWARD: r.mean(-1).view(shape),
-                K.AVG_TARGET: n_tracked.mean(-1).view(shape),
-                K.COLLECTIVE_TARGET: seen.view(shape),
-                K.COVERAGE: (seen / m).view(shape),
-                K.DONE: truncated,
-                K.TERMINATED: torch.zeros_like(truncated),
-                K.TRUNCATED: truncated,
-            }
-        )
-        tree = nested_dict(out)
-        tree[K.AGENTS] = TensorDict(tree[K.AGENTS], batch_size=(*shape, n), device=dev)
-        return TensorDict(tree, batch_size=shape, device=dev)
