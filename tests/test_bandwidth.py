@@ -151,7 +151,7 @@ def test_training_sweep_composes_with_the_basic_launcher():
 
     from uavcomm.conf import CONF_DIR
     from uavcomm.training.config import register_configs
-    from uavcomm.training.loop import to_train_config
+    from uavcomm.training.start import to_train_config
 
     register_configs()
     args = override_set("bandwidth_sweep")

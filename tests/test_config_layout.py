@@ -20,11 +20,11 @@ from override_sets import override_set
 from tests.test_train import rows, tiny
 from uavcomm.conf import CONF_DIR, group_dir
 from uavcomm.data.config import ReplayConfig
-from uavcomm.formats.checkpoint import load_checkpoint
+from uavcomm.formats.checkpoint import CHECKPOINT_FILE, load_checkpoint
 from uavcomm.formats.policy_file import PolicyFileError, read_policy_file
 from uavcomm.objectives.config import LossConfig
 from uavcomm.training.config import TrainConfig, TrainerConfig, check_overrides
-from uavcomm.training.loop import CHECKPOINT, train
+from uavcomm.training.loop import train
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
@@ -114,7 +114,7 @@ def test_the_converter_translates_a_flat_config_to_the_same_preset():
     from hydra import compose, initialize_config_dir
 
     from uavcomm.training.config import register_configs
-    from uavcomm.training.loop import to_train_config
+    from uavcomm.training.start import to_train_config
 
     register_configs()
     flat = json.loads((FIXTURES / "flat_config_ctde.json").read_text())
@@ -146,22 +146,22 @@ def _flatten_layout(config: dict) -> dict:
 def test_a_v1_checkpoint_of_the_flat_layout_is_refused_then_converted_resumes_exactly_and_exports(tmp_path):
     flat, nested = tmp_path / "flat", tmp_path / "nested"
     train(tiny(trainer={"episodes": 2}), flat)
-    ckpt = torch.load(flat / CHECKPOINT, weights_only=True)
+    ckpt = torch.load(flat / CHECKPOINT_FILE, weights_only=True)
     ckpt["config"] = _flatten_layout(ckpt["config"])
     ckpt["format"] = "uavcomm-checkpoint-v1"
     assert "lr_actor" in ckpt["config"] and "trainer" not in ckpt["config"]
-    torch.save(ckpt, flat / CHECKPOINT)
+    torch.save(ckpt, flat / CHECKPOINT_FILE)
     for read in (load_checkpoint, read_policy_file):
         with pytest.raises(ValueError, match=r"'uavcomm-checkpoint-v1'.*convert it once with `python tools/"):
-            read(flat / CHECKPOINT)
+            read(flat / CHECKPOINT_FILE)
     with pytest.raises(PolicyFileError, match="convert_to_v2.py"):
-        read_policy_file(flat / CHECKPOINT)
+        read_policy_file(flat / CHECKPOINT_FILE)
     out = subprocess.run(
         [sys.executable, str(CONVERTER), str(flat)], capture_output=True, text=True, cwd=ROOT, timeout=300
     )
     assert out.returncode == 0 and "uavcomm-checkpoint-v1 -> uavcomm-checkpoint-v2" in out.stdout, out.stderr
-    assert load_checkpoint(flat / CHECKPOINT)["config"]["trainer"]["episodes"] == 2
-    meta = read_policy_file(flat / CHECKPOINT)["meta"]
+    assert load_checkpoint(flat / CHECKPOINT_FILE)["config"]["trainer"]["episodes"] == 2
+    meta = read_policy_file(flat / CHECKPOINT_FILE)["meta"]
     assert (meta["episodes"], meta["num_envs"], meta["seed"]) == (2, 2, 0)
 
     train(tiny(trainer={"episodes": 2}), nested)

@@ -24,11 +24,12 @@ import torch
 from tests.test_train import merge
 from tests.test_train import tiny as train_tiny
 from uavcomm.envs import TrackingConfig
-from uavcomm.formats.checkpoint import REPLAY_DIR, load_checkpoint
+from uavcomm.formats.checkpoint import CHECKPOINT_FILE, REPLAY_DIR, load_checkpoint
 from uavcomm.modules import AlgorithmConfig
 from uavcomm.training.config import LoggerConfig, TrainConfig
 from uavcomm.training.learner import Learner
-from uavcomm.training.loop import CHECKPOINT, make_env, train
+from uavcomm.training.loop import train
+from uavcomm.training.start import make_env
 from uavcomm.utils.runlock import LOCK_FILE, RunDirInUseError, RunDirLock
 
 #: a tiny job: 4 checkpoints (one per episode batch), an evaluation at each, a replay that wraps
@@ -121,7 +122,7 @@ def assert_identical(run: Path, ref: Path) -> None:
         if scalars.stem in TIMING:
             continue
         assert (run / "torchrl" / "scalars" / scalars.name).read_text() == scalars.read_text(), scalars.name
-    a, b = load_checkpoint(run / CHECKPOINT), load_checkpoint(ref / CHECKPOINT)
+    a, b = load_checkpoint(run / CHECKPOINT_FILE), load_checkpoint(ref / CHECKPOINT_FILE)
     for key in ("learner", "env_rng", "env_comm_rng", "torch_rng", "episode", "env_steps", "replay"):
         same(without_run_id(a[key]), without_run_id(b[key]), key)
     leftovers = [p.name for p in run.rglob("*") if p.name.endswith((".tmp", ".old"))]
@@ -151,10 +152,10 @@ def test_kill_during_checkpoint_then_resume_is_bit_identical(tmp_path, reference
     run = tmp_path / "run"
     out = run_cli(run, kill_at=kill_at)
     assert killed(out), (out.returncode, out.stderr[-3000:])
-    ckpt = load_checkpoint(run / CHECKPOINT)
+    ckpt = load_checkpoint(run / CHECKPOINT_FILE)
     assert ckpt["episode"] == (4 if kill_at == "checkpoint_renamed@2" else 2)
     if kill_at == "checkpoint_tmp_written@2":
-        assert (run / (CHECKPOINT + ".tmp")).is_file()
+        assert (run / (CHECKPOINT_FILE + ".tmp")).is_file()
     if kill_at == "replay_segment_renamed@2":  # a segment no checkpoint names yet
         named = {seg["name"] for seg in ckpt["replay"]["segments"]}
         assert set(os.listdir(run / REPLAY_DIR)) - named
@@ -190,7 +191,7 @@ def test_second_writer_on_a_run_directory_is_refused_at_once(tmp_path):
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and holder.poll() is None:
-            if (run / CHECKPOINT).is_file() and len(table(run / "metrics.csv")) == 2:
+            if (run / CHECKPOINT_FILE).is_file() and len(table(run / "metrics.csv")) == 2:
                 break
             time.sleep(0.05)
         assert holder.poll() is None, holder.communicate()[1][-3000:]
@@ -317,7 +318,7 @@ def test_resume_of_a_missing_directory_creates_nothing(tmp_path):
 
 def test_resume_weights_that_do_not_fit_the_config_name_file_network_and_field(tmp_path):
     train(tiny(trainer={"episodes": 2, "eval_episodes": 0}), tmp_path)
-    path = tmp_path / CHECKPOINT
+    path = tmp_path / CHECKPOINT_FILE
     ckpt = torch.load(path, weights_only=True)
     ckpt["config"]["algorithm"]["gat_dim"] = 8  # as if written by another version: config != weights
     torch.save(ckpt, path)

@@ -137,7 +137,7 @@ def test_bad_critic_peers_config_names_the_field():
 
 
 def test_train_builds_the_env_with_peers(tmp_path):
-    from uavcomm.training.loop import make_env
+    from uavcomm.training.start import make_env
 
     alg = AlgorithmConfig.preset("att_message")
     alg.critic_peers = True

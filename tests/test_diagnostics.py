@@ -214,7 +214,7 @@ def test_training_without_messages_or_gap_logs_no_message_columns(tmp_path):
 
 
 def test_saturated_messages_warn_once(tmp_path, capsys, monkeypatch):
-    import uavcomm.training.loop as tr
+    import uavcomm.training.run as tr
 
     class Strict(tr.MessageStats):  # threshold 0: every entry counts as saturated
         def __init__(self, *args, **kwargs):

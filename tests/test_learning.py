@@ -13,7 +13,8 @@ from uavcomm.envs import TrackingConfig
 from uavcomm.evaluation.episodes import evaluate_policy
 from uavcomm.modules import AlgorithmConfig
 from uavcomm.training.config import LoggerConfig, TrainConfig
-from uavcomm.training.loop import make_env, train
+from uavcomm.training.loop import train
+from uavcomm.training.start import make_env
 
 
 def test_att_message_learns_to_beat_random(tmp_path):

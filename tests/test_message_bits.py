@@ -133,7 +133,7 @@ def test_hydra_override_and_policy_file_round_trip(tmp_path):
     from uavcomm.evaluation.policy_loading import load_policy
     from uavcomm.formats.policy_file import export_policy
     from uavcomm.training.config import register_configs
-    from uavcomm.training.loop import to_train_config
+    from uavcomm.training.start import to_train_config
 
     register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):

@@ -132,7 +132,7 @@ def test_each_recipe_composes_to_the_config_its_policy_file_was_trained_with(lis
 
     from uavcomm.conf import CONF_DIR
     from uavcomm.training.config import register_configs
-    from uavcomm.training.loop import to_train_config
+    from uavcomm.training.start import to_train_config
 
     register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):

@@ -19,7 +19,8 @@ import torch
 import uavcomm.eval_cli as eval_cli
 import uavcomm.train as train_cli
 from uavcomm.formats.checkpoint import CHECKPOINT_FILE, REPLAY_DIR, unreadable_reason
-from uavcomm.training.loop import to_train_config, train
+from uavcomm.training.loop import train
+from uavcomm.training.start import to_train_config
 from uavcomm.utils.cli import DEBUG_ENV, compose_checked, one_line
 
 ROOT = Path(__file__).resolve().parents[1]

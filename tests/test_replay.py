@@ -266,7 +266,8 @@ def test_learner_keeps_the_delivery_only_with_a_delay(tmp_path):
 
     from tests.test_train import tiny
     from uavcomm.training.learner import Learner
-    from uavcomm.training.loop import make_env, train
+    from uavcomm.training.loop import train
+    from uavcomm.training.start import make_env
 
     for delay in (0, 2):
         cfg = tiny()
@@ -331,7 +332,8 @@ def test_learner_replays_message_error_only_when_training_with_it(tmp_path):
 
     from tests.test_train import tiny
     from uavcomm.training.learner import Learner
-    from uavcomm.training.loop import make_env, train
+    from uavcomm.training.loop import train
+    from uavcomm.training.start import make_env
 
     for error in (0.0, 0.3):
         cfg = tiny()

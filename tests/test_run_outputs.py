@@ -93,7 +93,7 @@ def test_keep_replay_is_a_cli_switch(tmp_path):
 
     from uavcomm.conf import CONF_DIR
     from uavcomm.training.config import register_configs
-    from uavcomm.training.loop import to_train_config
+    from uavcomm.training.start import to_train_config
 
     register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):

@@ -15,11 +15,12 @@ from override_sets import override_set, override_sets
 
 from uavcomm.conf import group_dir
 from uavcomm.envs import TrackingConfig
-from uavcomm.formats.checkpoint import load_checkpoint
+from uavcomm.formats.checkpoint import CHECKPOINT_FILE, load_checkpoint
 from uavcomm.modules import AlgorithmConfig
 from uavcomm.training.config import LoggerConfig, TrainConfig
 from uavcomm.training.learner import Learner, NonFiniteLossError, lr_scale
-from uavcomm.training.loop import CHECKPOINT, config_dict, make_env, train
+from uavcomm.training.loop import train
+from uavcomm.training.start import config_dict, make_env
 
 ROOT = Path(__file__).resolve().parent.parent
 ALGORITHMS = ("no_comm", "local_commnet", "att_hidden", "att_message")
@@ -88,7 +89,7 @@ def test_smoke_training_each_algorithm(tmp_path, algorithm):
         assert (tmp_path / name).is_file()
     assert (tmp_path / "torchrl" / "scalars" / "coverage.csv").is_file()
     # the checkpoint reloads into a fresh learner and gives the same policy
-    ckpt = load_checkpoint(tmp_path / CHECKPOINT, config_dict(cfg))
+    ckpt = load_checkpoint(tmp_path / CHECKPOINT_FILE, config_dict(cfg))
     env = make_env(cfg)
     fresh = Learner.from_config(cfg, env)
     fresh.load_state_dict(ckpt["learner"])
@@ -158,7 +159,7 @@ def test_target_coverage_stops_early_and_reports_time(tmp_path):
     )
     assert summary["episode"] == 2  # stopped at the first evaluation, not at episodes=8
     assert 0 < summary["minutes_to_target"] <= summary["train_minutes"]
-    assert load_checkpoint(tmp_path / CHECKPOINT)["episode"] == 2
+    assert load_checkpoint(tmp_path / CHECKPOINT_FILE)["episode"] == 2
 
 
 def test_resume_truncates_eval_curve(tmp_path):
@@ -209,7 +210,7 @@ def test_non_finite_loss_stops_and_keeps_last_good_checkpoint(tmp_path, monkeypa
     monkeypatch.setattr(Learner, "update", update)
     with pytest.raises(NonFiniteLossError, match="loss_qvalue is nan"):
         train(cfg, tmp_path)
-    ckpt = load_checkpoint(tmp_path / CHECKPOINT)
+    ckpt = load_checkpoint(tmp_path / CHECKPOINT_FILE)
     assert ckpt["episode"] in (2, 4)
     for r in rows(tmp_path):
         assert int(r["episode"]) <= ckpt["episode"] + 2
@@ -419,7 +420,7 @@ def test_training_presets_and_override_sets_compose_and_validate(config):
 
     from uavcomm.conf import CONF_DIR
     from uavcomm.training.config import register_configs
-    from uavcomm.training.loop import to_train_config
+    from uavcomm.training.start import to_train_config
 
     kind, name = config.split(":")
     overrides = [f"preset={name}"] if kind == "preset" else override_set(name)
@@ -499,7 +500,7 @@ def test_lr_schedule_sets_every_optimiser_per_episode_and_logs_it(tmp_path):
         rows = list(csv.DictReader(f))
     # two swarms side by side: episodes start at 0, 2 and 4 finished episodes
     assert [float(r["lr_scale"]) for r in rows] == pytest.approx([1.0, 1 - 0.8 / 3, 1 - 1.6 / 3])
-    state = load_checkpoint(tmp_path / "run" / CHECKPOINT, config_dict(cfg))["learner"]
+    state = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE, config_dict(cfg))["learner"]
     t = cfg.trainer
     for key, lr in (("optim_actor", t.lr_actor), ("optim_critic", t.lr_critic), ("optim_comm", t.lr_comm)):
         assert state[key]["param_groups"][0]["lr"] == pytest.approx(lr * (1 - 1.6 / 3))
@@ -554,7 +555,7 @@ def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp
     # trained end to end: the checkpoint holds the EMA weights, the final evaluation and the
     # exported policy use them
     summary = train(cfg, tmp_path / "run")
-    ckpt = load_checkpoint(tmp_path / "run" / CHECKPOINT, config_dict(cfg))
+    ckpt = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE, config_dict(cfg))
     fresh = Learner.from_config(cfg, make_env(cfg))
     fresh.load_state_dict(ckpt["learner"])
     for k, v in fresh.ema_modules.action_net.state_dict().items():
@@ -592,7 +593,7 @@ def test_select_best_keeps_the_best_validation_policy_and_evaluates_and_exports_
     assert summary["selected_episode"] == first
     assert summary["selected_validation_coverage"] == pytest.approx(best)
 
-    ckpt = load_checkpoint(tmp_path / "run" / CHECKPOINT, config_dict(cfg))
+    ckpt = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE, config_dict(cfg))
     kept = ckpt["learner"]["policy_best"]
     assert kept["episode"] == first
     fresh = Learner.from_config(cfg, make_env(cfg))
@@ -648,7 +649,7 @@ def test_init_from_fine_tunes_another_runs_networks_on_another_channel(tmp_path)
 
     aux = {"comm": {"message_aux": {"coeff": 1.0, "decoder": "padded"}}}
     train(tiny(loss=aux), tmp_path / "a")
-    src = load_checkpoint(tmp_path / "a" / CHECKPOINT)["learner"]
+    src = load_checkpoint(tmp_path / "a" / CHECKPOINT_FILE)["learner"]
     # no update in the fine-tune (warm-up never reached): its weights must be the source's
     cfg = tiny(
         loss=aux,
@@ -662,7 +663,7 @@ def test_init_from_fine_tunes_another_runs_networks_on_another_channel(tmp_path)
     )
     summary = train(cfg, tmp_path / "b")
     assert summary["updates"] == 0
-    out = load_checkpoint(tmp_path / "b" / CHECKPOINT, config_dict(cfg))["learner"]
+    out = load_checkpoint(tmp_path / "b" / CHECKPOINT_FILE, config_dict(cfg))["learner"]
     for net in ("action_net", "comm_net", "q_net", "message_aux"):
         for k, v in src[net].items():
             assert torch.equal(out[net][k], v), (net, k)
@@ -676,9 +677,9 @@ def test_init_from_fine_tunes_another_runs_networks_on_another_channel(tmp_path)
     assert [g["lr"] for g in learner.optim_actor.param_groups] == [3e-4]
     assert learner.optim_actor.state_dict()["state"][0]["step"] == src["optim_actor"]["state"][0]["step"]
     # with updates it trains on from there (and a resume ignores init_from)
-    cfg2 = tiny(loss=aux, trainer={"episodes": 2, "init_from": str(tmp_path / "a" / CHECKPOINT)})
+    cfg2 = tiny(loss=aux, trainer={"episodes": 2, "init_from": str(tmp_path / "a" / CHECKPOINT_FILE)})
     assert train(cfg2, tmp_path / "c")["updates"] > 0
-    (tmp_path / "a" / CHECKPOINT).unlink()
+    (tmp_path / "a" / CHECKPOINT_FILE).unlink()
     resumed = tiny(
         loss=aux, resume=str(tmp_path / "c"), trainer={"episodes": 4, "init_from": cfg2.trainer.init_from}
     )
@@ -707,7 +708,7 @@ def test_init_policy_warm_starts_pi_a_and_pi_c_and_freeze_holds_them(tmp_path):
     cfg = tiny(trainer={"episodes": 2, "init_policy": str(path), "policy_freeze_updates": 10**6})
     summary = train(cfg, tmp_path / "run")
     assert summary["updates"] > 0
-    out = load_checkpoint(tmp_path / "run" / CHECKPOINT, config_dict(cfg))["learner"]
+    out = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE, config_dict(cfg))["learner"]
     for net, mod in (("action_net", donor.action_net), ("comm_net", donor.comm_net)):
         for k, v in mod.state_dict().items():  # held by the freeze: still the donor's weights
             assert torch.equal(out[net][k], v), (net, k)
@@ -716,7 +717,7 @@ def test_init_policy_warm_starts_pi_a_and_pi_c_and_freeze_holds_them(tmp_path):
     # without the freeze pi_a moves away from the donor
     cfg2 = tiny(trainer={"episodes": 2, "init_policy": str(path)})
     train(cfg2, tmp_path / "run2")
-    out2 = load_checkpoint(tmp_path / "run2" / CHECKPOINT, config_dict(cfg2))["learner"]
+    out2 = load_checkpoint(tmp_path / "run2" / CHECKPOINT_FILE, config_dict(cfg2))["learner"]
     assert any(not torch.equal(out2["action_net"][k], v) for k, v in donor.action_net.state_dict().items())
 
     with pytest.raises(FileNotFoundError, match="trainer.init_policy"):

@@ -17,7 +17,7 @@ docs/training.md, "Config layout"); a key without its component (``lr_actor=3e-4
 with the key it belongs to (:func:`uavcomm.training.config.check_overrides`).
 
 Before Hydra creates any directory the command is composed and checked
-(:func:`uavcomm.training.loop.check_start`: the config, a ``resume=`` checkpoint,
+(:func:`uavcomm.training.start.check_start`: the config, a ``resume=`` checkpoint,
 ``trainer.init_from`` / ``trainer.init_policy``; with ``-m`` every value of every sweep): a bad
 value is refused with one line naming the field (``uavcomm-train: error: ...``, exit status 2),
 leaving the working directory and the run directory as they were; ``UAVCOMM_DEBUG=1`` shows the
@@ -34,7 +34,8 @@ from omegaconf import DictConfig
 
 from uavcomm.conf import CONFIG_PATH
 from uavcomm.training.config import TrainConfig, check_overrides, register_configs
-from uavcomm.training.loop import check_start, to_train_config, train
+from uavcomm.training.loop import train
+from uavcomm.training.start import check_start, to_train_config
 from uavcomm.utils.cli import compose_checked, plain_overrides, refuse, sweep_variants
 from uavcomm.utils.runlock import RunDirInUseError
 
@@ -68,7 +69,7 @@ def hydra_main(cfg: DictConfig) -> float:
 
 def check_command(args: list[str]) -> TrainConfig | None:
     """Compose and check the command line of Algorithm 1 before Hydra creates anything
-    (:func:`uavcomm.training.loop.check_start`); with ``-m``, each value of each sweep.  Returns
+    (:func:`uavcomm.training.start.check_start`); with ``-m``, each value of each sweep.  Returns
     the config of a single run (``None`` for a sweep, or a command left to Hydra: ``--help``,
     ``--cfg``, ...).
 

@@ -39,7 +39,7 @@ from uavcomm.evaluation.reference import ReferenceController
 from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import build_algorithm, env_overrides
 from uavcomm.training.config import register_configs
-from uavcomm.training.loop import to_train_config
+from uavcomm.training.start import to_train_config
 
 #: the ``ctde`` override set (docs/training.md, "Presets and override sets"; its 800-episode budget)
 CTDE = [

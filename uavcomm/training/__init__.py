@@ -3,7 +3,8 @@ loop (:mod:`uavcomm.training.onpolicy_loop`, ``uavcomm-train learner=…``).
 
 * :mod:`uavcomm.training.config`: the run config, nested by component, and its checks;
 * :mod:`uavcomm.training.learner` (``Learner``: networks, losses, optimisers, replay, one update) and
-  :mod:`uavcomm.training.loop` (the run loop; ``uavcomm-train`` is :mod:`uavcomm.train`).
+  :mod:`uavcomm.training.loop` (the run loop: :mod:`~uavcomm.training.start` reads and checks what a
+  run starts from, :mod:`~uavcomm.training.run` trains it; ``uavcomm-train`` is :mod:`uavcomm.train`).
 
 The files a run writes (``checkpoint.pt``, the replay segments, policy files) are
 :mod:`uavcomm.formats`.  Nothing is imported eagerly here.
