@@ -18,8 +18,9 @@ from uavcomm.envs import TrackingConfig
 from uavcomm.formats.checkpoint import CHECKPOINT_FILE, load_checkpoint
 from uavcomm.modules import AlgorithmConfig
 from uavcomm.training.config import LoggerConfig, TrainConfig
-from uavcomm.training.learner import Learner, NonFiniteLossError, lr_scale
+from uavcomm.training.learner import Learner, NonFiniteLossError
 from uavcomm.training.loop import train
+from uavcomm.training.optim import lr_scale
 from uavcomm.training.start import config_dict, make_env
 
 ROOT = Path(__file__).resolve().parent.parent

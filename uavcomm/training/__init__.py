@@ -2,7 +2,9 @@
 loop (:mod:`uavcomm.training.onpolicy_loop`, ``uavcomm-train learner=…``).
 
 * :mod:`uavcomm.training.config`: the run config, nested by component, and its checks;
-* :mod:`uavcomm.training.learner` (``Learner``: networks, losses, optimisers, replay, one update) and
+* :mod:`uavcomm.training.learner` (``Learner``: networks, losses, optimisers, replay, one update;
+  what it keeps and restores is :mod:`~uavcomm.training.learner_state`, Adam and the learning-rate
+  schedule :mod:`~uavcomm.training.optim`) and
   :mod:`uavcomm.training.loop` (the run loop: :mod:`~uavcomm.training.start` reads and checks what a
   run starts from, :mod:`~uavcomm.training.run` trains it; ``uavcomm-train`` is :mod:`uavcomm.train`).
 

@@ -42,9 +42,9 @@ from uavcomm.utils.checks import boolean, choice, integer, number
 LOGGERS = ("csv", "tensorboard", "wandb", "none")
 #: the learner's hot path (``trainer.update_path``).
 UPDATE_PATHS = ("tensors", "tensordict")
-#: Adam implementations (``trainer.optimizer_impl``, see ``uavcomm.training.learner.make_adam``).
+#: Adam implementations (``trainer.optimizer_impl``, see ``uavcomm.training.optim.make_adam``).
 OPTIMIZER_IMPLS = ("fused", "foreach", "loop")
-#: learning-rate schedules (``trainer.lr_schedule``, see ``uavcomm.training.learner.lr_scale``).
+#: learning-rate schedules (``trainer.lr_schedule``, see ``uavcomm.training.optim.lr_scale``).
 LR_SCHEDULES = ("constant", "linear", "cosine")
 
 

@@ -16,7 +16,7 @@ from uavcomm.diagnostics import MessageStats, message_warning
 from uavcomm.evaluation.episodes import channel_gap, evaluate_policy, run_steps
 from uavcomm.formats.checkpoint import CHECKPOINT_FILE, save_checkpoint
 from uavcomm.training.config import TrainConfig
-from uavcomm.training.learner import lr_scale
+from uavcomm.training.optim import lr_scale
 from uavcomm.training.start import EVAL_BATCH, RunStart, config_dict, make_env
 from uavcomm.utils.files import atomic_write, fault_point
 from uavcomm.utils.logging import (
