@@ -11,7 +11,8 @@ from tensordict.nn import InteractionType, set_interaction_type
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.envs.scenarios import load_scenario
-from uavcomm.evaluation.policy_loading import LoadedPolicy, load_policy, shipped_policies
+from uavcomm.evaluation.loaded_policy import LoadedPolicy
+from uavcomm.evaluation.policy_loading import load_policy, shipped_policies
 from uavcomm.formats.checkpoint import CHECKPOINT_FORMAT
 from uavcomm.formats.policy_file import POLICY_FORMAT, PolicyFileError, export_policy, read_policy_file
 from uavcomm.modules import AlgorithmConfig, build_algorithm

@@ -5,7 +5,8 @@
   (:func:`run_episodes`, :func:`evaluate_policy`) and the uniformly random policy;
 * :mod:`uavcomm.evaluation.policy_loading`: loading any policy by name (a file, a checkpoint, a run
   directory, a shipped policy under ``uavcomm/shipped_policies/``, a built-in; the file formats
-  are :mod:`uavcomm.formats`); CLI ``python -m uavcomm.policies``;
+  are :mod:`uavcomm.formats`; what it returns is :mod:`uavcomm.evaluation.loaded_policy`); CLI
+  ``python -m uavcomm.policies``;
 * :mod:`uavcomm.evaluation.reference`: the hand-written reference controller;
 * :mod:`uavcomm.evaluation.render`: trajectories, snapshots and animations;
 * :mod:`uavcomm.evaluation.experiments`: the section-6 experiments (runner, settings, statistics;

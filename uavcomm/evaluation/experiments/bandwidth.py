@@ -43,7 +43,7 @@ from uavcomm.evaluation.experiments.settings import (
     scenario_config,
 )
 from uavcomm.evaluation.experiments.stats import METRIC_NAMES, ci95, write_csv
-from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.evaluation.loaded_policy import LoadedPolicy
 from uavcomm.formats.checkpoint import CHECKPOINT_FILE
 from uavcomm.modules.quantize import FLOAT_BITS
 from uavcomm.utils.files import atomic_savefig, atomic_write_text

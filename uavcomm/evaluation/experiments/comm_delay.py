@@ -33,7 +33,7 @@ from uavcomm.evaluation.experiments.settings import (
     scenario_config,
 )
 from uavcomm.evaluation.experiments.stats import METRIC_NAMES, ci95, write_csv
-from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.evaluation.loaded_policy import LoadedPolicy
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["CommDelayConfig", "DELAY_GRID", "FIELDS", "plot_comm_delay", "run_comm_delay"]

@@ -40,7 +40,7 @@ from uavcomm.evaluation.experiments.settings import (
     scenario_config,
 )
 from uavcomm.evaluation.experiments.stats import METRIC_NAMES, P_GRID, ci95, write_csv
-from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.evaluation.loaded_policy import LoadedPolicy
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["FAILURE_KINDS", "FIELDS", "plot_comm_failure", "run_comm_failure"]

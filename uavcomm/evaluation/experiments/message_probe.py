@@ -42,7 +42,7 @@ from uavcomm.evaluation.episodes import run_steps
 from uavcomm.evaluation.experiments.runner import chunk_seed, plan_chunks
 from uavcomm.evaluation.experiments.settings import EvalSettings, load_policies
 from uavcomm.evaluation.experiments.stats import write_csv
-from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.evaluation.loaded_policy import LoadedPolicy
 from uavcomm.evaluation.probes import ProbeTargets, fit_mlp, fit_ridge, r2_score, standardize
 from uavcomm.utils.files import atomic_write_text
 

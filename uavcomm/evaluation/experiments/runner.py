@@ -32,7 +32,7 @@ import torch
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.evaluation.episodes import METRIC_NAMES, run_episodes
 from uavcomm.evaluation.experiments.settings import EvalSettings
-from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.evaluation.loaded_policy import LoadedPolicy
 
 __all__ = [
     "PendingRun",

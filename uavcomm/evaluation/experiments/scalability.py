@@ -40,7 +40,7 @@ from uavcomm.evaluation.experiments.stats import (
     ci95,
     write_csv,
 )
-from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.evaluation.loaded_policy import LoadedPolicy
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["SUMMARY_FIELDS", "format_table", "run_scalability"]

@@ -22,7 +22,7 @@ from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.evaluation.attention import AttentionRecorder
 from uavcomm.evaluation.experiments.settings import load_policies, make_progress, scenario_config
 from uavcomm.evaluation.experiments.stats import METRIC_NAMES, write_csv
-from uavcomm.evaluation.policy_loading import LoadedPolicy
+from uavcomm.evaluation.loaded_policy import LoadedPolicy
 from uavcomm.evaluation.render import record_episode, render_animation, render_panels, render_snapshot
 from uavcomm.utils.files import atomic_write_text
 
