@@ -75,6 +75,32 @@ def _p99(xs: list[float]) -> float:
     return s[min(len(s) - 1, int(round(0.99 * (len(s) - 1))))]
 
 
+def _timings(
+    single: Callable[[], object],
+    batch: Callable[[], object],
+    threads: int,
+    calls: int,
+    swarm: int,
+    swarm_calls: int,
+    warmup: int,
+) -> dict:
+    """Batch-1 latency over ``calls`` and swarm throughput over ``swarm_calls``: the JSON's timing fields."""
+    lat = _timed(single, calls, warmup)
+    swarm_s = statistics.median(_timed(batch, swarm_calls, min(warmup, 3))) / 1e6
+    return {
+        "threads": threads,
+        "calls": calls,
+        "latency_us_median": round(statistics.median(lat), 2),
+        "latency_us_p99": round(_p99(lat), 2),
+        "latency_us_min": round(min(lat), 2),
+        "swarm": swarm,
+        "swarm_calls": swarm_calls,
+        "swarm_ms_median": round(swarm_s * 1e3, 3),
+        "decisions_per_s": round(swarm / swarm_s, 1),
+        "decisions_per_s_batch1": round(1e6 / statistics.median(lat), 1),
+    }
+
+
 def run_decision_benchmark(
     policy: str = "att_message_s0",
     runtime: str | None = None,
@@ -167,27 +193,16 @@ def run_decision_benchmark(
                     return graph.run_feeds(feedsn)
 
                 version = onnxruntime.__version__
-            lat = _timed(single, calls, warmup)
-            swarm_us = _timed(batch, swarm_calls, min(warmup, 3))
+            timing = _timings(single, batch, threads, calls, swarm, swarm_calls, warmup)
     finally:
         torch.set_num_threads(old_threads)
-    swarm_s = statistics.median(swarm_us) / 1e6
     return {
         "benchmark": "decision",
         "runtime": runtime,
         "runtime_version": version,
         "policy": loaded.name,
         "algorithm": loaded.algorithm.name,
-        "threads": threads,
-        "calls": calls,
-        "latency_us_median": round(statistics.median(lat), 2),
-        "latency_us_p99": round(_p99(lat), 2),
-        "latency_us_min": round(min(lat), 2),
-        "swarm": swarm,
-        "swarm_calls": swarm_calls,
-        "swarm_ms_median": round(swarm_s * 1e3, 3),
-        "decisions_per_s": round(swarm / swarm_s, 1),
-        "decisions_per_s_batch1": round(1e6 / statistics.median(lat), 1),
+        **timing,
         **decision_cost(model, k, kt, env.boundary_dim),
     }
 
@@ -237,9 +252,10 @@ def _onnx_file_benchmark(
     dims["boundary_dim"] = boundary_dim
     feeds1 = graph.feeds(random_decision_inputs(1, **dims))
     feedsn = graph.feeds(random_decision_inputs(swarm, **dims))
-    lat = _timed(lambda: graph.run_feeds(feeds1), calls, warmup)
-    swarm_us = _timed(lambda: graph.run_feeds(feedsn), swarm_calls, min(warmup, 3))
-    swarm_s = statistics.median(swarm_us) / 1e6
+    timing = _timings(
+        lambda: graph.run_feeds(feeds1), lambda: graph.run_feeds(feedsn),
+        threads, calls, swarm, swarm_calls, warmup,
+    )  # fmt: skip
     return {
         "benchmark": "decision",
         "runtime": "onnx",
@@ -247,15 +263,6 @@ def _onnx_file_benchmark(
         "policy": meta.get("name", path.stem),
         "algorithm": meta.get("algorithm", ""),
         "onnx_file": str(path),
-        "threads": threads,
-        "calls": calls,
-        "latency_us_median": round(statistics.median(lat), 2),
-        "latency_us_p99": round(_p99(lat), 2),
-        "latency_us_min": round(min(lat), 2),
-        "swarm": swarm,
-        "swarm_calls": swarm_calls,
-        "swarm_ms_median": round(swarm_s * 1e3, 3),
-        "decisions_per_s": round(swarm / swarm_s, 1),
-        "decisions_per_s_batch1": round(1e6 / statistics.median(lat), 1),
+        **timing,
         **_source_cost(meta, k, kt, boundary_dim),
     }
