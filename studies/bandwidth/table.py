@@ -21,7 +21,8 @@ import json
 import re
 from pathlib import Path
 
-from uavcomm.evaluation.experiments.bandwidth import plot_bandwidth, t95
+from uavcomm.evaluation.experiments.bandwidth import t95
+from uavcomm.evaluation.experiments.bandwidth_plot import plot_bandwidth
 
 
 def final(run: Path) -> dict | None:

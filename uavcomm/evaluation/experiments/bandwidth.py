@@ -19,7 +19,8 @@ Roles in the plot (coverage, Eq. 30, against bits per UAV per step, log2 axis):
 
 Outputs, in ``out_dir``: ``bandwidth.csv`` (one row per group × metric: mean, ci95 and std over
 seeds), ``bandwidth_runs.csv`` (one row per policy × metric: mean and ci95 over episodes),
-``bandwidth.png`` and ``bandwidth.json`` (settings, groups, the smallest message at the goal).
+``bandwidth.png`` (:mod:`uavcomm.evaluation.experiments.bandwidth_plot`) and ``bandwidth.json``
+(settings, groups, the smallest message at the goal).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from typing import Any
 
 import torch
 
+from uavcomm.evaluation.experiments.bandwidth_plot import plot_bandwidth
 from uavcomm.evaluation.experiments.runner import ScenarioRunner, worker_pool
 from uavcomm.evaluation.experiments.settings import (
     EvalSettings,
@@ -46,7 +48,7 @@ from uavcomm.evaluation.experiments.stats import METRIC_NAMES, ci95, write_csv
 from uavcomm.evaluation.loaded_policy import LoadedPolicy
 from uavcomm.formats.checkpoint import CHECKPOINT_FILE
 from uavcomm.modules.quantize import FLOAT_BITS
-from uavcomm.utils.files import atomic_savefig, atomic_write_text
+from uavcomm.utils.files import atomic_write_text
 
 __all__ = [
     "BandwidthConfig",
@@ -55,7 +57,6 @@ __all__ = [
     "expand_runs",
     "group_key",
     "comm_gain_kept",
-    "plot_bandwidth",
     "run_bandwidth",
     "t95",
 ]
@@ -203,9 +204,38 @@ def run_bandwidth(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sc_name, fields = scenario_config(scenario)
-    failures = [(0.0, 0.0), (1.0, 0.0)] if channel_gap else [(0.0, 0.0)]
     metric_names = METRIC_NAMES + (("channel_gap",) if channel_gap else ())
     t_start = time.perf_counter()
+    per_policy = _evaluate(loaded, fields, settings, channel_gap)
+    run_rows, groups = _policy_rows(loaded, per_policy, metric_names, settings.episodes)
+    rows = _group_rows(groups, metric_names, reference_msg_dim)
+    write_csv(out / "bandwidth.csv", rows, FIELDS)
+    write_csv(out / "bandwidth_runs.csv", run_rows, RUN_FIELDS)
+    png = plot_bandwidth(
+        rows, out / "bandwidth.png", keep_fraction=keep_fraction, scenario=sc_name, metrics=metric_names
+    )
+    meta = {
+        "experiment": "bandwidth",
+        "scenario": sc_name,
+        "settings": asdict(settings),
+        "reference_msg_dim": reference_msg_dim,
+        "keep_fraction": keep_fraction,
+        "smallest_at_goal": smallest_at_goal(rows, keep_fraction),
+        "comm_gain_kept": comm_gain_kept(rows),
+        "policies": {p.name: p.source for p in loaded},
+        "figures": [png.name],
+        "seconds": time.perf_counter() - t_start,
+    }
+    atomic_write_text(out / "bandwidth.json", json.dumps(meta, indent=2))
+    return rows
+
+
+def _evaluate(
+    loaded: Sequence[LoadedPolicy], fields: Mapping[str, Any], settings: EvalSettings, channel_gap: bool
+) -> list[dict[str, torch.Tensor]]:
+    """Every policy's per-episode metrics on the same fixed episodes (with ``channel_gap``: also at
+    message loss p = 1, and their paired difference)."""
+    failures = [(0.0, 0.0), (1.0, 0.0)] if channel_gap else [(0.0, 0.0)]
     per_policy: list[dict[str, torch.Tensor]] = []
     with worker_pool(settings) as pool:
         runners = [ScenarioRunner(p, fields, settings, pool=pool) for p in loaded]
@@ -222,7 +252,17 @@ def run_bandwidth(
                 r.close()
         finally:
             bar.close()
+    return per_policy
 
+
+def _policy_rows(
+    loaded: Sequence[LoadedPolicy],
+    per_policy: Sequence[Mapping[str, torch.Tensor]],
+    metric_names: Sequence[str],
+    episodes: int,
+) -> tuple[list[dict[str, Any]], dict[tuple, list[dict[str, float]]]]:
+    """The rows of ``bandwidth_runs.csv`` (mean and ci95 over episodes), and each group's
+    per-policy means (``group_key`` → one dict of metric means per seed)."""
     run_rows: list[dict[str, Any]] = []
     groups: dict[tuple, list[dict[str, float]]] = {}
     for p, metrics in zip(loaded, per_policy, strict=True):
@@ -242,10 +282,18 @@ def run_bandwidth(
                     "metric": metric,
                     "mean": mean,
                     "ci95": half,
-                    "episodes": settings.episodes,
+                    "episodes": episodes,
                 }
             )
         groups.setdefault(key, []).append(means)
+    return run_rows, groups
+
+
+def _group_rows(
+    groups: Mapping[tuple, Sequence[Mapping[str, float]]], metric_names: Sequence[str], reference_msg_dim: int
+) -> list[dict[str, Any]]:
+    """The rows of ``bandwidth.csv``: per group (fewest bits first) and metric, the mean, 95 %
+    Student-t interval and std over seeds."""
     rows: list[dict[str, Any]] = []
     for key in sorted(groups, key=lambda k: (k[3], k[0], k[1])):
         for metric in metric_names:
@@ -264,24 +312,6 @@ def run_bandwidth(
                     "seeds": len(groups[key]),
                 }
             )
-    write_csv(out / "bandwidth.csv", rows, FIELDS)
-    write_csv(out / "bandwidth_runs.csv", run_rows, RUN_FIELDS)
-    png = plot_bandwidth(
-        rows, out / "bandwidth.png", keep_fraction=keep_fraction, scenario=sc_name, metrics=metric_names
-    )
-    meta = {
-        "experiment": "bandwidth",
-        "scenario": sc_name,
-        "settings": asdict(settings),
-        "reference_msg_dim": reference_msg_dim,
-        "keep_fraction": keep_fraction,
-        "smallest_at_goal": smallest_at_goal(rows, keep_fraction),
-        "comm_gain_kept": comm_gain_kept(rows),
-        "policies": {p.name: p.source for p in loaded},
-        "figures": [png.name],
-        "seconds": time.perf_counter() - t_start,
-    }
-    atomic_write_text(out / "bandwidth.json", json.dumps(meta, indent=2))
     return rows
 
 
@@ -322,75 +352,3 @@ def comm_gain_kept(rows: Sequence[Mapping[str, Any]]) -> dict[str, float] | None
         for r in cov
         if r["role"] in ("quantised", "float", "reference")
     }
-
-
-def plot_bandwidth(
-    rows: Sequence[Mapping[str, Any]],
-    path: str | os.PathLike,
-    *,
-    keep_fraction: float = 0.95,
-    scenario: str = "",
-    metrics: Sequence[str] = ("coverage", "channel_gap"),
-) -> Path:
-    """One panel per metric (those present in ``rows``; coverage first): mean ± 95 % over seeds
-    against bits per UAV per step, with the reference lines."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    present = [m for m in metrics if any(r["metric"] == m for r in rows)] or ["coverage"]
-    fig, axes = plt.subplots(1, len(present), figsize=(8 * len(present), 5), squeeze=False)
-    for ax, metric in zip(axes[0], present, strict=True):
-        _panel(ax, rows, metric, keep_fraction)
-    fig.suptitle(f"Message bandwidth ({scenario}; mean ± 95 % interval over seeds)")
-    fig.tight_layout()
-    path = Path(path)
-    atomic_savefig(fig, path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def _panel(ax: Any, rows: Sequence[Mapping[str, Any]], metric: str, keep_fraction: float) -> None:
-    sel = [r for r in rows if r["metric"] == metric]
-    series: dict[str, list[Mapping[str, Any]]] = {}
-    for r in sel:
-        if r["role"] == "quantised":
-            series.setdefault(f"{r['algorithm']}, {r['message_bits']} bit", []).append(r)
-        elif r["role"] == "float":
-            series.setdefault(f"{r['algorithm']}, float32", []).append(r)
-    for label, pts in series.items():
-        pts = sorted(pts, key=lambda r: int(r["bits_per_step"]))
-        x = [int(r["bits_per_step"]) for r in pts]
-        y = [float(r["mean"]) for r in pts]
-        h = [0.0 if math.isnan(float(r["ci95"])) else float(r["ci95"]) for r in pts]
-        ax.errorbar(x, y, yerr=h, marker="o", ms=4, capsize=3, label=label)
-        for r, xi, yi in zip(pts, x, y, strict=True):
-            ax.annotate(f"d={r['msg_dim']}", (xi, yi), fontsize=6, xytext=(2, 3), textcoords="offset points")
-    for r in sel:
-        if r["role"] not in ("reference", "baseline"):
-            continue
-        y, h = float(r["mean"]), float(r["ci95"])
-        h = 0.0 if math.isnan(h) else h
-        ref = r["role"] == "reference"
-        name = "No-Comm" if r["algorithm"] == "no_comm" else r["algorithm"]
-        label = f"float32 d={r['msg_dim']} ({r['bits_per_step']} bit)" if ref else name
-        line = ax.axhline(y, ls="--" if ref else "-.", lw=1.2, color="k" if ref else None, label=label)
-        ax.axhspan(y - h, y + h, color=line.get_color(), alpha=0.12, lw=0)
-        if ref:  # also as a point, at its 32 · d bits
-            ax.errorbar([int(r["bits_per_step"])], [y], yerr=[h], marker="*", ms=9, color="k", capsize=3)
-        if ref and metric == "coverage":
-            ax.axhline(
-                keep_fraction * y,
-                ls=":",
-                lw=1,
-                color="k",
-                label=f"{keep_fraction:.0%} of float32 d={r['msg_dim']}",
-            )
-    ax.set_xscale("log", base=2)  # y: autoscaled, the differences are a few points of coverage
-    ax.set_xlabel("bits per UAV per step (d · b; float: 32 · d)")
-    ax.set_ylabel(metric)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
-    if metric == "channel_gap":
-        ax.set_ylabel("channel gap: coverage at loss p = 0 minus p = 1")
