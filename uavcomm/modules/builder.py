@@ -294,40 +294,9 @@ def action_spec_n(action_spec: Any, key: NestedKey = K.ACTION) -> tuple[int, Any
     return int(spec.space.n), spec
 
 
-def build_algorithm(
-    alg_cfg: AlgorithmConfig | Mapping[str, Any],
-    n_actions: int | None = None,
-    *,
-    boundary_dim: int = 6,
-    target_dim: int = 4,
-    max_obs_targets: int | None = None,
-    device: torch.device | str | None = None,
-    keys: NetworkKeys | None = None,
-    seed: int | None = None,
-    action_spec: Any = None,
-) -> AlgorithmModules:
-    """Build pi_a, pi_c (att_message only) and Q for one of the four algorithms.
-
-    Args:
-        alg_cfg: an :class:`AlgorithmConfig`, a dict or a DictConfig (e.g. ``uavcomm/conf/algorithm/*.yaml``).
-        n_actions: N_a (``TrackingConfig.n_actions``); default: ``action_spec``'s ``n``, else 7
-            (Table 1).  Given together with ``action_spec``, both must agree (``ValueError``).
-        boundary_dim / target_dim: widths of o_B and of one o_T entry.
-        max_obs_targets: K_T; only the ``"flat"`` encoder needs it.
-        device: where the parameters go (initialised on CPU first, so the numbers
-            do not depend on the device).
-        keys: tensordict keys (default: :mod:`uavcomm.keys`).
-        seed: if given, parameters are initialised under ``torch.manual_seed(seed)``
-            without touching the global RNG state.
-        action_spec: optional ``Categorical`` action spec (or a ``Composite`` holding one at
-            ``keys.action``, e.g. ``env.full_action_spec``); N_a is its ``n`` and the leaf is
-            passed to the ``ProbabilisticActor``.
-
-    The environment must be built with ``msg_dim = result.msg_dim`` (see
-    :func:`uavcomm.modules.config.env_msg_dim`).
-    """
-    cfg = AlgorithmConfig.from_any(alg_cfg)
-    keys = keys or NetworkKeys()
+def _n_actions(n_actions: int | None, action_spec: Any, keys: NetworkKeys) -> tuple[int, Any]:
+    """N_a of :func:`build_algorithm` and the action spec's leaf: from ``n_actions``, else the
+    spec's ``n``, else 7 (Table 1); ``ValueError`` when both are given and disagree."""
     if action_spec is not None:
         spec_n, action_spec = action_spec_n(action_spec, keys.action)
         if n_actions is not None and n_actions != spec_n:
@@ -340,9 +309,21 @@ def build_algorithm(
         n_actions = DEFAULT_N_ACTIONS
     if isinstance(n_actions, bool) or not isinstance(n_actions, numbers.Integral) or n_actions < 1:
         raise ValueError(f"build_algorithm: n_actions must be an integer >= 1, got {n_actions!r}")
-    n_actions = int(n_actions)
-    msg_dim = cfg.resolved_msg_dim()
-    layout = cfg.message_layout
+    return int(n_actions), action_spec
+
+
+def _networks(
+    cfg: AlgorithmConfig,
+    n_actions: int,
+    msg_dim: int,
+    *,
+    boundary_dim: int,
+    target_dim: int,
+    max_obs_targets: int | None,
+    seed: int | None,
+) -> tuple[nn.Module, nn.Module | None, nn.Module]:
+    """pi_a (Eq. 16), pi_c (Eq. 15, att_message only) and Q, initialised in this order (on the CPU,
+    under ``torch.manual_seed(seed)`` in a forked RNG when ``seed`` is given)."""
     kind = cfg.aggregator_kind
 
     def encoder(entity_dim: int = target_dim) -> nn.Module:
@@ -393,6 +374,55 @@ def build_algorithm(
             reads_peers=cfg.critic_peers,
             received_count=cfg.received_count,
         )
+    return action_net, comm_net, q_net
+
+
+def build_algorithm(
+    alg_cfg: AlgorithmConfig | Mapping[str, Any],
+    n_actions: int | None = None,
+    *,
+    boundary_dim: int = 6,
+    target_dim: int = 4,
+    max_obs_targets: int | None = None,
+    device: torch.device | str | None = None,
+    keys: NetworkKeys | None = None,
+    seed: int | None = None,
+    action_spec: Any = None,
+) -> AlgorithmModules:
+    """Build pi_a, pi_c (att_message only) and Q for one of the four algorithms.
+
+    Args:
+        alg_cfg: an :class:`AlgorithmConfig`, a dict or a DictConfig (e.g. ``uavcomm/conf/algorithm/*.yaml``).
+        n_actions: N_a (``TrackingConfig.n_actions``); default: ``action_spec``'s ``n``, else 7
+            (Table 1).  Given together with ``action_spec``, both must agree (``ValueError``).
+        boundary_dim / target_dim: widths of o_B and of one o_T entry.
+        max_obs_targets: K_T; only the ``"flat"`` encoder needs it.
+        device: where the parameters go (initialised on CPU first, so the numbers
+            do not depend on the device).
+        keys: tensordict keys (default: :mod:`uavcomm.keys`).
+        seed: if given, parameters are initialised under ``torch.manual_seed(seed)``
+            without touching the global RNG state.
+        action_spec: optional ``Categorical`` action spec (or a ``Composite`` holding one at
+            ``keys.action``, e.g. ``env.full_action_spec``); N_a is its ``n`` and the leaf is
+            passed to the ``ProbabilisticActor``.
+
+    The environment must be built with ``msg_dim = result.msg_dim`` (see
+    :func:`uavcomm.modules.config.env_msg_dim`).
+    """
+    cfg = AlgorithmConfig.from_any(alg_cfg)
+    keys = keys or NetworkKeys()
+    n_actions, action_spec = _n_actions(n_actions, action_spec, keys)
+    msg_dim = cfg.resolved_msg_dim()
+    layout = cfg.message_layout
+    action_net, comm_net, q_net = _networks(
+        cfg,
+        n_actions,
+        msg_dim,
+        boundary_dim=boundary_dim,
+        target_dim=target_dim,
+        max_obs_targets=max_obs_targets,
+        seed=seed,
+    )
     if device is not None:
         for net in (action_net, comm_net, q_net):
             if net is not None:
