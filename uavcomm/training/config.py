@@ -234,6 +234,13 @@ class TrainConfig:
                 f"replay.n_step={self.replay.n_step} needs trainer.update_path='tensors' (the n-step "
                 f"returns are built by the plain-tensor sampler), got {self.trainer.update_path!r}"
             )
+        # msg_dim is decided by the algorithm (``env_overrides``): an env value that disagrees is refused
+        want, have = self.algorithm.resolved_msg_dim(), self.env.msg_dim
+        if have not in (want, TrackingConfig().msg_dim):
+            raise ValueError(
+                f"env.msg_dim={have} conflicts with algorithm.msg_dim={want} ({self.algorithm.name}): "
+                "set algorithm.msg_dim only"
+            )
         aux = self.loss.comm.message_aux
         if aux.coeff > 0 and aux.decoder in ("identity", "padded") and self.algorithm.has_communicator:
             from uavcomm.objectives.message_aux import SUMMARY_DIM
