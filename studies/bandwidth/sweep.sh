@@ -11,7 +11,7 @@
 # JOBS: trainings side by side (default 2).
 # WAIT_FOR (a pgrep -f pattern): start only once no process matches it.
 # No run starts after $DEADLINE (HH:MM, default none).
-# Runs land in runs/issue14/bandwidth/att_message_d<D>_b<B|f>_s<S>; RUNLOG gets a line per start/end.
+# Runs land in runs/channel/bandwidth/att_message_d<D>_b<B|f>_s<S>; RUNLOG gets a line per start/end.
 #   studies/bandwidth/sweep.sh [SPEC ...]   SPEC = D:B:S (B = f for float); default: the list below
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
@@ -19,7 +19,7 @@ py=${PYTHON:-$here/.venv/bin/python}
 # shellcheck source=studies/common/ctde_switches.sh
 source "$here/studies/common/ctde_switches.sh"  # $ctde
 export ctde
-out=$here/runs/issue14/bandwidth
+out=$here/runs/channel/bandwidth
 mkdir -p "$out"
 specs=("$@")
 if [ ${#specs[@]} -eq 0 ]; then

@@ -1,8 +1,8 @@
 """The trainer's own final evaluation of every bandwidth-sweep run: a markdown table and the plot.
 
-    python studies/bandwidth/table.py runs/issue14/bandwidth \\
-        --reference runs/issue10/PP20_auxpad20_pos_cp_lra3_s0 runs/issue10/PP20_auxpad20_pos_cp_lra3_s1 \\
-        --no-comm runs/issue10/NC_nocomm_pos_cp_lra3_s0 runs/issue10/NC_nocomm_pos_cp_lra3_s1 \\
+    python studies/bandwidth/table.py runs/channel/bandwidth \\
+        --reference runs/algorithm1/PP20_auxpad20_pos_cp_lra3_s0 runs/algorithm1/PP20_auxpad20_pos_cp_lra3_s1 \\
+        --no-comm runs/algorithm1/NC_nocomm_pos_cp_lra3_s0 runs/algorithm1/NC_nocomm_pos_cp_lra3_s1 \\
         --plot docs/results/channel/bandwidth/bandwidth.png
 
 Every run's last ``train.log`` summary line (``eval_coverage``, ``eval_channel_gap``: 100 argmax

@@ -14,4 +14,4 @@ studies/common/keep.sh "${runs[@]}"
 list=$(printf "$P/%s/policy.pt," "${runs[@]}")
 .venv/bin/python -m uavcomm.eval_cli experiment=comm_failure "policies=[${list%,}]" episodes=100 \
   threads="${THREADS:-1}" progress=false 'comm_failure.kinds=[loss]' \
-  'comm_failure.probabilities=[0.0,0.25,0.5,0.75,1.0]' out_dir=runs/issue14/curriculum
+  'comm_failure.probabilities=[0.0,0.25,0.5,0.75,1.0]' out_dir=runs/channel/curriculum

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # After the bandwidth sweep (studies/bandwidth/sweep.sh): two streams side by side, one thread
-# each, 800 episodes per run (studies/common/stream.sh; runs in runs/issue10/<name>):
+# each, 800 episodes per run (studies/common/stream.sh; runs in runs/algorithm1/<name>):
 #   * issue 14, part 3: the ctde set trained under a 2-step message delay (env.msg_delay=2),
 #     seeds 0 and 1, with the delay-aware replay (data/replay.py, message_delay).
 # The switches are spelled out because studies/common/stream.sh starts from preset=quickstart; with them

@@ -6,7 +6,7 @@
 # The question: lossy training alone (L50, FT50) gave up coverage for Eq. 7's crowding penalty
 # (it keeps away from neighbours it cannot hear); does a coverage-keeping demonstrator hold it?
 # Two streams side by side on one thread each (seeds 0 then 2, and seed 1); runs land in
-# runs/issue10/LD50_*. Evaluate with studies/channel_training/demo_lossy_eval.sh.
+# runs/algorithm1/LD50_*. Evaluate with studies/channel_training/demo_lossy_eval.sh.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

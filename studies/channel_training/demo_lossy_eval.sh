@@ -7,7 +7,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 cd "$here"
 for s in ${SEEDS:-0 1 2}; do
-  while ! grep -q "evaluated runs/issue10/LD50_ctde_demo_loss05_s$s" runs/issue10/RUNLOG; do sleep 20; done
+  while ! grep -q "evaluated runs/algorithm1/LD50_ctde_demo_loss05_s$s" runs/algorithm1/RUNLOG; do sleep 20; done
 done
 P=docs/results/algorithm1
 runs=()
@@ -18,5 +18,5 @@ studies/common/keep.sh "${runs[@]}"
 list=$(printf "$P/%s/policy.pt," "${runs[@]}")
 .venv/bin/python -m uavcomm.eval_cli experiment=comm_failure "policies=[${list%,}]" episodes=100 \
   threads="${THREADS:-1}" progress=false 'comm_failure.kinds=[loss]' \
-  'comm_failure.probabilities=[0.0,0.25,0.5,0.75,1.0]' out_dir=runs/issue14/demo_lossy
-echo "$(date +%H:%M) demo_lossy eval done" >> runs/issue10/RUNLOG
+  'comm_failure.probabilities=[0.0,0.25,0.5,0.75,1.0]' out_dir=runs/channel/demo_lossy
+echo "$(date +%H:%M) demo_lossy eval done" >> runs/algorithm1/RUNLOG

@@ -9,4 +9,4 @@ P=docs/results/algorithm1
 pol="policies=[$P/PP20_auxpad20_pos_cp_lra3_s0/policy.pt,$P/PP20_auxpad20_pos_cp_lra3_s1/policy.pt,$P/E50_ctde_error05_s0/policy.pt,$P/E50_ctde_error05_s1/policy.pt]"
 .venv/bin/python -m uavcomm.eval_cli experiment=comm_failure "$pol" episodes=100 threads=1 progress=false \
   'comm_failure.kinds=[error,loss]' 'comm_failure.probabilities=[0.0,0.25,0.5,0.75,1.0]' \
-  out_dir=runs/issue14/error_training
+  out_dir=runs/channel/error_training

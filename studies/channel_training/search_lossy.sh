@@ -9,7 +9,7 @@
 #   uavcomm-train preset=best algorithm=no_comm algorithm.gat_values=message env.search_share=own trainer.episodes=2000 threads=1 seed=S
 # (No-Comm has no GAT, so the preset's gat_values=pair is set back; `--cfg job` composes the same
 # config as the overrides below).
-# One stream per run, side by side on one thread each; runs land in runs/issue10/. Evaluate with
+# One stream per run, side by side on one thread each; runs land in runs/algorithm1/. Evaluate with
 # studies/channel_training/search_lossy_eval.sh.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)

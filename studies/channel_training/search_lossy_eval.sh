@@ -8,7 +8,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 cd "$here"
 for s in ${SEEDS:-0 1 2}; do
-  while ! grep -q "evaluated runs/issue10/SL2k_search_loss05_s$s" runs/issue10/RUNLOG; do sleep 20; done
+  while ! grep -q "evaluated runs/algorithm1/SL2k_search_loss05_s$s" runs/algorithm1/RUNLOG; do sleep 20; done
 done
 P=docs/results/algorithm1
 runs=()
@@ -18,5 +18,5 @@ for s in ${SEEDS:-0 1 2}; do runs+=("SM2k_search_s$s"); done
 list=$(printf "$P/%s/policy.pt," "${runs[@]}")
 "${PYTHON:-.venv/bin/python}" -m uavcomm.eval_cli experiment=comm_failure "policies=[${list%,}]" episodes=100 \
   threads="${THREADS:-1}" progress=false 'comm_failure.kinds=[loss]' \
-  'comm_failure.probabilities=[0.0,0.25,0.5,0.75,1.0]' out_dir=runs/issue14/search_lossy
-echo "$(date +%H:%M) search_lossy eval done" >> runs/issue10/RUNLOG
+  'comm_failure.probabilities=[0.0,0.25,0.5,0.75,1.0]' out_dir=runs/channel/search_lossy
+echo "$(date +%H:%M) search_lossy eval done" >> runs/algorithm1/RUNLOG

@@ -1,6 +1,6 @@
 """Evaluate policies for the ablation: coverage in both action modes and the channel gap.
 
-    python studies/common/evaluate.py runs/issue10/A_quickstart_s0 runs/issue10/B_... reference
+    python studies/common/evaluate.py runs/algorithm1/A_quickstart_s0 runs/algorithm1/B_... reference
 
 For each policy spec (run directory, policy file, shipped name, ``reference``): the four metrics
 (Eq. 27-30) on the same 100 fixed episodes of the policy's training scenario with argmax and
@@ -87,7 +87,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=10_000, help="the training runs' evaluation seed (seed 0)")
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--out", default="runs/issue10/eval.jsonl")
+    p.add_argument("--out", default="runs/algorithm1/eval.jsonl")
     p.add_argument(
         "--temperature",
         type=float,

@@ -4,7 +4,7 @@
 set -euo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 for name in "$@"; do
-  src=$here/runs/issue10/$name
+  src=$here/runs/algorithm1/$name
   dst=$here/docs/results/algorithm1/$name
   mkdir -p "$dst"
   cp "$src"/metrics.csv "$src"/eval_curve.csv "$src"/eval.csv "$dst"/

@@ -1,6 +1,6 @@
 """Write the trained (not averaged) policy of a ``trainer.policy_ema`` run as a policy spec.
 
-    python studies/common/raw_weights.py runs/issue10/PVe2k_c03_pair_ema999_s0 /tmp/raw_s0.pt
+    python studies/common/raw_weights.py runs/algorithm1/PVe2k_c03_pair_ema999_s0 /tmp/raw_s0.pt
     python studies/common/raw_weights.py ... && python studies/common/evaluate.py /tmp/raw_s0.pt
 
 A run with ``trainer.policy_ema`` exports and evaluates the moving average of pi_a's and pi_c's

@@ -1,6 +1,6 @@
-"""Markdown table of the ablation from ``runs/issue10/eval.jsonl`` (see studies/common/evaluate.py).
+"""Markdown table of the ablation from ``runs/algorithm1/eval.jsonl`` (see studies/common/evaluate.py).
 
-    python studies/common/table.py [runs/issue10/eval.jsonl]
+    python studies/common/table.py [runs/algorithm1/eval.jsonl]
 
 One row per policy (the last evaluation of each), columns: coverage (argmax; the mean of the
 periodic evaluations in the last third of training, "late"; sampled), the
@@ -23,7 +23,7 @@ def fmt(v, digits=3) -> str:
 
 
 def main() -> None:
-    path = sys.argv[1] if len(sys.argv) > 1 else "runs/issue10/eval.jsonl"
+    path = sys.argv[1] if len(sys.argv) > 1 else "runs/algorithm1/eval.jsonl"
     rows: dict[str, dict] = {}
     with open(path) as f:
         for line in f:

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-the ctde_demo_pair set with the privileged-assignment demonstrator (a UAV with nothing in
+# the ctde_demo_pair set with the privileged-assignment demonstrator (a UAV with nothing in
 # view is labelled with the heading toward an uncovered target; the reference controller scores
 # 0.805 with it, 0.691 without), three streams side by side on one thread each:
 #   uavcomm-train <ctde_demo_pair set> loss.action.demo_expert=reference_assign \
 #     trainer.episodes=$EPISODES threads=1 seed=S
-# Runs land in runs/issue10/PA<EPISODES>_c03_pair_assign_s*.
+# Runs land in runs/algorithm1/PA<EPISODES>_c03_pair_assign_s*.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-demonstration-regularised RL. the ctde set with the demonstration term on pi_a's loss,
+# demonstration-regularised RL. the ctde set with the demonstration term on pi_a's loss,
 # loss.action.demo_coeff * (-log pi_a(a*|o, c)), a* the reference controller's action (privileged
 # neighbour repulsion, training only; pi_a's inputs are unchanged), 800 episodes, seed S:
 #   uavcomm-train <ctde set> loss.action.demo_coeff=C [loss.action.demo_coeff_final=F loss.action.demo_decay_updates=U] threads=1 seed=S
 # Two streams side by side on one thread each, after the full-budget baselines; runs land in
-# runs/issue10/DM*. SPECS_A / SPECS_B replace the default streams (name|overrides, ';'-separated).
+# runs/algorithm1/DM*. SPECS_A / SPECS_B replace the default streams (name|overrides, ';'-separated).
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-does Eq. 22 pay? the ctde set with Eq. 22 off (loss.comm.coeff=0): pi_c trained by the
+# does Eq. 22 pay? the ctde set with Eq. 22 off (loss.comm.coeff=0): pi_c trained by the
 # positive-signalling loss alone; seeds 0 and 1 against PP20 (the preset) seeds 0 and 1.
 #   uavcomm-train <ctde set> loss.comm.coeff=0 threads=1 seed=S
 set -uo pipefail

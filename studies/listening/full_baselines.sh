@@ -4,7 +4,7 @@
 #   uavcomm-train <ctde set> algorithm=att_hidden trainer.episodes=2000 threads=1 seed=S
 #   uavcomm-train <ctde set> algorithm=local_commnet trainer.episodes=2000 threads=1 seed=S
 # Two streams side by side on one thread each (Att-Hidden in one, Local-CommNet in the other),
-# after the gamma runs; runs land in runs/issue10/F_atthidden_* and F_localcommnet_*.
+# after the gamma runs; runs land in runs/algorithm1/F_atthidden_* and F_localcommnet_*.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

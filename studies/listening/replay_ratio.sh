@@ -3,7 +3,7 @@
 # step of 16 swarms instead of 1 (trainer.updates_per_env_step=0.125), same 800 episodes,
 # seeds 0-2 against PP20 (the preset) seeds 0-2.
 #   uavcomm-train <ctde set> trainer.updates_per_env_step=0.125 threads=1 seed=S
-# Two streams side by side on one thread each; runs land in runs/issue10/RR2_*.
+# Two streams side by side on one thread each; runs land in runs/algorithm1/RR2_*.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

@@ -4,7 +4,7 @@ episodes) and Algorithm 1's best preset's periodic evaluations (eval_curve.csv, 
 validation episodes). Both were trained two side by side on one thread each on the 2-core machine.
 
     python studies/onpolicy_learning/plot_curves.py --onpolicy runs/onpolicy/full_s0 ... \
-        --alg1 docs/results/issue10/SM2k_search_s0 ... --out docs/results/onpolicy/curves.png
+        --alg1 docs/results/algorithm1/SM2k_search_s0 ... --out docs/results/onpolicy/curves.png
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@
 #   uavcomm-train <ctde_demo set> algorithm=local_commnet trainer.episodes=2000 threads=1 seed=S
 #   uavcomm-train <ctde_demo set> algorithm=no_comm trainer.episodes=2000 threads=1 seed=S
 # One stream per seed (SEEDS, default "0 1 2"), side by side on one thread each; within a stream
-# No-Comm, then Att-Hidden, then Local-CommNet. Runs land in runs/issue10/PB2k_<algorithm>_s<seed>.
+# No-Comm, then Att-Hidden, then Local-CommNet. Runs land in runs/algorithm1/PB2k_<algorithm>_s<seed>.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

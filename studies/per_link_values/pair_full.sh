@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-the ctde_demo set with per-link GAT values at the paper's 2000 episodes, 3 seeds, three
+# the ctde_demo set with per-link GAT values at the paper's 2000 episodes, 3 seeds, three
 # streams side by side on one thread each (2 cores: each runs at about 2/3 speed):
 #   uavcomm-train <ctde_demo set> algorithm.gat_values=pair trainer.episodes=2000 threads=1 seed=S
-# Runs land in runs/issue10/PV2k_c03_pair_s*; MAX_MINUTES is the safety limit of each run.
+# Runs land in runs/algorithm1/PV2k_c03_pair_s*; MAX_MINUTES is the safety limit of each run.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-the ctde_demo_pair set at the paper's 2000 episodes with an exponential moving average
+# the ctde_demo_pair set at the paper's 2000 episodes with an exponential moving average
 # of pi_a's and pi_c's weights (decay 0.999, about the last 1000 updates = 80 episodes) evaluated
 # and exported; training itself is that of the ctde_demo_pair set (collection uses the trained
 # weights):
 #   uavcomm-train <ctde_demo_pair set> trainer.policy_ema=0.999 trainer.episodes=2000 threads=1 seed=S
 # The periodic evaluations of the trained weights swing by about +-0.01 late in training; the
 # averaged policy asks whether a smoother end point is a better one. One stream per seed (SEEDS),
-# runs land in runs/issue10/PVe2k_c03_pair_ema999_s*.
+# runs land in runs/algorithm1/PVe2k_c03_pair_ema999_s*.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

@@ -2,10 +2,10 @@
 # hypothesis 4 on the best preset: the ctde_demo_pair set at the paper's 2000 episodes with
 #   a cosine learning-rate schedule (every rate from its value down to 0.1x at the last episode):
 #     uavcomm-train <ctde_demo_pair set> trainer.lr_schedule=cosine trainer.lr_final_fraction=0.1 \
-#       trainer.episodes=2000 threads=1 seed=S                          -> runs/issue10/PC2k_pair_cos01_sS
+#       trainer.episodes=2000 threads=1 seed=S                          -> runs/algorithm1/PC2k_pair_cos01_sS
 #   3-step TD targets (n-step had been tried only without the demonstration term):
 #     uavcomm-train <ctde_demo_pair set> replay.n_step=3 trainer.episodes=2000 threads=1 seed=S
-#                                                                       -> runs/issue10/PN2k_pair_n3_sS
+#                                                                       -> runs/algorithm1/PN2k_pair_n3_sS
 # One stream per run, side by side on one thread each. COS_SEEDS (default "0 1 2") and NSTEP_SEEDS
 # (default "0 1") pick the seeds; MAX_MINUTES is each run's safety limit.
 set -uo pipefail

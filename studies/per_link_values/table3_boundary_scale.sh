@@ -9,11 +9,11 @@ set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 cd "$here"
 if [ -n "${WAIT_FOR:-}" ]; then
-  while ! grep -q "$WAIT_FOR" runs/issue10/RUNLOG; do sleep 20; done
+  while ! grep -q "$WAIT_FOR" runs/algorithm1/RUNLOG; do sleep 20; done
 fi
-P=runs/issue10
+P=runs/algorithm1
 tag=${TAG:-PV2k_c03_pair}
-out=runs/issue10/table3_map_$tag
+out=runs/algorithm1/table3_map_$tag
 mkdir -p "$out"
 scen=${SCENARIOS:-'[t3_5km_100,t3_10km_1000]'}
 ev() { .venv/bin/python -m uavcomm.eval_cli experiment=scalability threads=1 progress=false boundary_scale=map \
@@ -21,4 +21,4 @@ ev() { .venv/bin/python -m uavcomm.eval_cli experiment=scalability threads=1 pro
 ev "policies=[$P/${tag}_s0,$P/${tag}_s1]" out_dir=$out/s01 > $out/s01.log 2>&1 &
 ev "policies=[$P/${tag}_s2]" out_dir=$out/s2 > $out/s2.log 2>&1 &
 wait
-echo "$(date +%H:%M) table3_map_$tag done" >> runs/issue10/RUNLOG
+echo "$(date +%H:%M) table3_map_$tag done" >> runs/algorithm1/RUNLOG

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-the ctde_demo_pair set with twice as wide π_a / π_c (hidden 256-256, encoder 128-128,
+# the ctde_demo_pair set with twice as wide π_a / π_c (hidden 256-256, encoder 128-128,
 # code and GAT widths 128; the critic unchanged), two streams side by side on one thread each:
 #   uavcomm-train <ctde_demo_pair set> 'algorithm.hidden_sizes=[256,256]' \
 #     'algorithm.encoder_hidden_sizes=[128,128]' algorithm.code_dim=128 algorithm.gat_dim=128 \
 #     trainer.episodes=$EPISODES threads=1 seed=S
-# Runs land in runs/issue10/PW<EPISODES>_c03_pair_wide_s*.
+# Runs land in runs/algorithm1/PW<EPISODES>_c03_pair_wide_s*.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

@@ -8,7 +8,7 @@
 #   uavcomm-train preset=best algorithm=att_hidden trainer.episodes=2000 threads=1 seed=S
 #   uavcomm-train preset=best algorithm=local_commnet algorithm.gat_values=message trainer.episodes=2000 threads=1 seed=S
 # One stream per run (SEEDS, default "0 1"), side by side on one thread each; runs land in
-# runs/issue10/SB2k_<algorithm>_search_s<seed>; MAX_MINUTES is each run's safety limit.
+# runs/algorithm1/SB2k_<algorithm>_search_s<seed>; MAX_MINUTES is each run's safety limit.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

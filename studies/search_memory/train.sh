@@ -3,10 +3,10 @@
 #   preset=best (ctde_demo_pair + env.search_memory with position beacons + the
 #   search demonstrator), seeds SEARCH_SEEDS (default "0 1 2"):
 #     uavcomm-train preset=best trainer.episodes=2000 threads=1 seed=S
-#                                                                    -> runs/issue10/SM2k_search_sS
+#                                                                    -> runs/algorithm1/SM2k_search_sS
 #   the same with a memory of the UAV's own sweeps only (no beacons), seeds OWN_SEEDS (default "0"):
 #     uavcomm-train preset=best env.search_share=own trainer.episodes=2000 threads=1 seed=S
-#                                                                    -> runs/issue10/SMo2k_search_own_sS
+#                                                                    -> runs/algorithm1/SMo2k_search_own_sS
 # One stream per run, side by side on one thread each; MAX_MINUTES is each run's safety limit.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)

@@ -63,11 +63,11 @@ message_probe:
   lr: 0.003
 bandwidth:
   runs:
-  - docs/results/issue14/bandwidth
-  - docs/results/issue10/PP20_auxpad20_pos_cp_lra3_s0
-  - docs/results/issue10/PP20_auxpad20_pos_cp_lra3_s1
-  - docs/results/issue10/NC_nocomm_pos_cp_lra3_s0
-  - docs/results/issue10/NC_nocomm_pos_cp_lra3_s1
+  - docs/results/channel/bandwidth
+  - docs/results/algorithm1/PP20_auxpad20_pos_cp_lra3_s0
+  - docs/results/algorithm1/PP20_auxpad20_pos_cp_lra3_s1
+  - docs/results/algorithm1/NC_nocomm_pos_cp_lra3_s0
+  - docs/results/algorithm1/NC_nocomm_pos_cp_lra3_s1
   scenario: paper
   reference_msg_dim: 100
   keep_fraction: 0.95

@@ -1,11 +1,11 @@
 experiment_name: comm_failure
 policies:
-- docs/results/issue10/LD50_ctde_demo_loss05_s0/policy.pt
-- docs/results/issue10/LD50_ctde_demo_loss05_s1/policy.pt
-- docs/results/issue10/LD50_ctde_demo_loss05_s2/policy.pt
-- docs/results/issue10/DM_c03_s0/policy.pt
-- docs/results/issue10/DM_c03_s1/policy.pt
-- docs/results/issue10/DM_c03_s2/policy.pt
+- docs/results/algorithm1/LD50_ctde_demo_loss05_s0/policy.pt
+- docs/results/algorithm1/LD50_ctde_demo_loss05_s1/policy.pt
+- docs/results/algorithm1/LD50_ctde_demo_loss05_s2/policy.pt
+- docs/results/algorithm1/DM_c03_s0/policy.pt
+- docs/results/algorithm1/DM_c03_s1/policy.pt
+- docs/results/algorithm1/DM_c03_s2/policy.pt
 episodes: 100
 max_steps: 200
 seed: 0
@@ -17,7 +17,7 @@ progress: false
 workers: 1
 worker_threads: 1
 boundary_scale: policy
-out_dir: runs/issue14/demo_lossy
+out_dir: runs/channel/demo_lossy
 scalability:
   scenarios:
   - t3_1km_5

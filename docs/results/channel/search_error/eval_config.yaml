@@ -1,8 +1,8 @@
 experiment_name: comm_failure
 policies:
-- docs/results/issue10/SM2k_search_s0/policy.pt
-- docs/results/issue10/SM2k_search_s1/policy.pt
-- docs/results/issue10/SM2k_search_s2/policy.pt
+- docs/results/algorithm1/SM2k_search_s0/policy.pt
+- docs/results/algorithm1/SM2k_search_s1/policy.pt
+- docs/results/algorithm1/SM2k_search_s2/policy.pt
 episodes: 100
 max_steps: 200
 seed: 0
@@ -15,7 +15,7 @@ progress: false
 workers: 1
 worker_threads: 1
 boundary_scale: policy
-out_dir: runs/issue14/search_error_perfect
+out_dir: runs/channel/search_error_perfect
 scalability:
   scenarios:
   - t3_1km_5

@@ -1,11 +1,11 @@
 experiment_name: comm_failure
 policies:
-- docs/results/issue10/SL2k_search_loss05_s0/policy.pt
-- docs/results/issue10/SL2k_search_loss05_s1/policy.pt
-- docs/results/issue10/SL2k_search_loss05_s2/policy.pt
-- docs/results/issue10/SM2k_search_s0/policy.pt
-- docs/results/issue10/SM2k_search_s1/policy.pt
-- docs/results/issue10/SM2k_search_s2/policy.pt
+- docs/results/algorithm1/SL2k_search_loss05_s0/policy.pt
+- docs/results/algorithm1/SL2k_search_loss05_s1/policy.pt
+- docs/results/algorithm1/SL2k_search_loss05_s2/policy.pt
+- docs/results/algorithm1/SM2k_search_s0/policy.pt
+- docs/results/algorithm1/SM2k_search_s1/policy.pt
+- docs/results/algorithm1/SM2k_search_s2/policy.pt
 episodes: 100
 max_steps: 200
 seed: 0
@@ -18,7 +18,7 @@ progress: false
 workers: 1
 worker_threads: 1
 boundary_scale: policy
-out_dir: runs/issue14/search_lossy
+out_dir: runs/channel/search_lossy
 scalability:
   scenarios:
   - t3_1km_5

@@ -1,8 +1,8 @@
 experiment_name: scalability
 policies:
-- docs/results/issue10/SB2k_localcommnet_search_s0/policy.pt
-- docs/results/issue10/SB2k_localcommnet_search_s1/policy.pt
-- docs/results/issue10/SB2k_localcommnet_search_s2/policy.pt
+- docs/results/algorithm1/SB2k_localcommnet_search_s0/policy.pt
+- docs/results/algorithm1/SB2k_localcommnet_search_s1/policy.pt
+- docs/results/algorithm1/SB2k_localcommnet_search_s2/policy.pt
 episodes: 100
 max_steps: 200
 seed: 0
@@ -15,7 +15,7 @@ progress: false
 workers: 2
 worker_threads: 1
 boundary_scale: policy
-out_dir: runs/issue10/table3_SB2k_localcommnet_search
+out_dir: runs/algorithm1/table3_SB2k_localcommnet_search
 scalability:
   scenarios:
   - t3_1km_5

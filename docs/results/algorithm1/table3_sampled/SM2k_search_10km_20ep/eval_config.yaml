@@ -1,8 +1,8 @@
 experiment_name: scalability
 policies:
-- /work/exp2/runs/issue10/SM2k_search_s0
-- /work/exp2/runs/issue10/SM2k_search_s1
-- /work/exp2/runs/issue10/SM2k_search_s2
+- /work/exp2/runs/algorithm1/SM2k_search_s0
+- /work/exp2/runs/algorithm1/SM2k_search_s1
+- /work/exp2/runs/algorithm1/SM2k_search_s2
 episodes: 20
 max_steps: 200
 seed: 0
@@ -15,7 +15,7 @@ progress: false
 workers: 1
 worker_threads: 1
 boundary_scale: policy
-out_dir: /work/exp2/runs/issue10/table3_sampled_SM2k_search/10km_20ep
+out_dir: /work/exp2/runs/algorithm1/table3_sampled_SM2k_search/10km_20ep
 scalability:
   scenarios:
   - t3_10km_1000

@@ -1,8 +1,8 @@
 experiment_name: scalability
 policies:
-- runs/issue10/SM2k_search_s0
-- runs/issue10/SM2k_search_s1
-- runs/issue10/SM2k_search_s2
+- runs/algorithm1/SM2k_search_s0
+- runs/algorithm1/SM2k_search_s1
+- runs/algorithm1/SM2k_search_s2
 episodes: 100
 max_steps: 200
 seed: 0
@@ -15,7 +15,7 @@ progress: false
 workers: 1
 worker_threads: 1
 boundary_scale: policy
-out_dir: runs/issue10/table3_search_10km100
+out_dir: runs/algorithm1/table3_search_10km100
 scalability:
   scenarios:
   - t3_10km_1000

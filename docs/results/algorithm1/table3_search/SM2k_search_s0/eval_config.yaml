@@ -1,6 +1,6 @@
 experiment_name: scalability
 policies:
-- runs/issue10/SM2k_search_s0
+- runs/algorithm1/SM2k_search_s0
 episodes: 100
 max_steps: 200
 seed: 0
@@ -13,7 +13,7 @@ progress: false
 workers: 1
 worker_threads: 1
 boundary_scale: policy
-out_dir: runs/issue10/table3_search_SM2k_search_s0
+out_dir: runs/algorithm1/table3_search_SM2k_search_s0
 scalability:
   scenarios:
   - t3_1km_5
