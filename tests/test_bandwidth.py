@@ -17,7 +17,8 @@ import pytest
 from override_sets import override_set
 
 from uavcomm.evaluation.experiments import EvalSettings, run_bandwidth
-from uavcomm.evaluation.experiments.bandwidth import expand_runs, t95
+from uavcomm.evaluation.experiments.bandwidth import expand_runs
+from uavcomm.evaluation.experiments.stats import t95
 from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm
 

@@ -20,7 +20,7 @@ import sys
 from typing import Any
 
 from uavcomm.envs.streams import stream_seed
-from uavcomm.evaluation.experiments.bandwidth import t95
+from uavcomm.evaluation.experiments.stats import t95
 from uavcomm.evaluation.policy_loading import (
     BEST,
     BEST_POLICY,

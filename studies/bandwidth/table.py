@@ -1,7 +1,8 @@
 """The trainer's own final evaluation of every bandwidth-sweep run: a markdown table and the plot.
 
     python studies/bandwidth/table.py runs/channel/bandwidth \\
-        --reference runs/algorithm1/PP20_auxpad20_pos_cp_lra3_s0 runs/algorithm1/PP20_auxpad20_pos_cp_lra3_s1 \\
+        --reference runs/algorithm1/PP20_auxpad20_pos_cp_lra3_s0 \\
+        runs/algorithm1/PP20_auxpad20_pos_cp_lra3_s1 \\
         --no-comm runs/algorithm1/NC_nocomm_pos_cp_lra3_s0 runs/algorithm1/NC_nocomm_pos_cp_lra3_s1 \\
         --plot docs/results/channel/bandwidth/bandwidth.png
 
@@ -21,8 +22,8 @@ import json
 import re
 from pathlib import Path
 
-from uavcomm.evaluation.experiments.bandwidth import t95
 from uavcomm.evaluation.experiments.bandwidth_plot import plot_bandwidth
+from uavcomm.evaluation.experiments.stats import t95
 
 
 def final(run: Path) -> dict | None:

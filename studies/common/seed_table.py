@@ -21,7 +21,7 @@ import json
 import re
 from pathlib import Path
 
-from uavcomm.evaluation.experiments.bandwidth import t95
+from uavcomm.evaluation.experiments.stats import t95
 
 
 def load(path: Path) -> dict[str, dict]:

@@ -16,8 +16,7 @@ import argparse
 import csv
 from collections import defaultdict
 
-from uavcomm.evaluation.experiments.bandwidth import t95
-from uavcomm.evaluation.experiments.stats import TABLE3_SCENARIOS
+from uavcomm.evaluation.experiments.stats import TABLE3_SCENARIOS, t95
 
 
 def read(paths: list[str], metric: str) -> dict[str, list[float]]:

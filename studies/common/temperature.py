@@ -21,7 +21,7 @@ import torch
 
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.evaluation import evaluate_policy
-from uavcomm.evaluation.experiments.bandwidth import t95
+from uavcomm.evaluation.experiments.stats import t95
 from uavcomm.evaluation.policy_loading import load_policy
 
 

@@ -12,7 +12,7 @@ import json
 import re
 from collections import defaultdict
 
-from uavcomm.evaluation.experiments.bandwidth import t95
+from uavcomm.evaluation.experiments.stats import t95
 
 
 def main() -> None:

@@ -25,7 +25,8 @@ from o_B: the map of ``uavcomm/envs/search.py``, with ``search_share`` neighbour
 swept-map search for each setting of ``--grid``; on the common evaluation episodes of
 ``studies/common/evaluate.py`` (the paper scenario, seed 10000, argmax: the controllers are
 deterministic), plus the idle fraction and the coverage per episode quarter of
-``studies/search_memory/idle_profile.py`` (the first 50 of those episodes). One JSON line per row; the last line is the
+``studies/search_memory/idle_profile.py`` (the first 50 of those episodes). One JSON line per row;
+the last line is the
 best swept-map row as one JSON object.
 """
 

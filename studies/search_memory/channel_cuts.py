@@ -1,6 +1,7 @@
 """what a search-memory policy gets from its channel: the beacons or the learned messages?
 
-    python studies/search_memory/channel_cuts.py runs/algorithm1/SM2k_search_s0 ... [--episodes 100] [--seed 10000]
+    python studies/search_memory/channel_cuts.py runs/algorithm1/SM2k_search_s0 ... \\
+        [--episodes 100] [--seed 10000]
 
 A policy trained with ``env.search_memory`` and ``search_share=neighbours`` receives two things on
 each link: the learned message m_j (π_c) and the position beacon that feeds its search map

@@ -59,7 +59,9 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("policies", nargs="+", help="policy specs (run dirs, files, shipped or built-in names)")
     p.add_argument("--swarms", type=int, default=50)
-    p.add_argument("--seed", type=int, default=10_000, help="the episodes' seed (studies/common/evaluate.py's default)")
+    p.add_argument(
+        "--seed", type=int, default=10_000, help="the episodes' seed (studies/common/evaluate.py's default)"
+    )
     p.add_argument("--recent", type=int, default=30, help="steps within which an idle UAV counts as lost")
     p.add_argument("--threads", type=int, default=1)
     a = p.parse_args(argv)

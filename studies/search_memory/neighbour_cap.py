@@ -1,6 +1,7 @@
 """the dense Table 3 maps: a policy's coverage with its received set capped at the nearest k.
 
-    python studies/search_memory/neighbour_cap.py POLICY SCENARIO --caps 16 8 4 2 [--episodes 100] [--threads 1]
+    python studies/search_memory/neighbour_cap.py POLICY SCENARIO --caps 16 8 4 2 \\
+        [--episodes 100] [--threads 1]
 
 The Table 3 scenarios keep the env's neighbour cap (``max_neighbours = 16``, the nearest first
 beyond it; docs/environment.md). On the training scenario (2 km, 10 UAVs) a UAV has about two

@@ -26,7 +26,6 @@ seeds), ``bandwidth_runs.csv`` (one row per policy × metric: mean and ci95 over
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -44,7 +43,7 @@ from uavcomm.evaluation.experiments.settings import (
     make_progress,
     scenario_config,
 )
-from uavcomm.evaluation.experiments.stats import METRIC_NAMES, ci95, write_csv
+from uavcomm.evaluation.experiments.stats import METRIC_NAMES, ci95, t95, write_csv
 from uavcomm.evaluation.loaded_policy import LoadedPolicy
 from uavcomm.formats.checkpoint import CHECKPOINT_FILE
 from uavcomm.modules.quantize import FLOAT_BITS
@@ -58,19 +57,12 @@ __all__ = [
     "group_key",
     "comm_gain_kept",
     "run_bandwidth",
-    "t95",
 ]
 
 FIELDS = ("algorithm", "msg_dim", "message_bits", "bits_per_step", "role", "metric", "mean", "ci95", "std")
 FIELDS += ("seeds",)
 RUN_FIELDS = ("policy", "source", "algorithm", "msg_dim", "message_bits", "bits_per_step", "metric", "mean")
 RUN_FIELDS += ("ci95", "episodes")
-#: t_{0.975, df} for df = 1..30 (beyond: the normal 1.96).
-_T975 = (
-    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
-    2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
-    2.045, 2.042,
-)  # fmt: skip
 _POLICY_FILES = ("policy.pt", CHECKPOINT_FILE)
 
 
@@ -111,19 +103,6 @@ class BandwidthConfig:
             "keep_fraction": self.keep_fraction,
             "channel_gap": self.channel_gap,
         }
-
-
-def t95(values: Sequence[float]) -> tuple[float, float, float]:
-    """``(mean, half-width, std)`` over seeds: the 95 % Student-t interval (NaN for one value)."""
-    x = torch.as_tensor(list(values), dtype=torch.float64)
-    if x.numel() == 0:
-        raise ValueError("t95 needs at least one value")
-    if x.numel() < 2:
-        return float(x.mean()), math.nan, math.nan
-    df = x.numel() - 1
-    std = float(x.std(unbiased=True))
-    t = _T975[df - 1] if df <= len(_T975) else 1.96
-    return float(x.mean()), t * std / math.sqrt(x.numel()), std
 
 
 def expand_runs(specs: Sequence[str | os.PathLike], base_dir: str | os.PathLike | None = None) -> list[str]:

@@ -27,6 +27,7 @@ __all__ = [
     "TABLE3_SCENARIOS",
     "Z95",
     "ci95",
+    "t95",
     "write_csv",
 ]
 
@@ -83,3 +84,24 @@ def write_csv(path: str | os.PathLike, rows: Sequence[Mapping[str, Any]], fieldn
         for r in rows:
             w.writerow({k: r.get(k, "") for k in fieldnames})
     return path
+
+
+#: t_{0.975, df} for df = 1..30 (beyond: the normal 1.96).
+_T975 = (
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
+    2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+    2.045, 2.042,
+)  # fmt: skip
+
+
+def t95(values: Sequence[float]) -> tuple[float, float, float]:
+    """``(mean, half-width, std)`` over seeds: the 95 % Student-t interval (NaN for one value)."""
+    x = torch.as_tensor(list(values), dtype=torch.float64)
+    if x.numel() == 0:
+        raise ValueError("t95 needs at least one value")
+    if x.numel() < 2:
+        return float(x.mean()), math.nan, math.nan
+    df = x.numel() - 1
+    std = float(x.std(unbiased=True))
+    t = _T975[df - 1] if df <= len(_T975) else 1.96
+    return float(x.mean()), t * std / math.sqrt(x.numel()), std

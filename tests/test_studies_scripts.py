@@ -1,4 +1,5 @@
-"""The issue-10 ablation's scripts run and print what RESULTS.md quotes (tiny policies, seconds)."""
+"""The studies' scripts (studies/common, search_memory) run and print what RESULTS.md quotes (tiny
+policies, seconds)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_eval_script_reports_both_modes_and_reward_terms(tmp_path):
     out = tmp_path / "eval.jsonl"
-    cmd = [sys.executable, str(ROOT / "scripts" / "issue10_eval.py"), "reference", "--episodes", "4"]
+    cmd = [sys.executable, str(ROOT / "studies" / "common" / "evaluate.py"), "reference", "--episodes", "4"]
     res = subprocess.run([*cmd, "--out", str(out)], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-2000:]
     row = json.loads(out.read_text().splitlines()[-1])
@@ -22,7 +23,7 @@ def test_eval_script_reports_both_modes_and_reward_terms(tmp_path):
     assert all(k in row for k in keys)
     assert 0.0 <= row["coverage_argmax"] <= 1.0 and row["reward_rep"] <= 0.0
     table = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "issue10_table.py"), str(out)],
+        [sys.executable, str(ROOT / "studies" / "common" / "table.py"), str(out)],
         capture_output=True,
         text=True,
         timeout=120,
@@ -32,7 +33,7 @@ def test_eval_script_reports_both_modes_and_reward_terms(tmp_path):
 
 
 def _raw_weights(*args):
-    cmd = [sys.executable, str(ROOT / "scripts" / "issue10_raw_weights.py"), *map(str, args)]
+    cmd = [sys.executable, str(ROOT / "studies" / "common" / "raw_weights.py"), *map(str, args)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
 
 
@@ -67,10 +68,10 @@ def test_raw_weights_script_drops_only_the_averaged_weights(tmp_path):
     assert res.returncode != 0 and "no checkpoint" in res.stderr
 
 
-def _load_script(name: str):
+def _load_script(path: str):
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    spec = importlib.util.spec_from_file_location(Path(path).stem, ROOT / path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -82,7 +83,7 @@ def test_idle_script_splits_idle_steps_by_the_uavs_history():
     from uavcomm.envs import TrackingConfig
     from uavcomm.evaluation.reference import ReferenceController
 
-    idle = _load_script("issue10_idle")
+    idle = _load_script("studies/search_memory/idle_profile.py")
     cfg = TrackingConfig(n_uavs=4, n_targets=4, map_size=800.0, max_steps=40, msg_dim=0)
     policy = ReferenceController(cfg)
     row = idle.idle_profile(policy, cfg, swarms=6, seed=3, recent=5)
@@ -99,7 +100,7 @@ def test_idle_script_splits_idle_steps_by_the_uavs_history():
 
 def test_temperature_script_pairs_argmax_and_tempered_sampling():
     """A shipped network policy on 2 tiny episode sets: one line per (policy, seed), then the summary."""
-    cmd = [sys.executable, str(ROOT / "scripts" / "issue10_temperature.py"), "ctde_demo_pair_att_message_s0"]
+    cmd = [sys.executable, str(ROOT / "studies/common/temperature.py"), "ctde_demo_pair_att_message_s0"]
     cmd += ["--seeds", "1", "2", "--temperatures", "0.25", "1", "--episodes", "2"]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-2000:]
@@ -125,7 +126,7 @@ def test_table3_four_script_averages_each_label_over_its_policies(tmp_path):
     )
     b = tmp_path / "b.csv"
     b.write_text(head + "q0,t3_2km_10,2000,10,10,coverage,0.50,0.01,0.1,100\n")
-    cmd = [sys.executable, "scripts/issue10_table3_four.py", f"A={a}", f"B={b}"]
+    cmd = [sys.executable, "studies/common/table3.py", f"A={a}", f"B={b}"]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert res.returncode == 0, res.stderr
     rows = {line.split(" | ")[0].strip("| "): line for line in res.stdout.splitlines()[2:]}
@@ -142,18 +143,18 @@ def test_seed_table_script_pools_seeds_and_reads_the_channel_split(tmp_path):
     base = {"coverage_sample": 0.6, "late_coverage": 0.65, "reward_rep": -0.8, "idle_fraction": 0.25}
     ev = tmp_path / "eval.jsonl"
     lines = [
-        {**base, "policy": "runs/issue10/X_s0", "coverage_argmax": 0.50, "channel_gap_argmax": 0.05},
-        {**base, "policy": "runs/issue10/X_s0", "coverage_argmax": 0.70, "channel_gap_argmax": 0.05},
-        {**base, "policy": "runs/issue10/X_s1", "coverage_argmax": 0.72, "channel_gap_argmax": 0.07},
-        {**base, "policy": "runs/issue10/X_long_s0", "coverage_argmax": 0.10, "channel_gap_argmax": 0.0},
-        {**base, "policy": "runs/issue10/N_s0", "coverage_argmax": 0.60},
+        {**base, "policy": "runs/algorithm1/X_s0", "coverage_argmax": 0.50, "channel_gap_argmax": 0.05},
+        {**base, "policy": "runs/algorithm1/X_s0", "coverage_argmax": 0.70, "channel_gap_argmax": 0.05},
+        {**base, "policy": "runs/algorithm1/X_s1", "coverage_argmax": 0.72, "channel_gap_argmax": 0.07},
+        {**base, "policy": "runs/algorithm1/X_long_s0", "coverage_argmax": 0.10, "channel_gap_argmax": 0.0},
+        {**base, "policy": "runs/algorithm1/N_s0", "coverage_argmax": 0.60},
     ]
     ev.write_text("".join(json.dumps(d) + "\n" for d in lines))
     ch = tmp_path / "channel.jsonl"
     ch.write_text(
         json.dumps(
             {
-                "policy": "runs/issue10/X_s0",
+                "policy": "runs/algorithm1/X_s0",
                 "coverage": 0.70,
                 "coverage_no_beacons": 0.64,
                 "coverage_zero_messages": 0.69,
@@ -164,7 +165,7 @@ def test_seed_table_script_pools_seeds_and_reads_the_channel_split(tmp_path):
     )
     cmd = [
         sys.executable,
-        "scripts/issue10_seed_table.py",
+        "studies/common/seed_table.py",
         str(ev),
         "--channel",
         str(ch),
@@ -186,7 +187,7 @@ def test_seed_table_script_pools_seeds_and_reads_the_channel_split(tmp_path):
 
 def test_neighbour_cap_script_changes_only_what_a_listening_policy_hears():
     """One line per cap; the cap changes a message-reading policy's episodes, not a random policy's."""
-    script = [sys.executable, "scripts/issue10_neighbour_cap.py"]
+    script = [sys.executable, "studies/search_memory/neighbour_cap.py"]
     args = ["t3_1km_10", "--episodes", "2", "--caps", "9", "1"]
     res = subprocess.run(
         [*script, "ctde_demo_search_att_message_s0", *args],
@@ -212,7 +213,7 @@ def test_neighbour_cap_script_changes_only_what_a_listening_policy_hears():
 def test_search_bound_script_rows_and_best_line():
     cmd = [
         sys.executable,
-        str(ROOT / "scripts" / "issue10_search_bound.py"),
+        str(ROOT / "studies" / "search_memory" / "bound.py"),
         "--episodes",
         "2",
         "--swarms",
@@ -243,7 +244,7 @@ def test_search_channel_script_cuts_beacons_and_messages_one_at_a_time(tmp_path)
         env.__class__(**{**load_scenario("tiny"), "msg_dim": 8}),
         tmp_path / "q.pt",
     )
-    cmd = [sys.executable, str(ROOT / "scripts" / "issue10_search_channel.py"), "--episodes", "2"]
+    cmd = [sys.executable, str(ROOT / "studies" / "search_memory" / "channel_cuts.py"), "--episodes", "2"]
     res = subprocess.run([*cmd, str(path)], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-2000:]
     row = json.loads(res.stdout.splitlines()[-1])
@@ -264,7 +265,7 @@ def test_the_scripts_switches_say_what_the_presets_say():
     from uavcomm.training.config import register_configs
 
     register_configs()
-    echo = f'source {ROOT / "scripts" / "ctde_switches.sh"}; echo "$ctde"; echo "$search_demo"'
+    echo = f'source {ROOT / "studies" / "common" / "ctde_switches.sh"}; echo "$ctde"; echo "$search_demo"'
     env = subprocess.run(
         ["bash", "-c", echo],
         capture_output=True,

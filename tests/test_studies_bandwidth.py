@@ -1,4 +1,4 @@
-"""scripts/issue14_bandwidth_table.py: the bandwidth table and plot from the trainers' own final
+"""studies/bandwidth/table.py: the bandwidth table and plot from the trainers' own final
 evaluations (fake run directories holding only a train.log summary line; seconds)."""
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def test_bandwidth_table_groups_seeds_and_draws_the_plot(tmp_path):
     ref = [_run(tmp_path / "ref", f"PP20_s{s}", 0.63 + 0.01 * s, 0.07) for s in (0, 1)]
     nc = [_run(tmp_path / "nc", f"NC_s{s}", 0.51, None) for s in (0, 1)]
     png = tmp_path / "bw.png"
-    cmd = [sys.executable, str(ROOT / "scripts" / "issue14_bandwidth_table.py"), str(sweep)]
+    cmd = [sys.executable, str(ROOT / "studies" / "bandwidth" / "table.py"), str(sweep)]
     cmd += ["--reference", *map(str, ref), "--no-comm", *map(str, nc), "--plot", str(png)]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-2000:]

@@ -1,1 +1,0 @@
-../studies/common/ctde_switches.sh

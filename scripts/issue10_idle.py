@@ -1,1 +1,0 @@
-../studies/search_memory/idle_profile.py

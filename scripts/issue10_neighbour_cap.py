@@ -1,1 +1,0 @@
-../studies/search_memory/neighbour_cap.py

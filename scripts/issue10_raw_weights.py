@@ -1,1 +1,0 @@
-../studies/common/raw_weights.py

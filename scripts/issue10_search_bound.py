@@ -1,1 +1,0 @@
-../studies/search_memory/bound.py

@@ -1,1 +1,0 @@
-../studies/search_memory/channel_cuts.py

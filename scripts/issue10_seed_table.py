@@ -1,1 +1,0 @@
-../studies/common/seed_table.py

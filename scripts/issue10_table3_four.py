@@ -1,1 +1,0 @@
-../studies/common/table3.py

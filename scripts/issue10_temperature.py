@@ -1,1 +1,0 @@
-../studies/common/temperature.py

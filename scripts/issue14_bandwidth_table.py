@@ -1,1 +1,0 @@
-../studies/bandwidth/table.py
