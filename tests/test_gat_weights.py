@@ -5,8 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
+from uavcomm.modules.aggregator import MeanAggregator
 from uavcomm.modules.attention_ops import gather_senders
-from uavcomm.modules.gat import GATAggregator, MeanAggregator
+from uavcomm.modules.gat import GATAggregator
 
 
 def swarm(b=3, n=5, k=4, d=7, seed=0):

@@ -57,7 +57,7 @@ from torch import Tensor, nn
 
 from uavcomm import keys as K
 from uavcomm.envs.config import BOUNDARY_FEATURES
-from uavcomm.modules.gat import gather_senders
+from uavcomm.modules.attention_ops import gather_senders
 from uavcomm.modules.networks import ActionNet, CommNet
 from uavcomm.utils.files import atomic_write
 
@@ -133,7 +133,8 @@ def decision_inputs(td: TensorDictBase, uses_messages: bool = True) -> dict[str,
     """Every UAV's decision inputs from an env step ``td`` (batch ``[*B]``, n UAVs): ``[*B * n, ...]`` each.
 
     The received set c_t^i is ``("agents","received_messages")`` when the env materialises it, else
-    gathered from the sender layout (``messages[neighbours]``, :func:`~uavcomm.modules.gat.gather_senders`).
+    gathered from the sender layout (``messages[neighbours]``,
+    :func:`~uavcomm.modules.attention_ops.gather_senders`).
     """
     boundary = td.get(K.OBS_BOUNDARY)
     lead = boundary.shape[:-1]  # [*B, n]

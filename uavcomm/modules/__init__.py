@@ -1,6 +1,7 @@
 """Policy and value networks of uavcomm (paper section 5.1, 5.2.1 and the section-6.1 baselines).
 
-* :mod:`uavcomm.modules.gat`       GAT (Eq. 12-14) and mean (Eq. 25) aggregation, slot variants (Eq. 22).
+* :mod:`uavcomm.modules.aggregator` the received-set layouts and mean aggregation (Eq. 25).
+* :mod:`uavcomm.modules.gat`       GAT aggregation (Eq. 12-14), slot variants (Eq. 22).
 * :mod:`uavcomm.modules.encoders`  permutation-invariant observation encoder (registry).
 * :mod:`uavcomm.modules.networks`  ActionNet (Eq. 16/23), CommNet (Eq. 15), QNet (5.2.1).
 * :mod:`uavcomm.modules.config`    AlgorithmConfig: no_comm / local_commnet / att_hidden / att_message.
@@ -11,6 +12,14 @@ Nothing in this package imports :mod:`uavcomm.envs`; the only contract with the
 environment is the key layout of :mod:`uavcomm.keys`.
 """
 
+from uavcomm.modules.aggregator import Aggregator, MeanAggregator
+from uavcomm.modules.attention_ops import (
+    aggregate_slot_variants,
+    gather_senders,
+    masked_attention,
+    masked_mean,
+    mean_slot_variants,
+)
 from uavcomm.modules.builder import (
     AlgorithmModules,
     ChosenActionValue,
@@ -25,15 +34,7 @@ from uavcomm.modules.builder import (
 )
 from uavcomm.modules.config import ALGORITHMS, AlgorithmConfig, env_msg_dim, env_overrides
 from uavcomm.modules.encoders import ENCODERS, FlatEncoder, SetEncoder, make_encoder, register_encoder
-from uavcomm.modules.gat import (
-    GATAggregator,
-    MeanAggregator,
-    aggregate_slot_variants,
-    gather_senders,
-    masked_attention,
-    masked_mean,
-    mean_slot_variants,
-)
+from uavcomm.modules.gat import GATAggregator
 from uavcomm.modules.layers import ACTIVATIONS, ConcatLinear, make_activation, mlp
 from uavcomm.modules.networks import ActionNet, AgentNet, CommNet, QNet
 from uavcomm.modules.quantize import MESSAGE_BITS, bits_per_step, message_levels, quantize_message
@@ -43,6 +44,7 @@ __all__ = [
     "ALGORITHMS",
     "ActionNet",
     "AgentNet",
+    "Aggregator",
     "AlgorithmConfig",
     "AlgorithmModules",
     "ChosenActionValue",

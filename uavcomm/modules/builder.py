@@ -37,9 +37,10 @@ from torchrl.modules import ProbabilisticActor
 
 from uavcomm import keys as K
 from uavcomm.keys import NetworkKeys
+from uavcomm.modules.aggregator import MeanAggregator
 from uavcomm.modules.config import AlgorithmConfig
 from uavcomm.modules.encoders import critic_view, make_encoder
-from uavcomm.modules.gat import GATAggregator, MeanAggregator
+from uavcomm.modules.gat import GATAggregator
 from uavcomm.modules.networks import ActionNet, CommNet, QNet
 
 __all__ = [

@@ -5,7 +5,7 @@ losses (Eq. 17-22) use directly:
 
 * ``encode(boundary, targets, targets_mask) -> code [*B, n, e]`` (own encoder),
 * ``aggregator``: a :class:`~uavcomm.modules.gat.GATAggregator`,
-  :class:`~uavcomm.modules.gat.MeanAggregator` or ``None`` (No-Comm),
+  :class:`~uavcomm.modules.aggregator.MeanAggregator` or ``None`` (No-Comm),
 * ``aggregate(messages, received_mask, neighbours=None) -> [*B, n, h] | None``
   (sender layout with ``neighbours``, received layout without),
 * ``head(code, aggregated) -> output``: code and aggregate may have different
@@ -162,7 +162,7 @@ class AgentNet(nn.Module):
         received_mask: Tensor,
         neighbours: Tensor | None = None,
     ) -> Tensor:
-        """``[*B, n, K, h]``: the aggregate with only slot k's message replaced (see gat.py)."""
+        """``[*B, n, K, h]``: the aggregate with only slot k's message replaced (Eq. 21-22)."""
         if self.aggregator is None:
             raise ValueError(f"{type(self).__name__} has no aggregator: no slot variants")
         agg = self.aggregator.forward_slot_variants(messages, new_messages, received_mask, neighbours)
