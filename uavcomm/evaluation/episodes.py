@@ -24,7 +24,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
-from uavcomm.modules.builder import action_temperature, check_temperature
+from uavcomm.modules.td_modules import action_temperature, check_temperature
 
 METRIC_NAMES = tuple(key[-1] for key in K.METRIC_KEYS)
 
@@ -145,7 +145,7 @@ def run_episodes(
     seeded with ``seed`` for the call and restored afterwards, so a sampled evaluation is
     reproducible too and leaves the caller's random stream as it was.  ``temperature`` (sampled
     actions only) samples pi_a at ``logits / temperature``
-    (:func:`uavcomm.modules.builder.action_temperature`); argmax actions need 1.
+    (:func:`uavcomm.modules.td_modules.action_temperature`); argmax actions need 1.
 
     Returns:
         metric name → ``[episodes]`` tensor of per-episode means over the

@@ -20,24 +20,23 @@ from uavcomm.modules.attention_ops import (
     masked_mean,
     mean_slot_variants,
 )
-from uavcomm.modules.builder import (
-    AlgorithmModules,
-    ChosenActionValue,
-    TemperedCategorical,
-    action_temperature,
-    build_algorithm,
-    check_temperature,
-    make_actor,
-    make_chosen_qvalue,
-    make_communicator,
-    make_qvalue,
-)
+from uavcomm.modules.builder import AlgorithmModules, build_algorithm
 from uavcomm.modules.config import ALGORITHMS, AlgorithmConfig, env_msg_dim, env_overrides
 from uavcomm.modules.encoders import ENCODERS, FlatEncoder, SetEncoder, make_encoder, register_encoder
 from uavcomm.modules.gat import GATAggregator
 from uavcomm.modules.layers import ACTIVATIONS, ConcatLinear, make_activation, mlp
 from uavcomm.modules.networks import ActionNet, AgentNet, CommNet, QNet
 from uavcomm.modules.quantize import MESSAGE_BITS, bits_per_step, message_levels, quantize_message
+from uavcomm.modules.td_modules import (
+    ChosenActionValue,
+    TemperedCategorical,
+    action_temperature,
+    check_temperature,
+    make_actor,
+    make_chosen_qvalue,
+    make_communicator,
+    make_qvalue,
+)
 
 __all__ = [
     "ACTIVATIONS",

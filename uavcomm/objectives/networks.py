@@ -36,8 +36,8 @@ from tensordict.utils import NestedKey, unravel_key
 from torch import Tensor, nn
 
 from uavcomm import keys as K
-from uavcomm.modules.builder import PeersView
 from uavcomm.modules.encoders import critic_view
+from uavcomm.modules.td_modules import PeersView
 
 __all__ = [
     "LazyInKeys",
@@ -112,7 +112,7 @@ def read_module(module: Any, name: str) -> tuple[nn.Module, NetworkIO]:
     ``make_qvalue``); ``TypeError`` / ``ValueError`` naming ``name`` for anything else.
 
     The raw network is the one inside the first plain ``TensorDictModule`` (a centralised critic's
-    :class:`~uavcomm.modules.builder.PeersView` is unwrapped); its ``in_keys`` are
+    :class:`~uavcomm.modules.td_modules.PeersView` is unwrapped); its ``in_keys`` are
     ``[boundary, targets, targets_mask, (peers, peers_mask,) (messages, received_mask, neighbours
     | received_messages, received_mask)]``.
     """

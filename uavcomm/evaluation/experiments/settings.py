@@ -16,7 +16,7 @@ import torch
 from uavcomm.envs.scenarios import load_scenario
 from uavcomm.evaluation.loaded_policy import LoadedPolicy, check_boundary_scale
 from uavcomm.evaluation.policy_loading import load_policy
-from uavcomm.modules.builder import check_temperature
+from uavcomm.modules.td_modules import check_temperature
 
 __all__ = ["EvalSettings", "action_mode", "load_policies", "make_progress", "scenario_config"]
 
