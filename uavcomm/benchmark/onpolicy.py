@@ -128,7 +128,7 @@ def run_onpolicy_benchmark(
         total.backward()
         _sync(device)
         t2 = time.perf_counter()
-        torch.nn.utils.clip_grad_norm_(learner._params, ppo.max_grad_norm)
+        torch.nn.utils.clip_grad_norm_(learner.params, ppo.max_grad_norm)
         learner.optim.step()
         _sync(device)
         t3 = time.perf_counter()

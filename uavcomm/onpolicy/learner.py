@@ -139,7 +139,7 @@ class OnPolicyLearner:
         )
         params = list(self.net.parameters()) + list(self.critic_net.parameters())
         self.optim = torch.optim.Adam(params, lr=cfg.lr)
-        self._params = params
+        self.params = params  # π and the critic: what the optimiser and the gradient clip see
         self.iterations = 0
 
     # ------------------------------------------------------------------ collection
@@ -204,7 +204,7 @@ class OnPolicyLearner:
                 total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
                 self.optim.zero_grad(set_to_none=True)
                 total.backward()
-                torch.nn.utils.clip_grad_norm_(self._params, cfg.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
                 self.optim.step()
                 for key in ("loss_objective", "loss_critic", "entropy", "kl_approx", "clip_fraction"):
                     if key in out.keys():
