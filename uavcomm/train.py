@@ -8,6 +8,8 @@ Examples::
     uavcomm-train preset=quickstart                # the README main job: minutes on a 2-core CPU
     uavcomm-train preset=best seed=0 threads=1     # the best Algorithm 1 recipe at its full budget
     uavcomm-train learner=mappo seed=0 threads=1   # the on-policy learner (uavcomm.onpolicy)
+    torchrun --nproc_per_node=2 -m uavcomm.train learner=mappo threads=1 hydra.run.dir=runs/ddp
+                                                   # the on-policy learner, data parallel
     uavcomm-train preset=quickstart trainer.lr_actor=3e-4 loss.comm.message_aux.coeff=20
     uavcomm-train -m algorithm=no_comm,local_commnet,att_hidden,att_message seed=0,1,2
     uavcomm-train preset=quickstart resume=outputs/2026-12-13/20-00-00_att_message_s0
@@ -22,7 +24,10 @@ Before Hydra creates any directory the command is composed and checked
 value is refused with one line naming the field (``uavcomm-train: error: ...``, exit status 2),
 leaving the working directory and the run directory as they were; ``UAVCOMM_DEBUG=1`` shows the
 traceback instead.  A ``resume=`` runs without Hydra (no ``outputs/`` directory): the run
-directory is the one given.
+directory is the one given.  So does a data-parallel run of the on-policy learner under
+``torchrun`` (``WORLD_SIZE`` > 1): every worker composes the same config, and the run directory must
+be named (``hydra.run.dir=DIR`` or ``resume=DIR``) so that the workers agree on it; only the main
+worker writes there.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from uavcomm.training.config import TrainConfig, check_overrides, register_confi
 from uavcomm.training.loop import train
 from uavcomm.training.start import check_start, to_train_config
 from uavcomm.utils.cli import compose_checked, plain_overrides, refuse, sweep_variants
+from uavcomm.utils.distributed import World
 from uavcomm.utils.runlock import RunDirInUseError
 
 register_configs()
@@ -120,6 +126,31 @@ def _check_onpolicy(args: list[str]) -> None:
         check_resume(oc.resume)
 
 
+def _run_distributed(args: list[str], world: World) -> float:
+    """A data-parallel on-policy run (under ``torchrun``): composed and checked on every worker,
+    run into the named directory without Hydra's output directory."""
+    from uavcomm.training.onpolicy_loop import check_resume, compose_onpolicy, train_onpolicy
+
+    if any(a.startswith("-") for a in args):
+        raise ValueError("a data-parallel run (torchrun) takes overrides only, not Hydra flags such as -m")
+    named = [a.split("=", 1)[1] for a in args if a.startswith("hydra.run.dir=")]
+    oc = compose_onpolicy([a for a in args if not a.startswith("hydra.")])
+    if oc.resume is not None:
+        check_resume(oc.resume)
+        run_dir = oc.resume
+    elif named:
+        run_dir = named[-1]
+    else:
+        raise ValueError(
+            f"a data-parallel run (WORLD_SIZE={world.size}) needs hydra.run.dir=DIR (or resume=DIR): "
+            "every worker must write to the same run directory"
+        )
+    try:
+        return float(train_onpolicy(oc, run_dir, world)["validation_coverage"])
+    finally:
+        world.close()  # after the learner (and its DDP reducer) is freed
+
+
 def main() -> float | None:
     """Console script ``uavcomm-train``: ``learner=<recipe>`` selects the on-policy learner
     (:func:`onpolicy_main`); otherwise the command is checked (:func:`check_command`) before Hydra
@@ -127,11 +158,16 @@ def main() -> float | None:
     :func:`hydra_main` (Algorithm 1)."""
     if any(arg.startswith("learner=") for arg in sys.argv[1:]):
         try:
+            world = World.from_environ()
+            if world.distributed:
+                return _run_distributed(sys.argv[1:], world)
             _check_onpolicy(sys.argv[1:])
         except ValueError as e:
             refuse(PROG, e)
         return onpolicy_main()
     try:
+        if World.from_environ().distributed:
+            raise ValueError("data-parallel runs (torchrun) are for the on-policy learner: add learner=mappo")
         tc = check_command(sys.argv[1:])
     except REFUSALS as e:
         refuse(PROG, e)

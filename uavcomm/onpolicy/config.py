@@ -126,6 +126,9 @@ class OnPolicyTrainConfig:
     #: continue the run in this directory from its checkpoint (null: a new run).
     resume: str | None = None
     progress: bool = True
+    #: seconds a worker of a data-parallel run (``torchrun``) waits in a collective before failing
+    #: with an error (a dead or stuck worker never hangs the others).
+    distributed_timeout: float = 600.0
 
     def validate(self) -> OnPolicyTrainConfig:
         self.learner.validate()
@@ -133,6 +136,7 @@ class OnPolicyTrainConfig:
         integer("seed", self.seed, 0)
         integer("threads", self.threads, 0)
         boolean("progress", self.progress)
+        number("distributed_timeout", self.distributed_timeout, 0.0, low_open=True)
         if not isinstance(self.device, str) or not self.device:
             raise ValueError(
                 f"device must be a torch device string such as 'cpu' or 'cuda', got {self.device!r}"

@@ -18,6 +18,12 @@ One iteration (:meth:`OnPolicyLearner.iteration`):
 
 Parameters are shared across UAVs; execution is decentralised (π reads o^i, the received messages
 and h^i); only the ``central`` critic reads the swarm's state, and only in training.
+
+**Data parallel** (``world.size > 1``, under ``torchrun``): every worker collects its own B swarms
+and runs the same minibatch schedule; the loss is wrapped in
+:class:`~torch.nn.parallel.DistributedDataParallel`, so each step's gradient is the mean over the
+workers' minibatches and the parameters stay identical.  DDP broadcasts the main worker's buffers
+(the ``RunningValueNorm`` statistics) at every forward: the main worker's running statistics rule.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, set_interaction_type
+from torch.nn.parallel import DistributedDataParallel
 from torchrl.envs.utils import step_mdp
 from torchrl.modules import ProbabilisticActor, RunningValueNorm
 from torchrl.objectives.multiagent import MAPPOLoss
@@ -44,6 +51,7 @@ from uavcomm.modules.recurrent import (
     RecurrentPolicyUnroll,
 )
 from uavcomm.onpolicy.config import PPOConfig
+from uavcomm.utils.distributed import World, worker_seed
 
 __all__ = ["OnPolicyLearner", "build_policy_net", "make_actor"]
 
@@ -98,8 +106,11 @@ class IterationStats:
 class OnPolicyLearner:
     """Networks, loss, optimiser and one training iteration (see the module docstring)."""
 
-    def __init__(self, cfg: PPOConfig, env: MultiTargetTrackingEnv, seed: int = 0) -> None:
+    def __init__(
+        self, cfg: PPOConfig, env: MultiTargetTrackingEnv, seed: int = 0, world: World | None = None
+    ) -> None:
         self.cfg = cfg
+        self.world = world or World()
         self.env = env
         self.device = torch.device(env.device)
         torch.manual_seed(seed)
@@ -141,6 +152,11 @@ class OnPolicyLearner:
         self.optim = torch.optim.Adam(params, lr=cfg.lr)
         self.params = params  # π and the critic: what the optimiser and the gradient clip see
         self.iterations = 0
+        self.loss_fn: torch.nn.Module = self.loss
+        if self.world.distributed:  # gradients averaged over the workers (the main worker's init)
+            detached = cfg.msg_dim > 0 and not cfg.differentiable  # π_c gets no gradient then
+            self.loss_fn = DistributedDataParallel(self.loss, find_unused_parameters=detached)
+            torch.manual_seed(worker_seed(seed, self.world.rank))  # each worker samples its own actions
 
     # ------------------------------------------------------------------ collection
     def _keep(self, td: TensorDictBase) -> TensorDictBase:
@@ -200,7 +216,7 @@ class OnPolicyLearner:
             order = torch.randperm(n_chunks, device=self.device)
             for start in range(0, n_chunks - mb + 1, mb):
                 batch = chunks[order[start : start + mb]]
-                out = self.loss(batch)
+                out = self.loss_fn(batch)
                 total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
                 self.optim.zero_grad(set_to_none=True)
                 total.backward()

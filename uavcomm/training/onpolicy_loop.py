@@ -32,6 +32,7 @@ from uavcomm.evaluation.episodes import evaluate_policy
 from uavcomm.onpolicy.config import OnPolicyTrainConfig
 from uavcomm.onpolicy.learner import OnPolicyLearner
 from uavcomm.onpolicy.policy_file import save_onpolicy_policy
+from uavcomm.utils.distributed import World, worker_seed
 from uavcomm.utils.files import atomic_save, atomic_write_text
 from uavcomm.utils.logging import RunLog
 
@@ -109,93 +110,133 @@ def _load_checkpoint(run_dir: Path) -> dict:
     return ckpt
 
 
-def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike) -> dict:
-    """Run (or resume) one on-policy training job into ``run_dir``; returns the summary."""
+def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike, world: World | None = None) -> dict:
+    """Run (or resume) one on-policy training job into ``run_dir``; returns the summary.
+
+    ``world`` (:class:`~uavcomm.utils.distributed.World`, read from torchrun's environment by the
+    CLI): in a data-parallel run every worker collects ``learner.num_envs`` swarms of its own
+    (:func:`~uavcomm.utils.distributed.worker_seed`), gradients are averaged, and only the main
+    worker writes ``run_dir`` and evaluates; the others write nothing.  The caller closes the process
+    group (:meth:`World.close`) once this returned and the learner's DDP wrapper is gone."""
+    world = world or World()
     cfg.validate()
     run_dir = Path(run_dir)
     ckpt = _load_checkpoint(run_dir) if cfg.resume is not None else None  # refuse before touching
     if ckpt is not None:  # the run's env and learner; the command's budget (a finished run can be extended)
+        saved_world = int(ckpt.get("world_size", 1))
+        if saved_world != world.size:
+            raise ValueError(
+                f"resume={run_dir}: the run was trained by {saved_world} worker(s); resume it with "
+                f"{saved_world}, not {world.size}"
+            )
         saved = {
             **ckpt["config"],
             "resume": cfg.resume,
             "budget": asdict(cfg.budget),
             "progress": cfg.progress,
+            "distributed_timeout": cfg.distributed_timeout,
         }
         cfg = OnPolicyTrainConfig.from_dict(saved).validate()
     env_cfg = cfg.tracking_config()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    device = world.start(cfg.device, cfg.distributed_timeout)
+    if world.is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
     env = MultiTargetTrackingEnv(
-        env_cfg, batch_size=(cfg.learner.num_envs,), device=cfg.device, seed=cfg.seed
+        env_cfg, batch_size=(cfg.learner.num_envs,), device=device, seed=worker_seed(cfg.seed, world.rank)
     )
-    learner = OnPolicyLearner(cfg.learner, env, seed=cfg.seed)
+    learner = OnPolicyLearner(cfg.learner, env, seed=cfg.seed, world=world)
     elapsed = 0.0
     if ckpt is not None:
         learner.load_state_dict(ckpt["learner"])
-        env.load_rng_state_dict(ckpt["env_rng"])
-        torch.set_rng_state(ckpt["torch_rng"])
+        mine = ckpt["workers"][world.rank] if world.distributed else ckpt
+        env.load_rng_state_dict(mine["env_rng"])
+        torch.set_rng_state(mine["torch_rng"])
         elapsed = float(ckpt["minutes"]) * 60.0
     metrics_path = run_dir / "metrics.csv"
-    if ckpt is None or not metrics_path.is_file():
-        atomic_write_text(metrics_path, ",".join(COLUMNS) + "\n")
-    log = RunLog(run_dir)
-    if ckpt is not None:
-        log(f"resumed {run_dir} at iteration {learner.iterations}")
+    log = None
+    if world.is_main:
+        if ckpt is None or not metrics_path.is_file():
+            atomic_write_text(metrics_path, ",".join(COLUMNS) + "\n")
+        log = RunLog(run_dir)
+        if ckpt is not None:
+            log(f"resumed {run_dir} at iteration {learner.iterations}")
+        if world.distributed:
+            log(f"data parallel: {world.size} workers of {cfg.learner.num_envs} swarms each")
     budget = cfg.budget
-    steps_per_iter = cfg.learner.num_envs * env_cfg.max_steps
+    steps_per_iter = cfg.learner.num_envs * env_cfg.max_steps * world.size
     start = time.perf_counter() - elapsed
     while learner.iterations < budget.iterations:
         stats = learner.iteration()
         minutes = (time.perf_counter() - start) / 60.0
-        last = learner.iterations >= budget.iterations or (
-            budget.minutes is not None and minutes >= budget.minutes
+        last = world.agree(
+            learner.iterations >= budget.iterations
+            or (budget.minutes is not None and minutes >= budget.minutes)
         )
-        val = float("nan")
-        if budget.eval_every and learner.iterations % budget.eval_every == 0 and not last:
-            val = evaluate_learner(learner, env_cfg, budget.eval_episodes)
-        row = {
-            "iteration": learner.iterations,
-            "minutes": round(minutes, 4),
-            "env_steps": learner.iterations * steps_per_iter,
-            "train_coverage": stats.coverage,
-            "train_reward": stats.reward,
-            "loss_objective": stats.loss_objective,
-            "loss_critic": stats.loss_critic,
-            "entropy": stats.entropy,
-            "kl_approx": stats.kl_approx,
-            "clip_fraction": stats.clip_fraction,
-            "collect_s": round(stats.collect_s, 3),
-            "update_s": round(stats.update_s, 3),
-            "val_coverage": "" if math.isnan(val) else val,
-        }
-        with metrics_path.open("a", newline="") as f:
-            csv.writer(f).writerow([row[c] for c in COLUMNS])
-        extra = "" if math.isnan(val) else f" val {val:.3f}"
-        log(
-            f"it {learner.iterations} {minutes:.1f} min cov {stats.coverage:.3f} ent {stats.entropy:.2f} "
-            f"kl {stats.kl_approx:.4f} clip {stats.clip_fraction:.3f}{extra}",
-            console=cfg.progress,
-        )
-        atomic_save(
-            {
+        coverage, reward = world.mean([stats.coverage, stats.reward])
+        workers = world.gather({"env_rng": env.rng_state_dict(), "torch_rng": torch.get_rng_state()})
+        if world.is_main:
+            val = float("nan")
+            if budget.eval_every and learner.iterations % budget.eval_every == 0 and not last:
+                val = evaluate_learner(learner, env_cfg, budget.eval_episodes)
+            row = {
+                "iteration": learner.iterations,
+                "minutes": round(minutes, 4),
+                "env_steps": learner.iterations * steps_per_iter,
+                "train_coverage": coverage,
+                "train_reward": reward,
+                "loss_objective": stats.loss_objective,
+                "loss_critic": stats.loss_critic,
+                "entropy": stats.entropy,
+                "kl_approx": stats.kl_approx,
+                "clip_fraction": stats.clip_fraction,
+                "collect_s": round(stats.collect_s, 3),
+                "update_s": round(stats.update_s, 3),
+                "val_coverage": "" if math.isnan(val) else val,
+            }
+            _log_iteration(metrics_path, log, row, stats.entropy, cfg.progress)
+            state = {
                 "format": CHECKPOINT_FORMAT,
                 "config": asdict(cfg),
                 "learner": learner.state_dict(),
                 "env_rng": env.rng_state_dict(),
                 "torch_rng": torch.get_rng_state(),
                 "minutes": minutes,
-            },
-            run_dir / "checkpoint.pt",
-        )
+                "world_size": world.size,
+            }
+            if world.distributed:
+                state["workers"] = workers
+            atomic_save(state, run_dir / "checkpoint.pt")
         if last:
             break
     minutes = (time.perf_counter() - start) / 60.0
-    final = evaluate_learner(learner, env_cfg, budget.final_episodes)
+    summary = None
+    if world.is_main:
+        summary = _finish(cfg, env_cfg, learner, run_dir, log, minutes, steps_per_iter, world.size)
+    return world.from_main(summary)
+
+
+def _log_iteration(metrics_path: Path, log: RunLog, row: dict, entropy: float, progress: bool) -> None:
+    """One ``metrics.csv`` row and one log line (the main worker's)."""
+    with metrics_path.open("a", newline="") as f:
+        csv.writer(f).writerow([row[c] for c in COLUMNS])
+    val = row["val_coverage"]
+    extra = "" if val == "" else f" val {val:.3f}"
+    log(
+        f"it {row['iteration']} {row['minutes']:.1f} min cov {row['train_coverage']:.3f} ent {entropy:.2f} "
+        f"kl {row['kl_approx']:.4f} clip {row['clip_fraction']:.3f}{extra}",
+        console=progress,
+    )
+
+
+def _finish(cfg, env_cfg, learner, run_dir, log, minutes, steps_per_iter, workers) -> dict:
+    """The final validation evaluation, ``policy.pt`` and ``summary.json`` (the main worker's)."""
+    final = evaluate_learner(learner, env_cfg, cfg.budget.final_episodes)
     meta = {"name": run_dir.name, "seed": cfg.seed, "iterations": learner.iterations, "minutes": minutes,
             "validation_coverage": final, "learner": cfg.learner.comm}  # fmt: skip
     save_onpolicy_policy(learner.net, cfg.learner, env_cfg, run_dir / "policy.pt", meta)
-    summary = {**meta, "env_steps": learner.iterations * steps_per_iter}
+    summary = {**meta, "env_steps": learner.iterations * steps_per_iter, "workers": workers}
     atomic_write_text(run_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
     log(f"validation coverage {final:.4f} after {learner.iterations} iterations, {minutes:.1f} min")
     log(json.dumps(summary))
