@@ -58,6 +58,22 @@ def _learner(sub: argparse._SubParsersAction) -> None:
     )  # fmt: skip
 
 
+def _collect(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "collect", help="on-policy collection by number of worker processes (TorchRL collectors)"
+    )
+    p.add_argument("--recipe", default="mappo", help="uavcomm/conf/learner/<recipe>.yaml")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE",
+        help="an uavcomm-train override, e.g. --set env=t3_10km_1000 (repeatable)",
+    )  # fmt: skip
+    p.add_argument(
+        "--workers", default="0,1,2",
+        help="comma-separated worker counts; 0 = the in-process loop (default 0,1,2)",
+    )  # fmt: skip
+    p.add_argument("--batches", type=int, default=2, help="timed batches (full episodes) per entry")
+
+
 def _decision(sub: argparse._SubParsersAction) -> None:
     from uavcomm.benchmark.decision import add_arguments
 
@@ -83,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     _policy(sub)
     _learner(sub)
     _decision(sub)
+    _collect(sub)
     # allow --device/--threads after the sub-command too
     for sp in sub.choices.values():
         sp.add_argument("--device", dest="device_sub", default=None)
@@ -110,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
             "swarm_calls",
             "slots",
             "target_slots",
+            "batches",
         ],
         parser,
     )
@@ -161,6 +179,21 @@ def main(argv: list[str] | None = None) -> int:
             neighbour_search=args.neighbour_search,
             search_memory=args.search_memory,
         )
+    elif args.what == "collect":
+        from uavcomm.benchmark.collection import run_collection_benchmark
+
+        try:
+            workers = tuple(int(w) for w in args.workers.split(","))
+        except ValueError:
+            parser.error(f"--workers must be comma-separated integers >= 0, got {args.workers!r}")
+        if any(w < 0 for w in workers):
+            parser.error(f"--workers must be comma-separated integers >= 0, got {args.workers!r}")
+        try:
+            result = run_collection_benchmark(
+                args.recipe, args.set, workers=workers, batches=args.batches, device=device, seed=args.seed
+            )
+        except ValueError as e:
+            parser.error(str(e).splitlines()[0])
     elif args.what == "learner" and args.learner == "mappo":
         from uavcomm.benchmark.onpolicy import run_onpolicy_benchmark
 

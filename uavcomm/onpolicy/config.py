@@ -14,8 +14,10 @@ from uavcomm.envs import TrackingConfig
 from uavcomm.modules.recurrent import COMM_KINDS
 from uavcomm.utils.checks import boolean, choice, integer, number
 
-__all__ = ["CRITICS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
+__all__ = ["BACKENDS", "CRITICS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
 
+#: ``learner.collector_backend``: local processes (TorchRL's MultiSyncCollector) or Ray actors (RayCollector).
+BACKENDS = ("multiprocess", "ray")
 #: ``central``: the critic reads the whole swarm's state (MAPPO); ``local``: the UAV's o^i (IPPO).
 CRITICS = ("central", "local")
 
@@ -40,6 +42,13 @@ class PPOConfig:
     critic: str = "central"
     #: B, swarms collected side by side; each iteration is one full episode of each.
     num_envs: int = 64
+    #: 0: the B swarms step in this process; W >= 1: TorchRL's ``MultiSyncCollector`` with W worker
+    #: processes of B / W swarms each (onpolicy/collection.py).
+    collector_workers: int = 0
+    #: with ``collector_workers``: ``multiprocess`` (local processes) or ``ray`` (Ray actors).
+    collector_backend: str = "multiprocess"
+    #: with ``collector_backend=ray``: the Ray cluster to join (null: start a local instance).
+    ray_address: str | None = None
     #: T, the length of the backpropagation-through-time chunks (divides the episode length).
     chunk: int = 20
     #: passes over each iteration's data.
@@ -66,6 +75,17 @@ class PPOConfig:
         for name in ("hidden", "target_hidden", "num_envs", "chunk", "epochs", "minibatch"):
             integer(f"{prefix}.{name}", getattr(self, name), 1)
         integer(f"{prefix}.msg_dim", self.msg_dim, 0)
+        integer(f"{prefix}.collector_workers", self.collector_workers, 0)
+        if self.collector_workers and self.num_envs % self.collector_workers:
+            raise ValueError(
+                f"{prefix}.collector_workers must divide {prefix}.num_envs={self.num_envs}, "
+                f"got {self.collector_workers}"
+            )
+        choice(f"{prefix}.collector_backend", self.collector_backend, BACKENDS)
+        if self.ray_address is not None and (not isinstance(self.ray_address, str) or not self.ray_address):
+            raise ValueError(
+                f"{prefix}.ray_address must be a Ray address string or null, got {self.ray_address!r}"
+            )
         choice(f"{prefix}.comm", self.comm, COMM_KINDS)
         choice(f"{prefix}.critic", self.critic, CRITICS)
         for name in ("gru", "differentiable", "value_norm"):

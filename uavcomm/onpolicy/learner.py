@@ -50,6 +50,7 @@ from uavcomm.modules.recurrent import (
     RecurrentPolicyStep,
     RecurrentPolicyUnroll,
 )
+from uavcomm.onpolicy.collection import CollectorPolicy, make_collector
 from uavcomm.onpolicy.config import PPOConfig
 from uavcomm.utils.distributed import World, worker_seed
 
@@ -59,6 +60,16 @@ __all__ = ["OnPolicyLearner", "build_policy_net", "make_actor"]
 _STEP_KEYS = (*K.OBS_KEYS, K.STEP_COUNT, K.ACTION, K.ACTION_LOG_PROB, RNN_STATE_PREV)
 _GRAPH_KEYS = (K.MESSAGES, K.NEIGHBOURS, K.RECEIVED_MASK)
 _STATE_KEYS = (K.UAV_POS, K.UAV_HEADING, K.TARGET_POS)
+_NEXT_KEYS = (
+    K.REWARD,
+    K.DONE,
+    K.TERMINATED,
+    K.TRUNCATED,
+    K.COVERAGE,
+    *K.OBS_KEYS,
+    K.STEP_COUNT,
+    *_STATE_KEYS,
+)
 
 
 def build_policy_net(cfg: PPOConfig, env: TrackingConfig) -> RecurrentCommNet:
@@ -157,17 +168,33 @@ class OnPolicyLearner:
             detached = cfg.msg_dim > 0 and not cfg.differentiable  # π_c gets no gradient then
             self.loss_fn = DistributedDataParallel(self.loss, find_unused_parameters=detached)
             torch.manual_seed(worker_seed(seed, self.world.rank))  # each worker samples its own actions
+        self.collector = None
+        if cfg.collector_workers:  # TorchRL's multi-process collector (onpolicy/collection.py)
+            self._collector_policy = CollectorPolicy(self.net, self.actor, env.n)
+            first = self.world.rank * cfg.collector_workers
+            self.collector = make_collector(
+                self._collector_policy, env.cfg, cfg.num_envs, cfg.collector_workers, seed, first,
+                str(self.device), cfg.collector_backend, cfg.ray_address,
+            )  # fmt: skip
+            self._batches = iter(self.collector)
 
     # ------------------------------------------------------------------ collection
     def _keep(self, td: TensorDictBase) -> TensorDictBase:
+        """What the update reads of collected steps (root and ``next``), ``[*B]`` any shape."""
         keys = list(_STEP_KEYS) + list(_STATE_KEYS)
         if self.net.msg_dim:
             keys += list(_GRAPH_KEYS)
-        return td.select(*keys)
+        kept = td.select(*keys)
+        kept.set(K.NEXT, td.get(K.NEXT).select(*_NEXT_KEYS))
+        return kept
 
     @torch.no_grad()
     def collect(self) -> TensorDictBase:
-        """One full episode of every swarm (actions sampled): ``[B, max_steps]`` steps."""
+        """One full episode of every swarm (actions sampled): ``[B, max_steps]`` steps, in this
+        process or, with ``collector_workers``, from TorchRL's multi-process collector."""
+        if self.collector is not None:
+            batch = next(self._batches)
+            return self._keep(batch.reshape(-1, batch.shape[-1]))  # [B, T_ep]
         env = self.env
         td = env.reset()
         steps = []
@@ -179,25 +206,15 @@ class OnPolicyLearner:
                 td.set(RNN_STATE_PREV, h_prev)
                 td = self.actor(td)
                 td = env.step(td)
-                nxt = td.get(K.NEXT)
-                kept = self._keep(td)
-                kept.set(
-                    K.NEXT,
-                    nxt.select(
-                        K.REWARD,
-                        K.DONE,
-                        K.TERMINATED,
-                        K.TRUNCATED,
-                        K.COVERAGE,
-                        *K.OBS_KEYS,
-                        K.STEP_COUNT,
-                        *_STATE_KEYS,
-                    ),
-                )
-                steps.append(kept)
+                steps.append(self._keep(td))
                 td = step_mdp(td, keep_other=True)
-        data = torch.stack(steps, dim=1)  # [B, T_ep]
-        return data
+        return torch.stack(steps, dim=1)  # [B, T_ep]
+
+    def close(self) -> None:
+        """Stop the collector's worker processes (none in-process)."""
+        if self.collector is not None:
+            self.collector.shutdown()
+            self.collector = None
 
     # ------------------------------------------------------------------ update
     def update(self, data: TensorDictBase) -> dict[str, float]:
@@ -226,6 +243,8 @@ class OnPolicyLearner:
                     if key in out.keys():
                         sums[key] = sums.get(key, 0.0) + float(out[key].detach().mean())
                 count += 1
+        if self.collector is not None:
+            self.collector.update_policy_weights_(self._collector_policy)  # the workers act with the new π
         return {k: v / max(count, 1) for k, v in sums.items()}
 
     def iteration(self) -> IterationStats:

@@ -119,24 +119,8 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike, world: 
     worker writes ``run_dir`` and evaluates; the others write nothing.  The caller closes the process
     group (:meth:`World.close`) once this returned and the learner's DDP wrapper is gone."""
     world = world or World()
-    cfg.validate()
     run_dir = Path(run_dir)
-    ckpt = _load_checkpoint(run_dir) if cfg.resume is not None else None  # refuse before touching
-    if ckpt is not None:  # the run's env and learner; the command's budget (a finished run can be extended)
-        saved_world = int(ckpt.get("world_size", 1))
-        if saved_world != world.size:
-            raise ValueError(
-                f"resume={run_dir}: the run was trained by {saved_world} worker(s); resume it with "
-                f"{saved_world}, not {world.size}"
-            )
-        saved = {
-            **ckpt["config"],
-            "resume": cfg.resume,
-            "budget": asdict(cfg.budget),
-            "progress": cfg.progress,
-            "distributed_timeout": cfg.distributed_timeout,
-        }
-        cfg = OnPolicyTrainConfig.from_dict(saved).validate()
+    cfg, ckpt = _resumed_config(cfg.validate(), run_dir, world)  # refuse before touching
     env_cfg = cfg.tracking_config()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
@@ -147,23 +131,64 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike, world: 
         env_cfg, batch_size=(cfg.learner.num_envs,), device=device, seed=worker_seed(cfg.seed, world.rank)
     )
     learner = OnPolicyLearner(cfg.learner, env, seed=cfg.seed, world=world)
-    elapsed = 0.0
-    if ckpt is not None:
-        learner.load_state_dict(ckpt["learner"])
-        mine = ckpt["workers"][world.rank] if world.distributed else ckpt
-        env.load_rng_state_dict(mine["env_rng"])
-        torch.set_rng_state(mine["torch_rng"])
-        elapsed = float(ckpt["minutes"]) * 60.0
-    metrics_path = run_dir / "metrics.csv"
-    log = None
-    if world.is_main:
-        if ckpt is None or not metrics_path.is_file():
-            atomic_write_text(metrics_path, ",".join(COLUMNS) + "\n")
-        log = RunLog(run_dir)
+    try:
+        elapsed = 0.0
         if ckpt is not None:
-            log(f"resumed {run_dir} at iteration {learner.iterations}")
-        if world.distributed:
-            log(f"data parallel: {world.size} workers of {cfg.learner.num_envs} swarms each")
+            learner.load_state_dict(ckpt["learner"])
+            mine = ckpt["workers"][world.rank] if world.distributed else ckpt
+            env.load_rng_state_dict(mine["env_rng"])
+            torch.set_rng_state(mine["torch_rng"])
+            elapsed = float(ckpt["minutes"]) * 60.0
+        log = _open_log(cfg, run_dir, world, learner, resumed=ckpt is not None) if world.is_main else None
+        minutes = _iterate(cfg, env_cfg, run_dir, world, env, learner, log, elapsed)
+        summary = None
+        if world.is_main:
+            summary = _finish(cfg, env_cfg, learner, run_dir, log, minutes, world.size)
+        return world.from_main(summary)
+    finally:
+        learner.close()
+
+
+def _resumed_config(
+    cfg: OnPolicyTrainConfig, run_dir: Path, world: World
+) -> tuple[OnPolicyTrainConfig, dict | None]:
+    """For a ``resume=``: the checkpoint and the run's own config with the command's budget (a
+    finished run can be extended); refused (touching nothing) for another number of workers."""
+    if cfg.resume is None:
+        return cfg, None
+    ckpt = _load_checkpoint(run_dir)
+    saved_world = int(ckpt.get("world_size", 1))
+    if saved_world != world.size:
+        raise ValueError(
+            f"resume={run_dir}: the run was trained by {saved_world} worker(s); resume it with "
+            f"{saved_world}, not {world.size}"
+        )
+    saved = {**ckpt["config"], "resume": cfg.resume, "budget": asdict(cfg.budget), "progress": cfg.progress,
+             "distributed_timeout": cfg.distributed_timeout}  # fmt: skip
+    return OnPolicyTrainConfig.from_dict(saved).validate(), ckpt
+
+
+def _open_log(
+    cfg: OnPolicyTrainConfig, run_dir: Path, world: World, learner: OnPolicyLearner, resumed: bool
+) -> RunLog:
+    """The main worker's ``metrics.csv`` header (a new run) and ``train.log``, with the start lines."""
+    metrics_path = run_dir / "metrics.csv"
+    if not resumed or not metrics_path.is_file():
+        atomic_write_text(metrics_path, ",".join(COLUMNS) + "\n")
+    log = RunLog(run_dir)
+    if resumed:
+        log(f"resumed {run_dir} at iteration {learner.iterations}")
+        if cfg.learner.collector_workers:
+            log("the collector's worker processes start fresh random streams: from here the run differs "
+                "from an uninterrupted one")  # fmt: skip
+    if world.distributed:
+        log(f"data parallel: {world.size} workers of {cfg.learner.num_envs} swarms each")
+    return log
+
+
+def _iterate(cfg, env_cfg, run_dir, world, env, learner, log, elapsed: float) -> float:
+    """Iterations up to the budget: a ``metrics.csv`` row, a validation evaluation every
+    ``eval_every`` and an atomic checkpoint after each (the main worker's).  Returns the minutes."""
     budget = cfg.budget
     steps_per_iter = cfg.learner.num_envs * env_cfg.max_steps * world.size
     start = time.perf_counter() - elapsed
@@ -180,63 +205,44 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike, world: 
             val = float("nan")
             if budget.eval_every and learner.iterations % budget.eval_every == 0 and not last:
                 val = evaluate_learner(learner, env_cfg, budget.eval_episodes)
-            row = {
-                "iteration": learner.iterations,
-                "minutes": round(minutes, 4),
-                "env_steps": learner.iterations * steps_per_iter,
-                "train_coverage": coverage,
-                "train_reward": reward,
-                "loss_objective": stats.loss_objective,
-                "loss_critic": stats.loss_critic,
-                "entropy": stats.entropy,
-                "kl_approx": stats.kl_approx,
-                "clip_fraction": stats.clip_fraction,
-                "collect_s": round(stats.collect_s, 3),
-                "update_s": round(stats.update_s, 3),
-                "val_coverage": "" if math.isnan(val) else val,
-            }
-            _log_iteration(metrics_path, log, row, stats.entropy, cfg.progress)
-            state = {
-                "format": CHECKPOINT_FORMAT,
-                "config": asdict(cfg),
-                "learner": learner.state_dict(),
-                "env_rng": env.rng_state_dict(),
-                "torch_rng": torch.get_rng_state(),
-                "minutes": minutes,
-                "world_size": world.size,
-            }
+            row = {**asdict(stats), "iteration": learner.iterations, "minutes": round(minutes, 4),
+                   "env_steps": learner.iterations * steps_per_iter, "train_coverage": coverage,
+                   "train_reward": reward, "collect_s": round(stats.collect_s, 3),
+                   "update_s": round(stats.update_s, 3),
+                   "val_coverage": "" if math.isnan(val) else val}  # fmt: skip
+            _log_iteration(run_dir / "metrics.csv", log, row, cfg.progress)
+            state = {"format": CHECKPOINT_FORMAT, "config": asdict(cfg), "learner": learner.state_dict(),
+                     "env_rng": env.rng_state_dict(), "torch_rng": torch.get_rng_state(), "minutes": minutes,
+                     "world_size": world.size}  # fmt: skip
             if world.distributed:
                 state["workers"] = workers
             atomic_save(state, run_dir / "checkpoint.pt")
         if last:
             break
-    minutes = (time.perf_counter() - start) / 60.0
-    summary = None
-    if world.is_main:
-        summary = _finish(cfg, env_cfg, learner, run_dir, log, minutes, steps_per_iter, world.size)
-    return world.from_main(summary)
+    return (time.perf_counter() - start) / 60.0
 
 
-def _log_iteration(metrics_path: Path, log: RunLog, row: dict, entropy: float, progress: bool) -> None:
+def _log_iteration(metrics_path: Path, log: RunLog, row: dict, progress: bool) -> None:
     """One ``metrics.csv`` row and one log line (the main worker's)."""
     with metrics_path.open("a", newline="") as f:
         csv.writer(f).writerow([row[c] for c in COLUMNS])
     val = row["val_coverage"]
     extra = "" if val == "" else f" val {val:.3f}"
     log(
-        f"it {row['iteration']} {row['minutes']:.1f} min cov {row['train_coverage']:.3f} ent {entropy:.2f} "
-        f"kl {row['kl_approx']:.4f} clip {row['clip_fraction']:.3f}{extra}",
+        f"it {row['iteration']} {row['minutes']:.1f} min cov {row['train_coverage']:.3f} "
+        f"ent {row['entropy']:.2f} kl {row['kl_approx']:.4f} clip {row['clip_fraction']:.3f}{extra}",
         console=progress,
     )
 
 
-def _finish(cfg, env_cfg, learner, run_dir, log, minutes, steps_per_iter, workers) -> dict:
+def _finish(cfg, env_cfg, learner, run_dir, log, minutes, workers) -> dict:
     """The final validation evaluation, ``policy.pt`` and ``summary.json`` (the main worker's)."""
     final = evaluate_learner(learner, env_cfg, cfg.budget.final_episodes)
     meta = {"name": run_dir.name, "seed": cfg.seed, "iterations": learner.iterations, "minutes": minutes,
             "validation_coverage": final, "learner": cfg.learner.comm}  # fmt: skip
     save_onpolicy_policy(learner.net, cfg.learner, env_cfg, run_dir / "policy.pt", meta)
-    summary = {**meta, "env_steps": learner.iterations * steps_per_iter, "workers": workers}
+    steps = learner.iterations * cfg.learner.num_envs * env_cfg.max_steps * workers
+    summary = {**meta, "env_steps": steps, "workers": workers}
     atomic_write_text(run_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
     log(f"validation coverage {final:.4f} after {learner.iterations} iterations, {minutes:.1f} min")
     log(json.dumps(summary))
