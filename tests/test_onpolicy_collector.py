@@ -108,3 +108,21 @@ def test_collection_benchmark_prints_rates_by_worker_count():
     assert all(v > 0 for v in r["env_steps_per_s"]) and r["speedup_over_one_worker"][1] == 1.0
     bad = subprocess.run([*cmd[:7], "1,-1"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--workers must be comma-separated integers >= 0" in bad.stderr
+
+
+def test_a_killed_collector_worker_ends_collection_naming_it():
+    import os
+    import signal
+    import time
+
+    learner = _learner(2)
+    try:
+        learner.collect()
+        os.kill(learner.collector.procs[1].pid, signal.SIGKILL)
+        time.sleep(1.0)
+        t0 = time.monotonic()
+        with pytest.raises(RuntimeError, match=r"worker 1 \(exit code -9\)"):
+            learner.collect()
+        assert time.monotonic() - t0 < 30  # never a silent hang
+    finally:
+        learner.close()
