@@ -33,7 +33,7 @@ from typing import NamedTuple
 
 import torch
 
-__all__ = ["WORTH", "Near", "SearchGrid", "mark", "mark_links", "search_features"]
+__all__ = ["WORTH", "Near", "SearchGrid", "mark", "mark_links", "observe_search", "search_features"]
 
 #: a search cell worth at most this is no reason to turn: the features' direction is zero.
 WORTH = 0.05
@@ -192,3 +192,35 @@ def search_features(
     ux = near.dx.gather(-1, near.col[best]).squeeze(-1) * go
     uy = near.dy.gather(-1, near.row[best]).squeeze(-1) * go
     return torch.stack([cos_h * ux + sin_h * uy, cos_h * uy - sin_h * ux, bv, bd / radius], -1)
+
+
+def observe_search(
+    cfg, state: dict[str, torch.Tensor], grid: SearchGrid, neighbours: torch.Tensor, received: torch.Tensor,
+    error: torch.Tensor | None,
+) -> torch.Tensor:  # fmt: skip
+    """One step of the env's search memory: mark what each UAV (and, with ``search_share=
+    "neighbours"``, each neighbour it heard) has seen in ``state["search_memory"]``, then return the
+    four search features ``[Bf, n, 4]`` (:func:`search_features`).  ``cfg``: the env's
+    :class:`~uavcomm.envs.config.TrackingConfig`; ``neighbours`` / ``received`` / ``error``: the step's
+    graph ``[Bf, n, K]`` and delivery (slot 0 is the UAV itself)."""
+    pos, heading = state["uav_pos"], state["uav_heading"]
+    bf, n = heading.shape
+    step = state["step_count"].view(bf)
+    x, y = pos[:, 0], pos[:, 1]  # [Bf, n]
+    seen = grid.near(x, y, cfg.obs_range)
+    memory = mark(state["search_memory"], seen.index, seen.valid, step)
+    if cfg.search_share == "neighbours":  # the beacons: where each heard neighbour was when it sent
+        heard = received[..., 1:] & (step > 0).view(bf, 1, 1)
+        if error is not None:
+            heard = heard & ~error[..., 1:]  # an erroneous message carries no beacon
+        link = heard.nonzero()  # [L, 3]: (swarm, receiver, slot) of each beacon heard
+        b, i = link[:, 0], link[:, 1]
+        sender = neighbours[..., 1:][b, i, link[:, 2]] + b * n
+        beacon = state["search_beacon"]  # [Bf, 2, n]: each sender's window once, then marked per link
+        sent = grid.near(beacon[:, 0], beacon[:, 1], cfg.obs_range)
+        memory = mark_links(memory, sent, b * n + i, sender, step[b])
+    state["search_memory"] = memory
+    return search_features(
+        memory, grid, x, y, torch.cos(heading), torch.sin(heading), step, radius=cfg.search_radius, dt=cfg.dt,
+        tau=cfg.search_tau, distance_cost=cfg.search_distance_cost,
+    )  # fmt: skip

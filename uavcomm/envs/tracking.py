@@ -40,11 +40,12 @@ from uavcomm.envs.geometry import (
     Candidates,
     CellGrid,
     dense_candidates,
+    heading_frame,
     indicator,
     pad_candidates,
     select_within,
 )
-from uavcomm.envs.search import SearchGrid, mark, mark_links, search_features
+from uavcomm.envs.search import SearchGrid, observe_search
 from uavcomm.envs.specs import check_action, make_specs, nested_dict
 
 #: dense search is used below this many UAV–point pairs per env (``auto``).
@@ -236,42 +237,6 @@ class MultiTargetTrackingEnv(EnvBase):
         }
         return self._observe(reward=True)
 
-    # ------------------------------------------------------------------ search memory
-    def _search_features(
-        self, neighbours: torch.Tensor, received: torch.Tensor, error: torch.Tensor | None
-    ) -> torch.Tensor:
-        """Mark what each UAV (and, with ``search_share="neighbours"``, each neighbour it heard)
-        has seen in its map, then its four search features ``[Bf, n, 4]`` (:mod:`uavcomm.envs.search`)."""
-        c, s, grid, bf, n = self.cfg, self._state, self._search, self._bf, self.n
-        pos, heading, step = s["uav_pos"], s["uav_heading"], s["step_count"].view(bf)
-        x, y = pos[:, 0], pos[:, 1]  # [Bf, n]
-        seen = grid.near(x, y, c.obs_range)
-        memory = mark(s["search_memory"], seen.index, seen.valid, step)
-        if c.search_share == "neighbours":  # the beacons: where each heard neighbour was when it sent
-            heard = received[..., 1:] & (step > 0).view(bf, 1, 1)  # slot 0 is the UAV itself
-            if error is not None:
-                heard = heard & ~error[..., 1:]  # an erroneous message carries no beacon
-            link = heard.nonzero()  # [L, 3]: (swarm, receiver, slot) of each beacon heard
-            b, i = link[:, 0], link[:, 1]
-            sender = neighbours[..., 1:][b, i, link[:, 2]] + b * n
-            beacon = s["search_beacon"]  # [Bf, 2, n]: each sender's window once, then marked per link
-            sent = grid.near(beacon[:, 0], beacon[:, 1], c.obs_range)
-            memory = mark_links(memory, sent, b * n + i, sender, step[b])
-        s["search_memory"] = memory
-        return search_features(
-            memory,
-            grid,
-            x,
-            y,
-            torch.cos(heading),
-            torch.sin(heading),
-            step,
-            radius=c.search_radius,
-            dt=c.dt,
-            tau=c.search_tau,
-            distance_cost=c.search_distance_cost,
-        )
-
     # ------------------------------------------------------------------ observation
     def _candidates(
         self, query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int
@@ -377,7 +342,7 @@ class MultiTargetTrackingEnv(EnvBase):
         )
         if self._search is not None:  # search_memory: mark what was seen, 4 more o_B entries
             boundary = torch.cat(
-                [boundary, self._search_features(neighbours, received_mask, received_error)], -1
+                [boundary, observe_search(c, s, self._search, neighbours, received_mask, received_error)], -1
             )
         shape, kk, kt = self.batch_size, self.n_slots, self.n_obs
         out = {
@@ -412,18 +377,8 @@ class MultiTargetTrackingEnv(EnvBase):
         else:
             flat = (sel.take(tc.index) + torch.arange(bf, device=self.device).view(bf, 1, 1) * m).reshape(-1)
             tvx, tvy = tvx.reshape(-1)[flat].view_as(tdx), tvy.reshape(-1)[flat].view_as(tdx)
-        rvx, rvy = tvx - v_u * ch, tvy - v_u * sh  # target velocity relative to the UAV
-        w = sel.weight
-        targets = torch.stack(
-            [
-                (ch * tdx + sh * tdy) * (w / r_o),  # along the heading
-                (ch * tdy - sh * tdx) * (w / r_o),  # to the left
-                (ch * rvx + sh * rvy) * (w / v_u),
-                (ch * rvy - sh * rvx) * (w / v_u),
-            ],
-            -1,
-        )
-        return targets, sel
+        # target velocity relative to the UAV
+        return heading_frame(tdx, tdy, tvx - v_u * ch, tvy - v_u * sh, ch, sh, sel.weight, r_o, v_u), sel
 
     def _peers_view(self, uc: Candidates, nsel, ch: torch.Tensor, sh: torch.Tensor) -> torch.Tensor:
         """The neighbours' geometry in the UAV's heading frame, ``[Bf, n, K-1, 4]`` (as o_T: position
@@ -433,14 +388,5 @@ class MultiTargetTrackingEnv(EnvBase):
         pdx, pdy = nsel.take(uc.dx), nsel.take(uc.dy)  # [Bf, n, K-1], neighbour minus self
         nidx = (nsel.take(uc.index) + torch.arange(bf, device=self.device).view(bf, 1, 1) * n).reshape(-1)
         nh = self._state["uav_heading"].reshape(-1)[nidx].view_as(pdx)
-        pw = nsel.mask.to(pdx.dtype)
         pvx, pvy = v_u * (torch.cos(nh) - ch), v_u * (torch.sin(nh) - sh)
-        return torch.stack(
-            [
-                (ch * pdx + sh * pdy) * (pw / r_o),
-                (ch * pdy - sh * pdx) * (pw / r_o),
-                (ch * pvx + sh * pvy) * (pw / v_u),
-                (ch * pvy - sh * pvx) * (pw / v_u),
-            ],
-            -1,
-        )
+        return heading_frame(pdx, pdy, pvx, pvy, ch, sh, nsel.mask.to(pdx.dtype), r_o, v_u)
