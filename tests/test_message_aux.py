@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from uavcomm.objectives.message_aux import MessageReconstructionLoss, observation_summary
+from uavcomm.modules.summary import observation_summary
+from uavcomm.objectives.message_aux import MessageReconstructionLoss
 from uavcomm.training.config import TrainConfig
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -110,7 +111,7 @@ def test_identity_decoder_trains_pi_c_towards_s_o():
 
 
 def test_padded_decoder_pulls_the_whole_message_onto_the_fixed_message():
-    from uavcomm.modules.networks import observation_message
+    from uavcomm.modules.summary import observation_message
 
     loss = MessageReconstructionLoss(msg_dim=16, decoder="padded")
     assert list(loss.parameters()) == []

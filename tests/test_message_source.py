@@ -11,8 +11,7 @@ import torch
 
 from tests.test_fast_update import make
 from uavcomm.modules import AlgorithmConfig
-from uavcomm.modules.networks import observation_message
-from uavcomm.objectives.message_aux import observation_summary
+from uavcomm.modules.summary import observation_message, observation_summary
 
 
 def test_the_message_is_the_observation_summary():

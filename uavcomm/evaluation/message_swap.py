@@ -1,7 +1,7 @@
 """What the learned messages carry beyond a hand-designed one: the fixed-message swap.
 
 The receivers of a recurrent policy were trained on π_c's messages, so broadcasting the raw
-hand-designed summary s(o) (:func:`uavcomm.modules.networks.observation_summary`, 11 numbers) in
+hand-designed summary s(o) (:func:`uavcomm.modules.summary.observation_summary`, 11 numbers) in
 their place would only measure a distribution shift.  The swap here broadcasts instead the **best
 affine function of s(o)**: ``m̂ = A s(o) + b``, fitted by least squares to π_c's own messages on
 validation episodes (:func:`fit_summary_map`).  Whatever the learned message carries that a fixed
@@ -19,7 +19,7 @@ from torch import Tensor
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.evaluation.episodes import run_steps
-from uavcomm.modules.networks import observation_summary
+from uavcomm.modules.summary import observation_summary
 
 __all__ = ["SummaryMessage", "fit_summary_map"]
 

@@ -34,6 +34,7 @@ from torch import Tensor, nn
 from uavcomm.modules.config import MESSAGE_NORMS  # normalisation before the bound (see CommNet)
 from uavcomm.modules.layers import ConcatLinear, make_activation, mlp
 from uavcomm.modules.quantize import check_bits, quantize_message
+from uavcomm.modules.summary import observation_message
 
 __all__ = [
     "ActionNet",
@@ -42,8 +43,6 @@ __all__ = [
     "QNet",
     "MESSAGE_BOUNDS",
     "MESSAGE_NORMS",
-    "observation_message",
-    "observation_summary",
 ]
 
 #: output squashing of pi_c; "tanh" bounds every component to (-1, 1).
@@ -319,31 +318,6 @@ class CommNet(AgentNet):
             return m
         m = torch.tanh(m)
         return m if self.bits is None else quantize_message(m, self.bits)
-
-
-def observation_summary(boundary: Tensor, targets: Tensor, targets_mask: Tensor) -> Tensor:
-    """s(o) = ``[o_B, |T|/K_T, mean o_T]``: ``[*B, 6], [*B, K_T, 4], [*B, K_T] -> [*B, 11]``.
-
-    o_B; the fraction of target slots in view; the mean of the observed targets' features (zero
-    when none).  With ``env.boundary_obs_range = map size`` o_B is the UAV's position.
-    """
-    mask = targets_mask.unsqueeze(-1).to(targets.dtype)
-    count = mask.sum(-2)
-    mean = torch.where(mask > 0, targets, torch.zeros_like(targets)).sum(-2) / count.clamp_min(1.0)
-    return torch.cat([boundary, count / max(1, targets_mask.shape[-1]), mean], dim=-1)
-
-
-def observation_message(boundary: Tensor, targets: Tensor, targets_mask: Tensor, msg_dim: int) -> Tensor:
-    """A fixed, hand-chosen message (diagnostic, ``AlgorithmConfig.message_source="observation"``).
-
-    :func:`observation_summary` (11 values) zero-padded (or cut) to ``msg_dim``: ``[*B, n, d]``.
-    It tells whether the receivers can learn to use informative messages when nobody has to
-    learn what to say: with ``env.boundary_obs_range = map size`` o_B is the sender's position.
-    """
-    s = observation_summary(boundary, targets, targets_mask)
-    if s.shape[-1] >= msg_dim:
-        return s[..., :msg_dim]
-    return torch.cat([s, s.new_zeros((*s.shape[:-1], msg_dim - s.shape[-1]))], dim=-1)
 
 
 class QNet(AgentNet):

@@ -14,7 +14,7 @@ observation from its message,
     s(o) = \big[o_B,\ \tfrac{|T|}{K_T},\ \overline{o_T}\big]
 
 (o_B; the fraction of target slots in view; the mean of the observed targets' features,
-zero when none: :func:`uavcomm.modules.networks.observation_summary`), added to -J_c with weight
+zero when none: :func:`uavcomm.modules.summary.observation_summary`), added to -J_c with weight
 ``loss.comm.message_aux.coeff``.  It is a training signal only: D is never used when acting, so execution
 stays decentralised (a UAV still sends pi_c(o, c) and reads its received set).
 
@@ -28,7 +28,7 @@ stays decentralised (a UAV still sends pi_c(o, c) and reads its received set).
   observation``) but not a learned pi_c under the linear decoder; the identity decoder asks
   whether a learned pi_c whose target is stationary and grounded does as well;
 * ``"padded"``: no parameters, the whole message is pulled onto s(o) zero-padded to d (the
-  fixed diagnostic message, :func:`uavcomm.modules.networks.observation_message`): Eq. 22 then
+  fixed diagnostic message, :func:`uavcomm.modules.summary.observation_message`): Eq. 22 then
   moves pi_c away from that grounded message only where it pays.  Use it with
   ``algorithm.message_norm=none``: a layer norm forces unit variance over the d components, so
   the message cannot be near a zero-padded s(o), and with ``"identity"`` it makes the d - 11
@@ -49,10 +49,10 @@ from tensordict.nn import TensorDictModuleBase
 from torch import Tensor, nn
 
 from uavcomm import keys as K
-from uavcomm.modules.networks import observation_summary
+from uavcomm.modules.summary import observation_summary
 from uavcomm.objectives.networks import get_key, read_module
 
-__all__ = ["AUX_DECODERS", "MessageReconstructionLoss", "observation_summary", "summary_projection"]
+__all__ = ["AUX_DECODERS", "MessageReconstructionLoss", "summary_projection"]
 
 #: the decoders D of L_aux (``loss.comm.message_aux.decoder``).
 AUX_DECODERS = ("linear", "identity", "padded", "projected")
