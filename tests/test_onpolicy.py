@@ -119,6 +119,31 @@ def test_cli_trains_resumes_identically_and_loads(tmp_path):
     assert 0.0 <= swapped["coverage"] <= 1.0
 
 
+def test_second_writer_on_an_onpolicy_run_directory_is_refused(tmp_path):
+    import time
+
+    run = tmp_path / "busy"
+    cmd = [sys.executable, "-m", "uavcomm.train", "learner=mappo_smoke", "threads=1", f"hydra.run.dir={run}"]
+    holder = subprocess.Popen(
+        [*cmd, "budget.iterations=100000"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not (run / "checkpoint.pt").is_file():
+            assert time.monotonic() < deadline and holder.poll() is None, "the first run did not start"
+            time.sleep(0.2)
+        before = {p: p.read_bytes() for p in (run / ".hydra").iterdir()}
+        second = subprocess.run([*cmd, "budget.iterations=2"], capture_output=True, text=True, timeout=120)
+        assert second.returncode == 2
+        assert "is in use by another uavcomm-train process" in second.stderr
+        assert len(second.stderr.strip().splitlines()) == 1
+        assert holder.poll() is None  # the holder runs on
+        assert {p: p.read_bytes() for p in (run / ".hydra").iterdir()} == before  # Hydra never ran
+    finally:
+        holder.kill()
+        holder.wait()
+
+
 def test_cli_refuses_bad_value_before_writing(tmp_path):
     run = tmp_path / "bad"
     cmd = [

@@ -33,6 +33,7 @@ worker writes there.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
@@ -43,7 +44,7 @@ from uavcomm.training.loop import train
 from uavcomm.training.start import check_start, to_train_config
 from uavcomm.utils.cli import compose_checked, plain_overrides, refuse, sweep_variants
 from uavcomm.utils.distributed import World
-from uavcomm.utils.runlock import RunDirInUseError
+from uavcomm.utils.runlock import RunDirInUseError, RunDirLock
 
 register_configs()
 
@@ -110,13 +111,16 @@ def onpolicy_main(cfg: DictConfig) -> float:
     except ValueError as e:
         sys.exit(f"error: {e}")
     run_dir = oc.resume if oc.resume is not None else HydraConfig.get().runtime.output_dir
-    return float(train_onpolicy(oc, run_dir)["validation_coverage"])
+    try:
+        return float(train_onpolicy(oc, run_dir)["validation_coverage"])
+    except RunDirInUseError as e:
+        refuse(PROG, e)
 
 
 def _check_onpolicy(args: list[str]) -> None:
     """Compose and validate the on-policy config (and a ``resume=`` checkpoint) before Hydra creates
-    any directory: a bad value is refused with one line naming the field, leaving nothing behind.
-    Sweeps (``-m``) and other Hydra flags are left to Hydra."""
+    any directory: a bad value, or a named run directory another process is writing, is refused with
+    one line, leaving nothing behind.  Sweeps (``-m``) and other Hydra flags are left to Hydra."""
     if any(a.startswith("-") for a in args):
         return
     from uavcomm.training.onpolicy_loop import check_resume, compose_onpolicy
@@ -124,6 +128,10 @@ def _check_onpolicy(args: list[str]) -> None:
     oc = compose_onpolicy([a for a in args if not a.startswith("hydra.")])
     if oc.resume is not None:
         check_resume(oc.resume)
+    named = [a.split("=", 1)[1] for a in args if a.startswith("hydra.run.dir=")]
+    for run_dir in [oc.resume, *named[-1:]]:
+        if run_dir is not None and Path(run_dir).is_dir():
+            RunDirLock(run_dir).acquire(write=False).release()  # in use: RunDirInUseError
 
 
 def _run_distributed(args: list[str], world: World) -> float:
@@ -162,7 +170,7 @@ def main() -> float | None:
             if world.distributed:
                 return _run_distributed(sys.argv[1:], world)
             _check_onpolicy(sys.argv[1:])
-        except ValueError as e:
+        except (ValueError, RunDirInUseError) as e:
             refuse(PROG, e)
         return onpolicy_main()
     try:

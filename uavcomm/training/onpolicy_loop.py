@@ -8,7 +8,9 @@
   ``resume=<run_dir>`` continues the run with the same numbers as an uninterrupted one (the env
   and learner come from the checkpoint, the budget from the command: a finished run can be
   extended);
-* ``policy.pt``: the final policy (``uavcomm-onpolicy-v1``), and ``summary.json``.
+* ``policy.pt``: the final policy (``uavcomm-onpolicy-v1``), and ``summary.json``;
+* ``train.lock``: the run lock (:mod:`uavcomm.utils.runlock`): a second process on the same
+  directory is refused at once, before it writes anything.
 
 Every evaluation here runs on the **validation** stream (:mod:`uavcomm.envs.streams`); the sealed
 test stream is used only by the studies that write the final tables.
@@ -35,6 +37,7 @@ from uavcomm.onpolicy.policy_file import save_onpolicy_policy
 from uavcomm.utils.distributed import World, worker_seed
 from uavcomm.utils.files import atomic_save, atomic_write_text
 from uavcomm.utils.logging import RunLog
+from uavcomm.utils.runlock import RunDirLock
 
 __all__ = ["CHECKPOINT_FORMAT", "check_resume", "compose_onpolicy", "evaluate_learner", "train_onpolicy"]
 
@@ -125,8 +128,11 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike, world: 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     device = world.start(cfg.device, cfg.distributed_timeout)
-    if world.is_main:
+    lock = RunDirLock(run_dir) if world.is_main else None  # one writer per run directory
+    if lock is not None:
+        lock.acquire(write=False)  # a directory in use is refused before anything is written
         run_dir.mkdir(parents=True, exist_ok=True)
+        lock.acquire()
     env = MultiTargetTrackingEnv(
         env_cfg, batch_size=(cfg.learner.num_envs,), device=device, seed=worker_seed(cfg.seed, world.rank)
     )
@@ -147,6 +153,8 @@ def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike, world: 
         return world.from_main(summary)
     finally:
         learner.close()
+        if lock is not None:
+            lock.release()
 
 
 def _resumed_config(
