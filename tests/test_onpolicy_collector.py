@@ -118,8 +118,9 @@ def test_a_killed_collector_worker_ends_collection_naming_it():
     learner = _learner(2)
     try:
         learner.collect()
-        os.kill(learner.collector.procs[1].pid, signal.SIGKILL)
-        time.sleep(1.0)
+        victim = learner.collector.procs[1]
+        os.kill(victim.pid, signal.SIGKILL)
+        victim.join(timeout=60)  # reaped: the collector's check then sees its exit code
         t0 = time.monotonic()
         with pytest.raises(RuntimeError, match=r"worker 1 \(exit code -9\)"):
             learner.collect()
