@@ -72,6 +72,7 @@ def test_two_workers_train_seeded_and_resume_exactly(tmp_path):
         "metrics.csv",
         "policy.pt",
         "summary.json",
+        "train.lock",
         "train.log",
     ]
     ck = torch.load(a / "checkpoint.pt", weights_only=False)
