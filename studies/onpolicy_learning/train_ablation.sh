@@ -18,6 +18,7 @@ if [ "${1:-}" = one ]; then
     nogru) ovr="learner.gru=false" ;;
     local) ovr="learner.critic=local" ;;
     long110) ovr="budget.iterations=110" ;;  # the headline at 110 iterations
+    long250) ovr="budget.iterations=250" ;;  # the headline at 250 iterations (5.5x its budget)
     handmem) ovr="env.search_memory=true env.search_share=neighbours" ;;  # hand-designed features
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
