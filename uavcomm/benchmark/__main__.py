@@ -87,6 +87,96 @@ def _check_positive(args: argparse.Namespace, names: list[str], parser: argparse
             parser.error(f"--{name.replace('_', '-')} must be > 0, got {v}")
 
 
+def _run_decision(
+    args: argparse.Namespace, device: str, threads: int, parser: argparse.ArgumentParser
+) -> dict:
+    from uavcomm.benchmark.decision import run_decision_benchmark
+
+    if device != "cpu":
+        parser.error(f"--device {device}: the decision benchmark is a CPU benchmark (an onboard computer)")
+    if args.warmup < 0:
+        parser.error(f"--warmup must be >= 0, got {args.warmup}")
+    try:  # one UAV's computer: one thread unless --threads says otherwise
+        return run_decision_benchmark(
+            policy=args.policy, runtime=args.runtime, calls=args.calls, swarm=args.swarm,
+            swarm_calls=args.swarm_calls, warmup=args.warmup, threads=threads, seed=args.seed,
+            slots=args.slots, target_slots=args.target_slots,
+        )  # fmt: skip
+    except (ValueError, FileNotFoundError) as e:
+        parser.error(str(e).splitlines()[0])
+
+
+def _run_env(args: argparse.Namespace, device: str, threads: int, parser: argparse.ArgumentParser) -> dict:
+    from uavcomm.benchmark.env import run_env_benchmark
+
+    return run_env_benchmark(
+        num_envs=args.num_envs, n_uavs=args.n_uavs, n_targets=args.n_targets, map_size=args.map_size,
+        msg_dim=args.msg_dim, steps=args.steps, device=device, warmup=args.warmup, seed=args.seed,
+        neighbour_search=args.neighbour_search, search_memory=args.search_memory,
+    )  # fmt: skip
+
+
+def _run_collect(
+    args: argparse.Namespace, device: str, threads: int, parser: argparse.ArgumentParser
+) -> dict:
+    from uavcomm.benchmark.collection import run_collection_benchmark
+
+    try:
+        workers = tuple(int(w) for w in args.workers.split(","))
+    except ValueError:
+        workers = (-1,)
+    if any(w < 0 for w in workers):
+        parser.error(f"--workers must be comma-separated integers >= 0, got {args.workers!r}")
+    try:
+        return run_collection_benchmark(
+            args.recipe, args.set, workers=workers, batches=args.batches, device=device, seed=args.seed
+        )
+    except ValueError as e:
+        parser.error(str(e).splitlines()[0])
+
+
+def _run_learner(
+    args: argparse.Namespace, device: str, threads: int, parser: argparse.ArgumentParser
+) -> dict:
+    if args.warmup_updates < 0:
+        parser.error(f"--warmup-updates must be >= 0, got {args.warmup_updates}")
+    if args.learner == "mappo":
+        from uavcomm.benchmark.onpolicy import run_onpolicy_benchmark
+
+        try:
+            return run_onpolicy_benchmark(
+                args.recipe, args.set, updates=args.updates, warmup_updates=args.warmup_updates,
+                device=device, seed=args.seed,
+            )  # fmt: skip
+        except ValueError as e:
+            parser.error(str(e))
+    from uavcomm.benchmark.learner import from_args, parse_algorithm_overrides
+
+    try:
+        parse_algorithm_overrides(args.alg)
+    except ValueError as e:
+        parser.error(str(e))
+    return from_args(args, device)
+
+
+def _run_policy(args: argparse.Namespace, device: str, threads: int, parser: argparse.ArgumentParser) -> dict:
+    from uavcomm.benchmark.policy import run_policy_benchmark
+
+    return run_policy_benchmark(
+        algorithm=args.algorithm, num_agents=args.num_agents, neighbours=args.neighbours,
+        msg_dim=args.msg_dim, device=device, iters=args.iters, threads=threads, seed=args.seed,
+    )  # fmt: skip
+
+
+#: the sub-commands and their runners (each returns the JSON object printed last).
+RUNNERS = {"env": _run_env, "policy": _run_policy, "learner": _run_learner, "decision": _run_decision,
+           "collect": _run_collect}  # fmt: skip
+#: integer / float arguments that must be > 0 where a sub-command has them.
+POSITIVE = ("num_envs", "n_uavs", "n_targets", "map_size", "steps", "num_agents", "neighbours", "iters",
+            "batch_size", "comm_batch_size", "updates", "fill_steps", "calls", "swarm", "swarm_calls",
+            "slots", "target_slots", "batches")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m uavcomm.benchmark", description=__doc__)
     parser.add_argument(
@@ -95,141 +185,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
     sub = parser.add_subparsers(dest="what", required=True)
-    _env(sub)
-    _policy(sub)
-    _learner(sub)
-    _decision(sub)
-    _collect(sub)
-    # allow --device/--threads after the sub-command too
-    for sp in sub.choices.values():
+    for add in (_env, _policy, _learner, _decision, _collect):
+        add(sub)
+    for sp in sub.choices.values():  # allow --device/--threads after the sub-command too
         sp.add_argument("--device", dest="device_sub", default=None)
         sp.add_argument("--threads", dest="threads_sub", type=int, default=None)
     args = parser.parse_args(argv)
     device = args.device_sub or args.device
     threads = args.threads_sub or args.threads or (1 if args.what == "decision" else 2)
-    _check_positive(
-        args,
-        [
-            "num_envs",
-            "n_uavs",
-            "n_targets",
-            "map_size",
-            "steps",
-            "num_agents",
-            "neighbours",
-            "iters",
-            "batch_size",
-            "comm_batch_size",
-            "updates",
-            "fill_steps",
-            "calls",
-            "swarm",
-            "swarm_calls",
-            "slots",
-            "target_slots",
-            "batches",
-        ],
-        parser,
-    )
+    _check_positive(args, list(POSITIVE), parser)
     if getattr(args, "msg_dim", 0) < 0:
         parser.error(f"--msg-dim must be >= 0, got {args.msg_dim}")
     if device.startswith("cuda") and not torch.cuda.is_available():
         parser.error(f"--device {device}: CUDA is not available on this machine")
-    if args.what == "decision":
-        from uavcomm.benchmark.decision import run_decision_benchmark
-
-        if device != "cpu":
-            parser.error(
-                f"--device {device}: the decision benchmark is a CPU benchmark (an onboard computer)"
-            )
-        if args.warmup < 0:
-            parser.error(f"--warmup must be >= 0, got {args.warmup}")
-        # one UAV's computer: one thread unless --threads says otherwise
-        try:
-            result = run_decision_benchmark(
-                policy=args.policy,
-                runtime=args.runtime,
-                calls=args.calls,
-                swarm=args.swarm,
-                swarm_calls=args.swarm_calls,
-                warmup=args.warmup,
-                threads=threads,
-                seed=args.seed,
-                slots=args.slots,
-                target_slots=args.target_slots,
-            )
-        except (ValueError, FileNotFoundError) as e:
-            parser.error(str(e).splitlines()[0])
-        print(json.dumps(result))
-        return 0
-    torch.set_num_threads(threads)
-    if args.what == "env":
-        from uavcomm.benchmark.env import run_env_benchmark
-
-        result = run_env_benchmark(
-            num_envs=args.num_envs,
-            n_uavs=args.n_uavs,
-            n_targets=args.n_targets,
-            map_size=args.map_size,
-            msg_dim=args.msg_dim,
-            steps=args.steps,
-            device=device,
-            warmup=args.warmup,
-            seed=args.seed,
-            neighbour_search=args.neighbour_search,
-            search_memory=args.search_memory,
-        )
-    elif args.what == "collect":
-        from uavcomm.benchmark.collection import run_collection_benchmark
-
-        try:
-            workers = tuple(int(w) for w in args.workers.split(","))
-        except ValueError:
-            parser.error(f"--workers must be comma-separated integers >= 0, got {args.workers!r}")
-        if any(w < 0 for w in workers):
-            parser.error(f"--workers must be comma-separated integers >= 0, got {args.workers!r}")
-        try:
-            result = run_collection_benchmark(
-                args.recipe, args.set, workers=workers, batches=args.batches, device=device, seed=args.seed
-            )
-        except ValueError as e:
-            parser.error(str(e).splitlines()[0])
-    elif args.what == "learner" and args.learner == "mappo":
-        from uavcomm.benchmark.onpolicy import run_onpolicy_benchmark
-
-        if args.warmup_updates < 0:
-            parser.error(f"--warmup-updates must be >= 0, got {args.warmup_updates}")
-        try:
-            result = run_onpolicy_benchmark(
-                args.recipe, args.set, updates=args.updates, warmup_updates=args.warmup_updates,
-                device=device, seed=args.seed,
-            )  # fmt: skip
-        except ValueError as e:
-            parser.error(str(e))
-    elif args.what == "learner":
-        from uavcomm.benchmark.learner import from_args, parse_algorithm_overrides
-
-        if args.warmup_updates < 0:
-            parser.error(f"--warmup-updates must be >= 0, got {args.warmup_updates}")
-        try:
-            parse_algorithm_overrides(args.alg)
-        except ValueError as e:
-            parser.error(str(e))
-        result = from_args(args, device)
-    else:
-        from uavcomm.benchmark.policy import run_policy_benchmark
-
-        result = run_policy_benchmark(
-            algorithm=args.algorithm,
-            num_agents=args.num_agents,
-            neighbours=args.neighbours,
-            msg_dim=args.msg_dim,
-            device=device,
-            iters=args.iters,
-            threads=threads,
-            seed=args.seed,
-        )
-    print(json.dumps(result))
+    if args.what != "decision":
+        torch.set_num_threads(threads)
+    print(json.dumps(RUNNERS[args.what](args, device, threads, parser)))
     return 0
 
 
