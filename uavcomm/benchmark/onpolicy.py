@@ -33,9 +33,11 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Callable
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 from torch.utils.flop_counter import FlopCounterMode
 
 from uavcomm import keys as K
@@ -68,6 +70,58 @@ def _matmul_gflops(rows: int, width: int, device: str, reps: int = 20) -> float:
     return 2.0 * rows * 2 * width * width * reps / (time.perf_counter() - t0) / 1e9
 
 
+def _bound_pass(learner: OnPolicyLearner, batch: TensorDictBase) -> Callable[[], None]:
+    """The bound: the networks' forward and backward on ``batch`` as plain tensors (module doc)."""
+    net, critic, has = learner.net, learner.critic_net, learner.net.msg_dim > 0
+
+    def bound() -> None:
+        g = batch.get
+        logits = net.unroll(
+            g(K.OBS_BOUNDARY), g(K.OBS_TARGETS), g(K.OBS_TARGETS_MASK),
+            g(K.NEIGHBOURS) if has else None, g(K.RECEIVED_MASK) if has else None,
+            g(K.MESSAGES)[:, 0] if has else None, g(RNN_STATE_PREV)[:, 0],
+        )  # fmt: skip
+        value = critic(*[g(k) for k in learner.critic.in_keys])
+        (logits.sum() + value.sum()).backward()
+
+    return bound
+
+
+def _time_updates(
+    learner: OnPolicyLearner, batch: TensorDictBase, bound: Callable[[], None], updates: int, warmup: int,
+    device: str,
+) -> tuple[dict[str, list[float]], list[float], list[float]]:  # fmt: skip
+    """``warmup + updates`` PPO updates on ``batch`` timed by part, each followed by one bound pass."""
+    parts: dict[str, list[float]] = {p: [] for p in PARTS}
+    t_update, t_bound = [], []
+    for i in range(warmup + updates):
+        _sync(device)
+        t0 = time.perf_counter()
+        out = learner.loss(batch.clone())
+        total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+        _sync(device)
+        t1 = time.perf_counter()
+        learner.optim.zero_grad(set_to_none=True)
+        total.backward()
+        _sync(device)
+        t2 = time.perf_counter()
+        torch.nn.utils.clip_grad_norm_(learner.params, learner.cfg.max_grad_norm)
+        learner.optim.step()
+        _sync(device)
+        t3 = time.perf_counter()
+        learner.optim.zero_grad(set_to_none=True)
+        bound()
+        _sync(device)
+        t4 = time.perf_counter()
+        learner.optim.zero_grad(set_to_none=True)
+        if i >= warmup:
+            for name, dt in zip(PARTS, (t1 - t0, t2 - t1, t3 - t2), strict=True):
+                parts[name].append(dt)
+            t_update.append(t3 - t0)
+            t_bound.append(t4 - t3)
+    return parts, t_update, t_bound
+
+
 def run_onpolicy_benchmark(
     recipe: str = "mappo",
     overrides: list[str] | None = None,
@@ -97,51 +151,13 @@ def run_onpolicy_benchmark(
     mb = max(1, min(chunks.batch_size[0], round(ppo.minibatch / (ppo.chunk * env.n))))
     batch = chunks[:mb].clone()
     samples = mb * ppo.chunk * env.n
-    net, critic = learner.net, learner.critic_net
-    has = net.msg_dim > 0
-
-    def bound() -> None:
-        g = batch.get
-        logits = net.unroll(
-            g(K.OBS_BOUNDARY), g(K.OBS_TARGETS), g(K.OBS_TARGETS_MASK),
-            g(K.NEIGHBOURS) if has else None, g(K.RECEIVED_MASK) if has else None,
-            g(K.MESSAGES)[:, 0] if has else None, g(RNN_STATE_PREV)[:, 0],
-        )  # fmt: skip
-        value = critic(*[g(k) for k in learner.critic.in_keys])
-        (logits.sum() + value.sum()).backward()
-
+    net = learner.net
+    bound = _bound_pass(learner, batch)
     flops = FlopCounterMode(display=False)
     with flops:
         bound()
     gflop = flops.get_total_flops() / 1e9
-
-    parts = {p: [] for p in PARTS}
-    t_update, t_bound = [], []
-    for i in range(warmup_updates + updates):
-        _sync(device)
-        t0 = time.perf_counter()
-        out = learner.loss(batch.clone())
-        total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
-        _sync(device)
-        t1 = time.perf_counter()
-        learner.optim.zero_grad(set_to_none=True)
-        total.backward()
-        _sync(device)
-        t2 = time.perf_counter()
-        torch.nn.utils.clip_grad_norm_(learner.params, ppo.max_grad_norm)
-        learner.optim.step()
-        _sync(device)
-        t3 = time.perf_counter()
-        learner.optim.zero_grad(set_to_none=True)
-        bound()
-        _sync(device)
-        t4 = time.perf_counter()
-        learner.optim.zero_grad(set_to_none=True)
-        if i >= warmup_updates:
-            for name, dt in zip(PARTS, (t1 - t0, t2 - t1, t3 - t2), strict=True):
-                parts[name].append(dt)
-            t_update.append(t3 - t0)
-            t_bound.append(t4 - t3)
+    parts, t_update, t_bound = _time_updates(learner, batch, bound, updates, warmup_updates, device)
     ms_update = 1e3 * statistics.fmean(t_update)
     ms_bound = 1e3 * statistics.fmean(t_bound)
     rate = _matmul_gflops(samples // ppo.chunk, ppo.hidden, device)
