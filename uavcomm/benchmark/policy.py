@@ -100,6 +100,41 @@ def _timer(device: torch.device) -> Callable[[Callable[[], object]], float]:
     return timed
 
 
+def _passes(
+    algorithm: str, num_agents: int, neighbours: int, msg_dim: int, max_obs_targets: int,
+    device: torch.device, seed: int,
+) -> tuple:  # fmt: skip
+    """The algorithm's networks on a swarm of random inputs, and the two timed passes: the policies'
+    forward (inference) and one training step (π_a, π_c and Q forward and backward)."""
+    overrides: dict = {}
+    if algorithm == "att_message":
+        overrides["msg_dim"] = msg_dim
+    elif algorithm in ("local_commnet", "att_hidden"):
+        overrides["hidden_sizes"] = [128, msg_dim]
+    cfg = AlgorithmConfig.preset(algorithm, **overrides)
+    mods = build_algorithm(cfg, n_actions=7, max_obs_targets=max_obs_targets, device=device, seed=seed)
+    x = make_inputs(num_agents, neighbours, mods.msg_dim, max_obs_targets, device=device, seed=seed)
+    policies = [mods.action_net] + ([mods.comm_net] if mods.comm_net is not None else [])
+    params = [p for net in mods.nets() for p in net.parameters()]
+
+    def forward() -> None:
+        with torch.inference_mode():
+            for net in policies:
+                net(*_args(net, x))
+
+    def train_step() -> None:
+        for p in params:
+            p.grad = None
+        loss = mods.q_net(*_args(mods.q_net, x)).mean()
+        for net in policies:
+            out = net(*_args(net, x))
+            out = out[0] if isinstance(out, tuple) else out
+            loss = loss + out.mean()
+        loss.backward()
+
+    return mods, x, forward, train_step
+
+
 def run_policy_benchmark(
     algorithm: str = "att_message",
     num_agents: int = 10_240,
@@ -144,35 +179,10 @@ def run_policy_benchmark(
     if threads is not None:
         torch.set_num_threads(threads)
     try:
-        overrides: dict = {}
-        if algorithm == "att_message":
-            overrides["msg_dim"] = msg_dim
-        elif algorithm in ("local_commnet", "att_hidden"):
-            overrides["hidden_sizes"] = [128, msg_dim]
-        cfg = AlgorithmConfig.preset(algorithm, **overrides)
-        mods = build_algorithm(cfg, n_actions=7, max_obs_targets=max_obs_targets, device=device, seed=seed)
+        mods, x, forward, train_step = _passes(algorithm, num_agents, neighbours, msg_dim, max_obs_targets,
+                                              device, seed)  # fmt: skip
         d = mods.msg_dim
-        x = make_inputs(num_agents, neighbours, d, max_obs_targets, device=device, seed=seed)
-        policies = [mods.action_net] + ([mods.comm_net] if mods.comm_net is not None else [])
         timed = _timer(device)
-
-        def forward() -> None:
-            with torch.inference_mode():
-                for net in policies:
-                    net(*_args(net, x))
-
-        params = [p for net in mods.nets() for p in net.parameters()]
-
-        def train_step() -> None:
-            for p in params:
-                p.grad = None
-            loss = mods.q_net(*_args(mods.q_net, x)).mean()
-            for net in policies:
-                out = net(*_args(net, x))
-                out = out[0] if isinstance(out, tuple) else out
-                loss = loss + out.mean()
-            loss.backward()
-
         total_flops = count_flops(forward)
 
         size = max(1, round((total_flops / 2) ** (1 / 3)))
