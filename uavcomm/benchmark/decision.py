@@ -101,6 +101,50 @@ def _timings(
     }
 
 
+def _check_arguments(
+    policy, runtime, onnx_file, calls, swarm, swarm_calls, threads, warmup, slots, target_slots
+):
+    """The decision benchmark's arguments, each refused with one line naming it."""
+    if runtime not in RUNTIMES:
+        raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
+    if onnx_file and runtime != "onnx":
+        raise ValueError(
+            f"runtime={runtime!r} cannot run the exported graph {policy}: a .onnx --policy runs under "
+            "--runtime onnx (its default)"
+        )
+    counts = {"calls": calls, "swarm": swarm, "swarm_calls": swarm_calls, "threads": threads}
+    counts.update({k: v for k, v in (("slots", slots), ("target_slots", target_slots)) if v is not None})
+    for name, v in counts.items():
+        if v < 1:
+            raise ValueError(f"{name} must be >= 1, got {v}")
+    if warmup < 0:
+        raise ValueError(f"warmup must be >= 0, got {warmup}")
+
+
+def _calls(runtime: str, model, loaded, one: dict, many: dict, tmp: Path, threads: int):
+    """``(single, batch, version)``: one decision and a swarm's decisions on ``runtime``."""
+    if runtime == "torch":
+        args1 = tuple(one[n] for n in model.input_names)
+        argsn = tuple(many[n] for n in model.input_names)
+
+        def single() -> object:
+            with torch.inference_mode():
+                return model(*args1)
+
+        def batch() -> object:
+            with torch.inference_mode():
+                return model(*argsn)
+
+        return single, batch, torch.__version__
+    import onnxruntime
+
+    from uavcomm.evaluation.onnx_export import OnnxDecision, export_onnx
+
+    graph = OnnxDecision(export_onnx(loaded, tmp / "decision.onnx"), threads=threads)
+    feeds1, feedsn = graph.feeds(one), graph.feeds(many)
+    return (lambda: graph.run_feeds(feeds1)), (lambda: graph.run_feeds(feedsn)), onnxruntime.__version__
+
+
 def run_decision_benchmark(
     policy: str = "att_message_s0",
     runtime: str | None = None,
@@ -129,20 +173,9 @@ def run_decision_benchmark(
 
     onnx_file = is_onnx_file(policy)
     runtime = runtime or ("onnx" if onnx_file else "torch")
-    if runtime not in RUNTIMES:
-        raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
-    if onnx_file and runtime != "onnx":
-        raise ValueError(
-            f"runtime={runtime!r} cannot run the exported graph {policy}: a .onnx --policy runs under "
-            "--runtime onnx (its default)"
-        )
-    counts = {"calls": calls, "swarm": swarm, "swarm_calls": swarm_calls, "threads": threads}
-    counts.update({k: v for k, v in (("slots", slots), ("target_slots", target_slots)) if v is not None})
-    for name, v in counts.items():
-        if v < 1:
-            raise ValueError(f"{name} must be >= 1, got {v}")
-    if warmup < 0:
-        raise ValueError(f"warmup must be >= 0, got {warmup}")
+    _check_arguments(
+        policy, runtime, onnx_file, calls, swarm, swarm_calls, threads, warmup, slots, target_slots
+    )
     if onnx_file:
         return _onnx_file_benchmark(Path(policy), calls, swarm, swarm_calls, warmup, threads, seed, slots,
                                     target_slots)  # fmt: skip
@@ -165,34 +198,7 @@ def run_decision_benchmark(
     torch.set_num_threads(threads)
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            if runtime == "torch":
-                args1 = tuple(one[n] for n in model.input_names)
-                argsn = tuple(many[n] for n in model.input_names)
-
-                def single() -> object:
-                    with torch.inference_mode():
-                        return model(*args1)
-
-                def batch() -> object:
-                    with torch.inference_mode():
-                        return model(*argsn)
-
-                version = torch.__version__
-            else:
-                import onnxruntime
-
-                from uavcomm.evaluation.onnx_export import OnnxDecision, export_onnx
-
-                graph = OnnxDecision(export_onnx(loaded, Path(tmp) / "decision.onnx"), threads=threads)
-                feeds1, feedsn = graph.feeds(one), graph.feeds(many)
-
-                def single() -> object:
-                    return graph.run_feeds(feeds1)
-
-                def batch() -> object:
-                    return graph.run_feeds(feedsn)
-
-                version = onnxruntime.__version__
+            single, batch, version = _calls(runtime, model, loaded, one, many, Path(tmp), threads)
             timing = _timings(single, batch, threads, calls, swarm, swarm_calls, warmup)
     finally:
         torch.set_num_threads(old_threads)
