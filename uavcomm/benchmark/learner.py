@@ -153,6 +153,40 @@ def _bound_pass(learner) -> Callable[[], None] | None:
     return run
 
 
+def _time_updates(learner, updates: int, warmup: int, device: str) -> tuple[dict, list[float], list[float]]:
+    """``warmup + updates`` learner updates (their parts timed by the learner's ``timer`` hook), each
+    followed by one bound pass; the totals by part and the per-update times of both."""
+    totals = dict.fromkeys(PARTS, 0.0)
+
+    @contextmanager
+    def timer(name: str):
+        _sync(device)
+        t0 = time.perf_counter()
+        yield
+        _sync(device)
+        totals[name] += time.perf_counter() - t0
+
+    bound = _bound_pass(learner)
+    for _ in range(warmup):
+        learner.update(timer=timer)
+        bound()
+    totals.update(dict.fromkeys(PARTS, 0.0))
+    t_update, t_bound = [], []
+    for _ in range(updates):
+        _sync(device)
+        t0 = time.perf_counter()
+        if learner.update(timer=timer) is None:
+            raise RuntimeError("the replay is still in warm-up: raise --fill-steps")
+        _sync(device)
+        t1 = time.perf_counter()
+        bound()
+        _sync(device)
+        t2 = time.perf_counter()
+        t_update.append(t1 - t0)
+        t_bound.append(t2 - t1)
+    return totals, t_update, t_bound
+
+
 def run_learner_benchmark(
     algorithm: str = "att_message",
     batch_size: int = 512,
@@ -182,37 +216,7 @@ def run_learner_benchmark(
     alg_over = {"gat_values": gat_values, **(algorithm_overrides or {})}
     learner, env = build_learner(algorithm, num_envs, device, seed, scenario, alg_over, settings)
     fill_replay(learner, env, fill_steps)
-    totals = dict.fromkeys(PARTS, 0.0)
-
-    @contextmanager
-    def timer(name: str):
-        _sync(device)
-        t0 = time.perf_counter()
-        yield
-        _sync(device)
-        totals[name] += time.perf_counter() - t0
-
-    def update():
-        return learner.update(timer=timer)
-
-    bound = _bound_pass(learner)
-    for _ in range(warmup_updates):
-        update()
-        bound()
-    totals = dict.fromkeys(PARTS, 0.0)
-    t_update, t_bound = [], []
-    for _ in range(updates):
-        _sync(device)
-        t0 = time.perf_counter()
-        if update() is None:
-            raise RuntimeError("the replay is still in warm-up: raise --fill-steps")
-        _sync(device)
-        t1 = time.perf_counter()
-        bound()
-        _sync(device)
-        t2 = time.perf_counter()
-        t_update.append(t1 - t0)
-        t_bound.append(t2 - t1)
+    totals, t_update, t_bound = _time_updates(learner, updates, warmup_updates, device)
     ms_update = 1e3 * sum(t_update) / updates
     per_update = 1.0 / (sum(t_update) / updates)
     has_comm = learner.comm_loss is not None
