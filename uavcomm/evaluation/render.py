@@ -117,6 +117,45 @@ def _links(pos: np.ndarray, d_c: float) -> np.ndarray:
     return np.stack([pos[i], pos[j]], 1)
 
 
+def _draw_ranges(ax, uav: np.ndarray, d_o: float, d_c: float, thin: float) -> None:
+    """The communication links (within d_c) and each UAV's observation disc (d_o)."""
+    from matplotlib.collections import EllipseCollection, LineCollection
+
+    n = uav.shape[0]
+    ax.add_collection(
+        LineCollection(_links(uav, d_c), colors="0.55", linewidths=0.5 * thin, alpha=0.6, zorder=1)
+    )
+    ax.add_collection(
+        EllipseCollection(
+            np.full(n, 2 * d_o), np.full(n, 2 * d_o), np.zeros(n), units="xy", offsets=uav,
+            offset_transform=ax.transData, facecolors=(0.12, 0.47, 0.71, 0.08),
+            edgecolors=(0.12, 0.47, 0.71, 0.5), linewidths=0.6 * thin, zorder=2,
+        )
+    )  # fmt: skip
+
+
+def _draw_tracks(ax, traj: Trajectory, t0: int, t: int, thin: float) -> None:
+    """The UAVs' (blue) and the targets' (red) tracks over steps ``t0 … t``."""
+    from matplotlib.collections import LineCollection
+
+    for pos, colour, alpha in ((traj.uav_pos, "tab:blue", 0.7), (traj.target_pos, "tab:red", 0.6)):
+        tracks = np.transpose(pos[t0 : t + 1], (1, 0, 2))
+        ax.add_collection(LineCollection(tracks, colors=colour, linewidths=0.8 * thin, alpha=alpha, zorder=3))
+
+
+def _draw_bodies(ax, uav, heading, tgt, seen, d_o: float, thin: float) -> None:
+    """Targets (o seen by some UAV, x unseen) and UAVs with their heading arrows."""
+    size = 16 * thin
+    ax.scatter(tgt[~seen, 0], tgt[~seen, 1], marker="x", c="tab:red", s=size * 1.5, lw=1.0, zorder=5)
+    ax.scatter(tgt[seen, 0], tgt[seen, 1], marker="o", c="tab:red", s=size * 1.5, zorder=5)
+    arrow = 0.6 * d_o
+    ax.quiver(
+        uav[:, 0], uav[:, 1], np.cos(heading) * arrow, np.sin(heading) * arrow, angles="xy", scale_units="xy",
+        scale=1.0, color="tab:blue", width=0.004 * thin, zorder=6,
+    )  # fmt: skip
+    ax.scatter(uav[:, 0], uav[:, 1], marker="o", c="tab:blue", s=size, zorder=6)
+
+
 def render_snapshot(
     traj: Trajectory,
     path: str | os.PathLike | None = None,
@@ -137,7 +176,6 @@ def render_snapshot(
     if ax is None:
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.collections import EllipseCollection, LineCollection
 
     t = traj.steps if step is None else int(np.clip(step, 0, traj.steps))
     t0 = 0 if tail is None else max(0, t - int(tail))
@@ -149,64 +187,15 @@ def render_snapshot(
     uav, heading, tgt = traj.uav_pos[t], traj.uav_heading[t], traj.target_pos[t]
     n = uav.shape[0]
     thin = 0.4 if n > 200 else 1.0
-    ax.add_collection(
-        LineCollection(_links(uav, d_c), colors="0.55", linewidths=0.5 * thin, alpha=0.6, zorder=1)
-    )
-    ax.add_collection(
-        EllipseCollection(
-            np.full(n, 2 * d_o),
-            np.full(n, 2 * d_o),
-            np.zeros(n),
-            units="xy",
-            offsets=uav,
-            offset_transform=ax.transData,
-            facecolors=(0.12, 0.47, 0.71, 0.08),
-            edgecolors=(0.12, 0.47, 0.71, 0.5),
-            linewidths=0.6 * thin,
-            zorder=2,
-        )
-    )
+    _draw_ranges(ax, uav, d_o, d_c, thin)
     if t > t0:
-        ax.add_collection(
-            LineCollection(
-                np.transpose(traj.uav_pos[t0 : t + 1], (1, 0, 2)),
-                colors="tab:blue",
-                linewidths=0.8 * thin,
-                alpha=0.7,
-                zorder=3,
-            )
-        )
-        ax.add_collection(
-            LineCollection(
-                np.transpose(traj.target_pos[t0 : t + 1], (1, 0, 2)),
-                colors="tab:red",
-                linewidths=0.8 * thin,
-                alpha=0.6,
-                zorder=3,
-            )
-        )
+        _draw_tracks(ax, traj, t0, t, thin)
     for overlay in traj.extra.get("overlays", ()):  # e.g. uavcomm.evaluation.attention.draw_attention
         overlay(ax, traj, t)
     seen = (
         ((tgt[:, None, :] - uav[None, :, :]) ** 2).sum(-1).min(1) <= d_o**2 if n else np.zeros(len(tgt), bool)
     )
-    size = 16 * thin
-    ax.scatter(tgt[~seen, 0], tgt[~seen, 1], marker="x", c="tab:red", s=size * 1.5, lw=1.0, zorder=5)
-    ax.scatter(tgt[seen, 0], tgt[seen, 1], marker="o", c="tab:red", s=size * 1.5, zorder=5)
-    arrow = 0.6 * d_o
-    ax.quiver(
-        uav[:, 0],
-        uav[:, 1],
-        np.cos(heading) * arrow,
-        np.sin(heading) * arrow,
-        angles="xy",
-        scale_units="xy",
-        scale=1.0,
-        color="tab:blue",
-        width=0.004 * thin,
-        zorder=6,
-    )
-    ax.scatter(uav[:, 0], uav[:, 1], marker="o", c="tab:blue", s=size, zorder=6)
+    _draw_bodies(ax, uav, heading, tgt, seen, d_o, thin)
     ax.set_xlim(0, L)
     ax.set_ylim(0, L)
     ax.set_aspect("equal")
