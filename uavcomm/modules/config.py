@@ -173,7 +173,12 @@ class AlgorithmConfig:
 
     # -------------------------------------------------------------- validation
     def validate(self) -> AlgorithmConfig:
-        """Raise ``ValueError`` naming the first invalid field."""
+        """Raise ``ValueError`` naming the first invalid field (each field, then their combinations)."""
+        self._check_fields()
+        self._check_combinations()
+        return self
+
+    def _check_fields(self) -> None:
         if self.name not in ALGORITHMS:
             raise ValueError(f"algorithm.name must be one of {ALGORITHMS}, got {self.name!r}")
         for name in ("hidden_sizes", "encoder_hidden_sizes", "critic_hidden_sizes"):
@@ -191,11 +196,10 @@ class AlgorithmConfig:
             raise ValueError(
                 f"algorithm.aggregator must be None or one of {AGGREGATORS}, got {self.aggregator!r}"
             )
-        if self.name == "no_comm" and self.aggregator_kind != "none":
-            raise ValueError("algorithm.aggregator must be 'none' for no_comm (there are no messages)")
-        if self.name != "no_comm" and self.aggregator_kind == "none":
-            raise ValueError(f"algorithm.aggregator='none' is only valid for no_comm, not {self.name}")
+        from uavcomm.modules.encoders import ENCODERS
         from uavcomm.modules.gat import GAT_VALUES
+        from uavcomm.modules.layers import ACTIVATIONS
+        from uavcomm.modules.quantize import check_bits
 
         checks = (
             ("gat_values", GAT_VALUES),
@@ -207,6 +211,27 @@ class AlgorithmConfig:
         for name, allowed in checks:
             if getattr(self, name) not in allowed:
                 raise ValueError(f"algorithm.{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        check_bits(self.message_bits)
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(
+                f"algorithm.activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}"
+            )
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"algorithm.encoder must be one of {sorted(ENCODERS)}, got {self.encoder!r}")
+        for name in ("critic_peers", "received_count"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"algorithm.{name} must be true or false, got {getattr(self, name)!r}")
+        if self.message_source not in ("learned", "observation"):
+            raise ValueError(
+                "algorithm.message_source must be one of ('learned', 'observation'), "
+                f"got {self.message_source!r}"
+            )
+
+    def _check_combinations(self) -> None:
+        if self.name == "no_comm" and self.aggregator_kind != "none":
+            raise ValueError("algorithm.aggregator must be 'none' for no_comm (there are no messages)")
+        if self.name != "no_comm" and self.aggregator_kind == "none":
+            raise ValueError(f"algorithm.aggregator='none' is only valid for no_comm, not {self.name}")
         if self.gat_values != "message" and self.aggregator_kind != "gat":
             raise ValueError(
                 f"algorithm.gat_values={self.gat_values!r} changes the GAT's Eq. 14; it must be "
@@ -217,11 +242,6 @@ class AlgorithmConfig:
                 f"algorithm.message_norm={self.message_norm!r} normalises pi_c's message (att_message only); "
                 f"it must be 'none' for {self.name}"
             )
-        from uavcomm.modules.encoders import ENCODERS
-        from uavcomm.modules.layers import ACTIVATIONS
-        from uavcomm.modules.quantize import check_bits
-
-        check_bits(self.message_bits)
         if self.message_bits is not None and not (
             self.has_communicator and self.message_bound == "tanh" and self.message_source == "learned"
         ):
@@ -230,24 +250,8 @@ class AlgorithmConfig:
                 f"name='att_message', message_bound='tanh' and message_source='learned' (got "
                 f"{self.name!r}, {self.message_bound!r}, {self.message_source!r}); null for float messages"
             )
-
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(
-                f"algorithm.activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}"
-            )
-        if self.encoder not in ENCODERS:
-            raise ValueError(f"algorithm.encoder must be one of {sorted(ENCODERS)}, got {self.encoder!r}")
-        if not isinstance(self.critic_peers, bool):
-            raise ValueError(f"algorithm.critic_peers must be true or false, got {self.critic_peers!r}")
-        if self.message_source not in ("learned", "observation"):
-            raise ValueError(
-                "algorithm.message_source must be one of ('learned', 'observation'), "
-                f"got {self.message_source!r}"
-            )
         if self.message_source != "learned" and not self.has_communicator:
             raise ValueError(f"algorithm.message_source={self.message_source!r} is for att_message only")
-        if not isinstance(self.received_count, bool):
-            raise ValueError(f"algorithm.received_count must be true or false, got {self.received_count!r}")
         if self.received_count and self.name == "no_comm":
             raise ValueError("algorithm.received_count=true needs messages: not valid for no_comm")
         if self.critic_peers and self.encoder != "deepset":
@@ -258,7 +262,6 @@ class AlgorithmConfig:
         d = self.resolved_msg_dim()
         if self.name == "att_message" and d < 1:
             raise ValueError(f"algorithm.msg_dim must be >= 1 for att_message, got {d}")
-        return self
 
     # ------------------------------------------------------------ construction
     @classmethod
