@@ -182,6 +182,15 @@ def run_scalability(
             bar.close()
     seconds = time.perf_counter() - t_start
 
+    _write(out, rows, episode_rows, names, settings, loaded, scen, timing, seconds)
+    return rows
+
+
+def _write(
+    out: Path, rows, episode_rows, names, settings: EvalSettings, loaded, scen, timing, seconds: float
+) -> None:
+    """``scalability.csv`` (the table's cells), ``scalability_episodes.csv``, ``scalability.md`` and
+    ``scalability.json`` (settings, policies, scenarios, timings)."""
     write_csv(out / "scalability.csv", rows, SUMMARY_FIELDS)
     write_csv(
         out / "scalability_episodes.csv",
@@ -206,4 +215,3 @@ def run_scalability(
         "torch_threads": torch.get_num_threads(),
     }
     atomic_write_text(out / "scalability.json", json.dumps(meta, indent=2))
-    return rows
