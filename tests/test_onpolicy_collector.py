@@ -14,7 +14,10 @@ from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.onpolicy.config import PPOConfig
 from uavcomm.onpolicy.learner import OnPolicyLearner
 
-needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="pip install 'uavcomm[ray]'")
+needs_ray = [
+    pytest.mark.ray,
+    pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="pip install 'uavcomm[ray]'"),
+]
 SMALL = dict(hidden=16, target_hidden=16, msg_dim=4, num_envs=4, chunk=5, epochs=1, minibatch=100, lr=0.05)
 
 
@@ -69,7 +72,8 @@ def test_collector_runs_repeat_with_the_seed():
     assert runs[0] == runs[1]
 
 
-@needs_ray
+@pytest.mark.ray
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="pip install 'uavcomm[ray]'")
 def test_ray_collection_trains_from_the_cli_and_repeats(tmp_path):
     import csv
     import subprocess
