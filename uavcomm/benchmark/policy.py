@@ -206,20 +206,20 @@ def run_policy_benchmark(
     finally:
         torch.set_num_threads(old_threads)
 
+    run = {"algorithm": algorithm, "num_agents": num_agents, "neighbours": neighbours, "msg_dim": d,
+           "max_obs_targets": max_obs_targets, "device": str(device),
+           "threads": threads if threads is not None else old_threads, "iters": iters}  # fmt: skip
+    return {**run, **_figures(num_agents, total_flops, size, t_fwd, t_mm, t_train)}
+
+
+def _figures(num_agents: int, total_flops: float, size: int, t_fwd, t_mm, t_train) -> dict:
+    """Throughput and FLOP efficiency from the timed passes (minima; medians beside them)."""
     fwd, mm, train = min(t_fwd), min(t_mm), min(t_train)
     agents_per_s = num_agents / fwd
     flops_per_agent = total_flops / num_agents
     gflops_achieved = total_flops / fwd / 1e9
     gflops_matmul = 2 * size**3 / mm / 1e9
     return {
-        "algorithm": algorithm,
-        "num_agents": num_agents,
-        "neighbours": neighbours,
-        "msg_dim": d,
-        "max_obs_targets": max_obs_targets,
-        "device": str(device),
-        "threads": threads if threads is not None else old_threads,
-        "iters": iters,
         "agents_per_s": agents_per_s,
         "train_samples_per_s": num_agents / train,
         "flops_per_agent": flops_per_agent,
