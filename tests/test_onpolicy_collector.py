@@ -131,3 +131,27 @@ def test_a_killed_collector_worker_ends_collection_naming_it():
         assert time.monotonic() - t0 < 30  # never a silent hang
     finally:
         learner.close()
+
+
+def test_cli_trains_with_collector_workers_and_says_a_resume_differs(tmp_path):
+    import subprocess
+    import sys
+
+    run = tmp_path / "w2"
+    base = [
+        sys.executable,
+        "-m",
+        "uavcomm.train",
+        "learner=mappo_smoke",
+        "threads=1",
+        "learner.collector_workers=2",
+    ]
+    first = [*base, "budget.iterations=2", f"hydra.run.dir={run}"]
+    out = subprocess.run(first, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    out = subprocess.run(
+        [*base, "budget.iterations=3", f"resume={run}"], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert len((run / "metrics.csv").read_text().splitlines()) == 4  # header + 3 iterations
+    assert "start fresh random streams" in (run / "train.log").read_text()
