@@ -117,6 +117,12 @@ def onpolicy_main(cfg: DictConfig) -> float:
         refuse(PROG, e)
 
 
+def _named_run_dir(args: list[str]) -> str | None:
+    """The run directory a command names with ``hydra.run.dir=`` (the last one), or None."""
+    named = [a.split("=", 1)[1] for a in args if a.startswith("hydra.run.dir=")]
+    return named[-1] if named else None
+
+
 def _check_onpolicy(args: list[str]) -> None:
     """Compose and validate the on-policy config (and a ``resume=`` checkpoint) before Hydra creates
     any directory: a bad value, or a named run directory another process is writing, is refused with
@@ -128,8 +134,7 @@ def _check_onpolicy(args: list[str]) -> None:
     oc = compose_onpolicy([a for a in args if not a.startswith("hydra.")])
     if oc.resume is not None:
         check_resume(oc.resume)
-    named = [a.split("=", 1)[1] for a in args if a.startswith("hydra.run.dir=")]
-    for run_dir in [oc.resume, *named[-1:]]:
+    for run_dir in (oc.resume, _named_run_dir(args)):
         if run_dir is not None and Path(run_dir).is_dir():
             RunDirLock(run_dir).acquire(write=False).release()  # in use: RunDirInUseError
 
@@ -141,14 +146,11 @@ def _run_distributed(args: list[str], world: World) -> float:
 
     if any(a.startswith("-") for a in args):
         raise ValueError("a data-parallel run (torchrun) takes overrides only, not Hydra flags such as -m")
-    named = [a.split("=", 1)[1] for a in args if a.startswith("hydra.run.dir=")]
     oc = compose_onpolicy([a for a in args if not a.startswith("hydra.")])
     if oc.resume is not None:
         check_resume(oc.resume)
-        run_dir = oc.resume
-    elif named:
-        run_dir = named[-1]
-    else:
+    run_dir = oc.resume if oc.resume is not None else _named_run_dir(args)
+    if run_dir is None:
         raise ValueError(
             f"a data-parallel run (WORLD_SIZE={world.size}) needs hydra.run.dir=DIR (or resume=DIR): "
             "every worker must write to the same run directory"
