@@ -55,7 +55,8 @@ Sampling
 --------
 D1 and D2, in their TensorDict and plain-tensor forms, are :mod:`uavcomm.data.replay_sampling`;
 the checkpoint state (``state_dict``, ``sampler_state_dict``, ``rows``) is
-:mod:`uavcomm.data.replay_state`.
+:mod:`uavcomm.data.replay_state`; writing (``extend``, ``flush``, the held-back step) is
+:mod:`uavcomm.data.replay_writing`.
 
 D2's next action
 ----------------
@@ -84,6 +85,7 @@ from torchrl.data import LazyTensorStorage, RoundRobinWriter, TensorDictReplayBu
 from uavcomm import keys as K
 from uavcomm.data.replay_sampling import ReplaySampling
 from uavcomm.data.replay_state import ReplayState
+from uavcomm.data.replay_writing import ReplayWriting
 from uavcomm.data.sampling import AgentTransitionSampler, check_int
 
 __all__ = [
@@ -113,8 +115,15 @@ STORED_KEYS: tuple[NestedKey, ...] = (
 COMM_SAMPLING = ("pairs", "swarms")
 
 
+def _number(name: str, value: object, valid: str, ok) -> float:
+    """``value`` as a float when it is a real number (not a bool) for which ``ok`` holds, else one line."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not ok(value):
+        raise ValueError(f"{name} must be {valid}, got {value!r}")
+    return float(value)
+
+
 # --------------------------------------------------------------------------- buffer
-class SwarmReplayBuffer(ReplaySampling, ReplayState):
+class SwarmReplayBuffer(ReplayWriting, ReplaySampling, ReplayState):
     """D1 and D2 of Algorithm 1 on one ``LazyTensorStorage`` of swarm transitions (two samplers).
 
     Args:
@@ -182,29 +191,30 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
         peers = (*_PEERS, *((K.NEXT, *k) for k in _PEERS)) if store_peers else ()
         self.store_peers = bool(store_peers)
         self.n_step = check_int("n_step", n_step)
-        if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma must be a number in [0, 1], got {gamma!r}")
-        self.gamma = float(gamma)
+        self.gamma = _number("gamma", gamma, "a number in [0, 1]", lambda g: 0.0 <= g <= 1.0)
         self._last_written: torch.Tensor | None = None  # storage index of each env's newest transition
         #: swarm transitions written since the buffer was created or emptied (monotone; the write
         #: position w of a transition lives in storage slot w % max_transitions)
         self.total_written = 0
-        if isinstance(message_delay, bool) or not isinstance(message_delay, int) or message_delay < 0:
-            raise ValueError(f"message_delay must be an integer >= 0 (env.msg_delay), got {message_delay!r}")
-        self.message_delay = int(message_delay)
+        self.message_delay = check_int("message_delay (env.msg_delay)", message_delay, minimum=0)
         delivered = ((K.NEXT, *K.MESSAGES),) if self.store_next_messages else ()
-        if message_error_std is not None and (
-            isinstance(message_error_std, bool)
-            or not isinstance(message_error_std, (int, float))
-            or not message_error_std > 0
-        ):
-            raise ValueError(
-                "message_error_std must be a number > 0 (env.msg_noise_std) or None, "
-                f"got {message_error_std!r}"
+        self.message_error_std = (
+            None
+            if message_error_std is None
+            else _number(
+                "message_error_std (env.msg_noise_std)",
+                message_error_std,
+                "a number > 0 or None",
+                lambda x: x > 0,
             )
-        self.message_error_std = None if message_error_std is None else float(message_error_std)
+        )
         errors = (K.RECEIVED_ERROR, (K.NEXT, *K.RECEIVED_ERROR)) if self.store_errors else ()
         self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *delivered, *errors, *extra_keys))
+        self._make_buffers(seed, comm_require_next_action)
+        self._pending: TensorDictBase | None = None
+
+    def _make_buffers(self, seed: int | None, comm_require_next_action: bool) -> None:
+        """The storage, the two samplers with their generators (seeded) and D1 / D2 on the storage."""
         self.max_transitions = self.capacity // self.n_agents
         self.storage = LazyTensorStorage(self.max_transitions, device=self.device)
         if seed is None:
@@ -229,7 +239,6 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
             writer=RoundRobinWriter(),  # never used: every write goes through action_buffer
             generator=self._gen_comm,
         )
-        self._pending: TensorDictBase | None = None
 
     # ------------------------------------------------------------------ sizes
     def __len__(self) -> int:
@@ -262,102 +271,6 @@ class SwarmReplayBuffer(ReplaySampling, ReplayState):
             return 0
         data = self.storage._storage  # the allocated [max_transitions] TensorDict
         return int(sum(t.numel() * t.element_size() for t in data.values(True, True)))
-
-    # ------------------------------------------------------------------ writing
-    def _select(self, td: TensorDictBase) -> TensorDictBase:
-        out = td.select(*self.keys, strict=False)
-        need = (K.ACTION, (K.NEXT, *K.REWARD), (K.NEXT, K.DONE)) + ((K.PEERS,) if self.store_peers else ())
-        if self.store_next_messages:
-            need += ((K.NEXT, *K.MESSAGES),)  # message_delay > 0
-        if self.store_errors:
-            need += (K.RECEIVED_ERROR, (K.NEXT, *K.RECEIVED_ERROR))
-        missing = [k for k in need if k not in out.keys(True)]
-        if missing:
-            raise KeyError(
-                f"replay transitions need the keys {missing} (an env step with its 'next'; the peers "
-                "need an env built with env.peers=true; message_delay > 0 needs an env with messages; "
-                "message_error_std needs an env built with env.materialize_received=true)"
-            )
-        return out
-
-    def _write(self, td: TensorDictBase, chain: bool = True) -> None:
-        """Write ``[*B, T]`` (time last) in chronological order: time-major, then env.
-
-        Each transition's ``K.SUCCESSOR`` is linked to the storage index of the same env's
-        next transition (within this write, and from the previous write's last step);
-        ``chain=False`` leaves this write's last step unlinked to the next one.
-        """
-        nd = td.batch_dims
-        steps = td.shape[-1]
-        if nd > 1:
-            td = td.permute(nd - 1, *range(nd - 1)).contiguous()
-        flat = td.reshape(-1)
-        if not flat.numel():
-            return
-        flat = flat.to(self.device)
-        flat.set(K.SUCCESSOR, torch.full((flat.numel(),), -1, dtype=torch.int64, device=self.device))
-        index = torch.as_tensor(self.action_buffer.extend(flat), device=self.device).view(steps, -1)
-        self.total_written += flat.numel()
-        succ = self._leaf(K.SUCCESSOR)
-        if succ is None:  # a storage restored from an older checkpoint: no links, one-step returns
-            return
-        if steps > 1:
-            succ[index[:-1].reshape(-1)] = index[1:].reshape(-1)
-        last = self._last_written
-        if last is not None and last.shape == index[0].shape:
-            succ[last] = index[0]
-        self._last_written = index[-1].clone() if chain else None
-
-    def extend(self, td: TensorDictBase, *, time_dim: int | None = None) -> int:
-        """Add transitions; returns how many swarm transitions were written to the storage now.
-
-        Args:
-            td: one step ``[*B]`` with ``"next"`` (``time_dim=None``), or a sequence with the
-                time dimension ``time_dim`` (e.g. ``-1`` for ``env.rollout`` / collector batches).
-
-        Each step is held back until the following one arrives (its action is a_{t+1});
-        steps with ``next/done`` never get one (see the module docstring).
-        """
-        seq = self._select(td)
-        if time_dim is None:
-            seq = seq.unsqueeze(-1)
-        else:
-            if not -seq.batch_dims <= time_dim < seq.batch_dims:
-                raise ValueError(f"time_dim must be in [-{seq.batch_dims}, {seq.batch_dims}), got {time_dim}")
-            seq = seq.transpose(time_dim % seq.batch_dims, seq.batch_dims - 1) if seq.batch_dims > 1 else seq
-        if self._pending is not None:
-            if self._pending.batch_size != seq.batch_size[:-1]:
-                raise ValueError(
-                    f"extend() got env batch {tuple(seq.batch_size[:-1])} after "
-                    f"{tuple(self._pending.batch_size)}: consecutive calls must continue the same envs "
-                    "(call flush() first)"
-                )
-            seq = torch.cat([self._pending.unsqueeze(-1).to(seq.device), seq], dim=-1)
-        if seq.shape[-1] > 1:
-            head, follow = seq[..., :-1], seq[..., 1:]
-            valid = ~head.get((K.NEXT, K.DONE)).bool()  # [*B, T-1, 1]
-            a_next = follow.get(K.ACTION)
-            head = head.clone(False)
-            head.set(K.NEXT_ACTION, torch.where(valid, a_next, torch.zeros_like(a_next)))
-            head.set(K.NEXT_ACTION_VALID, valid)
-            self._write(head)
-            written = head.numel()
-        else:
-            written = 0
-        self._pending = seq[..., -1]
-        return written
-
-    def flush(self) -> int:
-        """Write the held-back step with an unknown a_{t+1}; returns the swarm transitions written."""
-        if self._pending is None:
-            return 0
-        last = self._pending.clone(False)
-        self._pending = None
-        a = last.get(K.ACTION)
-        last.set(K.NEXT_ACTION, torch.zeros_like(a))
-        last.set(K.NEXT_ACTION_VALID, torch.zeros_like(last.get((K.NEXT, K.DONE)), dtype=torch.bool))
-        self._write(last.unsqueeze(-1), chain=False)
-        return last.numel()
 
     def empty(self) -> None:
         """Drop everything (storage and the held-back step)."""

@@ -215,25 +215,3 @@ def pad_candidates(cand: Candidates, k: int) -> Candidates:
         dx=cat(cand.dx, 0.0),
         dy=cat(cand.dy, 0.0),
     )
-
-
-def heading_frame(
-    dx: torch.Tensor,
-    dy: torch.Tensor,
-    vx: torch.Tensor,
-    vy: torch.Tensor,
-    ch: torch.Tensor,
-    sh: torch.Tensor,
-    weight: torch.Tensor,
-    r_o: float,
-    v_u: float,
-) -> torch.Tensor:
-    """An object seen from a UAV, in the UAV's heading frame (4.1.2), ``[..., 4]``: its offset
-    ``(dx, dy)`` along / to the left of the heading over r_o, and its velocity relative to the UAV
-    ``(vx, vy)`` rotated the same way over v_u; ``ch``, ``sh`` the heading's cosine and sine;
-    ``weight`` zeroes empty slots.  The one formula of o_T and of the critic's peer view."""
-    p, v = weight / r_o, weight / v_u
-    return torch.stack(
-        [(ch * dx + sh * dy) * p, (ch * dy - sh * dx) * p, (ch * vx + sh * vy) * v, (ch * vy - sh * vx) * v],
-        -1,
-    )

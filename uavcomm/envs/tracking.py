@@ -40,13 +40,14 @@ from uavcomm.envs.geometry import (
     Candidates,
     CellGrid,
     dense_candidates,
-    heading_frame,
     indicator,
     pad_candidates,
     select_within,
 )
+from uavcomm.envs.metrics import swarm_metrics
 from uavcomm.envs.search import SearchGrid, observe_search
 from uavcomm.envs.specs import check_action, make_specs, nested_dict
+from uavcomm.envs.views import peer_view, target_view
 
 #: dense search is used below this many UAV–point pairs per env (``auto``).
 DENSE_PAIR_LIMIT = 4096
@@ -106,6 +107,9 @@ class MultiTargetTrackingEnv(EnvBase):
                 )
             use_grid = False
         self._grid = grid if use_grid else None
+        #: the targets' own grid, cells of d_o (the only radius a target is searched in): 2.5x finer
+        #: than the UAVs' for Table 1's ranges, so ~6x fewer target candidates per UAV.
+        self._target_grid = CellGrid(c.map_size, c.obs_range) if use_grid else None
         self._rng = torch.Generator(device=self.device)
         self._comm_rng = torch.Generator(device=self.device)
         self.channel = MessageChannel(
@@ -239,24 +243,27 @@ class MultiTargetTrackingEnv(EnvBase):
 
     # ------------------------------------------------------------------ observation
     def _candidates(
-        self, query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int
+        self, query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int, grid: CellGrid | None
     ) -> Candidates:
-        if self._grid is None:
+        """``points`` near each of ``query`` (every one with the dense search, else ``grid``'s 3x3
+        cells), padded to at least ``k``."""
+        if grid is None:
             cand = dense_candidates(query, points, exclude_self)
         else:
-            cand = self._grid.candidates(query, points, exclude_self)
+            cand = grid.candidates(query, points, exclude_self)
         return pad_candidates(cand, k)
 
     def _observe(self, reward: bool) -> TensorDictBase:
         """The step's TensorDict on the current state: the observation (:meth:`_observation`), the
-        reward terms (:meth:`reward_terms`, Eq. 6-9), the metrics (:meth:`_metrics`, Eq. 27-30) and
-        the state; ``reward``: also ``("agents", "reward")`` (not at reset)."""
+        reward terms (:meth:`reward_terms`, Eq. 6-9), the metrics (Eq. 27-30,
+        :func:`~uavcomm.envs.metrics.swarm_metrics`) and the state; ``reward``: also
+        ``("agents", "reward")`` (not at reset)."""
         c, s, n, dev = self.cfg, self._state, self.n, self.device
         uav_pos, heading = s["uav_pos"], s["uav_heading"]  # [Bf, 2, n], [Bf, n]
         # every target and every other UAV count (Eq. 6-7, 28-30), not only the K_T / K - 1 shown
-        tc = self._candidates(uav_pos, s["target_pos"], False, self.n_obs)
+        tc = self._candidates(uav_pos, s["target_pos"], False, self.n_obs, self._target_grid)
         in_view = indicator(c.obs_range - tc.dist)  # [Bf, n, C_T] float 0/1
-        uc = self._candidates(uav_pos, uav_pos, True, self.n_slots - 1)
+        uc = self._candidates(uav_pos, uav_pos, True, self.n_slots - 1, self._grid)
         terms = self.reward_terms(tc, in_view, uc)
         shape = self.batch_size
         out = self._observation(tc, in_view, uc)
@@ -273,7 +280,7 @@ class MultiTargetTrackingEnv(EnvBase):
                 K.TARGET_POS: s["target_pos"].transpose(1, 2).reshape(*shape, self.m, 2),
                 K.TARGET_HEADING: s["target_heading"].view(*shape, self.m),
                 K.STEP_COUNT: s["step_count"].view(*shape, 1),
-                **self._metrics(terms["reward"], tc, in_view),
+                **swarm_metrics(terms["reward"], tc, in_view, self.m, self._grid is None, shape),
                 K.DONE: truncated,
                 K.TERMINATED: torch.zeros_like(truncated),
                 K.TRUNCATED: truncated,
@@ -299,27 +306,6 @@ class MultiTargetTrackingEnv(EnvBase):
         r_bound = boundary_penalty(pos[:, 0], pos[:, 1], c.map_size, r_o)  # Eq. 8
         return {"tracking": r_tar, "repeated": r_rt, "boundary": r_bound, "reward": r_tar + r_rt + r_bound}
 
-    def _metrics(self, r: torch.Tensor, tc: Candidates, in_view: torch.Tensor) -> dict:
-        """Eq. 27-30 of this step: the average reward (Eq. 27), the targets each UAV tracks and
-        their average (Eq. 28), the distinct targets seen by the swarm (Eq. 29) and the coverage
-        (Eq. 30), at their keys, shaped ``[*B(, n, 1)]``."""
-        bf, n, m, shape = self._bf, self.n, self.m, self.batch_size
-        n_tracked = in_view.sum(-1)  # [Bf, n]
-        if self._grid is None:
-            seen = in_view.amax(1).sum(-1)  # [Bf]
-        else:
-            env = torch.arange(bf, device=self.device).view(bf, 1, 1)
-            hits = torch.zeros(bf * m, device=self.device)
-            hits.index_add_(0, (tc.index + env * m).reshape(-1), in_view.reshape(-1))
-            seen = indicator(hits.view(bf, m) - 0.5).sum(-1)
-        return {
-            K.N_TRACKED: n_tracked.view(*shape, n, 1),
-            K.AVG_REWARD: r.mean(-1).view(shape),
-            K.AVG_TARGET: n_tracked.mean(-1).view(shape),
-            K.COLLECTIVE_TARGET: seen.view(shape),
-            K.COVERAGE: (seen / m).view(shape),
-        }
-
     # ------------------------------------------------------------------ observation
     def _observation(self, tc: Candidates, in_view: torch.Tensor, uc: Candidates) -> dict:
         """o^i and what the UAVs hear, at their keys: o_B ``[*B, n, 6(+4)]`` and o_T
@@ -328,7 +314,9 @@ class MultiTargetTrackingEnv(EnvBase):
         c, s, n = self.cfg, self._state, self.n
         heading = s["uav_heading"]
         ch, sh = torch.cos(heading).unsqueeze(-1), torch.sin(heading).unsqueeze(-1)  # [Bf, n, 1]
-        targets, sel = self._target_view(tc, in_view, ch, sh)
+        targets, sel = target_view(
+            tc, in_view, s["target_heading"], ch, sh, self.n_obs, c, every_target=self._grid is None
+        )
         nsel = select_within(uc, indicator(c.comm_range - uc.dist), self.n_slots - 1)
         own = self._own.expand(self._bf, n, 1)
         neighbours = torch.cat([own, torch.where(nsel.mask, nsel.take(uc.index), own)], -1)
@@ -355,38 +343,9 @@ class MultiTargetTrackingEnv(EnvBase):
             K.MESSAGES: s["messages"].view(*shape, n, c.msg_dim),
         }
         if c.peers:  # privileged neighbour geometry for a centralised critic (keys.PEERS)
-            out[K.PEERS] = self._peers_view(uc, nsel, ch, sh).view(*shape, n, kk - 1, 4)
+            out[K.PEERS] = peer_view(uc, nsel, heading, ch, sh, c).view(*shape, n, kk - 1, 4)
             out[K.PEERS_MASK] = nsel.mask.reshape(*shape, n, kk - 1)
         if received_messages is not None:
             out[K.RECEIVED_MESSAGES] = received_messages.view(*shape, n, kk, c.msg_dim)
             out[K.RECEIVED_ERROR] = received_error.view(*shape, n, kk)
         return out
-
-    def _target_view(self, tc: Candidates, in_view: torch.Tensor, ch: torch.Tensor, sh: torch.Tensor):
-        """o_T (4.1.2): the K_T nearest targets in view, ``[Bf, n, K_T, 4]`` (position along / left of
-        the heading over r_o, velocity relative to the UAV over v_u; empty slots zero), and the
-        selection (its ``mask [Bf, n, K_T]``)."""
-        c, bf, m = self.cfg, self._bf, self.m
-        r_o, v_u = c.obs_range, c.uav_speed
-        t_heading = self._state["target_heading"]
-        sel = select_within(tc, in_view, self.n_obs)
-        tdx, tdy = sel.take(tc.dx), sel.take(tc.dy)  # [Bf, n, K_T]
-        tvx, tvy = torch.cos(t_heading) * c.target_speed, torch.sin(t_heading) * c.target_speed
-        if sel.slot is None and self._grid is None:  # every target, in index order
-            tvx, tvy = tvx.unsqueeze(1), tvy.unsqueeze(1)
-        else:
-            flat = (sel.take(tc.index) + torch.arange(bf, device=self.device).view(bf, 1, 1) * m).reshape(-1)
-            tvx, tvy = tvx.reshape(-1)[flat].view_as(tdx), tvy.reshape(-1)[flat].view_as(tdx)
-        # target velocity relative to the UAV
-        return heading_frame(tdx, tdy, tvx - v_u * ch, tvy - v_u * sh, ch, sh, sel.weight, r_o, v_u), sel
-
-    def _peers_view(self, uc: Candidates, nsel, ch: torch.Tensor, sh: torch.Tensor) -> torch.Tensor:
-        """The neighbours' geometry in the UAV's heading frame, ``[Bf, n, K-1, 4]`` (as o_T: position
-        over r_o, velocity relative to the UAV over v_u; empty slots zero), for a centralised critic."""
-        c, bf, n = self.cfg, self._bf, self.n
-        r_o, v_u = c.obs_range, c.uav_speed
-        pdx, pdy = nsel.take(uc.dx), nsel.take(uc.dy)  # [Bf, n, K-1], neighbour minus self
-        nidx = (nsel.take(uc.index) + torch.arange(bf, device=self.device).view(bf, 1, 1) * n).reshape(-1)
-        nh = self._state["uav_heading"].reshape(-1)[nidx].view_as(pdx)
-        pvx, pvy = v_u * (torch.cos(nh) - ch), v_u * (torch.sin(nh) - sh)
-        return heading_frame(pdx, pdy, pvx, pvy, ch, sh, nsel.mask.to(pdx.dtype), r_o, v_u)

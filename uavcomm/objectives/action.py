@@ -33,6 +33,7 @@ from uavcomm.objectives.batches import ActionBatch
 from uavcomm.objectives.networks import (
     LazyInKeys,
     OtherLayoutKeys,
+    batch_inputs,
     get_key,
     network_inputs,
     next_key,
@@ -40,9 +41,10 @@ from uavcomm.objectives.networks import (
 )
 from uavcomm.objectives.utils import (
     LAYOUTS,
-    IntervalSoftUpdate,
+    TD0Target,
     check_choice,
     check_int,
+    check_nonnegative,
     check_probability,
 )
 
@@ -52,7 +54,7 @@ Inputs = tuple[tuple[Tensor, ...], tuple[Tensor, ...]]
 __all__ = ["ACTOR_OBJECTIVES", "DEMO_FILTERS", "ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE", "TARGETS"]
 
 
-class ActionValueLoss(LazyInKeys, LossModule):
+class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
     r"""Critic and actor losses of Eq. 17-20 for all four algorithms of section 6.1.
 
     For every agent experience :math:`e_a^i = (o^i, c^i, a^i, r^i, o^{i'}, c^{i'})`:
@@ -72,12 +74,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
     so ``loss_actor = -mean(stop_grad(delta) * log pi_a(a | o, c))`` (Eq. 20) and
     ``loss_qvalue = mean(0.5 * delta**2)``.
 
-    Switches beyond the paper (defaults keep it exact; why: :mod:`~uavcomm.objectives.action_terms`):
-    ``actor_objective="expected"``: ``loss_actor = -mean(sum_a pi_a(a|o,c) stop_grad(Q(o,c,a)))``;
-    ``entropy_coeff > 0``: subtracts ``entropy_coeff * H(pi_a)`` from ``loss_actor``;
-    ``demo_coeff > 0``: adds ``demo_coeff * (-log pi_a(a* | o, c))``, a* the demonstrator's action
-    (``tensor_keys.expert_action``, stored by the learner; a demonstration-regularised actor);
-    ``demo_filter="q"`` applies it only where Q(o, c, a*) > sum_a pi_a(a) Q(o, c, a) (the Q-filter).
+    Switches beyond the paper (``actor_objective="expected"``, ``entropy_coeff``, ``demo_coeff`` with
+    a* at ``tensor_keys.expert_action``, ``demo_filter="q"``; defaults keep it exact): their maths and
+    why are :mod:`~uavcomm.objectives.action_terms`.
 
     The target is built without gradient from the target critic :math:`\phi_Q^-` and the
     *current* policy :math:`\theta_a`.
@@ -192,13 +191,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
         self.gamma = check_probability("gamma", gamma)
         self.target = check_choice("target", target, TARGETS)
         self.actor_objective = check_choice("actor_objective", actor_objective, ACTOR_OBJECTIVES)
-        if not isinstance(entropy_coeff, (int, float)) or not entropy_coeff >= 0:
-            raise ValueError(f"entropy_coeff must be a number >= 0, got {entropy_coeff!r}")
-        self.entropy_coeff = float(entropy_coeff)
-        if isinstance(demo_coeff, bool) or not isinstance(demo_coeff, (int, float)) or not demo_coeff >= 0:
-            raise ValueError(f"demo_coeff must be a number >= 0, got {demo_coeff!r}")
+        self.entropy_coeff = check_nonnegative("entropy_coeff", entropy_coeff)
         #: weight of the demonstration term (the learner may schedule it, as ``entropy_coeff``)
-        self.demo_coeff = float(demo_coeff)
+        self.demo_coeff = check_nonnegative("demo_coeff", demo_coeff)
         self.demo_filter = check_choice("demo_filter", demo_filter, DEMO_FILTERS)
         self.target_update_rate = check_probability(
             "target_update_rate (lr^-)", target_update_rate, low_open=True
@@ -229,28 +224,6 @@ class ActionValueLoss(LazyInKeys, LossModule):
     def action_key(self) -> NestedKey:
         """The action a, as the actor writes it."""
         return self._actor_io.action
-
-    # ------------------------------------------------------------------ torchrl plumbing
-    def make_value_estimator(
-        self, value_type: ValueEstimators | None = None, **hyperparams
-    ) -> ActionValueLoss:
-        """Only TD(0) (Eq. 17) is supported; ``gamma=`` changes the discount (torchrl convention)."""
-        if value_type not in (None, ValueEstimators.TD0):
-            raise NotImplementedError(f"{type(self).__name__} implements the TD(0) target of Eq. 17 only")
-        gamma = hyperparams.pop("gamma", None)
-        if hyperparams:
-            raise TypeError(f"unknown value-estimator argument(s) {sorted(hyperparams)}; only gamma")
-        if gamma is not None:
-            self.gamma = check_probability("gamma", gamma)
-        self.value_type = ValueEstimators.TD0
-        return self
-
-    def make_target_updater(self) -> IntervalSoftUpdate:
-        """The Algorithm 1 line 15 updater with this loss's ``target_update_rate`` / ``_interval``."""
-        return IntervalSoftUpdate(self, rate=self.target_update_rate, interval=self.target_update_interval)
-
-    def _forward_value_estimator_keys(self, **kwargs) -> None:
-        self._set_in_keys()
 
     def _set_in_keys(self) -> None:
         k = self.tensor_keys
@@ -369,15 +342,6 @@ class ActionValueLoss(LazyInKeys, LossModule):
         return TensorDict(out, batch_size=[])
 
     # ------------------------------------------------------------------ plain-tensor adapter
-    def _batch_inputs(self, obs, received: Tensor | None, mask: Tensor | None) -> Inputs:
-        """``(pi_a's, Q's)`` positional inputs of one step of an :class:`ActionBatch` (received layout)."""
-        msgs = (received, mask) if received is not None else ()
-        out = []
-        for net in (self.actor_network, self.qvalue_network):
-            o = obs.critic_args() if getattr(net, "reads_peers", False) else obs.as_args()
-            out.append(self._for(net, o + msgs))
-        return out[0], out[1]
-
     def forward_tensors(self, batch: ActionBatch) -> dict[str, Tensor]:
         """Eq. 17-20 on a plain-tensor D1 batch (:meth:`SwarmReplayBuffer.sample_action_tensors`).
 
@@ -390,13 +354,9 @@ class ActionValueLoss(LazyInKeys, LossModule):
                 "the replay must store uavcomm.keys.EXPERT_ACTION, as the learner does with "
                 "loss.action.demo_coeff > 0)"
             )
-        now = self._batch_inputs(batch.obs, batch.received_messages, batch.received_mask)
-        later = self._batch_inputs(batch.next_obs, batch.next_received_messages, batch.next_received_mask)
+        nets = (self.actor_network, self.qvalue_network)
+        now = batch_inputs(nets, batch.obs, batch.received_messages, batch.received_mask)
+        later = batch_inputs(nets, batch.next_obs, batch.next_received_messages, batch.next_received_mask)
         return self._evaluate(
             now, later, batch.action, batch.reward, batch.terminated, batch.discount, batch.expert_action
         )
-
-    @staticmethod
-    def _for(net: nn.Module, args: tuple[Tensor, ...]) -> tuple[Tensor, ...]:
-        """The observation only for a network without aggregator (No-Comm)."""
-        return args if getattr(net, "uses_messages", False) else args[:3]

@@ -172,6 +172,43 @@ def rollout_next_action(
     return next_action, valid
 
 
+def slot_weights(
+    x: SlotInputs, dtype: torch.dtype, next_action: str
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Eq. 22's weights on the (receiver j, slot k) pairs: ``1 / |N^i|`` where slot k of j holds a
+    delivered message of a selected sender i (not j itself), else 0.
+
+    Returns ``valid [*B, n, K]`` (a delivered neighbour's slot), ``selected [*B, n]`` (the senders
+    credited: D2's sender mask, and a known a_{t+1} when the loss reads the stored one), ``counts
+    [P * n]`` (|N^i| per sender, flattened batch) and ``weight [*B, n, K]``.
+    """
+    nb, mask = x.neighbours, x.mask
+    *batch, n, kk = nb.shape
+    p = max(1, int(torch.Size(batch).numel()))
+    own = torch.arange(n, device=nb.device).view(n, 1)
+    slot = torch.arange(kk, device=nb.device)
+    valid = mask.bool() & (slot >= 1) & (nb != own)  # [*B, n, K]
+
+    selected = x.sender_mask
+    selected = torch.ones(nb.shape[:-1], dtype=torch.bool, device=nb.device) if selected is None else selected
+    selected = selected.bool()
+    if next_action in READS_ACTION and x.next_action_valid is not None:
+        selected = selected & x.next_action_valid.reshape(*batch, 1)
+
+    offsets = (torch.arange(p, device=nb.device) * n).view(p, 1, 1)
+    flat = (nb.reshape(p, n, kk) + offsets).reshape(-1)  # sender index in the flattened batch
+    counts = torch.zeros(p * n, dtype=dtype, device=nb.device)
+    counts.index_add_(0, flat, valid.reshape(-1).to(dtype))  # |N^i|
+    sel_of_sender = selected.reshape(-1)[flat].view_as(nb)
+    count_of_sender = counts[flat].view_as(nb)
+    weight = torch.where(
+        valid & sel_of_sender,
+        1.0 / count_of_sender.clamp_min(1.0),
+        torch.zeros((), dtype=dtype, device=nb.device),
+    )
+    return valid, selected, counts, weight
+
+
 def slot_rows(
     x: SlotInputs,
     m_new: Tensor,
@@ -191,28 +228,7 @@ def slot_rows(
     """
     nb, mask = x.neighbours, x.mask
     *batch, n, kk = nb.shape
-    p = max(1, int(torch.Size(batch).numel()))
-    own = torch.arange(n, device=nb.device).view(n, 1)
-    slot = torch.arange(kk, device=nb.device)
-    valid = mask.bool() & (slot >= 1) & (nb != own)  # [*B, n, K]
-
-    selected = x.sender_mask
-    selected = torch.ones(nb.shape[:-1], dtype=torch.bool, device=nb.device) if selected is None else selected
-    selected = selected.bool()
-    if next_action in READS_ACTION and x.next_action_valid is not None:
-        selected = selected & x.next_action_valid.reshape(*batch, 1)
-
-    offsets = (torch.arange(p, device=nb.device) * n).view(p, 1, 1)
-    flat = (nb.reshape(p, n, kk) + offsets).reshape(-1)  # sender index in the flattened batch
-    counts = torch.zeros(p * n, dtype=m_new.dtype, device=m_new.device)
-    counts.index_add_(0, flat, valid.reshape(-1).to(m_new.dtype))  # |N^i|
-    sel_of_sender = selected.reshape(-1)[flat].view_as(nb)
-    count_of_sender = counts[flat].view_as(nb)
-    weight = torch.where(
-        valid & sel_of_sender,
-        1.0 / count_of_sender.clamp_min(1.0),
-        torch.zeros((), dtype=m_new.dtype, device=m_new.device),
-    )
+    valid, selected, counts, weight = slot_weights(x, m_new.dtype, next_action)
 
     # Only the (receiver j, slot k) pairs that carry weight go through the heads of pi_a and Q:
     # with D2's one sender per swarm that is ~|N^i| rows instead of n*K.  The O(K) slot-variant

@@ -186,9 +186,6 @@ class CommunicationLoss(LazyInKeys, LossModule):
         """The action a, as the actor writes it (read under ``"next"``, or along time)."""
         return self._actor_io.action
 
-    def _forward_value_estimator_keys(self, **kwargs) -> None:
-        self._set_in_keys()
-
     def _sender_keys(self) -> tuple[NestedKey, NestedKey, NestedKey]:
         """(messages, received_mask, neighbours) as pi_a reads them at t+1 (sender layout)."""
         return self._actor_io.sender_keys(self.tensor_keys)

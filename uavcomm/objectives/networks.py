@@ -22,6 +22,7 @@ reads the observation only.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -225,6 +226,23 @@ def run_network(
     return out[0] if isinstance(out, tuple) else out
 
 
+def batch_inputs(
+    nets: Sequence[nn.Module], obs: Any, received: Tensor | None, mask: Tensor | None
+) -> tuple[tuple[Tensor, ...], ...]:
+    """Each network's positional inputs at one step of a plain-tensor batch (received layout).
+
+    ``obs`` an :class:`~uavcomm.objectives.batches.Observation` (a centralised critic, ``reads_peers``,
+    gets its ``critic_args``); ``received [*B, n, K, d]`` / ``mask`` the received messages (``None``
+    for No-Comm); a network without aggregator gets the observation only.
+    """
+    msgs = (received, mask) if received is not None else ()
+    out = []
+    for net in nets:
+        o = obs.critic_args() if getattr(net, "reads_peers", False) else obs.as_args()
+        out.append(o + msgs if getattr(net, "uses_messages", False) else o[:3])
+    return tuple(out)
+
+
 class LazyInKeys:
     """``in_keys`` computed on first use by the loss's ``_set_in_keys`` (after ``set_keys``)."""
 
@@ -232,6 +250,9 @@ class LazyInKeys:
 
     def _set_in_keys(self) -> None:  # pragma: no cover - every loss defines it
         raise NotImplementedError
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:  # TorchRL's hook after set_keys
+        self._set_in_keys()
 
     @property
     def in_keys(self) -> list:

@@ -19,7 +19,7 @@ from typing import Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
-from torchrl.objectives.utils import TargetNetUpdater
+from torchrl.objectives.utils import TargetNetUpdater, ValueEstimators
 
 __all__ = [
     "IntervalSoftUpdate",
@@ -44,6 +44,13 @@ def check_probability(name: str, value: float, *, low_open: bool = False) -> flo
     if not ok:
         rng = "(0, 1]" if low_open else "[0, 1]"
         raise ValueError(f"{name} must be a number in {rng}, got {value!r}")
+    return float(value)
+
+
+def check_nonnegative(name: str, value: float) -> float:
+    """``value`` a real number ``>= 0`` (not a bool), else ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+        raise ValueError(f"{name} must be a number >= 0, got {value!r}")
     return float(value)
 
 
@@ -150,3 +157,25 @@ class IntervalSoftUpdate(TargetNetUpdater):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(rate={self.rate}, interval={self.interval}, counter={self.counter})"
+
+
+class TD0Target:
+    """TorchRL's value-estimator plumbing for a loss whose only target is TD(0) (Eq. 17), with a
+    soft-updated target network (Algorithm 1 line 15; the loss sets ``gamma``,
+    ``target_update_rate`` and ``target_update_interval``)."""
+
+    def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams) -> Any:
+        """Only TD(0) (Eq. 17) is supported; ``gamma=`` changes the discount (torchrl convention)."""
+        if value_type not in (None, ValueEstimators.TD0):
+            raise NotImplementedError(f"{type(self).__name__} implements the TD(0) target of Eq. 17 only")
+        gamma = hyperparams.pop("gamma", None)
+        if hyperparams:
+            raise TypeError(f"unknown value-estimator argument(s) {sorted(hyperparams)}; only gamma")
+        if gamma is not None:
+            self.gamma = check_probability("gamma", gamma)
+        self.value_type = ValueEstimators.TD0
+        return self
+
+    def make_target_updater(self) -> IntervalSoftUpdate:
+        """The Algorithm 1 line 15 updater with this loss's ``target_update_rate`` / ``_interval``."""
+        return IntervalSoftUpdate(self, rate=self.target_update_rate, interval=self.target_update_interval)

@@ -34,6 +34,18 @@ def safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "policy"
 
 
+def _render(traj, stem: Path, gif: bool, fps: int, max_frames: int, tail: int | None) -> list[Path]:
+    """One policy's snapshot ``<stem>.png`` and, with ``gif``, its animation ``<stem>.gif``."""
+    written = [render_snapshot(traj, stem.parent / f"{stem.name}.png")]
+    if gif:
+        written.append(
+            render_animation(
+                traj, stem.parent / f"{stem.name}.gif", fps=fps, max_frames=max_frames, tail=tail
+            )
+        )
+    return written
+
+
 def run_trajectories(
     policies: Sequence[str | LoadedPolicy],
     out_dir: str | os.PathLike,
@@ -90,15 +102,7 @@ def run_trajectories(
                 recorder.attach(traj)
             bar.update(max_steps * env.n)
             trajs.append(traj)
-            stem = safe_name(p.name)
-            written = [render_snapshot(traj, out / f"trajectory_{stem}.png")]
-            if gif:
-                written.append(
-                    render_animation(
-                        traj, out / f"trajectory_{stem}.gif", fps=fps, max_frames=max_frames, tail=tail
-                    )
-                )
-            files[p.name] = written
+            files[p.name] = _render(traj, out / f"trajectory_{safe_name(p.name)}", gif, fps, max_frames, tail)
             for t in range(traj.steps):
                 rows.append(
                     {"policy": p.name, "step": t + 1, **{m: float(traj.metrics[m][t]) for m in METRIC_NAMES}}
