@@ -19,6 +19,8 @@ if [ "${1:-}" = one ]; then
     local) ovr="learner.critic=local" ;;
     long110) ovr="budget.iterations=110" ;;  # the headline at 110 iterations
     long250) ovr="budget.iterations=250" ;;  # the headline at 250 iterations (5.5x its budget)
+    long250_nodiff) ovr="budget.iterations=250 learner.differentiable=false" ;;  # detached, 250
+    long250_nocomm) ovr="budget.iterations=250 learner.comm=none learner.msg_dim=0" ;;  # No-Comm, 250
     handmem) ovr="env.search_memory=true env.search_share=neighbours" ;;  # hand-designed features
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac

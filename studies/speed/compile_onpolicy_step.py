@@ -3,7 +3,7 @@
 backward) on this machine?  Prints eager and compiled ms per chunk, the first call's compile time and
 the speed-up.
 
-    python studies/learner_speed/compile_onpolicy_step.py --threads 1
+    python studies/speed/compile_onpolicy_step.py --threads 1
 """
 
 from __future__ import annotations
