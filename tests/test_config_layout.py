@@ -170,3 +170,28 @@ def test_a_v1_checkpoint_of_the_flat_layout_is_refused_then_converted_resumes_ex
     strip = [{k: v for k, v in r.items() if k not in WALL_CLOCK} for r in rows(flat)]
     assert [r["episode"] for r in strip] == ["2", "4"]
     assert strip == [{k: v for k, v in r.items() if k not in WALL_CLOCK} for r in rows(nested)]
+
+
+def test_a_checkpoint_with_a_deleted_switch_is_cleaned_once_or_refused(tmp_path):
+    """Switches deleted after they were measured not to help (the demonstration term's decay and
+    Q-filter, the learning-rate schedule): a v2 checkpoint written before holds their keys; the
+    converter drops them where the run did not use them (then it resumes), and refuses a run that did."""
+    run = tmp_path / "run"
+    train(tiny(trainer={"episodes": 2}), run)
+    ckpt = torch.load(run / CHECKPOINT_FILE, weights_only=True)
+    old = json.loads(json.dumps(ckpt["config"]))
+    old["loss"]["action"].update(demo_coeff_final=None, demo_decay_updates=10_000, demo_filter="none")
+    old["trainer"].update(lr_schedule="constant", lr_final_fraction=0.1)
+    torch.save({**ckpt, "config": old}, run / CHECKPOINT_FILE)
+    with pytest.raises(ValueError, match=r"loss.action.demo_filter: checkpoint has 'none'.*convert it once"):
+        train(dataclasses.replace(tiny(trainer={"episodes": 4}), resume=str(run)), run)
+    out = subprocess.run(
+        [sys.executable, str(CONVERTER), str(run)], capture_output=True, text=True, cwd=ROOT, timeout=300
+    )
+    assert out.returncode == 0 and "deleted switches' keys dropped" in out.stdout, out.stderr
+    train(dataclasses.replace(tiny(trainer={"episodes": 4}), resume=str(run)), run)
+    assert [r["episode"] for r in rows(run)] == ["2", "4"]
+    used = json.loads(json.dumps(old))
+    used["trainer"]["lr_schedule"] = "cosine"
+    with pytest.raises(ValueError, match=r"trainer.lr_schedule='cosine': this switch was deleted"):
+        _converter().drop_deleted_switches(used)

@@ -562,7 +562,7 @@ def test_demo_term_adds_the_cross_entropy_to_the_demonstrators_action():
     torch.testing.assert_close(d_out["loss_actor"], out["loss_actor"] + 0.5 * math.log(3))
     torch.testing.assert_close(d_out["demo_nll"], torch.tensor(math.log(3)))
     assert 0.0 <= float(d_out["demo_agreement"]) <= 1.0
-    # logged but not weighted at demo_coeff = 0 (a decayed schedule): the plain loss
+    # logged but not weighted at demo_coeff = 0: the plain loss
     zero = stub_loss(target="expected", actor_objective="expected")
     z_out = zero(batch)
     torch.testing.assert_close(z_out["loss_actor"], out["loss_actor"])
@@ -584,20 +584,6 @@ def test_demo_term_adds_the_cross_entropy_to_the_demonstrators_action():
     (g,) = torch.autograd.grad(terms["loss_actor"], logits)
     expect = 2.0 * (torch.full((2, 2, 3), 1 / 3) - torch.nn.functional.one_hot(a_star, 3)) / 4
     torch.testing.assert_close(g, expect)
-    # the Q-filter keeps the term where Q(a*) > sum_a pi(a) Q(a) (uniform pi: the mean of Q's row);
-    # Q = 2 * [[1,2,3],[0,1,0]], [[1,1,2],[2,0,0]] (one row changed so that no row is a tie)
-    # and a* = [[0, 1], [2, 0]]: rows (0,1), (1,0) and (1,1) are kept, (0,0) is not (2 < 4)
-    fb = batch.clone()
-    fb["agents", "observation", "boundary"][1, 0, :3] = torch.tensor([1.0, 1.0, 2.0])
-    fb.set(("agents", "expert_action"), torch.tensor([[0, 1], [2, 0]]))
-    filt = stub_loss(target="expected", actor_objective="expected", demo_coeff=0.5, demo_filter="q")
-    f_out = filt(fb)
-    torch.testing.assert_close(f_out["demo_kept"], torch.tensor(0.75))
-    base = stub_loss(target="expected", actor_objective="expected")(fb)["loss_actor"]
-    torch.testing.assert_close(f_out["loss_actor"], base + 0.5 * (3 * math.log(3)) / 4)
-    torch.testing.assert_close(d_out["demo_kept"], torch.tensor(1.0))
-    with pytest.raises(ValueError, match="demo_filter"):
-        stub_loss(demo_filter="advantage")
     with pytest.raises(ValueError, match="demo_coeff"):
         stub_loss(demo_coeff=-0.1)
     with pytest.raises(KeyError, match="demonstrator"):

@@ -20,7 +20,6 @@ from uavcomm.modules import AlgorithmConfig
 from uavcomm.training.config import LoggerConfig, TrainConfig
 from uavcomm.training.learner import Learner, NonFiniteLossError
 from uavcomm.training.loop import train
-from uavcomm.training.optim import lr_scale
 from uavcomm.training.start import config_dict, make_env
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -345,11 +344,11 @@ def test_entropy_schedule_is_linear_then_constant(tmp_path):
 def test_demo_term_labels_the_reference_controllers_action_and_pulls_pi_a_to_it(tmp_path):
     """loss.action.demo_coeff: every stored UAV-step carries the demonstrator's a* for its state at t
     (the reference controller run on the env's state), both D1 paths replay it, the weight follows
-    its schedule, and the term alone teaches π_a the demonstrator's actions."""
+    ``loss.action.demo_coeff``, and the term alone teaches π_a the demonstrator's actions."""
     from uavcomm import keys as K
     from uavcomm.evaluation.reference import ReferenceController
 
-    demo = {"demo_coeff": 4.0, "demo_coeff_final": 1.0, "demo_decay_updates": 10}
+    demo = {"demo_coeff": 1.0}
     cfg = tiny(loss={"action": {**demo, "actor_objective": "expected"}}, trainer={"lr_actor": 3e-3})
     env = make_env(cfg)
     learner = Learner.from_config(cfg, env)
@@ -371,11 +370,6 @@ def test_demo_term_labels_the_reference_controllers_action_and_pulls_pi_a_to_it(
     rows_td = rb.sample_action().get(K.EXPERT_ACTION).reshape(-1)
     rb._gen_action.set_state(state)
     torch.testing.assert_close(rb.sample_action_tensors().expert_action, rows_td)
-    # the schedule: linear from 4 to 1 over 10 updates, then constant
-    for updates, want in ((0, 4.0), (5, 2.5), (10, 1.0), (30, 1.0)):
-        learner.updates = updates
-        assert learner.demo_coeff() == pytest.approx(want)
-    learner.updates = 0
     # the term teaches pi_a a*: its agreement with the demonstrator rises over the updates
     first = learner.update()
     for _ in range(150):
@@ -478,63 +472,6 @@ def test_the_paper_preset_is_table_2_and_the_schema_defaults():
         assert cfg(["preset=paper"]) == cfg([])
         assert cfg(["preset=paper", "algorithm=no_comm"]) == cfg(["algorithm=no_comm"])
         assert cfg(["preset=best", "algorithm=att_hidden"])["algorithm"]["name"] == "att_hidden"
-
-
-def test_lr_schedule_multiplier_end_points_and_shape():
-    for schedule in ("linear", "cosine"):
-        assert lr_scale(schedule, 0.0, 0.1) == pytest.approx(1.0)
-        assert lr_scale(schedule, 1.0, 0.1) == pytest.approx(0.1)
-        assert lr_scale(schedule, 2.0, 0.1) == pytest.approx(0.1)  # past the budget: stays at the end
-    assert lr_scale("linear", 0.5, 0.1) == pytest.approx(0.55)
-    assert lr_scale("cosine", 0.5, 0.1) == pytest.approx(0.55)
-    assert lr_scale("cosine", 0.25, 0.0) == pytest.approx(0.5 * (1 + math.cos(math.pi / 4)))
-    assert lr_scale("constant", 0.7, 0.1) == 1.0
-    with pytest.raises(ValueError, match="lr_schedule"):
-        lr_scale("step", 0.5, 0.1)
-
-
-def test_lr_schedule_sets_every_optimiser_per_episode_and_logs_it(tmp_path):
-    sched = {"lr_schedule": "linear", "lr_final_fraction": 0.2}
-    cfg = tiny(trainer={**sched, "episodes": 6, "checkpoint_every": 6})
-    train(cfg, tmp_path / "run")
-    with open(tmp_path / "run" / "metrics.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    # two swarms side by side: episodes start at 0, 2 and 4 finished episodes
-    assert [float(r["lr_scale"]) for r in rows] == pytest.approx([1.0, 1 - 0.8 / 3, 1 - 1.6 / 3])
-    state = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE, config_dict(cfg))["learner"]
-    t = cfg.trainer
-    for key, lr in (("optim_actor", t.lr_actor), ("optim_critic", t.lr_critic), ("optim_comm", t.lr_comm)):
-        assert state[key]["param_groups"][0]["lr"] == pytest.approx(lr * (1 - 1.6 / 3))
-    # the paper's fixed rates: no column, the rates untouched
-    train(tiny(), tmp_path / "const")
-    with open(tmp_path / "const" / "metrics.csv", newline="") as f:
-        assert "lr_scale" not in next(csv.reader(f))
-    with pytest.raises(ValueError, match=r"trainer.lr_schedule"):
-        tiny(trainer={"lr_schedule": "step"})
-    with pytest.raises(ValueError, match=r"trainer.lr_final_fraction.*\[0, 1\]"):
-        tiny(trainer={"lr_final_fraction": 1.5})
-
-
-def test_a_killed_run_resumes_on_its_lr_schedule_exactly(tmp_path, monkeypatch):
-    sched = {"lr_schedule": "cosine", "lr_final_fraction": 0.0, "episodes": 6}
-    full, part = tmp_path / "full", tmp_path / "part"
-    train(tiny(trainer=sched), full)
-    original = Learner.update
-
-    def update(self):
-        out = original(self)
-        if self.updates > 40:  # in the third episode batch, after the checkpoint of episode 4
-            raise KeyboardInterrupt
-        return out
-
-    monkeypatch.setattr(Learner, "update", update)
-    with pytest.raises(KeyboardInterrupt):
-        train(tiny(trainer=sched), part)
-    monkeypatch.setattr(Learner, "update", original)
-    train(tiny(resume=str(part), trainer=sched), part)
-    a, b = rows_of(full), rows_of(part)
-    assert [float(r["lr_scale"]) for r in b] == pytest.approx([1.0, 0.75, 0.25])  # (1 + cos(pi p)) / 2
-    assert a == b  # the resumed batch ran at the schedule's rate: same losses, same metrics
 
 
 def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp_path):

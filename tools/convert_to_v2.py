@@ -15,7 +15,9 @@ A PATH is a policy file, a ``checkpoint.pt`` or a run directory (its ``checkpoin
   the file lacks take their defaults, as the v1 reader gave them); the weights are untouched.
   ``--tidy-meta`` also drops issue numbers from the ``meta`` text (``runs/issue10/x`` → ``runs/x``).
 
-Files already in v2 and on-policy files (``uavcomm-onpolicy-v1``) are left as they are.  The
+A v2 checkpoint written before some switches were deleted (:data:`DELETED_SWITCHES`, measured not to
+help) loses their keys (refused when the run used one).  Other v2 files and on-policy files
+(``uavcomm-onpolicy-v1``) are left as they are.  The
 package itself reads v2 only; this script is the one place that knows v1.
 """
 
@@ -72,6 +74,15 @@ MOVED: dict[str, str] = {
 }
 #: keys that were removed (a stored value is dropped).
 REMOVED = ("logger.log_every",)
+#: switches deleted after they were measured not to help: a stored value at its one remaining
+#: meaning (the value here) is dropped; any other is refused (the run used what no longer exists).
+DELETED_SWITCHES: dict[str, Any] = {
+    "loss.action.demo_coeff_final": None,
+    "loss.action.demo_decay_updates": None,  # meaningless without demo_coeff_final
+    "loss.action.demo_filter": "none",
+    "trainer.lr_schedule": "constant",
+    "trainer.lr_final_fraction": None,  # meaningless with the constant rates
+}
 
 #: fields added while v1 was current: a v1 checkpoint without one was made with this value.
 ADDED_FIELDS: dict[str, Any] = {
@@ -91,13 +102,8 @@ ADDED_FIELDS: dict[str, Any] = {
     "algorithm.message_bits": None,
     "env.msg_delay": 0,
     "loss.action.demo_coeff": 0.0,
-    "loss.action.demo_coeff_final": None,
-    "loss.action.demo_decay_updates": 10_000,
     "loss.action.demo_expert": "reference",
-    "loss.action.demo_filter": "none",
     "algorithm.gat_values": "message",
-    "trainer.lr_schedule": "constant",
-    "trainer.lr_final_fraction": 0.1,
     **{f"loss.action.demo_params.{k}": v for k, v in asdict(ReferenceConfig()).items()},
     **{f"env.{k}": getattr(TrackingConfig(), k) for k in ("search_memory", *SEARCH_FIELDS)},
 }
@@ -137,10 +143,30 @@ def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
         parent, leaf = dotted.rsplit(".", 1)
         if isinstance(data.get(parent), dict):
             data[parent].pop(leaf, None)
+    drop_deleted_switches(data)
     for dotted, value in ADDED_FIELDS.items():
         _set(data, dotted, value, keep=True)
     for dotted, value in _flatten(_plain(asdict(TrainConfig()))).items():
         _set(data, dotted, value, keep=True)
+    return data
+
+
+def drop_deleted_switches(data: dict[str, Any]) -> dict[str, Any]:
+    """Drop the :data:`DELETED_SWITCHES` from a nested training config, in place; a run that used one
+    (another value) cannot be continued or reproduced by this version: ``ValueError`` naming it."""
+    for dotted, kept in DELETED_SWITCHES.items():
+        *parents, leaf = dotted.split(".")
+        node = data
+        for p in parents:
+            node = node.get(p) if isinstance(node, dict) else None
+        if not isinstance(node, dict) or leaf not in node:
+            continue
+        value = node.pop(leaf)
+        if kept is not None and value != kept:
+            raise ValueError(
+                f"{dotted}={value!r}: this switch was deleted (measured not to help); a run that used it "
+                "cannot be continued by this version of uavcomm"
+            )
     return data
 
 
@@ -184,6 +210,13 @@ def convert_file(path: Path, *, tidy: bool = False) -> str:
         if data.get("replay") is None and (path.parent / REPLAY_DIR / "storage.pt").is_file():
             line += f" (its {REPLAY_DIR}/storage.pt is not converted: a resume starts with an empty replay)"
         return line
+    if fmt == CHECKPOINT_FORMAT and isinstance(data.get("config"), Mapping):
+        config = _plain(data["config"])
+        before = json.dumps(config, sort_keys=True, default=str)
+        drop_deleted_switches(config)
+        if json.dumps(config, sort_keys=True, default=str) != before:
+            atomic_save({**data, "config": config}, path)
+            return f"{path}: {fmt}, the deleted switches' keys dropped from its config"
     if fmt == V1["policy"]:
         atomic_save(convert_policy(data, tidy=tidy), path)
         return f"{path}: {fmt} -> {POLICY_FORMAT}"

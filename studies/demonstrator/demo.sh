@@ -3,7 +3,8 @@
 # loss.action.demo_coeff * (-log pi_a(a*|o, c)), a* the reference controller's action (privileged
 # neighbour repulsion, training only; pi_a's inputs are unchanged), 800 episodes, seed S:
 #   uavcomm-train <ctde set> loss.action.demo_coeff=C [loss.action.demo_coeff_final=F loss.action.demo_decay_updates=U] threads=1 seed=S
-# Two streams side by side on one thread each, after the full-budget baselines; runs land in
+# The decay (demo_coeff_final, demo_decay_updates) was deleted after this measurement (it did not
+# help): DM_c1to0 needs commit 837b0a2. Two streams side by side on one thread each, after the full-budget baselines; runs land in
 # runs/algorithm1/DM*. SPECS_A / SPECS_B replace the default streams (name|overrides, ';'-separated).
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)

@@ -250,9 +250,11 @@ def load_checkpoint(path: str | os.PathLike, current_config: Mapping[str, Any] |
     if current_config is not None:
         diffs = config_differences(ckpt["config"], current_config)
         if diffs:
+            gone = all(d.endswith("this run has '<missing>'") for d in diffs)
+            hint = f" (keys this version no longer has: convert it once with `{CONVERTER} {path}`)"
             raise ValueError(
                 f"checkpoint {path} was made with an incompatible config (only the budget and "
-                f"logging fields may change on a resume): {'; '.join(diffs)}"
+                f"logging fields may change on a resume): {'; '.join(diffs)}{hint if gone else ''}"
             )
     return ckpt
 

@@ -22,7 +22,6 @@ from uavcomm import keys as K
 from uavcomm.objectives.action_terms import (
     ACTOR_OBJECTIVES,
     DEFAULT_TARGET_UPDATE_RATE,
-    DEMO_FILTERS,
     REDUCTIONS,
     TARGETS,
     action_losses,
@@ -51,7 +50,7 @@ from uavcomm.objectives.utils import (
 #: the positional inputs of (pi_a, Q) at one step
 Inputs = tuple[tuple[Tensor, ...], tuple[Tensor, ...]]
 
-__all__ = ["ACTOR_OBJECTIVES", "DEMO_FILTERS", "ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE", "TARGETS"]
+__all__ = ["ACTOR_OBJECTIVES", "ActionValueLoss", "DEFAULT_TARGET_UPDATE_RATE", "TARGETS"]
 
 
 class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
@@ -75,8 +74,8 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
     ``loss_qvalue = mean(0.5 * delta**2)``.
 
     Switches beyond the paper (``actor_objective="expected"``, ``entropy_coeff``, ``demo_coeff`` with
-    a* at ``tensor_keys.expert_action``, ``demo_filter="q"``; defaults keep it exact): their maths and
-    why are :mod:`~uavcomm.objectives.action_terms`.
+    a* at ``tensor_keys.expert_action``; defaults keep it exact): their maths and why are
+    :mod:`~uavcomm.objectives.action_terms`.
 
     The target is built without gradient from the target critic :math:`\phi_Q^-` and the
     *current* policy :math:`\theta_a`.
@@ -135,8 +134,8 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
     detached diagnostics ``td_error`` (mean delta), ``td_error_abs`` (mean ``|delta|``),
     ``pred_value`` (mean Q), ``target_value`` (mean y), ``log_prob`` (mean log pi_a(a|o,c)),
     ``entropy`` (mean entropy of pi_a); with a*: ``demo_nll`` (mean -log pi_a(a*)) and
-    ``demo_agreement`` (fraction with argmax pi_a = a*) and ``demo_kept`` (fraction of rows the
-    term applies to).  With ``reduction="none"`` the losses are ``[*B, n]``.
+    ``demo_agreement`` (fraction with argmax pi_a = a*).  With ``reduction="none"`` the losses are
+    ``[*B, n]``.
     """
 
     @dataclass
@@ -179,7 +178,6 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
         actor_objective: str = "td_error",
         entropy_coeff: float = 0.0,
         demo_coeff: float = 0.0,
-        demo_filter: str = "none",
         target_update_rate: float = DEFAULT_TARGET_UPDATE_RATE,
         target_update_interval: int = 100,
         reduction: str = "mean",
@@ -194,7 +192,6 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
         self.entropy_coeff = check_nonnegative("entropy_coeff", entropy_coeff)
         #: weight of the demonstration term (the learner may schedule it, as ``entropy_coeff``)
         self.demo_coeff = check_nonnegative("demo_coeff", demo_coeff)
-        self.demo_filter = check_choice("demo_filter", demo_filter, DEMO_FILTERS)
         self.target_update_rate = check_probability(
             "target_update_rate (lr^-)", target_update_rate, low_open=True
         )
@@ -298,7 +295,6 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
             reduction=self.reduction,
             demo_coeff=self.demo_coeff,
             expert_action=expert,
-            demo_filter=self.demo_filter,
         )
 
     # ------------------------------------------------------------------ TensorDict adapter

@@ -17,10 +17,8 @@ Switches beyond the paper (defaults keep it exact):
   a demonstration-regularised actor (the behaviour-cloning term of DQfD / DAPG-style methods).
   RESULTS.md ("Can the network hold a better policy?") shows the networks hold a 0.67 policy by
   cloning, that RL alone does not find it, and that RL started from the clone leaves it; the
-  term keeps RL near the demonstrator while Eq. 17-20 improves on it.  ``demo_filter="q"`` keeps
-  the term only where the critic rates a* above pi_a, Q(o, c, a*) > sum_a pi_a(a) Q(o, c, a) (the
-  Q-filter of Nair et al. 2018), so RL may leave the demonstrator where Q says it does better.
-  Only the loss reads a*; pi_a's inputs are unchanged (decentralised execution).
+  term keeps RL near the demonstrator while Eq. 17-20 improves on it.  Only the loss reads a*;
+  pi_a's inputs are unchanged (decentralised execution).
 """
 
 from __future__ import annotations
@@ -32,7 +30,6 @@ from uavcomm.objectives.utils import reduce_loss, sample_categorical
 
 __all__ = [
     "ACTOR_OBJECTIVES",
-    "DEMO_FILTERS",
     "DEFAULT_TARGET_UPDATE_RATE",
     "REDUCTIONS",
     "TARGETS",
@@ -56,8 +53,6 @@ TARGETS = ("sample", "expected", "mode", "max")
 #: all-actions expectation sum_a pi_a(a) stop_grad(Q(a)) (an improvement, see ActionValueLoss).
 ACTOR_OBJECTIVES = ("td_error", "expected")
 REDUCTIONS = ("mean", "sum", "none")
-#: where the demonstration term applies: every row, or where Q(a*) beats pi_a's value ("q").
-DEMO_FILTERS = ("none", "q")
 
 
 def first(out: Tensor | tuple[Tensor, ...]) -> Tensor:
@@ -122,7 +117,6 @@ def action_losses(
     reduction: str,
     demo_coeff: float = 0.0,
     expert_action: Tensor | None = None,
-    demo_filter: str = "none",
 ) -> dict[str, Tensor]:
     r"""Eq. 17-20 from a ``[*B, n]``, y ``[*B, n]`` and the current Q and pi_a logits ``[*B, n, N_a]``.
 
@@ -130,11 +124,9 @@ def action_losses(
     (Eq. 17); ``loss_actor = -stop_grad(delta) log pi_a(a|o, c)`` (Eq. 20) or, with
     ``actor_objective="expected"``, ``-sum_a pi_a(a) stop_grad(Q(a))``; minus
     ``entropy_coeff * H(pi_a)``; plus ``demo_coeff * (-log pi_a(a*|o, c))`` when ``expert_action``
-    a* ``[*B, n]`` is given and ``demo_coeff > 0`` (with ``demo_filter="q"`` only on the rows where
-    Q(a*) > sum_a pi_a(a) Q(a), both detached).  Returns both losses reduced by ``reduction``
+    a* ``[*B, n]`` is given and ``demo_coeff > 0``.  Returns both losses reduced by ``reduction``
     and the detached diagnostics of :class:`~uavcomm.objectives.ActionValueLoss` (with a*:
-    ``demo_nll``, the mean -log pi_a(a*), ``demo_agreement``, the fraction where argmax pi_a = a*,
-    and ``demo_kept``, the fraction of rows the term applies to).
+    ``demo_nll``, the mean -log pi_a(a*), and ``demo_agreement``, the fraction where argmax pi_a = a*).
     """
     q = q_all.gather(-1, action.unsqueeze(-1)).squeeze(-1)
     delta = y - q  # Eq. 18, gradient through Q only
@@ -149,17 +141,11 @@ def action_losses(
         loss_actor = -(pi * q_all.detach()).sum(-1)  # all-actions policy gradient
     if entropy_coeff > 0:
         loss_actor = loss_actor - entropy_coeff * entropy
-    demo_nll = kept = None
+    demo_nll = None
     if expert_action is not None:
         demo_nll = -log_pi.gather(-1, expert_action.unsqueeze(-1)).squeeze(-1)  # [*B, n]
-        term = demo_nll
-        if demo_filter == "q":  # the Q-filter: imitate only where the critic prefers a*
-            with torch.no_grad():
-                q_star = q_all.gather(-1, expert_action.unsqueeze(-1)).squeeze(-1)
-                kept = (q_star > (pi * q_all).sum(-1)).to(demo_nll.dtype)
-            term = kept * demo_nll
         if demo_coeff > 0:
-            loss_actor = loss_actor + demo_coeff * term
+            loss_actor = loss_actor + demo_coeff * demo_nll
     with torch.no_grad():
         d = delta.detach()
         diagnostics = {
@@ -173,7 +159,6 @@ def action_losses(
         if demo_nll is not None:
             diagnostics["demo_nll"] = demo_nll.detach().mean()
             diagnostics["demo_agreement"] = (logits.argmax(-1) == expert_action).float().mean()
-            diagnostics["demo_kept"] = demo_nll.new_ones(()) if kept is None else kept.mean()
     return {
         "loss_qvalue": reduce_loss(loss_q, reduction),
         "loss_actor": reduce_loss(loss_actor, reduction),

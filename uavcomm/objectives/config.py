@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from uavcomm.evaluation.reference import REFERENCE_CONTROLLERS, ReferenceConfig
-from uavcomm.objectives.action import ACTOR_OBJECTIVES, DEFAULT_TARGET_UPDATE_RATE, DEMO_FILTERS, TARGETS
+from uavcomm.objectives.action import ACTOR_OBJECTIVES, DEFAULT_TARGET_UPDATE_RATE, TARGETS
 from uavcomm.objectives.communication import NEXT_ACTIONS
 from uavcomm.objectives.message_aux import AUX_DECODERS
 from uavcomm.utils.checks import boolean, choice, integer, number
@@ -65,19 +65,12 @@ class ActionLossConfig:
     #: ``demo_expert`` for the same state (0 = the paper: no such term; training only, π_a's
     #: inputs are unchanged).  Beyond the paper: a demonstration-regularised actor (DQfD/DAPG-style).
     demo_coeff: float = 0.0
-    #: if set, the learner moves ``demo_coeff`` linearly to this value over ``demo_decay_updates``
-    #: updates, then keeps it (None = constant; 0 hands π_a to Eq. 17-20 alone).
-    demo_coeff_final: float | None = None
-    demo_decay_updates: int = 10_000
     #: the demonstrator: "reference" (the hand-written controller with its privileged neighbour
     #: repulsion, 0.691 coverage), "reference_local" (the same without neighbour information, 0.615)
     #: or "reference_assign" (the reference plus privileged target positions: a UAV with nothing in
     #: view heads for an uncovered target, 0.805; an upper-bound teacher a decentralised π_a cannot
     #: fully follow).
     demo_expert: str = "reference"
-    #: where the term applies: "none" (every UAV-step) or "q" (only where Q(o, c, a*) > Σ_a π_a(a) Q(o, c, a),
-    #: the Q-filter: RL may leave the demonstrator where its critic rates π_a's choice higher).
-    demo_filter: str = "none"
     #: the demonstrator's weights (:class:`~uavcomm.evaluation.reference.ReferenceConfig`; the defaults
     #: are the reference controller every table reports).  ``repulsion_weight=2, tracking_repulsion=1``
     #: is the tuned one of ``studies/demonstrator/reference_tune.py`` (0.700 against 0.675 on held-out
@@ -92,7 +85,6 @@ class ActionLossConfig:
             "actor_objective": self.actor_objective,
             "entropy_coeff": self.entropy_coeff,
             "demo_coeff": self.demo_coeff,
-            "demo_filter": self.demo_filter,
             "target_update_rate": self.target_update_rate,
             "target_update_interval": self.target_update_interval,
         }
@@ -107,17 +99,14 @@ class ActionLossConfig:
         number(f"{prefix}.entropy_coeff_final", self.entropy_coeff_final, 0.0, optional=True)
         integer(f"{prefix}.entropy_decay_updates", self.entropy_decay_updates, 1)
         number(f"{prefix}.demo_coeff", self.demo_coeff, 0.0)
-        number(f"{prefix}.demo_coeff_final", self.demo_coeff_final, 0.0, optional=True)
-        integer(f"{prefix}.demo_decay_updates", self.demo_decay_updates, 1)
         choice(f"{prefix}.demo_expert", self.demo_expert, DEMO_EXPERTS)
-        choice(f"{prefix}.demo_filter", self.demo_filter, DEMO_FILTERS)
         self.demo_params.validate(f"{prefix}.demo_params")
         return self
 
     @property
     def uses_demo(self) -> bool:
-        """Whether π_a's loss has a demonstration term at some update (the learner labels a*)."""
-        return self.demo_coeff > 0 or (self.demo_coeff_final or 0.0) > 0
+        """Whether π_a's loss has a demonstration term (the learner labels a*)."""
+        return self.demo_coeff > 0
 
 
 @dataclass

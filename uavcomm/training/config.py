@@ -44,8 +44,6 @@ LOGGERS = ("csv", "tensorboard", "wandb", "none")
 UPDATE_PATHS = ("tensors", "tensordict")
 #: Adam implementations (``trainer.optimizer_impl``, see ``uavcomm.training.optim.make_adam``).
 OPTIMIZER_IMPLS = ("fused", "foreach", "loop")
-#: learning-rate schedules (``trainer.lr_schedule``, see ``uavcomm.training.optim.lr_scale``).
-LR_SCHEDULES = ("constant", "linear", "cosine")
 
 
 @dataclass
@@ -85,13 +83,6 @@ class TrainerConfig:
     lr_actor: float = 1e-4
     lr_comm: float = 5e-5
     lr_critic: float = 1e-3
-    #: learning-rate schedule of all three optimisers over the run's ``episodes`` (beyond the paper,
-    #: which gives fixed rates): "constant" (the paper), "linear" or "cosine" from each lr down to
-    #: ``lr_final_fraction`` × lr at the last episode.  Set at the start of every episode from the
-    #: finished episodes / ``episodes``, so a resumed run continues on the same schedule.
-    lr_schedule: str = "constant"
-    #: the schedule's last multiplier, in [0, 1] (unused with "constant").
-    lr_final_fraction: float = 0.1
     #: Adam implementation: "fused" (default), "foreach" or "loop"; the same update rule.
     optimizer_impl: str = "fused"
     #: gradient-norm clip for every network (0 disables; the paper is silent).
@@ -157,8 +148,6 @@ class TrainerConfig:
         number(f"{prefix}.updates_per_env_step", self.updates_per_env_step, 0.0)
         for name in ("lr_actor", "lr_comm", "lr_critic"):
             number(f"{prefix}.{name}", getattr(self, name), 0.0, low_open=True)
-        choice(f"{prefix}.lr_schedule", self.lr_schedule, LR_SCHEDULES)
-        number(f"{prefix}.lr_final_fraction", self.lr_final_fraction, 0.0, 1.0)
         choice(f"{prefix}.optimizer_impl", self.optimizer_impl, OPTIMIZER_IMPLS)
         number(f"{prefix}.grad_clip", self.grad_clip, 0.0)
         number(

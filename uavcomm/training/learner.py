@@ -251,7 +251,6 @@ class Learner(LearnerState):
         t = timer or _no_timer
         tensors = self.trainer.update_path == "tensors"
         self.action_loss.entropy_coeff = self.entropy_coeff()
-        self.action_loss.demo_coeff = self.demo_coeff()
         with t("sample"):
             batch = self.replay.sample_action_tensors() if tensors else self.replay.sample_action()
         with t("eq17_20"):
@@ -268,7 +267,7 @@ class Learner(LearnerState):
                 self._step(self.optim_actor)
             self.target_updater.step()
         names = ["loss_qvalue", "loss_actor", "td_error_abs", "entropy"]
-        names += [k for k in ("demo_nll", "demo_agreement", "demo_kept") if k in out.keys()]
+        names += [k for k in ("demo_nll", "demo_agreement") if k in out.keys()]
         values = [out[k].detach() for k in names]
         if self.comm_loss is not None and not frozen:
             with t("sample"):
@@ -318,8 +317,3 @@ class Learner(LearnerState):
         """Entropy bonus of the next update: constant, or linear to ``entropy_coeff_final``."""
         c = self.loss.action
         return self._scheduled(c.entropy_coeff, c.entropy_coeff_final, c.entropy_decay_updates)
-
-    def demo_coeff(self) -> float:
-        """The demonstration term's weight at the next update: constant, or linear to ``demo_coeff_final``."""
-        c = self.loss.action
-        return self._scheduled(c.demo_coeff, c.demo_coeff_final, c.demo_decay_updates)

@@ -2,7 +2,7 @@
 :class:`~uavcomm.training.learner.Learner`): the best policy so far (``trainer.select_best``), its
 :meth:`~LearnerState.state_dict` for ``checkpoint.pt``, a resume's
 :meth:`~LearnerState.load_state_dict`, the warm starts (``trainer.init_from``,
-``trainer.init_policy``), the learning rates (:meth:`~LearnerState.set_lr_scale`) and the replay's
+``trainer.init_policy``), the learning rates (:meth:`~LearnerState.reset_learning_rates`) and the replay's
 snapshots in the run directory (:class:`~uavcomm.formats.replay_snapshot.ReplaySnapshots`).
 """
 
@@ -147,7 +147,7 @@ class LearnerState:
         """
         self._load_networks(state, source)
         # this run's learning rates, not the checkpoint's (the optimiser state carries its own)
-        self.set_lr_scale(1.0)
+        self.reset_learning_rates()
         if self.ema_modules is not None:
             self._sync_ema(1.0)
         self.best = None
@@ -181,9 +181,9 @@ class LearnerState:
                 f"uavcomm or edited): {detail[:600]}{size_hint(str(e), configs)}"
             ) from e
 
-    def set_lr_scale(self, scale: float) -> None:
-        """Set every optimiser's learning rate to its ``trainer.lr_*`` times ``scale``
-        (:func:`~uavcomm.training.optim.lr_scale`; the loop calls it at the start of every episode)."""
+    def reset_learning_rates(self) -> None:
+        """Set every optimiser's learning rate to its ``trainer.lr_*`` (loaded optimiser state carries
+        the rates of the run that wrote it)."""
         for optim, lr in (
             (self.optim_critic, self.trainer.lr_critic),
             (self.optim_actor, self.trainer.lr_actor),
@@ -191,7 +191,7 @@ class LearnerState:
         ):
             if optim is not None:
                 for group in optim.param_groups:
-                    group["lr"] = lr * scale
+                    group["lr"] = lr
 
     # ------------------------------------------------------------------ replay snapshots
     @property

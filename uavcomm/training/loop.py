@@ -7,8 +7,7 @@ Read top to bottom, the run is:
    replay segments) before anything is written, then truncate the logs to it; or
    (``trainer.init_from``, fine-tuning) start from another run's networks, or
    (``trainer.init_policy``, a warm start) from a policy file's π_a / π_c;
-3. for each batch of B parallel episodes: (``trainer.lr_schedule``) set the learning rates from
-   the finished episodes, then for t = 1..T, act with π_c and π_a,
+3. for each batch of B parallel episodes: for t = 1..T, act with π_c and π_a,
    step all swarms, store the swarm transitions, make
    ``round(B · trainer.updates_per_env_step)`` gradient updates (critic, actor, then
    communicator: Algorithm 1 lines 13–19); log the episode metrics and

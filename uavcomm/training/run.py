@@ -16,7 +16,6 @@ from uavcomm.diagnostics import MessageStats, message_warning
 from uavcomm.evaluation.episodes import channel_gap, evaluate_policy, run_steps
 from uavcomm.formats.checkpoint import CHECKPOINT_FILE, save_checkpoint
 from uavcomm.training.config import TrainConfig
-from uavcomm.training.optim import lr_scale
 from uavcomm.training.start import EVAL_BATCH, RunStart, config_dict, make_env
 from uavcomm.utils.files import atomic_write, fault_point
 from uavcomm.utils.logging import (
@@ -151,15 +150,13 @@ class TrainingRun:
     def episode_batch(self) -> None:
         """B parallel episodes: collect and learn, log the row; evaluate and checkpoint when due."""
         cfg, t, env = self.cfg, self.t, self.env
-        scale = lr_scale(t.lr_schedule, self.episode / t.episodes, t.lr_final_fraction)  # 1: the paper
-        self.learner.set_lr_scale(scale)
         td = env.reset()
         self.stats = EpisodeStats()
         self.msg_stats = MessageStats(enabled=self.has_messages)
         t0 = time.perf_counter()
         run_steps(env, self.learner.act, cfg.env.max_steps, td=td, on_step=self.collect)
         self.episode += t.num_envs
-        row = self.batch_row(scale, seconds=time.perf_counter() - t0)
+        row = self.batch_row(seconds=time.perf_counter() - t0)
         self.logger.log(row, step=self.episode)
         fault_point("episode_logged")
         if self.bar is not None:
@@ -183,7 +180,7 @@ class TrainingRun:
                 console=self.bar is None,
             )
 
-    def batch_row(self, scale: float, seconds: float) -> dict:
+    def batch_row(self, seconds: float) -> dict:
         """The ``metrics.csv`` row of the episode batch just collected (``seconds``: its wall-clock);
         warns (once per run) when the messages look saturated or constant."""
         cfg, t = self.cfg, self.t
@@ -196,8 +193,6 @@ class TrainingRun:
             updates_per_s=self.stats.n_updates / seconds,
             wall_minutes=self.train_minutes(),  # evaluations excluded
         )
-        if t.lr_schedule != "constant":
-            row["lr_scale"] = scale  # this episode's multiplier of trainer.lr_*
         msg = self.msg_stats.summary()
         row.update({f"msg_{k}": v for k, v in msg.items()})
         warning = (

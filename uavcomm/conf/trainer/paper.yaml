@@ -8,8 +8,6 @@ warmup_agent_steps: 2000         # agent transitions before the first update
 lr_actor: 1.0e-4                 # pi_a (Table 2)
 lr_comm: 5.0e-5                  # pi_c (Table 2)
 lr_critic: 1.0e-3                # Q (not given)
-lr_schedule: constant            # constant (the paper), linear or cosine over the episodes
-lr_final_fraction: 0.1           # the schedule's multiplier at the last episode (not with constant)
 optimizer_impl: fused            # Adam implementation: fused, foreach or loop (same update rule)
 grad_clip: 10.0                  # gradient-norm clip of every network (0 = off)
 policy_ema: null                 # if set: evaluate and export an EMA of pi_a / pi_c with this decay
