@@ -63,7 +63,7 @@ def test_group_yaml_lists_every_field_with_the_schema_default(group, schema):
 
 def test_every_flat_name_the_converter_knows_is_a_real_key_and_nothing_else_is_flat():
     leaves = _leaves(TrainConfig())
-    assert set(MOVED.values()) <= leaves
+    assert set(MOVED.values()) <= leaves | set(_converter().DELETED_SWITCHES)  # deleted: then dropped
     top = {f.name for f in fields(TrainConfig)}
     assert top == {
         "env",
@@ -136,7 +136,8 @@ def _flatten_layout(config: dict) -> dict:
         node = data
         for p in parents:
             node = node[p]
-        data[old] = node.pop(leaf)
+        if leaf in node:  # (a switch deleted since is not in a current config)
+            data[old] = node.pop(leaf)
     for name in ("trainer", "replay", "loss"):
         data.pop(name)
     data["logger"]["log_every"] = 50
@@ -174,14 +175,15 @@ def test_a_v1_checkpoint_of_the_flat_layout_is_refused_then_converted_resumes_ex
 
 def test_a_checkpoint_with_a_deleted_switch_is_cleaned_once_or_refused(tmp_path):
     """Switches deleted after they were measured not to help (the demonstration term's decay and
-    Q-filter, the learning-rate schedule): a v2 checkpoint written before holds their keys; the
-    converter drops them where the run did not use them (then it resumes), and refuses a run that did."""
+    Q-filter, the learning-rate schedule, the policy average): a v2 checkpoint written before holds
+    their keys; the converter drops them where the run did not use them (then it resumes), and refuses
+    a run that did."""
     run = tmp_path / "run"
     train(tiny(trainer={"episodes": 2}), run)
     ckpt = torch.load(run / CHECKPOINT_FILE, weights_only=True)
     old = json.loads(json.dumps(ckpt["config"]))
     old["loss"]["action"].update(demo_coeff_final=None, demo_decay_updates=10_000, demo_filter="none")
-    old["trainer"].update(lr_schedule="constant", lr_final_fraction=0.1)
+    old["trainer"].update(lr_schedule="constant", lr_final_fraction=0.1, policy_ema=None)
     torch.save({**ckpt, "config": old}, run / CHECKPOINT_FILE)
     with pytest.raises(ValueError, match=r"loss.action.demo_filter: checkpoint has 'none'.*convert it once"):
         train(dataclasses.replace(tiny(trainer={"episodes": 4}), resume=str(run)), run)

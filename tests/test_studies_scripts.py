@@ -32,42 +32,6 @@ def test_eval_script_reports_both_modes_and_reward_terms(tmp_path):
     assert table.returncode == 0 and "`reference`" in table.stdout
 
 
-def _raw_weights(*args):
-    cmd = [sys.executable, str(ROOT / "studies" / "common" / "raw_weights.py"), *map(str, args)]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
-
-
-def test_raw_weights_script_drops_only_the_averaged_weights(tmp_path):
-    import torch
-
-    trained, averaged = {"w": torch.ones(2)}, {"w": torch.zeros(2)}
-    ckpt = {
-        "format": "uavcomm-checkpoint-v2",
-        "episode": 7,
-        "learner": {
-            "action_net": trained,
-            "q_net": {"w": torch.full((2,), 3.0)},
-            "policy_ema": {"action_net": averaged},
-        },
-    }
-    run = tmp_path / "run"
-    run.mkdir()
-    torch.save(ckpt, run / "checkpoint.pt")
-    res = _raw_weights(run, tmp_path / "raw.pt")
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = torch.load(tmp_path / "raw.pt", weights_only=False)
-    assert out["learner"]["policy_ema"] == {} and out["episode"] == 7
-    assert torch.equal(out["learner"]["action_net"]["w"], trained["w"])
-    assert torch.equal(out["learner"]["q_net"]["w"], ckpt["learner"]["q_net"]["w"])
-    # a run trained without the average: a clear error, nothing written
-    ckpt["learner"]["policy_ema"] = {}
-    torch.save(ckpt, run / "checkpoint.pt")
-    res = _raw_weights(run, tmp_path / "none.pt")
-    assert res.returncode != 0 and "policy_ema" in res.stderr and not (tmp_path / "none.pt").exists()
-    res = _raw_weights(tmp_path / "missing", tmp_path / "none.pt")
-    assert res.returncode != 0 and "no checkpoint" in res.stderr
-
-
 def _load_script(path: str):
     import importlib.util
 

@@ -474,47 +474,6 @@ def test_the_paper_preset_is_table_2_and_the_schema_defaults():
         assert cfg(["preset=best", "algorithm=att_hidden"])["algorithm"]["name"] == "att_hidden"
 
 
-def test_policy_ema_tracks_the_weights_and_is_what_is_evaluated_and_exported(tmp_path):
-    cfg = tiny(trainer={"policy_ema": 0.75})
-    learner = Learner.from_config(cfg, make_env(cfg))
-    online, ema = learner.modules, learner.ema_modules
-    for a, b in zip(ema.action_net.parameters(), online.action_net.parameters(), strict=True):
-        assert torch.equal(a, b) and not a.requires_grad  # starts as a copy, never trained directly
-    fill_past_warmup(learner, cfg)
-    before = [p.detach().clone() for p in ema.comm_net.parameters()]
-    assert learner.update() is not None
-    for old, new, p in zip(before, ema.comm_net.parameters(), online.comm_net.parameters(), strict=True):
-        torch.testing.assert_close(new, 0.75 * old + 0.25 * p.detach())
-    assert (
-        learner.eval_policy is ema.policy
-        and Learner.from_config(tiny(), make_env(tiny())).ema_modules is None
-    )
-
-    # trained end to end: the checkpoint holds the EMA weights, the final evaluation and the
-    # exported policy use them
-    summary = train(cfg, tmp_path / "run")
-    ckpt = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE, config_dict(cfg))
-    fresh = Learner.from_config(cfg, make_env(cfg))
-    fresh.load_state_dict(ckpt["learner"])
-    for k, v in fresh.ema_modules.action_net.state_dict().items():
-        assert torch.equal(v, ckpt["learner"]["policy_ema"]["action_net"][k])
-    assert not all(
-        torch.equal(v, ckpt["learner"]["action_net"][k])
-        for k, v in fresh.ema_modules.action_net.state_dict().items()
-    )
-    from uavcomm.evaluation.episodes import evaluate_policy
-    from uavcomm.evaluation.policy_loading import load_policy
-
-    eval_env = make_env(cfg, num_envs=cfg.trainer.eval_episodes)
-    again = evaluate_policy(fresh.eval_policy, eval_env, cfg.trainer.eval_episodes, seed=cfg.seed + 10_000)
-    assert again["coverage"] == pytest.approx(summary["eval_coverage"], abs=1e-6)
-    exported = load_policy(tmp_path / "run")
-    for k, v in exported.action_state.items():
-        assert torch.equal(v, ckpt["learner"]["policy_ema"]["action_net"][k])
-    with pytest.raises(ValueError, match="policy_ema"):
-        tiny(trainer={"policy_ema": 1.0})
-
-
 def test_select_best_keeps_the_best_validation_policy_and_evaluates_and_exports_it(tmp_path):
     """``trainer.select_best``: the periodic evaluations run on validation episodes (seed + 20000,
     not the final test episodes' seed + 10000), the policy of the best one is kept in the

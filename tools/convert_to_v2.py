@@ -74,14 +74,17 @@ MOVED: dict[str, str] = {
 }
 #: keys that were removed (a stored value is dropped).
 REMOVED = ("logger.log_every",)
-#: switches deleted after they were measured not to help: a stored value at its one remaining
-#: meaning (the value here) is dropped; any other is refused (the run used what no longer exists).
+#: any stored value of a deleted switch's companion is dropped (it has no meaning without the switch).
+ANY_VALUE = object()
+#: switches deleted after they were measured not to help: a stored value equal to the one here (the
+#: switch off) is dropped; any other is refused (the run used what no longer exists).
 DELETED_SWITCHES: dict[str, Any] = {
     "loss.action.demo_coeff_final": None,
-    "loss.action.demo_decay_updates": None,  # meaningless without demo_coeff_final
+    "loss.action.demo_decay_updates": ANY_VALUE,
     "loss.action.demo_filter": "none",
     "trainer.lr_schedule": "constant",
-    "trainer.lr_final_fraction": None,  # meaningless with the constant rates
+    "trainer.lr_final_fraction": ANY_VALUE,
+    "trainer.policy_ema": None,
 }
 
 #: fields added while v1 was current: a v1 checkpoint without one was made with this value.
@@ -162,7 +165,7 @@ def drop_deleted_switches(data: dict[str, Any]) -> dict[str, Any]:
         if not isinstance(node, dict) or leaf not in node:
             continue
         value = node.pop(leaf)
-        if kept is not None and value != kept:
+        if kept is not ANY_VALUE and value != kept:
             raise ValueError(
                 f"{dotted}={value!r}: this switch was deleted (measured not to help); a run that used it "
                 "cannot be continued by this version of uavcomm"

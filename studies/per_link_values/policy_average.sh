@@ -6,7 +6,8 @@
 #   uavcomm-train <ctde_demo_pair set> trainer.policy_ema=0.999 trainer.episodes=2000 threads=1 seed=S
 # The periodic evaluations of the trained weights swing by about +-0.01 late in training; the
 # averaged policy asks whether a smoother end point is a better one. One stream per seed (SEEDS),
-# runs land in runs/algorithm1/PVe2k_c03_pair_ema999_s*.
+# runs land in runs/algorithm1/PVe2k_c03_pair_ema999_s*. The switch was deleted after this measurement
+# (it did not help): run this from a worktree of commit 837b0a2.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

@@ -18,7 +18,7 @@ were sampled once up front (no sampling, no loss algebra, no optimiser):
 Printed figures (the CLI prints them as one JSON line): ``updates_per_s``,
 ``agent_samples_per_s`` (B_1 per update through Eq. 17-20), ``senders_per_s`` (B_2
 through Eq. 22), ``ms_update`` and its parts ``ms_sample``, ``ms_eq17_20``, ``ms_eq22``,
-``ms_optim``, ``ms_other`` (the remainder: EMA, the one read-back of the diagnostics),
+``ms_optim``, ``ms_other`` (the remainder: the one read-back of the diagnostics),
 ``ms_bound``, ``bound_agent_samples_per_s`` (B_1 / bound time) and
 ``fraction_of_bound`` (bound time / update time).  Times are means over the timed
 updates; ``ms_update_median`` and ``fraction_of_bound_paired_median`` (median over
@@ -275,7 +275,6 @@ def add_arguments(p) -> None:
     p.add_argument("--actor-objective", default="expected", choices=ACTOR_OBJECTIVES)
     p.add_argument("--update-path", default="tensors", choices=UPDATE_PATHS)
     p.add_argument("--optimizer-impl", default="fused", choices=OPTIMIZER_IMPLS)
-    p.add_argument("--policy-ema", type=float, default=None)
     p.add_argument("--gat-values", default="message", choices=GAT_VALUES, help="algorithm.gat_values")
     p.add_argument(
         "--alg",
@@ -329,7 +328,6 @@ def from_args(args, device: str) -> dict:
             "trainer": {
                 "update_path": args.update_path,
                 "optimizer_impl": args.optimizer_impl,
-                "policy_ema": args.policy_ema,
             },
         },
         gat_values=args.gat_values,

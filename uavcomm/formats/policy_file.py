@@ -193,8 +193,7 @@ def read_policy_file(path: str | os.PathLike) -> dict[str, Any]:
 
 def policy_entries(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
     """A checkpoint dict → the entries of a policy file (``algorithm``, ``env``, ``action_net``,
-    ``comm_net``, ``meta``); the EMA weights when the run kept them (``policy_ema``), the selected
-    ones with ``trainer.select_best``.
+    ``comm_net``, ``meta``); the selected ones with ``trainer.select_best``.
 
     Raises:
         PolicyFileError: ``config`` / ``learner`` malformed.
@@ -214,9 +213,11 @@ def policy_entries(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
     meta["source"] = str(path)
     nets = learner
     ema = learner.get("policy_ema")
-    if isinstance(ema, Mapping) and "action_net" in ema:  # trained with policy_ema: that is the policy
-        nets = ema
-        meta["policy_ema"] = trainer.get("policy_ema")
+    if isinstance(ema, Mapping) and "action_net" in ema:
+        raise PolicyFileError(
+            f"{path}: trained with trainer.policy_ema (a deleted switch, measured not to help): its policy "
+            "is the averaged weights, which this version of uavcomm does not export"
+        )
     best = learner.get("policy_best")
     if isinstance(best, Mapping) and "action_net" in best:  # trainer.select_best: the selected policy
         nets = best

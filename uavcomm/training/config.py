@@ -87,10 +87,6 @@ class TrainerConfig:
     optimizer_impl: str = "fused"
     #: gradient-norm clip for every network (0 disables; the paper is silent).
     grad_clip: float = 10.0
-    #: if set, also keep an exponential moving average of π_a's (and π_c's) weights,
-    #: φ̄ ← d·φ̄ + (1 − d)·φ after every update with this decay d, and evaluate and export that
-    #: averaged policy (None = the paper: the trained weights themselves).
-    policy_ema: float | None = None
     #: the learner's hot path: "tensors" (plain-tensor batches, the losses' ``forward_tensors``) or
     #: "tensordict" (TensorDict batches through the TorchRL loss modules); same mathematics.
     update_path: str = "tensors"
@@ -150,9 +146,6 @@ class TrainerConfig:
             number(f"{prefix}.{name}", getattr(self, name), 0.0, low_open=True)
         choice(f"{prefix}.optimizer_impl", self.optimizer_impl, OPTIMIZER_IMPLS)
         number(f"{prefix}.grad_clip", self.grad_clip, 0.0)
-        number(
-            f"{prefix}.policy_ema", self.policy_ema, 0.0, 1.0, low_open=True, high_open=True, optional=True
-        )
         choice(f"{prefix}.update_path", self.update_path, UPDATE_PATHS)
         number(f"{prefix}.target_coverage", self.target_coverage, 0.0, 1.0, low_open=True, optional=True)
         if self.init_from is not None and (not isinstance(self.init_from, str) or not self.init_from.strip()):

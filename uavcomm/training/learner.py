@@ -64,7 +64,7 @@ class Learner(LearnerState):
         algorithm, loss, replay, trainer, seed, device: the components of a
             :class:`~uavcomm.training.config.TrainConfig` (the model; ``loss.action`` /
             ``loss.comm`` feed the two losses; the replay's arguments; optimisers, warm-up, update
-            path, EMA, replay snapshots); :meth:`from_config` takes the whole config.
+            path, replay snapshots); :meth:`from_config` takes the whole config.
     """
 
     def __init__(
@@ -98,13 +98,6 @@ class Learner(LearnerState):
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)
         self.snapshots = ReplaySnapshots(self.replay, enabled=trainer.checkpoint_replay, device=device)
-        # optional EMA copy of the policy networks (trainer.policy_ema): evaluated and exported
-        self.ema_modules: AlgorithmModules | None = None
-        if trainer.policy_ema is not None:
-            self.ema_modules = build_algorithm(algorithm, **dims, device=dev, seed=seed)
-            for net in self._policy_nets(self.ema_modules):
-                net.requires_grad_(False)
-            self._sync_ema(1.0)
         #: trainer.select_best: the best policy so far (``offer_best``), None before the first
         self.best: dict | None = None
 
@@ -181,21 +174,10 @@ class Learner(LearnerState):
     def _policy_nets(m: AlgorithmModules) -> list[torch.nn.Module]:
         return [m.action_net] + ([m.comm_net] if m.comm_net is not None else [])
 
-    @torch.no_grad()
-    def _sync_ema(self, weight: float) -> None:
-        """φ̄ ← (1 − weight)·φ̄ + weight·φ for the policy networks (weight 1 copies)."""
-        for ema, net in zip(
-            self._policy_nets(self.ema_modules), self._policy_nets(self.modules), strict=True
-        ):
-            ema_params, params = list(ema.parameters()), list(net.parameters())
-            torch._foreach_lerp_(ema_params, params, weight)
-            for b_ema, b in zip(ema.buffers(), net.buffers(), strict=True):
-                b_ema.copy_(b)
-
     @property
     def eval_policy(self):
-        """The policy that is evaluated and exported: the EMA copy when ``policy_ema`` is set."""
-        return (self.ema_modules or self.modules).policy
+        """The policy that is evaluated and exported."""
+        return self.modules.policy
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
@@ -287,8 +269,6 @@ class Learner(LearnerState):
             names.append("loss_communication")
             values.append(comm["loss_communication"].detach())
         with t("other"):
-            if self.ema_modules is not None:
-                self._sync_ema(1.0 - self.trainer.policy_ema)
             result = dict(zip(names, torch.stack(values).tolist(), strict=True))  # one read-back
             self._check(
                 {k: result[k] for k in ("loss_qvalue", "loss_actor", "loss_communication") if k in result},

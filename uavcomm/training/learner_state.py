@@ -29,7 +29,7 @@ class LearnerState:
         validation coverage after ``episode`` episodes) beats the best so far; True if kept."""
         if self.best is not None and coverage <= self.best["coverage"]:
             return False
-        m = self.ema_modules or self.modules
+        m = self.modules
         self.best = {
             "coverage": float(coverage),
             "episode": int(episode),
@@ -45,7 +45,7 @@ class LearnerState:
         trained weights stay in the checkpoint); returns ``{"episode", "coverage"}`` or None."""
         if self.best is None:
             return None
-        m = self.ema_modules or self.modules
+        m = self.modules
         m.action_net.load_state_dict(self.best["action_net"])
         if m.comm_net is not None:
             m.comm_net.load_state_dict(self.best["comm_net"])
@@ -67,14 +67,6 @@ class LearnerState:
             "message_aux": self.aux_loss.state_dict() if self.aux_loss is not None else {},
             "replay_rng": self.replay.sampler_state_dict(),
             "updates": self.updates,
-            "policy_ema": {}
-            if self.ema_modules is None
-            else {
-                "action_net": self.ema_modules.action_net.state_dict(),
-                "comm_net": self.ema_modules.comm_net.state_dict()
-                if self.ema_modules.comm_net is not None
-                else {},
-            },
             "policy_best": {} if self.best is None else dict(self.best),
         }
 
@@ -96,17 +88,10 @@ class LearnerState:
         self._load_networks(state, source)
         self.replay.load_sampler_state_dict(state["replay_rng"])
         self.updates = int(state["updates"])
-        if self.ema_modules is not None:
-            ema = state.get("policy_ema") or {}
-            if "action_net" not in ema:
-                raise ValueError("policy_ema is set but the checkpoint holds no EMA weights")
-            load(self.ema_modules.action_net, ema["action_net"], "policy_ema.action_net", source)
-            if self.ema_modules.comm_net is not None:
-                load(self.ema_modules.comm_net, ema["comm_net"], "policy_ema.comm_net", source)
         best = state.get("policy_best") or {}
         self.best = None
         if "action_net" in best:  # validated here: loaded into a scratch copy of the networks
-            scratch = self.ema_modules or self.modules
+            scratch = self.modules
             keep = [{k: v.clone() for k, v in net.state_dict().items()} for net in self._policy_nets(scratch)]
             load(scratch.action_net, best["action_net"], "policy_best.action_net", source)
             if scratch.comm_net is not None:
@@ -148,8 +133,6 @@ class LearnerState:
         self._load_networks(state, source)
         # this run's learning rates, not the checkpoint's (the optimiser state carries its own)
         self.reset_learning_rates()
-        if self.ema_modules is not None:
-            self._sync_ema(1.0)
         self.best = None
 
     def init_policy_state(self, policy: dict, source: str = "policy file") -> None:
@@ -163,8 +146,6 @@ class LearnerState:
         self._load_part(m.action_net, policy["action_net"], "action_net", source)
         if m.comm_net is not None:
             self._load_part(m.comm_net, policy.get("comm_net") or {}, "comm_net", source)
-        if self.ema_modules is not None:
-            self._sync_ema(1.0)
         self.best = None
 
     def _load_part(self, part, state: dict, label: str, source: str) -> None:

@@ -10,7 +10,6 @@ lr_comm: 5.0e-5                  # pi_c (Table 2)
 lr_critic: 1.0e-3                # Q (not given)
 optimizer_impl: fused            # Adam implementation: fused, foreach or loop (same update rule)
 grad_clip: 10.0                  # gradient-norm clip of every network (0 = off)
-policy_ema: null                 # if set: evaluate and export an EMA of pi_a / pi_c with this decay
 update_path: tensors             # tensors (plain-tensor batches) or tensordict (TorchRL loss modules)
 checkpoint_every: 50             # finished episodes between checkpoints (and one at the end)
 checkpoint_replay: true          # also snapshot the replay, so a resume continues exactly
