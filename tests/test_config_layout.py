@@ -175,15 +175,15 @@ def test_a_v1_checkpoint_of_the_flat_layout_is_refused_then_converted_resumes_ex
 
 def test_a_checkpoint_with_a_deleted_switch_is_cleaned_once_or_refused(tmp_path):
     """Switches deleted after they were measured not to help (the demonstration term's decay and
-    Q-filter, the learning-rate schedule, the policy average): a v2 checkpoint written before holds
-    their keys; the converter drops them where the run did not use them (then it resumes), and refuses
-    a run that did."""
+    Q-filter, the learning-rate schedule, the policy average, the best validation policy): a v2
+    checkpoint written before holds their keys; the converter drops them where the run did not use
+    them (then it resumes), and refuses a run that did."""
     run = tmp_path / "run"
     train(tiny(trainer={"episodes": 2}), run)
     ckpt = torch.load(run / CHECKPOINT_FILE, weights_only=True)
     old = json.loads(json.dumps(ckpt["config"]))
     old["loss"]["action"].update(demo_coeff_final=None, demo_decay_updates=10_000, demo_filter="none")
-    old["trainer"].update(lr_schedule="constant", lr_final_fraction=0.1, policy_ema=None)
+    old["trainer"].update(lr_schedule="constant", lr_final_fraction=0.1, policy_ema=None, select_best=False)
     torch.save({**ckpt, "config": old}, run / CHECKPOINT_FILE)
     with pytest.raises(ValueError, match=r"loss.action.demo_filter: checkpoint has 'none'.*convert it once"):
         train(dataclasses.replace(tiny(trainer={"episodes": 4}), resume=str(run)), run)

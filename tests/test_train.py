@@ -474,48 +474,6 @@ def test_the_paper_preset_is_table_2_and_the_schema_defaults():
         assert cfg(["preset=best", "algorithm=att_hidden"])["algorithm"]["name"] == "att_hidden"
 
 
-def test_select_best_keeps_the_best_validation_policy_and_evaluates_and_exports_it(tmp_path):
-    """``trainer.select_best``: the periodic evaluations run on validation episodes (seed + 20000,
-    not the final test episodes' seed + 10000), the policy of the best one is kept in the
-    checkpoint next to the trained weights, and the final evaluation and the export use it."""
-    from uavcomm.evaluation.episodes import evaluate_policy
-    from uavcomm.evaluation.policy_loading import load_policy
-
-    cfg = tiny(trainer={"episodes": 12, "eval_every": 2, "select_best": True})
-    summary = train(cfg, tmp_path / "run")
-    with open(tmp_path / "run" / "eval_curve.csv", newline="") as f:
-        curve = [(int(r["episode"]), float(r["coverage"])) for r in csv.DictReader(f)]
-    best = max(c for _, c in curve)
-    first = next(e for e, c in curve if c == best)  # a tie keeps the earlier policy
-    assert summary["selected_episode"] == first
-    assert summary["selected_validation_coverage"] == pytest.approx(best)
-
-    ckpt = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE, config_dict(cfg))
-    kept = ckpt["learner"]["policy_best"]
-    assert kept["episode"] == first
-    fresh = Learner.from_config(cfg, make_env(cfg))
-    fresh.load_state_dict(ckpt["learner"])  # the trained weights, with the best kept aside
-    for k, v in fresh.modules.action_net.state_dict().items():
-        assert torch.equal(v, ckpt["learner"]["action_net"][k])
-    assert fresh.use_best() == {"episode": first, "coverage": pytest.approx(best)}
-    for k, v in fresh.modules.action_net.state_dict().items():
-        assert torch.equal(v, kept["action_net"][k])
-    eval_env = make_env(cfg, num_envs=cfg.trainer.eval_episodes)
-    n = cfg.trainer.eval_episodes
-    test = evaluate_policy(fresh.eval_policy, eval_env, n, seed=cfg.seed + 10_000)
-    assert test["coverage"] == pytest.approx(summary["eval_coverage"], abs=1e-6)
-    valid = evaluate_policy(fresh.eval_policy, eval_env, n, seed=cfg.seed + 20_000)
-    assert valid["coverage"] == pytest.approx(best, abs=1e-6)  # selected on the validation episodes
-    exported = load_policy(tmp_path / "run")
-    for k, v in exported.action_state.items():
-        assert torch.equal(v, kept["action_net"][k])
-
-    # without select_best nothing is kept; it needs periodic evaluations
-    assert Learner.from_config(tiny(), make_env(tiny())).best is None
-    with pytest.raises(ValueError, match="select_best"):
-        tiny(trainer={"select_best": True})
-
-
 def test_comm_coeff_weights_eq22_and_zero_leaves_pi_c_to_the_aux_loss():
     """``loss.comm.coeff``: the weight of Eq. 22 in π_c's loss.  At 0 without the positive-signalling
     loss π_c gets no gradient at all; with it π_c is trained by that loss alone."""

@@ -85,6 +85,7 @@ DELETED_SWITCHES: dict[str, Any] = {
     "trainer.lr_schedule": "constant",
     "trainer.lr_final_fraction": ANY_VALUE,
     "trainer.policy_ema": None,
+    "trainer.select_best": False,
 }
 
 #: fields added while v1 was current: a v1 checkpoint without one was made with this value.
@@ -97,7 +98,6 @@ ADDED_FIELDS: dict[str, Any] = {
     "loss.comm.message_aux.coeff": 0.0,
     "loss.comm.message_aux.decoder": "linear",
     "replay.n_step": 1,
-    "trainer.select_best": False,
     "loss.comm.coeff": 1.0,
     "trainer.init_from": None,
     "trainer.init_policy": None,

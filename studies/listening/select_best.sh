@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# validation-based policy selection (trainer.select_best) on the ctde set, 800 episodes.
+# validation-based policy selection (trainer.select_best) on the ctde set, 800 episodes. The switch
+# was deleted after this measurement (it did not help): run this from a worktree of commit 837b0a2.
 # With the same seed the training is that of the PP20_* runs (the evaluations do not touch the
 # training's random streams); only which policy is kept differs, so PPS_*_sS against PP20_*_sS
 # is a paired comparison on the same final test episodes (seed + 10000).

@@ -193,7 +193,7 @@ def read_policy_file(path: str | os.PathLike) -> dict[str, Any]:
 
 def policy_entries(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
     """A checkpoint dict → the entries of a policy file (``algorithm``, ``env``, ``action_net``,
-    ``comm_net``, ``meta``); the selected ones with ``trainer.select_best``.
+    ``comm_net``, ``meta``).
 
     Raises:
         PolicyFileError: ``config`` / ``learner`` malformed.
@@ -219,10 +219,11 @@ def policy_entries(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
             "is the averaged weights, which this version of uavcomm does not export"
         )
     best = learner.get("policy_best")
-    if isinstance(best, Mapping) and "action_net" in best:  # trainer.select_best: the selected policy
-        nets = best
-        meta["selected_episode"] = int(best["episode"])
-        meta["selected_validation_coverage"] = float(best["coverage"])
+    if isinstance(best, Mapping) and "action_net" in best:
+        raise PolicyFileError(
+            f"{path}: trained with trainer.select_best (a deleted switch, measured not to help): its policy "
+            "is the selected weights, which this version of uavcomm does not export"
+        )
     return {
         "algorithm": config["algorithm"],
         "env": config["env"],

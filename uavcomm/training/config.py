@@ -107,12 +107,6 @@ class TrainerConfig:
     eval_channel_gap: bool = True
     #: stop as soon as a periodic evaluation reaches this coverage (Eq. 30); None = never.
     target_coverage: float | None = None
-    #: validation-based policy selection (beyond the paper): the periodic evaluations run on
-    #: *validation* episodes (seeded ``seed + 20000``, disjoint from the final evaluation's
-    #: ``seed + 10000``), the policy of the one with the highest coverage is kept, and it is the
-    #: run's policy: evaluated at the end on the test episodes and exported.  Needs periodic
-    #: evaluation.  False = the paper: the weights at the end of training.
-    select_best: bool = False
     #: fine-tuning (beyond the paper): start from the networks of another run, a ``checkpoint.pt``
     #: or the run directory holding one.  π_a, π_c, Q, the target networks, the
     #: positive-signalling decoder and the optimiser moments are loaded; the replay starts empty
@@ -138,7 +132,7 @@ class TrainerConfig:
             integer(f"{prefix}.{name}", getattr(self, name), 1)
         for name in ("warmup_agent_steps", "eval_episodes", "eval_every"):
             integer(f"{prefix}.{name}", getattr(self, name), 0)
-        for name in ("checkpoint_replay", "keep_replay", "eval_channel_gap", "progress", "select_best"):
+        for name in ("checkpoint_replay", "keep_replay", "eval_channel_gap", "progress"):
             boolean(f"{prefix}.{name}", getattr(self, name))
         number(f"{prefix}.max_minutes", self.max_minutes, 0.0, low_open=True, optional=True)
         number(f"{prefix}.updates_per_env_step", self.updates_per_env_step, 0.0)
@@ -165,12 +159,6 @@ class TrainerConfig:
                 "from a run's checkpoint, not both"
             )
         integer(f"{prefix}.policy_freeze_updates", self.policy_freeze_updates, 0)
-        if self.select_best and (self.eval_every < 1 or self.eval_episodes < 1):
-            raise ValueError(
-                f"{prefix}.select_best=true selects among the periodic evaluations: set "
-                f"{prefix}.eval_every >= 1 and {prefix}.eval_episodes >= 1 (got {self.eval_every}, "
-                f"{self.eval_episodes})"
-            )
         if self.target_coverage is not None and (self.eval_every < 1 or self.eval_episodes < 1):
             raise ValueError(
                 f"{prefix}.target_coverage needs periodic evaluation: set {prefix}.eval_every >= 1 and "

@@ -98,8 +98,6 @@ class Learner(LearnerState):
         self.updates = 0
         #: the replay's snapshots in the run directory (the checkpoint's replay segments)
         self.snapshots = ReplaySnapshots(self.replay, enabled=trainer.checkpoint_replay, device=device)
-        #: trainer.select_best: the best policy so far (``offer_best``), None before the first
-        self.best: dict | None = None
 
     def _build_losses(self, env: MultiTargetTrackingEnv, dev: torch.device) -> None:
         """Eq. 17-20 (and its target updater), Eq. 22, the optional L_aux, and their optimisers."""

@@ -1,7 +1,6 @@
 """What Algorithm 1's learner keeps and restores (:class:`LearnerState`, a base of
-:class:`~uavcomm.training.learner.Learner`): the best policy so far (``trainer.select_best``), its
-:meth:`~LearnerState.state_dict` for ``checkpoint.pt``, a resume's
-:meth:`~LearnerState.load_state_dict`, the warm starts (``trainer.init_from``,
+:class:`~uavcomm.training.learner.Learner`): its :meth:`~LearnerState.state_dict` for
+``checkpoint.pt``, a resume's :meth:`~LearnerState.load_state_dict`, the warm starts (``trainer.init_from``,
 ``trainer.init_policy``), the learning rates (:meth:`~LearnerState.reset_learning_rates`) and the replay's
 snapshots in the run directory (:class:`~uavcomm.formats.replay_snapshot.ReplaySnapshots`).
 """
@@ -11,8 +10,6 @@ from __future__ import annotations
 from dataclasses import asdict
 from pathlib import Path
 
-import torch
-
 from uavcomm.formats.checkpoint import size_hint
 
 __all__ = ["LearnerState"]
@@ -21,35 +18,6 @@ __all__ = ["LearnerState"]
 class LearnerState:
     """The state methods of :class:`~uavcomm.training.learner.Learner` (its networks, losses,
     optimisers, replay and counters are built there)."""
-
-    # ------------------------------------------------------------------ the best policy so far
-    @torch.no_grad()
-    def offer_best(self, coverage: float, episode: int) -> bool:
-        """``trainer.select_best``: keep the evaluated policy's weights if ``coverage`` (its
-        validation coverage after ``episode`` episodes) beats the best so far; True if kept."""
-        if self.best is not None and coverage <= self.best["coverage"]:
-            return False
-        m = self.modules
-        self.best = {
-            "coverage": float(coverage),
-            "episode": int(episode),
-            "action_net": {k: v.detach().clone() for k, v in m.action_net.state_dict().items()},
-            "comm_net": {}
-            if m.comm_net is None
-            else {k: v.detach().clone() for k, v in m.comm_net.state_dict().items()},
-        }
-        return True
-
-    def use_best(self) -> dict | None:
-        """Load the kept best weights into the evaluated policy (at the end of training; the
-        trained weights stay in the checkpoint); returns ``{"episode", "coverage"}`` or None."""
-        if self.best is None:
-            return None
-        m = self.modules
-        m.action_net.load_state_dict(self.best["action_net"])
-        if m.comm_net is not None:
-            m.comm_net.load_state_dict(self.best["comm_net"])
-        return {"episode": self.best["episode"], "coverage": self.best["coverage"]}
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:
@@ -67,7 +35,6 @@ class LearnerState:
             "message_aux": self.aux_loss.state_dict() if self.aux_loss is not None else {},
             "replay_rng": self.replay.sampler_state_dict(),
             "updates": self.updates,
-            "policy_best": {} if self.best is None else dict(self.best),
         }
 
     def load_state_dict(
@@ -84,21 +51,9 @@ class LearnerState:
             ValueError: weights or optimiser state that do not fit the networks built from the
                 config, naming ``source`` (the file), the network and the offending entry.
         """
-        load = self._load_part
         self._load_networks(state, source)
         self.replay.load_sampler_state_dict(state["replay_rng"])
         self.updates = int(state["updates"])
-        best = state.get("policy_best") or {}
-        self.best = None
-        if "action_net" in best:  # validated here: loaded into a scratch copy of the networks
-            scratch = self.modules
-            keep = [{k: v.clone() for k, v in net.state_dict().items()} for net in self._policy_nets(scratch)]
-            load(scratch.action_net, best["action_net"], "policy_best.action_net", source)
-            if scratch.comm_net is not None:
-                load(scratch.comm_net, best["comm_net"], "policy_best.comm_net", source)
-            for net, sd in zip(self._policy_nets(scratch), keep, strict=True):
-                net.load_state_dict(sd)
-            self.best = dict(best)
         if run_dir is not None:
             self.load_replay(run_dir, replay)
 
@@ -124,8 +79,8 @@ class LearnerState:
     def init_from_state(self, state: dict, source: str = "checkpoint") -> None:
         """``trainer.init_from``: start from another run's networks (:meth:`state_dict` of its
         checkpoint): π_a, π_c, Q, the target networks, the positive-signalling decoder and the
-        optimiser moments.  The replay, its sampler's random stream, the update counter and a
-        selected best policy are not taken: this is a new run that starts from those weights.
+        optimiser moments.  The replay, its sampler's random stream and the update counter
+        are not taken: this is a new run that starts from those weights.
 
         Raises:
             ValueError: weights that do not fit the networks built from this run's config.
@@ -133,7 +88,6 @@ class LearnerState:
         self._load_networks(state, source)
         # this run's learning rates, not the checkpoint's (the optimiser state carries its own)
         self.reset_learning_rates()
-        self.best = None
 
     def init_policy_state(self, policy: dict, source: str = "policy file") -> None:
         """``trainer.init_policy``: load π_a's (and π_c's) weights of a policy file (its
@@ -146,7 +100,6 @@ class LearnerState:
         self._load_part(m.action_net, policy["action_net"], "action_net", source)
         if m.comm_net is not None:
             self._load_part(m.comm_net, policy.get("comm_net") or {}, "comm_net", source)
-        self.best = None
 
     def _load_part(self, part, state: dict, label: str, source: str) -> None:
         """``part.load_state_dict(state)``; a mismatch becomes a ValueError naming file, network, entry."""

@@ -14,10 +14,8 @@ Read top to bottom, the run is:
    checkpoint every ``trainer.checkpoint_every`` episodes;
 4. every ``trainer.eval_every`` episodes (optional) a deterministic evaluation into
    ``eval_curve.csv`` with the training wall-clock so far, stopping early once
-   ``trainer.target_coverage`` is reached (with ``trainer.select_best`` on validation
-   episodes, keeping the best policy);
-5. final checkpoint, deterministic evaluation (of the selected policy with ``select_best``),
-   training-curve PNG.
+   ``trainer.target_coverage`` is reached;
+5. final checkpoint, deterministic evaluation, training-curve PNG.
 
 With messages (every algorithm but No-Comm) each ``metrics.csv`` row also has
 the saturation and spread of the messages broadcast in that episode batch

@@ -81,15 +81,14 @@ class TrainingRun:
         self.logger = make_logger(cfg, self.run_dir)
         self.eval_log = RunLogger(self.run_dir, backend=None, filename=EVAL_CURVE_CSV)
 
-    def evaluate(self, validation: bool = False) -> dict[str, float]:
-        """Deterministic evaluation on ``eval_episodes`` fixed-seed episodes (the same every time),
-        plus the channel gap (coverage at message loss p=0 minus p=1) with ``eval_channel_gap``.
-        The test episodes are seeded ``seed + 10000``; ``validation`` (the periodic evaluations
-        of ``select_best``) uses disjoint ones, ``seed + 20000``."""
+    def evaluate(self) -> dict[str, float]:
+        """Deterministic evaluation on ``eval_episodes`` fixed-seed episodes (seeded ``seed + 10000``,
+        the same every time), plus the channel gap (coverage at message loss p=0 minus p=1) with
+        ``eval_channel_gap``."""
         cfg, t, policy = self.cfg, self.t, self.learner.eval_policy
         if self.eval_env is None:
             self.eval_env = make_env(cfg, num_envs=min(t.eval_episodes, EVAL_BATCH))
-        seed = cfg.seed + (20_000 if validation else 10_000)
+        seed = cfg.seed + 10_000
         metrics = evaluate_policy(policy, self.eval_env, t.eval_episodes, seed=seed)
         if t.eval_channel_gap and self.has_messages:
             perfect = cfg.env.msg_loss_prob == 0 and cfg.env.msg_error_prob == 0
@@ -204,12 +203,10 @@ class TrainingRun:
         return row
 
     def periodic_evaluation(self, train_minutes: float) -> None:
-        """Step 4: into ``eval_curve.csv``; keeps the best policy (``select_best``), stops at the target."""
+        """Step 4: into ``eval_curve.csv``; stops at the target."""
         t, episode = self.t, self.episode
         paused = time.perf_counter()
-        metrics = self.evaluate(validation=t.select_best)
-        if t.select_best and self.learner.offer_best(metrics["coverage"], episode):
-            self.log(f"best validation coverage so far at episode {episode}: {metrics['coverage']:.4f}")
+        metrics = self.evaluate()
         self.eval_log.log(
             {"episode": episode, "updates": self.learner.updates, "train_minutes": train_minutes, **metrics},
             step=episode,
@@ -229,8 +226,7 @@ class TrainingRun:
         self.start += time.perf_counter() - paused  # evaluation time does not count as training time
 
     def finish(self) -> dict:
-        """Step 5: the summary, the final evaluation (of the selected policy with ``select_best``) into
-        ``eval.csv``, the training-curve PNG."""
+        """Step 5: the summary, the final evaluation into ``eval.csv``, the training-curve PNG."""
         t, learner = self.t, self.learner
         summary = {
             "episode": self.episode,
@@ -240,15 +236,6 @@ class TrainingRun:
         }
         if self.minutes_to_target is not None:
             summary["minutes_to_target"] = self.minutes_to_target
-        selected = learner.use_best() if t.select_best else None
-        if selected is not None:  # the checkpoint holds both: the trained weights and these
-            summary["selected_episode"] = selected["episode"]
-            summary["selected_validation_coverage"] = selected["coverage"]
-            self.log(
-                f"selected the policy of episode {selected['episode']} (validation coverage "
-                f"{selected['coverage']:.4f}); the final evaluation is of that policy",
-                console=False,
-            )
         if t.eval_episodes > 0:
             metrics = self.evaluate()
             summary.update({f"eval_{k}": v for k, v in metrics.items()})

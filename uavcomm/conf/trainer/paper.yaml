@@ -18,7 +18,6 @@ eval_episodes: 20                # deterministic evaluation episodes (final and 
 eval_every: 0                    # periodic evaluation every this many episodes (0 = only at the end)
 eval_channel_gap: true           # also log coverage(p=0) - coverage(p=1) with messages
 target_coverage: null            # stop once a periodic evaluation reaches this coverage
-select_best: false               # keep the best policy on validation episodes (periodic evaluations)
 init_from: null                  # fine-tune: start from another run's checkpoint.pt (or its run directory)
 init_policy: null                # warm start: pi_a / pi_c weights from a policy file (Q starts fresh)
 policy_freeze_updates: 0         # only Q learns during the first N updates (0 = the paper)
