@@ -253,3 +253,19 @@ def test_the_scripts_switches_say_what_the_presets_say():
         lc = ["preset=quickstart", *ctde, *search_demo, "algorithm=local_commnet"]
         lc_preset = ["preset=best", "algorithm=local_commnet", "algorithm.gat_values=message"]
         assert cfg(lc) == cfg(lc_preset)
+
+
+def test_curve_windows_script_averages_whole_windows_only(tmp_path):
+    for name, vals in (("a", {5: 0.5, 10: 0.7, 15: 0.6}), ("b", {5: 0.4, 10: 0.6})):
+        run = tmp_path / name
+        run.mkdir()
+        lines = ["iteration,val_coverage"] + [f"{i},{vals.get(i, '')}" for i in range(1, 16)]
+        (run / "metrics.csv").write_text("\n".join(lines) + "\n")
+    script = ROOT / "studies" / "onpolicy_learning" / "curve_windows.py"
+    cmd = [sys.executable, str(script), str(tmp_path / "a"), str(tmp_path / "b"), "--windows", "5-10", "5-15"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    rows = res.stdout.splitlines()
+    assert rows[0] == "| window | a | b |"
+    assert rows[2] == "| it. 5-10 | 0.600 | 0.500 |"
+    assert rows[3] == "| it. 5-15 | 0.600 | — |"  # b lacks iteration 15: no partial window
