@@ -107,8 +107,8 @@ class MultiTargetTrackingEnv(EnvBase):
                 )
             use_grid = False
         self._grid = grid if use_grid else None
-        #: the targets' own grid, cells of d_o (the only radius a target is searched in): 2.5x finer
-        #: than the UAVs' for Table 1's ranges, so ~6x fewer target candidates per UAV.
+        #: the targets' own grid, cells of d_o (the only radius a target is searched in), 2.5x finer
+        #: than the UAVs' for Table 1's ranges: 36 instead of 90 target candidates per UAV at 1000 UAVs.
         self._target_grid = CellGrid(c.map_size, c.obs_range) if use_grid else None
         self._rng = torch.Generator(device=self.device)
         self._comm_rng = torch.Generator(device=self.device)
