@@ -86,5 +86,5 @@ def test_bad_n_step_names_the_field():
         TrainConfig.from_dict({"replay": {"n_step": 0}}).validate()
     with pytest.raises(ValueError, match="replay.n_step=3 needs trainer.update_path='tensors'"):
         TrainConfig.from_dict({"replay": {"n_step": 3}, "trainer": {"update_path": "tensordict"}}).validate()
-    with pytest.raises(ValueError, match="gamma must be a number in \\[0, 1\\]"):
+    with pytest.raises(ValueError, match="gamma must be a finite number in \\[0, 1\\]"):
         SwarmReplayBuffer(100, n_agents=2, gamma=2.0)

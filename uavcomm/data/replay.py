@@ -87,6 +87,7 @@ from uavcomm.data.replay_sampling import ReplaySampling
 from uavcomm.data.replay_state import ReplayState
 from uavcomm.data.replay_writing import ReplayWriting
 from uavcomm.data.sampling import AgentTransitionSampler, check_int
+from uavcomm.utils.checks import number
 
 __all__ = [
     "AgentTransitionSampler",
@@ -113,13 +114,6 @@ STORED_KEYS: tuple[NestedKey, ...] = (
 )
 
 COMM_SAMPLING = ("pairs", "swarms")
-
-
-def _number(name: str, value: object, valid: str, ok) -> float:
-    """``value`` as a float when it is a real number (not a bool) for which ``ok`` holds, else one line."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not ok(value):
-        raise ValueError(f"{name} must be {valid}, got {value!r}")
-    return float(value)
 
 
 # --------------------------------------------------------------------------- buffer
@@ -191,23 +185,16 @@ class SwarmReplayBuffer(ReplayWriting, ReplaySampling, ReplayState):
         peers = (*_PEERS, *((K.NEXT, *k) for k in _PEERS)) if store_peers else ()
         self.store_peers = bool(store_peers)
         self.n_step = check_int("n_step", n_step)
-        self.gamma = _number("gamma", gamma, "a number in [0, 1]", lambda g: 0.0 <= g <= 1.0)
+        number("gamma", gamma, 0.0, 1.0)
+        self.gamma = float(gamma)
         self._last_written: torch.Tensor | None = None  # storage index of each env's newest transition
         #: swarm transitions written since the buffer was created or emptied (monotone; the write
         #: position w of a transition lives in storage slot w % max_transitions)
         self.total_written = 0
         self.message_delay = check_int("message_delay (env.msg_delay)", message_delay, minimum=0)
         delivered = ((K.NEXT, *K.MESSAGES),) if self.store_next_messages else ()
-        self.message_error_std = (
-            None
-            if message_error_std is None
-            else _number(
-                "message_error_std (env.msg_noise_std)",
-                message_error_std,
-                "a number > 0 or None",
-                lambda x: x > 0,
-            )
-        )
+        number("message_error_std (env.msg_noise_std)", message_error_std, 0.0, low_open=True, optional=True)
+        self.message_error_std = None if message_error_std is None else float(message_error_std)
         errors = (K.RECEIVED_ERROR, (K.NEXT, *K.RECEIVED_ERROR)) if self.store_errors else ()
         self.keys = tuple(unravel_key(k) for k in (*STORED_KEYS, *peers, *delivered, *errors, *extra_keys))
         self._make_buffers(seed, comm_require_next_action)

@@ -43,9 +43,9 @@ from uavcomm.objectives.utils import (
     TD0Target,
     check_choice,
     check_int,
-    check_nonnegative,
     check_probability,
 )
+from uavcomm.utils.checks import number
 
 #: the positional inputs of (pi_a, Q) at one step
 Inputs = tuple[tuple[Tensor, ...], tuple[Tensor, ...]]
@@ -189,9 +189,11 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
         self.gamma = check_probability("gamma", gamma)
         self.target = check_choice("target", target, TARGETS)
         self.actor_objective = check_choice("actor_objective", actor_objective, ACTOR_OBJECTIVES)
-        self.entropy_coeff = check_nonnegative("entropy_coeff", entropy_coeff)
+        number("entropy_coeff", entropy_coeff, 0.0)
+        self.entropy_coeff = float(entropy_coeff)
         #: weight of the demonstration term (the learner may schedule it, as ``entropy_coeff``)
-        self.demo_coeff = check_nonnegative("demo_coeff", demo_coeff)
+        number("demo_coeff", demo_coeff, 0.0)
+        self.demo_coeff = float(demo_coeff)
         self.target_update_rate = check_probability(
             "target_update_rate (lr^-)", target_update_rate, low_open=True
         )

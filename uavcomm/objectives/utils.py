@@ -47,13 +47,6 @@ def check_probability(name: str, value: float, *, low_open: bool = False) -> flo
     return float(value)
 
 
-def check_nonnegative(name: str, value: float) -> float:
-    """``value`` a real number ``>= 0`` (not a bool), else ``ValueError`` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
-        raise ValueError(f"{name} must be a number >= 0, got {value!r}")
-    return float(value)
-
-
 def check_int(name: str, value: int, minimum: int = 1) -> int:
     """``value`` an integer ``>= minimum``, else ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
