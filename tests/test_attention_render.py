@@ -1,4 +1,4 @@
-"""π_a's weights on the received links (Eq. 13 / Eq. 25) and their drawing on the trajectory (issue 14)."""
+"""π_a's weights on the received links (Eq. 13 / Eq. 25) and their drawing on the trajectory."""
 
 from __future__ import annotations
 

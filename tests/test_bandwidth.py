@@ -1,4 +1,4 @@
-"""Message length and bandwidth (issue 14, part 1): the training sweep config and the evaluation.
+"""Message length and bandwidth: the training sweep config and the evaluation.
 
 The evaluation runs on tiny untrained policies exported as run directories (seconds): groups by
 (algorithm, d, b) over seeds, Student-t intervals, the same fixed episodes for every policy,

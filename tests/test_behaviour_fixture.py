@@ -1,4 +1,4 @@
-"""Behaviour fixtures: same seed, same numbers across refactors (issue 12).
+"""Behaviour fixtures: same seed, same numbers across refactors.
 
 * a short seeded training run (``tests.test_train.tiny``) writes a ``metrics.csv`` and an
   ``eval.csv`` equal to the ones recorded under ``tests/fixtures/`` (wall-clock columns
@@ -106,7 +106,7 @@ def _episode_actions(name: str, steps: int = 5) -> dict[str, torch.Tensor]:
 
 def test_shipped_policies_load_and_give_the_recorded_actions():
     names = shipped_policies()
-    # the first preset's 12 policies (recorded before issue 12), issue 10's 12 `ctde_*` ones and
+    # the first preset's 12 policies (recorded before the first redesign), the 12 `ctde_*` ones and
     # its 3 `ctde_demo_att_message_*` (the demonstration-regularised preset) and 3
     # `ctde_demo_pair_att_message_*` (the same with per-link GAT values) and 3
     # `ctde_demo_search_att_message_*` (plus the search memory, env.search_memory), and the

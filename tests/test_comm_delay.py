@@ -1,4 +1,4 @@
-"""The message delay at evaluation (issue 14, part 3): ``uavcomm-eval experiment=comm_delay`` and
+"""The message delay at evaluation: ``uavcomm-eval experiment=comm_delay`` and
 ``experiment=comm_failure comm_failure.msg_delay=k``, on tiny untrained policies (seconds)."""
 
 from __future__ import annotations

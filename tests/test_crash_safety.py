@@ -1,4 +1,4 @@
-"""Crash-safe training (issue 11): one atomic commit per checkpoint, one writer per run directory.
+"""Crash-safe training: one atomic commit per checkpoint, one writer per run directory.
 
 The fault-injection tests run real ``python -m uavcomm.train`` processes and kill them with
 SIGKILL at named moments (``UAVCOMM_TEST_KILL_AT``, see :func:`uavcomm.utils.files.fault_point`),
@@ -33,14 +33,15 @@ from uavcomm.training.start import make_env
 from uavcomm.utils.runlock import LOCK_FILE, RunDirInUseError, RunDirLock
 
 #: a tiny job: 4 checkpoints (one per episode batch), an evaluation at each, a replay that wraps
-#: around (60 swarm transitions, 40 written per batch) and n-step links across checkpoints
+#: around (60 swarm transitions, 40 written per batch) and a message delay's successor links across
+#: checkpoints
 JOB = (
     "preset=smoke",
     "trainer.episodes=8",
     "trainer.eval_every=2",
     "trainer.eval_episodes=2",
     "replay.capacity=240",
-    "replay.n_step=2",
+    "env.msg_delay=1",
     "threads=1",
 )
 EPISODES = ["2", "4", "6", "8"]
@@ -238,14 +239,15 @@ def test_lock_is_exclusive_and_released_on_exit(tmp_path):
 
 def tiny(**kw) -> TrainConfig:
     """test_train's tiny config: no logger, one evaluation episode, a 30-transition ring that
-    wraps and 2-step returns."""
+    wraps and a one-step message delay (successor links)."""
     alg = kw.pop("algorithm", None)  # an AlgorithmConfig (train_tiny takes the name)
     cfg = train_tiny(
         **merge(
             {
                 "logger": LoggerConfig(kind="none"),
                 "trainer": {"eval_episodes": 1},
-                "replay": {"capacity": 120, "n_step": 2},
+                "replay": {"capacity": 120},
+                "env": TrackingConfig(n_uavs=4, n_targets=4, map_size=1000.0, max_steps=10, msg_delay=1),
             },
             kw,
         )

@@ -1,4 +1,4 @@
-"""The centralised critic (``algorithm.critic_peers``, issue 10): privileged peers for Q only.
+"""The centralised critic (``algorithm.critic_peers``): privileged peers for Q only.
 
 * the env's ``("agents", "critic", "peers")`` is the neighbours' geometry in the UAV's heading
   frame (brute force from the state), zero and masked where padded, absent by default;

@@ -1,4 +1,4 @@
-"""Message diagnostics (issue 10): saturation/spread statistics, the channel gap, π_c's message_norm."""
+"""Message diagnostics: saturation/spread statistics, the channel gap, π_c's message_norm."""
 
 from __future__ import annotations
 

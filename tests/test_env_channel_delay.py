@@ -1,4 +1,4 @@
-"""Message delay ``msg_delay`` (issue 14, part 3): c_t^i holds the neighbours' m_{t-1-k}.
+"""Message delay ``msg_delay``: c_t^i holds the neighbours' m_{t-1-k}.
 
 Tested like loss and error (``test_env_channel.py``): exact delivery on every link, zeros for
 the first k + 1 observations of an episode, partial resets, k = 0 unchanged, loss and error on

@@ -269,7 +269,7 @@ def test_step_before_reset_raises():
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")], ids=["nan", "inf", "-inf"])
 @pytest.mark.parametrize("batch_size", [(), (2,)])
 def test_non_finite_message_is_refused_before_any_state_change(batch_size, bad):
-    """A NaN/inf message is a ValueError naming the key (issue 11); the world does not move."""
+    """A NaN/inf message is a ValueError naming the key; the world does not move."""
     env = _env(msg_dim=5, batch_size=batch_size)
     a = torch.zeros(*batch_size, 4, dtype=torch.long)
     msg = torch.zeros(*batch_size, 4, 5)

@@ -1,4 +1,4 @@
-"""The one episode loop (``run_steps``), the random policy and the old import paths of issue 12."""
+"""The one episode loop (``run_steps``) and the random policy."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The learner's fast path (issue 9) against the straightforward one: same experiences, same maths.
+"""The learner's fast path against the straightforward one: same experiences, same maths.
 
 * the plain-tensor samplers draw exactly the experiences the TensorDict samplers draw;
 * ``forward_tensors`` of both losses gives the losses and gradients of ``forward`` on the

@@ -1,4 +1,4 @@
-"""Per-link GAT values (``algorithm.gat_values=pair``, issue 10): v_ij = ReLU(W_q F(m_i) + W_s F(m_j) + b).
+"""Per-link GAT values (``algorithm.gat_values=pair``): v_ij = ReLU(W_q F(m_i) + W_s F(m_j) + b).
 
 Eq. 14 sums F(m_j) with the attention weights, so a receiver learns where its neighbours are on
 average, not how far each one is. With ``pair`` each slot contributes a feature of the

@@ -1,4 +1,4 @@
-"""The composability kit (issue 13, part 2) on TorchRL envs that are not VMAS: always runs.
+"""The composability kit on TorchRL envs that are not VMAS: always runs.
 
 * ``NeighbourGraph`` equals the env's own graph on the same positions (dense and grid search,
   root and ``"next"``, a 2-d env batch), and its received mask follows the loss model;

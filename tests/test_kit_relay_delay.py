@@ -1,4 +1,4 @@
-"""``MessageRelay(d, delay=k)`` (issue 14, part 3) equals the env's own ``msg_delay`` channel."""
+"""``MessageRelay(d, delay=k)`` equals the env's own ``msg_delay`` channel."""
 
 from __future__ import annotations
 

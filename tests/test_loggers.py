@@ -1,4 +1,4 @@
-"""The TensorBoard and (offline) wandb loggers of ``uavcomm-train`` (issue 13, part 4).
+"""The TensorBoard and (offline) wandb loggers of ``uavcomm-train``.
 
 Each test runs ``uavcomm-train preset=smoke`` with the logger and reads the logged scalars back
 from what the logger wrote: the TensorBoard event file with tensorboard's own event reader, the

@@ -1,4 +1,4 @@
-"""The positive-signalling message loss (``comm_aux_coeff``, issue 10): maths, wiring, checkpoints."""
+"""The positive-signalling message loss (``comm_aux_coeff``): maths, wiring, checkpoints."""
 
 from __future__ import annotations
 

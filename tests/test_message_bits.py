@@ -1,4 +1,4 @@
-"""Quantised messages (issue 14, part 1): ``algorithm.message_bits`` b in {null, 1, 2, 4, 8}.
+"""Quantised messages: ``algorithm.message_bits`` b in {null, 1, 2, 4, 8}.
 
 pi_c's tanh message lies exactly on the 2^b uniform levels of [-1, 1] (the nearest one), the
 gradient is the straight-through one (equal to the float message's), the default is unchanged,

@@ -1,4 +1,4 @@
-"""Message probes (issue 14, part 2): the ridge / MLP probes, the sender state and the experiment."""
+"""Message probes: the ridge / MLP probes, the sender state and the experiment."""
 
 from __future__ import annotations
 

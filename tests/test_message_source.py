@@ -1,4 +1,4 @@
-"""The fixed-message diagnostic (``algorithm.message_source="observation"``, issue 10).
+"""The fixed-message diagnostic (``algorithm.message_source="observation"``).
 
 pi_c is replaced by a fixed summary of the sender's observation, so only the receivers learn:
 the message is exactly that summary, Eq. 22 never runs and pi_c's weights never move.

@@ -1,4 +1,4 @@
-"""The received-count feature (``algorithm.received_count``, issue 10): log(1 + |received|) in the aggregate.
+"""The received-count feature (``algorithm.received_count``): log(1 + |received|) in the aggregate.
 
 The normalised attention (Eq. 13-14) and mean (Eq. 25) give the same aggregate for one
 neighbour as for several sending the same message; with the switch every network also

@@ -137,88 +137,13 @@ def test_beats_random_on_paper_scenario():
     assert torch.equal(again["coverage"], ref["coverage"])
 
 
-def assign_td(uavs, targets, headings=None, cfg: TrackingConfig = CFG) -> TensorDict:
-    """Idle UAVs (nothing in their o_T) at ``uavs`` and targets at ``targets`` (privileged state)."""
-    n = len(uavs)
-    pos = torch.tensor(uavs, dtype=torch.float32)
-    hd = torch.tensor(headings if headings is not None else [0.0] * n)
-    L, R = cfg.map_size, cfg.boundary_obs_range or cfg.comm_range
-    x, y = pos[:, 0], pos[:, 1]
-    edges = (torch.stack([x, L - x, y, L - y], -1) / R).clamp(max=1.0)
-    boundary = torch.cat([edges, torch.cos(hd)[:, None], torch.sin(hd)[:, None]], -1)
-    nb = torch.arange(n).view(n, 1)
-    return TensorDict(
-        {
-            K.OBS_BOUNDARY: boundary,
-            K.OBS_TARGETS: torch.zeros(n, 1, 4),
-            K.OBS_TARGETS_MASK: torch.zeros(n, 1, dtype=torch.bool),
-            K.UAV_POS: pos,
-            K.TARGET_POS: torch.tensor(targets, dtype=torch.float32),
-            K.NEIGHBOURS: nb,
-            K.NEIGHBOURS_MASK: torch.ones(n, 1, dtype=torch.bool),
-        },
-        batch_size=(),
-    )
-
-
-def test_assignment_heads_idle_uavs_for_uncovered_targets():
-    ctrl = ReferenceController(CFG, assign_targets=True)
-    assert K.TARGET_POS in ctrl.in_keys and K.UAV_POS in ctrl.in_keys
-    # heading east; the only target 600 m to the north (left), uncovered: turn left
-    td = assign_td([(1000.0, 1000.0)], [(1000.0, 1600.0)])
-    assert int(ctrl(td.clone()).get(K.ACTION)[0]) == HARD_LEFT
-    assert int(ReferenceController(CFG)(td.clone()).get(K.ACTION)[0]) == STRAIGHT  # the plain sweep
-    # a covered target (another UAV within d_o of it) draws nobody: straight on
-    td = assign_td([(1000.0, 1000.0), (1000.0, 1650.0)], [(1000.0, 1600.0)])
-    assert int(ctrl(td.clone()).get(K.ACTION)[0]) == STRAIGHT
-    # two idle UAVs, two targets: B is nearest to both targets, owns both and takes the nearer
-    # (north); A owns neither and heads for its nearest uncovered target, which is also north
-    td = assign_td([(600.0, 1000.0), (1000.0, 1000.0)], [(1000.0, 1500.0), (1400.0, 700.0)])
-    ax = ctrl._assign(td, torch.ones(2, dtype=torch.bool), torch.ones(2), torch.zeros(2))
-    direction = torch.stack(ax, -1)
-    assert torch.allclose(direction[1], torch.tensor([0.0, 1.0]), atol=1e-5)  # B: due north
-    expect_a = torch.tensor([400.0, 500.0]) / math.hypot(400.0, 500.0)
-    assert torch.allclose(direction[0], expect_a, atol=1e-5)
-    # a UAV that owns a target takes it over a nearer one owned by another
-    td = assign_td([(1000.0, 1000.0), (1000.0, 1300.0)], [(1000.0, 1550.0), (1000.0, 400.0)])
-    d = torch.stack(ctrl._assign(td, torch.ones(2, dtype=torch.bool), torch.ones(2), torch.zeros(2)), -1)
-    assert torch.allclose(d, torch.tensor([[0.0, -1.0], [0.0, 1.0]]), atol=1e-5)
-    # a UAV with targets in view is not assigned (the idle mask), and no target left gives zero
-    none = ctrl._assign(td, torch.zeros(2, dtype=torch.bool), torch.ones(2), torch.zeros(2))
-    assert all(float(v.abs().max()) == 0.0 for v in none)
-
-
-@pytest.mark.parametrize("batch", [(), (3,)])
-def test_assignment_batched_equals_per_env(batch):
-    env = MultiTargetTrackingEnv(batch_size=batch, seed=5, msg_dim=0, n_uavs=8, n_targets=6, map_size=1500.0)
-    ctrl = ReferenceController(env.cfg, assign_targets=True)
-    td = env.reset()
-    for _ in range(5):
-        td = env.step_and_maybe_reset(ctrl(td))[1]
-    action = ctrl(td.clone()).get(K.ACTION)
-    flat = td.reshape(-1)
-    per_env = torch.stack([ctrl(flat[i].clone()).get(K.ACTION) for i in range(flat.shape[0])])
-    assert torch.equal(per_env.reshape(action.shape), action)
-
-
-def test_assignment_beats_the_reference_on_paper_scenario():
-    env = MultiTargetTrackingEnv(batch_size=(8,), seed=0, msg_dim=0, **load_scenario("paper"))
-    ref = run_episodes(load_policy("reference").make_policy(env), env, 8, seed=11)
-    assign = run_episodes(load_policy("reference_assign").make_policy(env), env, 8, seed=11)
-    assert float(assign["coverage"].mean()) > float(ref["coverage"].mean()) + 0.05
-
-
 def test_named_variants_set_the_privileged_flags():
     flags = {
-        name: (c.use_privileged_state, c.assign_targets)
-        for name in ("reference", "reference_local", "reference_assign")
+        name: c.use_privileged_state
+        for name in ("reference", "reference_local")
         for c in [ReferenceController.named(name, CFG)]
     }
-    assert flags == {
-        "reference": (True, False),
-        "reference_local": (False, False),
-        "reference_assign": (True, True),
-    }
+    assert flags == {"reference": True, "reference_local": False}
     assert (
         ReferenceController.named(
             "reference", CFG, ReferenceConfig(repulsion_weight=2.0)

@@ -1,4 +1,4 @@
-"""What a training run leaves behind (issue 13, part 5): the replay snapshot is removed when the run
+"""What a training run leaves behind: the replay snapshot is removed when the run
 finishes (``trainer.keep_replay=true`` keeps it; a killed run keeps it), ``train.log`` holds the run's log
 lines, and the last two lines of ``uavcomm-train`` are a readable summary and a JSON line."""
 
@@ -15,15 +15,10 @@ import pytest
 from tests.test_train import merge
 from tests.test_train import tiny as train_tiny
 from uavcomm.formats.checkpoint import REPLAY_DIR
-from uavcomm.training.config import LoggerConfig, TrainConfig, TrainerConfig
+from uavcomm.training.config import LoggerConfig, TrainConfig
 from uavcomm.training.learner import Learner
 from uavcomm.training.loop import summary_lines, train
 from uavcomm.utils.logging import TRAIN_LOG
-
-HAS_KEEP_REPLAY = "keep_replay" in TrainerConfig.__dataclass_fields__
-needs_keep_replay = pytest.mark.skipif(
-    not HAS_KEEP_REPLAY, reason="TrainerConfig has no keep_replay field yet (/tmp/issue13_config.patch)"
-)
 
 
 def tiny(**kw) -> TrainConfig:
@@ -78,7 +73,6 @@ def test_killed_run_keeps_replay_and_its_resume_removes_it(tmp_path, monkeypatch
     assert log.count("run ") >= 2 and "resumed" in log and "removed the replay snapshot" in log
 
 
-@needs_keep_replay
 def test_keep_replay_keeps_the_snapshot(tmp_path, capsys):
     train(tiny(trainer={"episodes": 2, "keep_replay": True}), tmp_path)
     assert (tmp_path / REPLAY_DIR).is_dir() and any((tmp_path / REPLAY_DIR).iterdir())
@@ -87,7 +81,6 @@ def test_keep_replay_keeps_the_snapshot(tmp_path, capsys):
         tiny(trainer={"keep_replay": "yes"})
 
 
-@needs_keep_replay
 def test_keep_replay_is_a_cli_switch(tmp_path):
     from hydra import compose, initialize_config_dir
 

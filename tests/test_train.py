@@ -387,10 +387,9 @@ def test_demo_term_labels_the_reference_controllers_action_and_pulls_pi_a_to_it(
     # the demonstrator's weights come from loss.action.demo_params (ReferenceConfig), checked
     tuned = tiny(loss={"action": {"demo_coeff": 1.0, "demo_params": {"repulsion_weight": 2.0}}})
     assert Learner.from_config(tuned, make_env(tuned)).demonstrator.params.repulsion_weight == 2.0
-    # the privileged-assignment demonstrator (reference_assign) reads the target positions too
-    assign = tiny(loss={"action": {"demo_coeff": 1.0, "demo_expert": "reference_assign"}})
-    demonstrator = Learner.from_config(assign, make_env(assign)).demonstrator
-    assert demonstrator.assign_targets and demonstrator.use_privileged_state
+    # the demonstrator without neighbour information
+    local = tiny(loss={"action": {"demo_coeff": 1.0, "demo_expert": "reference_local"}})
+    assert not Learner.from_config(local, make_env(local)).demonstrator.use_privileged_state
     with pytest.raises(ValueError, match="loss.action.demo_params.repulsion_range"):
         tiny(loss={"action": {"demo_coeff": 1.0, "demo_params": {"repulsion_range": 0.0}}})
     # a whole run logs the term per episode batch
@@ -548,39 +547,3 @@ def test_init_from_fine_tunes_another_runs_networks_on_another_channel(tmp_path)
     assert not (tmp_path / "e").exists()
     with pytest.raises(ValueError, match="trainer.init_from"):
         tiny(trainer={"init_from": " "})
-
-
-def test_init_policy_warm_starts_pi_a_and_pi_c_and_freeze_holds_them(tmp_path):
-    """``trainer.init_policy``: π_a's and π_c's weights come from a policy file (Q starts fresh);
-    ``trainer.policy_freeze_updates``: during the first N updates only Q learns."""
-    from uavcomm.formats.policy_file import export_policy
-    from uavcomm.modules import build_algorithm
-
-    cfg0 = tiny()
-    env = make_env(cfg0)
-    donor = build_algorithm(cfg0.algorithm, n_actions=env.cfg.n_actions, max_obs_targets=env.n_obs, seed=7)
-    path = export_policy(donor, env.cfg, tmp_path / "donor.pt")
-    cfg = tiny(trainer={"episodes": 2, "init_policy": str(path), "policy_freeze_updates": 10**6})
-    summary = train(cfg, tmp_path / "run")
-    assert summary["updates"] > 0
-    out = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE, config_dict(cfg))["learner"]
-    for net, mod in (("action_net", donor.action_net), ("comm_net", donor.comm_net)):
-        for k, v in mod.state_dict().items():  # held by the freeze: still the donor's weights
-            assert torch.equal(out[net][k], v), (net, k)
-    fresh = Learner.from_config(cfg, make_env(cfg))
-    assert any(not torch.equal(out["q_net"][k], v) for k, v in fresh.modules.q_net.state_dict().items())
-    # without the freeze pi_a moves away from the donor
-    cfg2 = tiny(trainer={"episodes": 2, "init_policy": str(path)})
-    train(cfg2, tmp_path / "run2")
-    out2 = load_checkpoint(tmp_path / "run2" / CHECKPOINT_FILE, config_dict(cfg2))["learner"]
-    assert any(not torch.equal(out2["action_net"][k], v) for k, v in donor.action_net.state_dict().items())
-
-    with pytest.raises(FileNotFoundError, match="trainer.init_policy"):
-        train(tiny(trainer={"init_policy": str(tmp_path / "missing.pt")}), tmp_path / "d")
-    assert not (tmp_path / "d").exists()
-    with pytest.raises(ValueError, match="algorithm.name"):
-        train(tiny("no_comm", trainer={"init_policy": str(path)}), tmp_path / "e")
-    with pytest.raises(ValueError, match="not both"):
-        tiny(trainer={"init_policy": str(path), "init_from": str(tmp_path / "run")})
-    with pytest.raises(ValueError, match="policy_freeze_updates"):
-        tiny(trainer={"policy_freeze_updates": -1})

@@ -1,4 +1,4 @@
-"""The built wheel works on its own (issue 13, part 1): configs and policies ship inside the package.
+"""The built wheel works on its own: configs and policies ship inside the package.
 
 The test builds the wheel from a copy of the source tree (offline: ``pip wheel --no-deps
 --no-build-isolation``, skipped when that cannot be done), installs it with ``pip install --no-deps``

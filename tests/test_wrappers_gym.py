@@ -1,4 +1,4 @@
-"""The Gymnasium front door (issue 13, part 3): ``gymnasium.make("uavcomm/MultiTargetTracking-v0")``
+"""The Gymnasium front door: ``gymnasium.make("uavcomm/MultiTargetTracking-v0")``
 for one swarm and the ``VectorEnv`` over the env batch, thin adapters over the TorchRL env."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The PettingZoo front door (issue 13, part 3): a ``ParallelEnv`` with one agent per UAV, the
+"""The PettingZoo front door: a ``ParallelEnv`` with one agent per UAV, the
 messages part of every agent's action and observation, over the TorchRL env."""
 
 from __future__ import annotations

@@ -86,6 +86,9 @@ DELETED_SWITCHES: dict[str, Any] = {
     "trainer.lr_final_fraction": ANY_VALUE,
     "trainer.policy_ema": None,
     "trainer.select_best": False,
+    "replay.n_step": 1,
+    "trainer.init_policy": None,
+    "trainer.policy_freeze_updates": 0,
 }
 
 #: fields added while v1 was current: a v1 checkpoint without one was made with this value.
@@ -97,11 +100,8 @@ ADDED_FIELDS: dict[str, Any] = {
     "env.peers": False,
     "loss.comm.message_aux.coeff": 0.0,
     "loss.comm.message_aux.decoder": "linear",
-    "replay.n_step": 1,
     "loss.comm.coeff": 1.0,
     "trainer.init_from": None,
-    "trainer.init_policy": None,
-    "trainer.policy_freeze_updates": 0,
     "algorithm.message_bits": None,
     "env.msg_delay": 0,
     "loss.action.demo_coeff": 0.0,

@@ -133,7 +133,7 @@ NEXT_ACTION = (NEXT, AGENTS, "action")
 #: whether a_{t+1} is known, ``[.., 1]`` bool.
 NEXT_ACTION_VALID = (NEXT, "action_valid")
 #: storage index of the same swarm's next transition, ``[..]`` int64 (-1: not stored yet, or a
-#: chain break); the links of n-step returns (``n_step``), written by the buffer itself.
+#: chain break); the links a message delay's receivers follow, written by the buffer itself.
 SUCCESSOR = "successor"
 
 # --- added by the learner (training only, ``loss.action.demo_coeff > 0``; never read by a policy)

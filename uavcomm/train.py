@@ -20,7 +20,7 @@ with the key it belongs to (:func:`uavcomm.training.config.check_overrides`).
 
 Before Hydra creates any directory the command is composed and checked
 (:func:`uavcomm.training.start.check_start`: the config, a ``resume=`` checkpoint,
-``trainer.init_from`` / ``trainer.init_policy``; with ``-m`` every value of every sweep): a bad
+``trainer.init_from``; with ``-m`` every value of every sweep): a bad
 value is refused with one line naming the field (``uavcomm-train: error: ...``, exit status 2),
 leaving the working directory and the run directory as they were; ``UAVCOMM_DEBUG=1`` shows the
 traceback instead.  A ``resume=`` runs without Hydra (no ``outputs/`` directory): the run

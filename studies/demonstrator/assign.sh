@@ -4,7 +4,8 @@
 # 0.805 with it, 0.691 without), three streams side by side on one thread each:
 #   uavcomm-train <ctde_demo_pair set> loss.action.demo_expert=reference_assign \
 #     trainer.episodes=$EPISODES threads=1 seed=S
-# Runs land in runs/algorithm1/PA<EPISODES>_c03_pair_assign_s*.
+# Runs land in runs/algorithm1/PA<EPISODES>_c03_pair_assign_s*. The privileged-assignment teacher was
+# deleted after this measurement (0.04-0.06 below the plain one): run this from a worktree of 63f67b5.
 set -uo pipefail
 here=$(cd "$(dirname "$0")/../.." && pwd)
 # shellcheck source=studies/common/ctde_switches.sh

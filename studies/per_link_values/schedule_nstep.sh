@@ -6,7 +6,8 @@
 #   3-step TD targets (n-step had been tried only without the demonstration term):
 #     uavcomm-train <ctde_demo_pair set> replay.n_step=3 trainer.episodes=2000 threads=1 seed=S
 #                                                                       -> runs/algorithm1/PN2k_pair_n3_sS
-# The schedule was deleted after this measurement (it did not help): its runs need commit 837b0a2
+# The schedule and the n-step targets were deleted after this measurement (neither helped): their runs
+# need commit 837b0a2
 # (`git worktree add /tmp/sched 837b0a2`). One stream per run, side by side on one thread each. COS_SEEDS (default "0 1 2") and NSTEP_SEEDS
 # (default "0 1") pick the seeds; MAX_MINUTES is each run's safety limit.
 set -uo pipefail

@@ -14,8 +14,8 @@ __all__ = ["ReplayConfig"]
 
 @dataclass
 class ReplayConfig:
-    """``SwarmReplayBuffer(capacity, batch_size=, comm_batch_size=, comm_sampling=, n_step=)``;
-    the learner adds the sizes, the device, the seed and γ (``loss.action.gamma``)."""
+    """``SwarmReplayBuffer(capacity, batch_size=, comm_batch_size=, comm_sampling=)``; the
+    learner adds the sizes, the device and the seed."""
 
     #: capacity in agent transitions (Table 2: 5 × 10^5).
     capacity: int = 500_000
@@ -27,10 +27,6 @@ class ReplayConfig:
     #: D2 sampling: "pairs" (B_2 i.i.d. (transition, sender) pairs, the paper's "randomly sample
     #: B_2 experiences") or "swarms" (ceil(B_2/n) whole swarms: n times less compute per sender).
     comm_sampling: str = "pairs"
-    #: n-step TD target (beyond the paper, whose Eq. 17 is one-step): y = Σ_{k<M} γ^k r_{t+k} +
-    #: γ^M Q⁻ at t+M, M <= n_step along the stored swarm transitions (stopping at an episode end);
-    #: the plain-tensor sampler builds the returns (``trainer.update_path="tensors"`` only).
-    n_step: int = 1
 
     @property
     def resolved_comm_batch_size(self) -> int:
@@ -43,7 +39,6 @@ class ReplayConfig:
         if self.comm_batch_size is not None:
             integer(f"{prefix}.comm_batch_size", self.comm_batch_size, 1)
         choice(f"{prefix}.comm_sampling", self.comm_sampling, COMM_SAMPLING)
-        integer(f"{prefix}.n_step", self.n_step, 1, 64)
         if self.capacity < self.batch_size:
             raise ValueError(
                 f"{prefix}.capacity ({self.capacity}) must be >= {prefix}.batch_size ({self.batch_size})"

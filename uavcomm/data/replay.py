@@ -136,8 +136,6 @@ class SwarmReplayBuffer(ReplayWriting, ReplaySampling, ReplayState):
         extra_keys: more keys to keep per swarm transition (e.g. ``("agents", "logits")``).
         store_peers: also keep :data:`uavcomm.keys.PEERS` / ``PEERS_MASK`` at t and t+1 (a
             centralised critic's input); the plain-tensor batches then carry them.
-        n_step / gamma: D1's plain-tensor batches (:meth:`sample_action_tensors`) carry n-step
-            returns (see there); ``n_step=1`` is Eq. 17's one-step target.
         message_delay: k, the env's ``msg_delay`` (``>= 0``): with k > 0 the buffer keeps
             ``next/agents/messages`` as delivered (``n · d`` more floats per swarm transition)
             and D2 shifts the receivers by k transitions (see the module docstring).
@@ -164,8 +162,6 @@ class SwarmReplayBuffer(ReplayWriting, ReplaySampling, ReplayState):
         seed: int | None = None,
         extra_keys: Sequence[NestedKey] = (),
         store_peers: bool = False,
-        n_step: int = 1,
-        gamma: float = 0.95,
         message_delay: int = 0,
         message_error_std: float | None = None,
     ) -> None:
@@ -184,9 +180,6 @@ class SwarmReplayBuffer(ReplayWriting, ReplaySampling, ReplayState):
         self.device = torch.device(device)
         peers = (*_PEERS, *((K.NEXT, *k) for k in _PEERS)) if store_peers else ()
         self.store_peers = bool(store_peers)
-        self.n_step = check_int("n_step", n_step)
-        number("gamma", gamma, 0.0, 1.0)
-        self.gamma = float(gamma)
         self._last_written: torch.Tensor | None = None  # storage index of each env's newest transition
         #: swarm transitions written since the buffer was created or emptied (monotone; the write
         #: position w of a transition lives in storage slot w % max_transitions)

@@ -85,7 +85,7 @@ class ReplaySampling:
         """
         b = self.batch_size if batch_size is None else check_int("batch_size", batch_size)
         index, agent = self._draw_action(b)
-        batch = self._action_batch(index, agent, n_step=1, corrupt=False)
+        batch = self._action_batch(index, agent, corrupt=False)
         flat = index * self.n_agents + agent
         root = self._agents_td(batch.obs, batch.received_messages, batch.received_mask, K.RECEIVED_MASK, flat)
         root.set(K.ACTION[-1], batch.action.unsqueeze(1))
@@ -204,37 +204,21 @@ class ReplaySampling:
 
         Only the sampled agent's rows are gathered (one index computation per key, no
         TensorDict); see :class:`~uavcomm.objectives.batches.ActionBatch`.
-
-        With ``n_step = N > 1`` each row follows its swarm's ``K.SUCCESSOR`` links for up to
-        N transitions, stopping at an episode end (``next/done``) or at the newest stored
-        step, and carries the n-step return (beyond the paper, whose Eq. 17 is one-step)
-
-        .. math:: R = \textstyle\sum_{k<M} \gamma^k r_{t+k}, \qquad
-                  y = R + \gamma^M (1 - \mathrm{terminated}_{t+M})\, V^-(o_{t+M}, c_{t+M})
-
-        as ``reward = R``, ``discount = γ^M`` and the observation, received set and
-        terminated flag at t+M in the ``next_*`` fields (M <= N steps actually followed).
-        The replayed rewards come from older policies, uncorrected (as in Rainbow / R2D2).
         """
         b = self.batch_size if batch_size is None else check_int("batch_size", batch_size)
         index, agent = self._draw_action(b)
-        return self._action_batch(index, agent, n_step=self.n_step, corrupt=self.store_errors)
+        return self._action_batch(index, agent, corrupt=self.store_errors)
 
-    def _action_batch(
-        self, index: torch.Tensor, agent: torch.Tensor, *, n_step: int, corrupt: bool
-    ) -> ActionBatch:
+    def _action_batch(self, index: torch.Tensor, agent: torch.Tensor, *, corrupt: bool) -> ActionBatch:
         """The D1 rows of the pairs ``(index [B], agent [B])``: the one gather of both forms.
 
-        ``n_step > 1`` follows the SUCCESSOR links (:meth:`_n_step_chain`); ``corrupt`` puts the
-        channel's message errors back (fresh noise in the corrupted slots, :meth:`_corrupt`).
+        ``corrupt`` puts the channel's message errors back (fresh noise in the corrupted slots,
+        :meth:`_corrupt`).
         """
         b, n = index.shape[0], self.n_agents
         flat = index * n + agent
         reward = self._rows((K.NEXT, *K.REWARD), flat).reshape(b)
-        last, discount = index, None
-        if n_step > 1 and self._leaf(K.SUCCESSOR) is not None:
-            last, reward, discount = self._n_step_chain(index, agent, reward)
-        flat_last = last * n + agent
+        last, flat_last = index, flat
 
         peers = self._leaf(K.PEERS) is not None
 
@@ -269,31 +253,8 @@ class ReplaySampling:
             next_obs=obs((K.NEXT,), flat_last),
             next_received_messages=received_next,
             next_received_mask=mask_next if received is not None else None,
-            discount=discount,
             expert_action=expert,
         )
-
-    def _n_step_chain(
-        self, index: torch.Tensor, agent: torch.Tensor, reward: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(last [B], R [B], γ^M [B])`` along the SUCCESSOR links (see :meth:`sample_action_tensors`).
-
-        A loop over the N - 1 further steps (N is small), batched over the B rows.
-        """
-        succ = self._leaf(K.SUCCESSOR)
-        done = self._leaf((K.NEXT, K.DONE)).reshape(-1).bool()
-        n, g = self.n_agents, self.gamma
-        last = index
-        discount = torch.full_like(reward, g)
-        ended = done[last] | (succ[last] < 0)
-        for _ in range(self.n_step - 1):
-            nxt = torch.where(ended, last, succ[last].clamp_min(0))
-            r = self._rows((K.NEXT, *K.REWARD), nxt * n + agent).reshape(-1)
-            reward = reward + torch.where(ended, torch.zeros_like(r), discount * r)
-            discount = torch.where(ended, discount, discount * g)
-            last = nxt
-            ended = ended | done[last] | (succ[last] < 0)
-        return last, reward, discount
 
     def sample_comm_tensors(self, batch_size: int | None = None) -> CommBatch:
         """D2 as plain tensors: the swarms and senders :meth:`sample_comm` would draw from the same state."""

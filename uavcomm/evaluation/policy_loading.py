@@ -13,8 +13,6 @@ command line (``python -m uavcomm.policies list`` / ``export``) is :mod:`uavcomm
 * ``"reference_local"`` — the same controller without its privileged neighbour repulsion
   (``use_privileged_state=False``): what decentralised steering without any neighbour
   information achieves;
-* ``"reference_assign"`` — the reference controller plus privileged target assignment
-  (``assign_targets=True``): a UAV with nothing in view heads for an uncovered target;
 * ``"reference_search"`` — the strongest hand-written controller: the reference controller with
   the tuned repulsion (weight 2, no relief while tracking) steering a UAV with nothing in view for
   its search cell, from the env's search memory fed by its own track and the neighbours' position

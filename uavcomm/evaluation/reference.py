@@ -25,14 +25,6 @@ for its search cell, read from o_B: the most promising cell nearby in its memory
 the neighbours it heard) have looked (:mod:`uavcomm.envs.search`), a search that does not go back
 where the swarm has just been.
 
-With ``assign_targets=True`` (the policy name ``"reference_assign"``, a
-demonstrator for Algorithm 1's demonstration term) a fourth term uses **privileged target positions**
-(``("state", "target_pos")``): a UAV with nothing in view heads for an
-*uncovered* target (one no UAV holds within d_o), preferring a target for which
-it is the nearest UAV with nothing in view, else the nearest uncovered one.  It
-is a batched greedy stand-in for a centralised assignment (no loop), and an
-upper-bound demonstrator: a decentralised policy cannot see those targets.
-
 When the sum is (near) zero — nothing in view, nobody near, far from the
 edges — the UAV *sweeps*: it turns at ``sweep_rate`` (0: straight flight,
 which covers the most new ground per step).  The desired heading change is
@@ -63,8 +55,8 @@ __all__ = ["REFERENCE_CONTROLLERS", "ReferenceConfig", "ReferenceController"]
 
 #: the named variants (policy names and ``loss.action.demo_expert`` values), see
 #: :meth:`ReferenceController.named`: ``reference`` (privileged neighbour repulsion),
-#: ``reference_local`` (without it), ``reference_assign`` (plus privileged target assignment).
-REFERENCE_CONTROLLERS = ("reference", "reference_local", "reference_assign")
+#: ``reference_local`` (without it).
+REFERENCE_CONTROLLERS = ("reference", "reference_local")
 
 
 @dataclass
@@ -114,8 +106,6 @@ class ReferenceController(TensorDictModuleBase):
         params: controller weights (:class:`ReferenceConfig`).
         use_privileged_state: read ``("state","uav_pos")`` for the neighbour repulsion;
             without it (or when the key is absent) the repulsion term is dropped.
-        assign_targets: a UAV with nothing in view steers for an uncovered target, read
-            from ``("state","target_pos")`` (privileged; see the module docstring).
     """
 
     def __init__(
@@ -124,13 +114,11 @@ class ReferenceController(TensorDictModuleBase):
         params: ReferenceConfig | None = None,
         *,
         use_privileged_state: bool = True,
-        assign_targets: bool = False,
     ) -> None:
         super().__init__()
         self.cfg = cfg
         self.params = params or ReferenceConfig()
         self.use_privileged_state = use_privileged_state
-        self.assign_targets = assign_targets
         if self.params.search_weight > 0 and not cfg.search_memory:
             raise ValueError(
                 f"reference search_weight={self.params.search_weight:g} > 0 reads the search memory "
@@ -139,8 +127,6 @@ class ReferenceController(TensorDictModuleBase):
         self.in_keys = [K.OBS_BOUNDARY, K.OBS_TARGETS, K.OBS_TARGETS_MASK] + (
             [K.UAV_POS, K.NEIGHBOURS, K.NEIGHBOURS_MASK] if use_privileged_state else []
         )
-        if assign_targets:
-            self.in_keys += [k for k in (K.UAV_POS, K.TARGET_POS) if k not in self.in_keys]
         self.out_keys = [K.ACTION] + ([K.MESSAGE] if cfg.msg_dim > 0 else [])
         self.register_buffer("rates", heading_rates(cfg.n_actions, math.radians(cfg.uav_max_turn_rate)))
         self._max_rate = math.radians(cfg.uav_max_turn_rate)
@@ -153,12 +139,7 @@ class ReferenceController(TensorDictModuleBase):
         """The variant ``name`` of :data:`REFERENCE_CONTROLLERS` (the one place names map to flags)."""
         if name not in REFERENCE_CONTROLLERS:
             raise ValueError(f"unknown reference controller {name!r}; valid: {list(REFERENCE_CONTROLLERS)}")
-        return cls(
-            cfg,
-            params,
-            use_privileged_state=name != "reference_local",
-            assign_targets=name == "reference_assign",
-        )
+        return cls(cfg, params, use_privileged_state=name != "reference_local")
 
     # ------------------------------------------------------------------ steering terms
     @staticmethod
@@ -198,31 +179,6 @@ class ReferenceController(TensorDictModuleBase):
         vy = -(d[..., 1] * w).sum(-1).view(*batch, n)
         return self._to_heading_frame(vx, vy, ch, sh)
 
-    def _assign(self, td: TensorDictBase, idle: torch.Tensor, ch: torch.Tensor, sh: torch.Tensor):
-        """Unit vector toward the assigned uncovered target ``[*B, n]`` ×2 (zero: none left).
-
-        ``idle`` ``[*B, n]`` bool: the UAVs with nothing in view.  A target is uncovered when no UAV
-        is within d_o of it (Eq. 30 counts it as missed).  Each uncovered target is *owned* by its
-        nearest idle UAV; an idle UAV steers for the nearest target it owns, else for the nearest
-        uncovered one.  Everything is one batched pass over the ``[*B, n, m]`` distances.
-        """
-        upos, tpos = td.get(K.UAV_POS), td.get(K.TARGET_POS)  # [*B, n, 2], [*B, m, 2]
-        d = tpos.unsqueeze(-3) - upos.unsqueeze(-2)  # [*B, n, m, 2] target minus UAV
-        dist = torch.sqrt((d * d).sum(-1) + 1e-12)
-        uncovered = ~(dist <= self.cfg.obs_range).any(-2)  # [*B, m]
-        open_ = uncovered.unsqueeze(-2) & idle.unsqueeze(-1)  # [*B, n, m]
-        inf = torch.full_like(dist, math.inf)
-        cost = torch.where(open_, dist, inf)
-        owner = cost.argmin(-2, keepdim=True)  # [*B, 1, m] the nearest idle UAV of each target
-        me = torch.arange(dist.shape[-2], device=dist.device).view(-1, 1)
-        owned = open_ & (owner == me)
-        pick = torch.where(owned.any(-1, keepdim=True), torch.where(owned, dist, inf), cost).argmin(-1)
-        has = open_.any(-1).to(dist.dtype)  # [*B, n]
-        v = torch.gather(d, -2, pick[..., None, None].expand(*pick.shape, 1, 2)).squeeze(-2)
-        norm = torch.sqrt((v * v).sum(-1)).clamp(min=1e-6)
-        vx, vy = v[..., 0] * has / norm, v[..., 1] * has / norm
-        return self._to_heading_frame(vx, vy, ch, sh)
-
     def _stay_in(self, boundary: torch.Tensor, ch: torch.Tensor, sh: torch.Tensor):
         """Push away from the edges closer than ``edge_margin·d_o`` (o_B: W, E, S, N distances)."""
         margin = min(self.params.edge_margin * self.cfg.obs_range, self._boundary_range)
@@ -242,10 +198,6 @@ class ReferenceController(TensorDictModuleBase):
         tracking = (count > 0).to(tx.dtype)
         x = p.target_weight * tracking * tx
         y = p.target_weight * tracking * ty
-        if self.assign_targets:
-            ax, ay = self._assign(td, count == 0, ch, sh)
-            x = x + p.target_weight * ax
-            y = y + p.target_weight * ay
         spread = self._spread(td, ch, sh)
         if spread is not None:
             scale = p.repulsion_weight * (1.0 - tracking * (1.0 - p.tracking_repulsion))

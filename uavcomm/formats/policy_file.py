@@ -30,7 +30,7 @@ from typing import Any
 import torch
 
 from uavcomm.envs import TrackingConfig
-from uavcomm.formats.checkpoint import CHECKPOINT_FORMAT, check_same_algorithm, format_error, read_torch_file
+from uavcomm.formats.checkpoint import CHECKPOINT_FORMAT, format_error, read_torch_file
 from uavcomm.modules import AlgorithmConfig, AlgorithmModules
 from uavcomm.utils.files import atomic_save
 
@@ -38,7 +38,6 @@ __all__ = [
     "POLICY_FORMAT",
     "PolicyFileError",
     "export_policy",
-    "load_init_policy",
     "policy_entries",
     "read_policy_file",
 ]
@@ -206,9 +205,8 @@ def policy_entries(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
         raise PolicyFileError(f"{path}: checkpoint 'learner' must be a dict with an 'action_net' state dict")
     meta = {"seed": config["seed"]} if "seed" in config else {}
     meta.update({k: trainer[k] for k in ("episodes", "num_envs") if k in trainer})
-    for key in ("init_from", "init_policy"):  # fine-tuned / warm-started: what it started from
-        if trainer.get(key):
-            meta[key] = trainer[key]
+    if trainer.get("init_from"):  # fine-tuned: what it started from
+        meta["init_from"] = trainer["init_from"]
     meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
     meta["source"] = str(path)
     nets = learner
@@ -231,25 +229,3 @@ def policy_entries(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
         "comm_net": nets.get("comm_net"),
         "meta": meta,
     }
-
-
-def load_init_policy(path: str | os.PathLike, current_config: Mapping[str, Any]) -> dict:
-    """The policy file ``trainer.init_policy`` names, checked before any work starts: readable,
-    and built from the run's ``algorithm``.  Returns the policy-file dict (``action_net``,
-    ``comm_net``, ``source``).
-
-    Raises:
-        FileNotFoundError / ValueError: naming ``trainer.init_policy`` (and the differing fields).
-    """
-    try:
-        data = dict(read_policy_file(path))
-    except FileNotFoundError as e:
-        raise FileNotFoundError(f"trainer.init_policy={path}: {e}") from e
-    except PolicyFileError as e:
-        raise ValueError(f"trainer.init_policy={path}: {e}") from e
-    alg = data["algorithm"]
-    check_same_algorithm(
-        asdict(alg) if is_dataclass(alg) else dict(alg), current_config, f"trainer.init_policy={path}"
-    )
-    data["source"] = str(path)
-    return data

@@ -245,27 +245,13 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
         return net
 
     @torch.no_grad()
-    def _target(
-        self, later: Inputs, reward: Tensor, terminated: Tensor, discount: Tensor | None = None
-    ) -> Tensor:
+    def _target(self, later: Inputs, reward: Tensor, terminated: Tensor) -> Tensor:
         """Eq. 17's y ``[*B, n]`` from the network inputs at t+1 (``(pi_a's, Q's)``): pi_a's logits
         and Q^-, then :func:`~uavcomm.objectives.action_terms.bootstrap` with this loss's ``target``,
-        gamma and generator; ``discount`` (per row) replaces gamma for n-step returns."""
+        gamma and generator."""
         logits = first(self.actor_network(*later[0]))  # [*B, n, N_a]
         q_next = first(self._target_qvalue_module()(*later[1]))  # [*B, n, N_a]
-        return self._bootstrap(logits, q_next, reward, terminated, discount)
-
-    def _bootstrap(
-        self,
-        logits: Tensor,
-        q_next: Tensor,
-        reward: Tensor,
-        terminated: Tensor,
-        discount: Tensor | None = None,
-    ) -> Tensor:
-        """Eq. 17's y (:func:`~uavcomm.objectives.action_terms.bootstrap`) with this loss's settings."""
-        g = self.generator
-        return bootstrap(self.target, self.gamma, logits, q_next, reward, terminated, discount, g)
+        return bootstrap(self.target, self.gamma, logits, q_next, reward, terminated, self.generator)
 
     def _evaluate(
         self,
@@ -274,7 +260,6 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
         action: Tensor,
         reward: Tensor,
         terminated: Tensor,
-        discount: Tensor | None = None,
         expert: Tensor | None = None,
     ) -> dict[str, Tensor]:
         """Eq. 17-20, the one implementation behind :meth:`forward` and :meth:`forward_tensors`.
@@ -284,7 +269,7 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
         run as the modules themselves (whose parameters this loss shares), Q^- as a module
         aliasing phi_Q^- (:meth:`_target_qvalue_module`).
         """
-        y = self._target(later, reward, terminated, discount)  # [*B, n]
+        y = self._target(later, reward, terminated)  # [*B, n]
         q_all = first(self.qvalue_network(*now[1]))  # [*B, n, N_a]
         logits = first(self.actor_network(*now[0]))
         return action_losses(
@@ -336,7 +321,7 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
             if self.demo_coeff > 0
             else tensordict.get(k.expert_action, None)  # logged when present
         )
-        out = self._evaluate(self._td_inputs(tensordict), later, action, reward, terminated, None, expert)
+        out = self._evaluate(self._td_inputs(tensordict), later, action, reward, terminated, expert)
         return TensorDict(out, batch_size=[])
 
     # ------------------------------------------------------------------ plain-tensor adapter
@@ -355,6 +340,4 @@ class ActionValueLoss(TD0Target, LazyInKeys, LossModule):
         nets = (self.actor_network, self.qvalue_network)
         now = batch_inputs(nets, batch.obs, batch.received_messages, batch.received_mask)
         later = batch_inputs(nets, batch.next_obs, batch.next_received_messages, batch.next_received_mask)
-        return self._evaluate(
-            now, later, batch.action, batch.reward, batch.terminated, batch.discount, batch.expert_action
-        )
+        return self._evaluate(now, later, batch.action, batch.reward, batch.terminated, batch.expert_action)

@@ -80,15 +80,13 @@ def bootstrap(
     q_next: Tensor,
     reward: Tensor,
     terminated: Tensor,
-    discount: Tensor | None = None,
     generator: torch.Generator | None = None,
 ) -> Tensor:
     r"""Eq. 17: y = r + gamma (1 - terminated) V^-(o', c'), ``[*B, n]``.
 
     ``logits`` (pi_a) and ``q_next`` (Q^-) are ``[*B, n, N_a]`` at t+1; V^- is Q^- at a' ~ pi_a
     (``target="sample"``), the expectation over pi_a (``"expected"``), Q^- at argmax pi_a
-    (``"mode"``) or max_a' Q^- (``"max"``).  ``discount`` (per row) replaces gamma for n-step
-    returns: y = R + γ^M (1 - term) V^-.
+    (``"mode"``) or max_a' Q^- (``"max"``).
     """
     if target == "sample":
         a_next = sample_categorical(logits, generator)
@@ -102,8 +100,7 @@ def bootstrap(
     if reward.dim() == v_next.dim() + 1:
         reward = reward.squeeze(-1)
     terminated = per_agent(terminated.bool(), v_next)
-    g = gamma if discount is None else discount.reshape(v_next.shape)
-    return reward + g * torch.where(terminated, torch.zeros_like(v_next), v_next)
+    return reward + gamma * torch.where(terminated, torch.zeros_like(v_next), v_next)
 
 
 def action_losses(

@@ -58,7 +58,6 @@ class ActionBatch:
 
     ``received_messages [B, K, d]`` (unreceived slots zero) and ``received_mask [B, K]`` at t
     and t+1 are ``None`` for No-Comm; ``reward [B]``, ``terminated [B]`` bool, ``action [B]``.
-    With n-step returns the ``next_*`` fields are at t+M and ``reward`` is the M-step return.
     """
 
     obs: Observation
@@ -70,8 +69,6 @@ class ActionBatch:
     next_obs: Observation
     next_received_messages: Tensor | None
     next_received_mask: Tensor | None
-    #: per-row discount of the bootstrap, γ^M for an M-step return (``n_step``); None: γ (Eq. 17).
-    discount: Tensor | None = None
     #: a* ``[B]``, the demonstrator's action (:data:`uavcomm.keys.EXPERT_ACTION`) when the replay
     #: stores it (``loss.action.demo_coeff > 0``); None otherwise.
     expert_action: Tensor | None = None

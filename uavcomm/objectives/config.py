@@ -43,7 +43,7 @@ DEMO_EXPERTS = REFERENCE_CONTROLLERS
 class ActionLossConfig:
     """``ActionValueLoss(**kwargs())`` (Eq. 17-20).  Defaults: Table 2 and the paper."""
 
-    #: discount γ (Table 2: 0.95); also the replay's n-step returns use it.
+    #: discount γ (Table 2: 0.95).
     gamma: float = 0.95
     #: TD target: "sample" a' ~ π_a (Eq. 17), "expected" Σ π_a(a') Q⁻(a'), "mode" Q⁻(argmax π_a)
     #: (the value of the deterministic policy that is evaluated) or "max" max_a' Q⁻ (Q-learning).
@@ -66,10 +66,8 @@ class ActionLossConfig:
     #: inputs are unchanged).  Beyond the paper: a demonstration-regularised actor (DQfD/DAPG-style).
     demo_coeff: float = 0.0
     #: the demonstrator: "reference" (the hand-written controller with its privileged neighbour
-    #: repulsion, 0.691 coverage), "reference_local" (the same without neighbour information, 0.615)
-    #: or "reference_assign" (the reference plus privileged target positions: a UAV with nothing in
-    #: view heads for an uncovered target, 0.805; an upper-bound teacher a decentralised π_a cannot
-    #: fully follow).
+    #: repulsion, 0.691 coverage) or "reference_local" (the same without neighbour information,
+    #: 0.615).
     demo_expert: str = "reference"
     #: the demonstrator's weights (:class:`~uavcomm.evaluation.reference.ReferenceConfig`; the defaults
     #: are the reference controller every table reports).  ``repulsion_weight=2, tracking_repulsion=1``

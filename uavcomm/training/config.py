@@ -116,14 +116,6 @@ class TrainerConfig:
     #: channel, then fine-tune with ``env.msg_loss_prob=0.5``).  A resume ignores it (the run's own
     #: checkpoint holds the weights).  None = train from a fresh initialisation (the paper).
     init_from: str | None = None
-    #: warm start from a policy file (beyond the paper; e.g. one cloned from a controller by
-    #: ``studies/demonstrator/bc_probe.py --export``): π_a's (and π_c's) weights are loaded, Q, the
-    #: optimisers and the replay start fresh.  The file's ``algorithm`` must equal this run's.
-    #: Exclusive with ``init_from``; a resume ignores it.  None = a fresh initialisation.
-    init_policy: str | None = None
-    #: for the first this many updates only Q learns; π_a and π_c are held (a fresh critic first
-    #: learns the value of a warm-started policy before its gradient moves it).  0 = the paper.
-    policy_freeze_updates: int = 0
     #: show a progress bar.
     progress: bool = True
 
@@ -147,18 +139,6 @@ class TrainerConfig:
                 f"{prefix}.init_from must be the path of a checkpoint.pt or of a run directory holding "
                 f"one, or null (got {self.init_from!r})"
             )
-        if self.init_policy is not None and (
-            not isinstance(self.init_policy, str) or not self.init_policy.strip()
-        ):
-            raise ValueError(
-                f"{prefix}.init_policy must be the path of a policy file, or null (got {self.init_policy!r})"
-            )
-        if self.init_policy is not None and self.init_from is not None:
-            raise ValueError(
-                f"{prefix}.init_policy and {prefix}.init_from both set: start from a policy file or "
-                "from a run's checkpoint, not both"
-            )
-        integer(f"{prefix}.policy_freeze_updates", self.policy_freeze_updates, 0)
         if self.target_coverage is not None and (self.eval_every < 1 or self.eval_episodes < 1):
             raise ValueError(
                 f"{prefix}.target_coverage needs periodic evaluation: set {prefix}.eval_every >= 1 and "
@@ -199,11 +179,6 @@ class TrainConfig:
         self.replay.validate()
         self.trainer.validate()
         self.logger.validate()
-        if self.replay.n_step > 1 and self.trainer.update_path != "tensors":
-            raise ValueError(
-                f"replay.n_step={self.replay.n_step} needs trainer.update_path='tensors' (the n-step "
-                f"returns are built by the plain-tensor sampler), got {self.trainer.update_path!r}"
-            )
         # msg_dim is decided by the algorithm (``env_overrides``): an env value that disagrees is refused
         want, have = self.algorithm.resolved_msg_dim(), self.env.msg_dim
         if have not in (want, TrackingConfig().msg_dim):

@@ -144,8 +144,6 @@ class Learner(LearnerState):
             device=dev,
             seed=seed,
             store_peers=self.algorithm.critic_peers,
-            n_step=replay.n_step,
-            gamma=loss.action.gamma,
             # a message delay delivers m_{t-k} at t+1 and m_t at t+1+k (data/replay.py)
             message_delay=env.cfg.msg_delay if env.cfg.msg_dim > 0 else 0,
             # message error in training: the replay keeps the corrupted links and replays the noise
@@ -237,19 +235,15 @@ class Learner(LearnerState):
             out = self.action_loss.forward_tensors(batch) if tensors else self.action_loss(batch)
             self.optim_critic.zero_grad(set_to_none=True)
             self.optim_actor.zero_grad(set_to_none=True)
-            # trainer.policy_freeze_updates: only Q learns at first (pi_a and pi_c are held)
-            frozen = self.updates < self.trainer.policy_freeze_updates
-            loss = out["loss_qvalue"] if frozen else out["loss_qvalue"] + out["loss_actor"]
-            loss.backward()  # disjoint parameters: δ is detached
+            (out["loss_qvalue"] + out["loss_actor"]).backward()  # disjoint parameters: δ is detached
         with t("optim"):
             self._step(self.optim_critic)
-            if not frozen:
-                self._step(self.optim_actor)
+            self._step(self.optim_actor)
             self.target_updater.step()
         names = ["loss_qvalue", "loss_actor", "td_error_abs", "entropy"]
         names += [k for k in ("demo_nll", "demo_agreement") if k in out.keys()]
         values = [out[k].detach() for k in names]
-        if self.comm_loss is not None and not frozen:
+        if self.comm_loss is not None:
             with t("sample"):
                 cbatch = self.replay.sample_comm_tensors() if tensors else self.replay.sample_comm()
             with t("eq22"):

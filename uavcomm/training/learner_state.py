@@ -1,8 +1,8 @@
 """What Algorithm 1's learner keeps and restores (:class:`LearnerState`, a base of
 :class:`~uavcomm.training.learner.Learner`): its :meth:`~LearnerState.state_dict` for
-``checkpoint.pt``, a resume's :meth:`~LearnerState.load_state_dict`, the warm starts (``trainer.init_from``,
-``trainer.init_policy``), the learning rates (:meth:`~LearnerState.reset_learning_rates`) and the replay's
-snapshots in the run directory (:class:`~uavcomm.formats.replay_snapshot.ReplaySnapshots`).
+``checkpoint.pt``, a resume's :meth:`~LearnerState.load_state_dict`, the fine-tuning start
+(``trainer.init_from``), the learning rates (:meth:`~LearnerState.reset_learning_rates`) and the
+replay's snapshots in the run directory (:class:`~uavcomm.formats.replay_snapshot.ReplaySnapshots`).
 """
 
 from __future__ import annotations
@@ -88,18 +88,6 @@ class LearnerState:
         self._load_networks(state, source)
         # this run's learning rates, not the checkpoint's (the optimiser state carries its own)
         self.reset_learning_rates()
-
-    def init_policy_state(self, policy: dict, source: str = "policy file") -> None:
-        """``trainer.init_policy``: load π_a's (and π_c's) weights of a policy file (its
-        ``action_net`` / ``comm_net`` entries); Q, the optimisers and the replay stay fresh.
-
-        Raises:
-            ValueError: weights that do not fit the networks built from this run's config.
-        """
-        m = self.modules
-        self._load_part(m.action_net, policy["action_net"], "action_net", source)
-        if m.comm_net is not None:
-            self._load_part(m.comm_net, policy.get("comm_net") or {}, "comm_net", source)
 
     def _load_part(self, part, state: dict, label: str, source: str) -> None:
         """``part.load_state_dict(state)``; a mismatch becomes a ValueError naming file, network, entry."""

@@ -5,8 +5,7 @@ Read top to bottom, the run is:
 1. build the env batch, the networks, the losses and the replay buffers;
 2. (resume) load the checkpoint of the run directory and check it (format, config, weights,
    replay segments) before anything is written, then truncate the logs to it; or
-   (``trainer.init_from``, fine-tuning) start from another run's networks, or
-   (``trainer.init_policy``, a warm start) from a policy file's π_a / π_c;
+   (``trainer.init_from``, fine-tuning) start from another run's networks;
 3. for each batch of B parallel episodes: for t = 1..T, act with π_c and π_a,
    step all swarms, store the swarm transitions, make
    ``round(B · trainer.updates_per_env_step)`` gradient updates (critic, actor, then
@@ -67,8 +66,8 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike) -> dict:
     # file is locked without being changed; the pid is written once every check has passed
     lock = RunDirLock(run_dir).acquire(write=False)
     try:
-        ckpt, init_ckpt, init_policy = check_start(cfg, run_dir)
-        start = start_run(cfg, run_dir, ckpt, init_ckpt, init_policy)  # builds and loads, writes nothing
+        ckpt, init_ckpt = check_start(cfg, run_dir)
+        start = start_run(cfg, run_dir, ckpt, init_ckpt)  # builds and loads, writes nothing
         run_dir.mkdir(parents=True, exist_ok=True)
         lock.acquire()
         log = RunLog(run_dir)

@@ -1,6 +1,6 @@
 """Steps 1-2 of a training run (:func:`uavcomm.training.loop.train`), reading only: the config
 (:func:`to_train_config`), the env batch (:func:`make_env`), the checks before anything is written
-(:func:`check_start`: a ``resume=`` checkpoint, ``trainer.init_from``, ``trainer.init_policy``) and
+(:func:`check_start`: a ``resume=`` checkpoint, ``trainer.init_from``) and
 the built and loaded start of the run (:func:`start_run`).
 """
 
@@ -20,7 +20,6 @@ from uavcomm.formats.checkpoint import (
     load_init_checkpoint,
     restore_rng_states,
 )
-from uavcomm.formats.policy_file import load_init_policy
 from uavcomm.modules import env_overrides
 from uavcomm.training.config import TrainConfig
 from uavcomm.training.learner import Learner
@@ -94,21 +93,18 @@ def check_resume(cfg: TrainConfig, run_dir: str | os.PathLike | None = None) -> 
 
 def check_start(cfg: TrainConfig, run_dir: str | os.PathLike | None = None) -> tuple[dict | None, ...]:
     """Everything :func:`~uavcomm.training.loop.train` reads before it writes, checked: the config,
-    the ``resume=`` checkpoint (:func:`check_resume`), ``trainer.init_from`` and
-    ``trainer.init_policy`` (a resume ignores both).  Touches nothing; ``uavcomm-train`` calls it
-    before Hydra creates a directory.
+    the ``resume=`` checkpoint (:func:`check_resume`) and ``trainer.init_from`` (which a resume
+    ignores).  Touches nothing; ``uavcomm-train`` calls it before Hydra creates a directory.
 
     Returns:
-        ``(resume checkpoint, init_from checkpoint, init_policy file)``, each ``None`` when unused.
+        ``(resume checkpoint, init_from checkpoint)``, each ``None`` when unused.
     """
     cfg.validate()
     ckpt = check_resume(cfg, run_dir)
-    init_ckpt = init_policy = None
+    init_ckpt = None
     if cfg.resume is None and cfg.trainer.init_from is not None:
         init_ckpt = load_init_checkpoint(cfg.trainer.init_from, config_dict(cfg))
-    if cfg.resume is None and cfg.trainer.init_policy is not None:
-        init_policy = load_init_policy(cfg.trainer.init_policy, config_dict(cfg))
-    return ckpt, init_ckpt, init_policy
+    return ckpt, init_ckpt
 
 
 class RunStart:
@@ -129,11 +125,10 @@ def start_run(
     run_dir: Path,
     ckpt: dict | None,
     init_ckpt: dict | None = None,
-    init_policy: dict | None = None,
 ) -> RunStart:
     """Steps 1-2 of the run, reading only: the world, networks, losses and replay buffers, then
-    (resume) the checkpoint's state and the replay segments it names, or (``trainer.init_from`` /
-    ``trainer.init_policy``) the starting weights.  Weights that do not fit, or a missing or torn
+    (resume) the checkpoint's state and the replay segments it names, or (``trainer.init_from``) the
+    starting weights.  Weights that do not fit, or a missing or torn
     replay segment, raise here, before the run directory is touched."""
     if cfg.device == "cpu":
         torch.set_num_threads(cfg.threads)
@@ -141,11 +136,6 @@ def start_run(
     env = make_env(cfg)
     learner = Learner.from_config(cfg, env)
     out = RunStart(env, learner)
-    if init_policy is not None:
-        learner.init_policy_state(init_policy, source=init_policy["source"])
-        out.lines.append(
-            f"initialised pi_a / pi_c from the policy file {init_policy['source']} (trainer.init_policy)"
-        )
     if init_ckpt is not None:
         learner.init_from_state(init_ckpt["learner"], source=init_ckpt["source"])
         at = init_ckpt.get("episode")

@@ -10,7 +10,7 @@ action:                          # ActionValueLoss, Eq. 17-20 (critic Q and acto
   entropy_coeff_final: null      # if set: entropy_coeff goes linearly to this value ...
   entropy_decay_updates: 10000   # ... over this many updates
   demo_coeff: 0.0                # weight of -log pi_a(a*) toward the demonstrator's a* (0 = the paper: off)
-  demo_expert: reference         # the demonstrator: reference (privileged repulsion), reference_local or reference_assign
+  demo_expert: reference         # the demonstrator: reference (privileged repulsion), or reference_local
   demo_params:                   # the demonstrator's weights (ReferenceConfig; defaults = the reference)
     target_weight: 1.0           # toward the centroid of the targets in view
     repulsion_weight: 1.0        # away from the neighbours within repulsion_range * d_o

@@ -4,4 +4,3 @@ capacity: 500000                 # agent transitions (Table 2: 5 x 10^5)
 batch_size: 64                   # B_1, agent experiences per update (Table 2)
 comm_batch_size: null            # B_2, sender experiences per communication update (null = batch_size)
 comm_sampling: pairs             # D2: pairs (i.i.d. (transition, sender), the paper) or swarms
-n_step: 1                        # n-step TD target (1 = Eq. 17); trainer.update_path=tensors only

@@ -19,6 +19,4 @@ eval_every: 0                    # periodic evaluation every this many episodes 
 eval_channel_gap: true           # also log coverage(p=0) - coverage(p=1) with messages
 target_coverage: null            # stop once a periodic evaluation reaches this coverage
 init_from: null                  # fine-tune: start from another run's checkpoint.pt (or its run directory)
-init_policy: null                # warm start: pi_a / pi_c weights from a policy file (Q starts fresh)
-policy_freeze_updates: 0         # only Q learns during the first N updates (0 = the paper)
 progress: true                   # progress bar
