@@ -166,10 +166,6 @@ class Learner(LearnerState):
             device=cfg.device,
         )
 
-    @staticmethod
-    def _policy_nets(m: AlgorithmModules) -> list[torch.nn.Module]:
-        return [m.action_net] + ([m.comm_net] if m.comm_net is not None else [])
-
     @property
     def eval_policy(self):
         """The policy that is evaluated and exported."""

@@ -205,16 +205,6 @@ def _truncate_csv(path: Path, episode: int) -> None:
                 csv.writer(f).writerows(keep)
 
 
-def _step_of(line: str) -> int | None:
-    """Step of a torchrl CSV scalar line ``step,value`` (None for a torn line)."""
-    parts = line.split(",")
-    try:
-        float(parts[1])
-        return int(float(parts[0]))
-    except (ValueError, IndexError):
-        return None
-
-
 def read_metrics(run_dir: str | os.PathLike) -> dict[str, list[float]]:
     """Columns of ``<run>/metrics.csv`` as float lists."""
     with open(Path(run_dir) / METRICS_CSV, newline="") as f:

@@ -57,7 +57,6 @@ QUANTITIES = {
     "target_direction": "nearest target, world direction (sin, cos)*",
     "neighbour_distance": "distance to nearest UAV",
 }
-SOURCES = ("messages", "random", "shuffled")
 FIELDS = ("policy", "algorithm", "source", "quantity", "probe", "r2", "lam", "n_train", "n_test")
 
 
