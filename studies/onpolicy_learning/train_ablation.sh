@@ -22,6 +22,8 @@ if [ "${1:-}" = one ]; then
     long250_nodiff) ovr="budget.iterations=250 learner.differentiable=false" ;;  # detached, 250
     long250_nocomm) ovr="budget.iterations=250 learner.comm=none learner.msg_dim=0" ;;  # No-Comm, 250
     handmem) ovr="env.search_memory=true env.search_share=neighbours" ;;  # hand-designed features
+    fresh) ovr="learner.num_envs=128 learner.epochs=1" ;;  # 4x the swarms, one pass: same gradient steps
+    chunk200) ovr="learner.chunk=200" ;;  # backpropagation through the whole episode (memory, channel)
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
   [ -f "$dir/policy.pt" ] && exit 0
