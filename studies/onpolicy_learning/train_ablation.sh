@@ -24,6 +24,8 @@ if [ "${1:-}" = one ]; then
     handmem) ovr="env.search_memory=true env.search_share=neighbours" ;;  # hand-designed features
     fresh) ovr="learner.num_envs=128 learner.epochs=1" ;;  # 4x the swarms, one pass: same gradient steps
     chunk200) ovr="learner.chunk=200" ;;  # backpropagation through the whole episode (memory, channel)
+    lr3) ovr="learner.lr=0.003" ;;  # three times the step
+    ent0) ovr="learner.entropy_coeff=0" ;;  # no entropy bonus: the policy sharpens sooner
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
   [ -f "$dir/policy.pt" ] && exit 0
