@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from torchrl.objectives.utils import ValueEstimators
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
@@ -51,6 +52,25 @@ def test_messages_train_pi_c_through_the_receivers_only_when_differentiable(diff
         assert g is not None and g.abs().sum() > 0
     else:
         assert g is None or g.abs().sum() == 0
+
+
+def test_advantages_of_the_one_call_critic_equal_the_two_call_form():
+    """GAE reads V(s_t) and V(s_{t+1}) from one critic call (``shifted``): the same advantages and
+    value targets as one call on the steps and one on their next states."""
+    learner = OnPolicyLearner(PPOConfig(**SMALL), _env(), seed=0)
+    data = learner.collect()
+    one = data.clone()
+    with torch.no_grad():
+        learner.loss.value_estimator(one)
+    assert learner.loss.value_estimator.shifted
+    learner.loss.make_value_estimator(
+        ValueEstimators.MAGAE, gamma=0.99, lmbda=0.95, deactivate_vmap=True, shifted=False
+    )
+    two = data.clone()
+    with torch.no_grad():
+        learner.loss.value_estimator(two)
+    for key in ("advantage", "value_target"):
+        torch.testing.assert_close(one.get(key), two.get(key), atol=1e-6, rtol=1e-6)
 
 
 def test_no_comm_has_no_channel():

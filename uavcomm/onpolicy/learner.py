@@ -156,8 +156,10 @@ class OnPolicyLearner:
             done=K.DONE,
             terminated=K.TERMINATED,
         )
+        # shifted: V(s_t) and V(s_{t+1}) in one critic call over T + 1 steps (TorchRL inserts the true
+        # next state after a reset), half the critic's work of the two-call form, the same numbers
         self.loss.make_value_estimator(
-            ValueEstimators.MAGAE, gamma=cfg.gamma, lmbda=cfg.lmbda, deactivate_vmap=True
+            ValueEstimators.MAGAE, gamma=cfg.gamma, lmbda=cfg.lmbda, deactivate_vmap=True, shifted=True
         )
         params = list(self.net.parameters()) + list(self.critic_net.parameters())
         self.optim = torch.optim.Adam(params, lr=cfg.lr)
