@@ -223,7 +223,9 @@ class OnPolicyLearner:
         """GAE on ``data`` ``[B, T_ep]``, then ``epochs`` passes of minibatches of chunks."""
         cfg = self.cfg
         with torch.no_grad():
+            data.names = [None, "time"]  # the one-call GAE reads which dimension is time
             self.loss.value_estimator(data)
+            data.names = None
         b, t_ep = data.batch_size
         chunks = data.reshape(b, t_ep // cfg.chunk, cfg.chunk).reshape(-1, cfg.chunk)
         n_chunks = chunks.batch_size[0]
