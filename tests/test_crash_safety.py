@@ -187,15 +187,21 @@ def test_kill_repeatedly_mid_episode_mid_checkpoint_and_from_outside(tmp_path, r
 
 def test_second_writer_on_a_run_directory_is_refused_at_once(tmp_path):
     run = tmp_path / "run"
-    env = {"UAVCOMM_TEST_PAUSE_AT": "episode_logged@2", "UAVCOMM_TEST_PAUSE_SECONDS": "120"}
+    paused = tmp_path / "paused"
+    env = {
+        "UAVCOMM_TEST_PAUSE_AT": "episode_logged@2",
+        "UAVCOMM_TEST_PAUSE_SECONDS": "120",
+        "UAVCOMM_TEST_PAUSE_MARK": str(paused),
+    }
     holder = launch(run, env=env)  # paused (holding the lock) after its first checkpoint
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and holder.poll() is None:
-            if (run / CHECKPOINT_FILE).is_file() and len(table(run / "metrics.csv")) == 2:
+            if paused.is_file():  # the holder has stopped writing
                 break
             time.sleep(0.05)
         assert holder.poll() is None, holder.communicate()[1][-3000:]
+        assert (run / CHECKPOINT_FILE).is_file() and len(table(run / "metrics.csv")) == 2
         assert (run / LOCK_FILE).read_text().split()[0] == str(holder.pid)
         before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file() and ".hydra" not in p.parts}
 

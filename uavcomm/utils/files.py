@@ -45,7 +45,8 @@ def fault_point(name: str) -> None:
     """Test hook: kill (``UAVCOMM_TEST_KILL_AT``) or pause (``UAVCOMM_TEST_PAUSE_AT``) here.
 
     Both take ``<name>[@<k>]``: act the ``k``-th time (1-based, default 1) this process
-    reaches the point ``name``.
+    reaches the point ``name``.  A pause first writes the pid to ``UAVCOMM_TEST_PAUSE_MARK`` (a path)
+    when set, so a test knows the process has stopped writing.
     """
     kill, pause = os.environ.get("UAVCOMM_TEST_KILL_AT"), os.environ.get("UAVCOMM_TEST_PAUSE_AT")
     if not kill and not pause:
@@ -59,6 +60,9 @@ def fault_point(name: str) -> None:
         return point == name and count == (int(k) if k else 1)
 
     if hit(pause):
+        mark = os.environ.get("UAVCOMM_TEST_PAUSE_MARK")
+        if mark:
+            Path(mark).write_text(str(os.getpid()))
         time.sleep(float(os.environ.get("UAVCOMM_TEST_PAUSE_SECONDS", "60")))
     if hit(kill):
         os.kill(os.getpid(), signal.SIGKILL)
