@@ -48,7 +48,7 @@ The TensorDict forms (:meth:`sample_action`, :meth:`sample_comm`) carry the mask
 Capacity is counted in **agent** transitions (Table 2: 5 x 10^5): the storage holds
 ``capacity // n_agents`` swarm transitions (5 x 10^4 for n = 10).  For the paper scenario
 (n = m = 10, d = 100, K = K_T = 10) one swarm transition is 13 892 bytes (8 of them the
-``K.SUCCESSOR`` link of n-step returns), so a full buffer is 694.6 MB (see
+``K.SUCCESSOR`` link a message delay follows), so a full buffer is 694.6 MB (see
 :meth:`SwarmReplayBuffer.storage_nbytes`).
 
 Sampling

@@ -3,7 +3,7 @@
 
 A checkpoint keeps the stored rows (:meth:`~ReplayState.rows`, :meth:`~ReplayState.write_rows`),
 the sampling generators (:meth:`~ReplayState.sampler_state_dict`) and the rest of the buffer's
-state (:meth:`~ReplayState.state_dict`: write count, n-step links, the held-back step).
+state (:meth:`~ReplayState.state_dict`: write count, successor links, the held-back step).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ class ReplayState:
 
     def state_dict(self) -> dict[str, Any]:
         """Everything but the stored rows and the samplers (on the CPU): the write count
-        ``written``, ``length`` (stored swarm transitions), the n-step links ``successor
+        ``written``, ``length`` (stored swarm transitions), the successor links ``successor
         [length]`` (they change after a transition is written), ``last_written`` and the held-back
         step ``pending`` (a dict, batch ``pending_batch``)."""
         succ = self._leaf(K.SUCCESSOR) if self.storage.initialized else None

@@ -2,8 +2,8 @@
 :class:`~uavcomm.data.replay.SwarmReplayBuffer` (the layout: :mod:`uavcomm.data.replay`).
 
 ``extend`` holds each step back until the next one brings a_{t+1} (D2's next action), writes
-time-major and links each transition to the same env's next one (``K.SUCCESSOR``, for n-step
-returns and the delayed channel); ``flush`` writes the held-back step with an unknown a_{t+1}.
+time-major and links each transition to the same env's next one (``K.SUCCESSOR``, for the delayed
+channel); ``flush`` writes the held-back step with an unknown a_{t+1}.
 """
 
 from __future__ import annotations

@@ -53,7 +53,7 @@ class ReplaySnapshots:
         previous one, never the whole buffer).  The segment is written to a temporary file,
         fsynced and renamed, but **nothing is committed here**: the returned manifest (the
         segments the current storage is made of, the write count, the held-back step, the
-        n-step links) goes into ``checkpoint.pt``, whose rename is the commit.  A kill before
+        successor links) goes into ``checkpoint.pt``, whose rename is the commit.  A kill before
         it leaves an unreferenced segment that the resume deletes (:meth:`prune`).
         ``None`` when ``checkpoint_replay`` is off.
         """
@@ -74,7 +74,7 @@ class ReplaySnapshots:
             atomic_save(payload, path, fault="replay_segment")
             segments.append({"name": name, "start": start, "stop": total, "bytes": path.stat().st_size})
         self._saved_upto, self._segments = total, tuple(segments)
-        state = rb.state_dict()  # the n-step links change after a transition is written
+        state = rb.state_dict()  # the successor links change after a transition is written
         return {
             "format": REPLAY_FORMAT,
             "run_id": self._run_id,

@@ -17,9 +17,9 @@ controller run on the same state at collection time) and π_a's loss gains
 ``demo_coeff · (−log π_a(a*|o, c))``, scheduled like the entropy bonus.
 
 The baselines use the same action loss; their messages (hidden layers) are
-stored inputs (section 6.1).  Saving and restoring the learner (checkpoints, warm starts, replay
-snapshots) is :mod:`uavcomm.training.learner_state`; the optimisers and their learning-rate
-schedule :mod:`uavcomm.training.optim`.
+stored inputs (section 6.1).  Saving and restoring the learner (checkpoints, the fine-tuning
+start, replay snapshots) is :mod:`uavcomm.training.learner_state`; the optimisers
+:mod:`uavcomm.training.optim`.
 """
 
 from __future__ import annotations

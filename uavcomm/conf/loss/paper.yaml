@@ -1,7 +1,7 @@
 # The losses of section 5.2 as in the paper (Table 2 where it gives a value). Schema:
 # uavcomm.objectives.config.LossConfig; each key is the argument of the loss it feeds.
 action:                          # ActionValueLoss, Eq. 17-20 (critic Q and actor pi_a)
-  gamma: 0.95                    # discount (Table 2); also the replay's n-step returns
+  gamma: 0.95                    # discount (Table 2)
   target: sample                 # a' of the TD target: sample (Eq. 17), expected, mode or max
   actor_objective: td_error      # td_error (Eq. 20) or expected (all-actions policy gradient)
   entropy_coeff: 0.0             # entropy bonus on pi_a (0 = the paper)
