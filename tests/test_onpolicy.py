@@ -60,9 +60,7 @@ def test_advantages_of_the_one_call_critic_equal_the_two_call_form():
     learner = OnPolicyLearner(PPOConfig(**SMALL), _env(), seed=0)
     data = learner.collect()
     one = data.clone()
-    one.names = [None, "time"]
-    with torch.no_grad():
-        learner.loss.value_estimator(one)
+    learner.advantages(one)
     assert learner.loss.value_estimator.shifted
     learner.loss.make_value_estimator(
         ValueEstimators.MAGAE, gamma=0.99, lmbda=0.95, deactivate_vmap=True, shifted=False

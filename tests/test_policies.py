@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict
+from pathlib import Path
 
 import pytest
 import torch
@@ -235,3 +236,19 @@ def test_boundary_scale_map_scales_the_trained_o_b_range_with_the_map(tmp_path):
         EvalSettings(boundary_scale="edge").validate()
     with pytest.raises(ValueError, match="boundary_scale"):
         loaded.env_overrides(boundary_scale="edge")
+
+
+@pytest.mark.parametrize(
+    ("entry", "switch"), [("policy_ema", "trainer.policy_ema"), ("policy_best", "trainer.select_best")]
+)
+def test_a_checkpoint_holding_a_deleted_switchs_weights_is_not_exported(entry, switch):
+    from uavcomm.formats.policy_file import PolicyFileError, policy_entries
+
+    ckpt = {
+        "config": {"env": {}, "algorithm": {}, "trainer": {}},
+        "learner": {"action_net": {}, entry: {"action_net": {}}},
+    }
+    with pytest.raises(PolicyFileError, match=f"run.pt: trained with {switch} \\(a deleted switch"):
+        policy_entries(Path("run.pt"), ckpt)
+    del ckpt["learner"][entry]
+    assert policy_entries(Path("run.pt"), ckpt)["action_net"] == {}

@@ -141,10 +141,7 @@ def run_onpolicy_benchmark(
     _sync(device)
     ms_collect = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()
-    with torch.no_grad():
-        data.names = [None, "time"]  # as the learner's update
-        learner.loss.value_estimator(data)
-        data.names = None
+    learner.advantages(data)
     _sync(device)
     ms_gae = 1e3 * (time.perf_counter() - t0)
 

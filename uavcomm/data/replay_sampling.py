@@ -218,7 +218,6 @@ class ReplaySampling:
         b, n = index.shape[0], self.n_agents
         flat = index * n + agent
         reward = self._rows((K.NEXT, *K.REWARD), flat).reshape(b)
-        last, flat_last = index, flat
 
         peers = self._leaf(K.PEERS) is not None
 
@@ -226,22 +225,20 @@ class ReplaySampling:
             keys = _OBS + (_PEERS if peers else ())
             return Observation(*(self._rows((*prefix, *key), rows) for key in keys))
 
-        nb, nb_next = self._rows(K.NEIGHBOURS, flat), self._rows((K.NEXT, *K.NEIGHBOURS), flat_last)
+        nb, nb_next = self._rows(K.NEIGHBOURS, flat), self._rows((K.NEXT, *K.NEIGHBOURS), flat)
         mask = self._rows(K.RECEIVED_MASK, flat)
-        mask_next = self._rows((K.NEXT, *K.RECEIVED_MASK), flat_last)
+        mask_next = self._rows((K.NEXT, *K.RECEIVED_MASK), flat)
         received = self._received(K.MESSAGES, index, nb, mask)
         received_next = None
         if received is not None:
             delivered = (K.NEXT, *K.MESSAGES) if self.store_next_messages else K.MESSAGE
-            received_next = self._received(delivered, last, nb_next, mask_next)
+            received_next = self._received(delivered, index, nb_next, mask_next)
             if received_next is None:  # msg_dim = 0 envs may omit the action message
                 received_next = torch.zeros_like(received)
             if corrupt:  # message error: the corrupted slots get fresh noise (module docstring)
                 received = self._corrupt(received, self._rows(K.RECEIVED_ERROR, flat))
-                received_next = self._corrupt(
-                    received_next, self._rows((K.NEXT, *K.RECEIVED_ERROR), flat_last)
-                )
-        terminated = self._leaf((K.NEXT, K.TERMINATED)).index_select(0, last).reshape(b).bool()
+                received_next = self._corrupt(received_next, self._rows((K.NEXT, *K.RECEIVED_ERROR), flat))
+        terminated = self._leaf((K.NEXT, K.TERMINATED)).index_select(0, index).reshape(b).bool()
         expert = self._rows(K.EXPERT_ACTION, flat) if self._leaf(K.EXPERT_ACTION) is not None else None
         return ActionBatch(
             obs=obs((), flat),
@@ -250,7 +247,7 @@ class ReplaySampling:
             action=self._rows(K.ACTION, flat),
             reward=reward,
             terminated=terminated,
-            next_obs=obs((K.NEXT,), flat_last),
+            next_obs=obs((K.NEXT,), flat),
             next_received_messages=received_next,
             next_received_mask=mask_next if received is not None else None,
             expert_action=expert,

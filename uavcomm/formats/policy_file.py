@@ -45,6 +45,13 @@ __all__ = [
 POLICY_FORMAT = "uavcomm-policy-v2"
 
 
+#: a checkpoint's learner entry of a deleted switch -> (the switch, what its weights were).
+_DELETED_POLICIES = {
+    "policy_ema": ("trainer.policy_ema", "averaged"),
+    "policy_best": ("trainer.select_best", "selected"),
+}
+
+
 class PolicyFileError(ValueError):
     """A policy file or checkpoint that cannot be used; the message names the file and the problem."""
 
@@ -210,18 +217,13 @@ def policy_entries(path: Path, ckpt: Mapping[str, Any]) -> dict[str, Any]:
     meta.update({k: ckpt[k] for k in ("episode", "env_steps") if k in ckpt})
     meta["source"] = str(path)
     nets = learner
-    ema = learner.get("policy_ema")
-    if isinstance(ema, Mapping) and "action_net" in ema:
-        raise PolicyFileError(
-            f"{path}: trained with trainer.policy_ema (a deleted switch, measured not to help): its policy "
-            "is the averaged weights, which this version of uavcomm does not export"
-        )
-    best = learner.get("policy_best")
-    if isinstance(best, Mapping) and "action_net" in best:
-        raise PolicyFileError(
-            f"{path}: trained with trainer.select_best (a deleted switch, measured not to help): its policy "
-            "is the selected weights, which this version of uavcomm does not export"
-        )
+    for entry, (switch, weights) in _DELETED_POLICIES.items():
+        kept = learner.get(entry)
+        if isinstance(kept, Mapping) and "action_net" in kept:
+            raise PolicyFileError(
+                f"{path}: trained with {switch} (a deleted switch, measured not to help): its policy is "
+                f"the {weights} weights, which this version of uavcomm does not export"
+            )
     return {
         "algorithm": config["algorithm"],
         "env": config["env"],

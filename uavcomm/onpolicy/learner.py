@@ -219,13 +219,19 @@ class OnPolicyLearner:
             self.collector = None
 
     # ------------------------------------------------------------------ update
+    @torch.no_grad()
+    def advantages(self, data: TensorDictBase) -> None:
+        """GAE on ``data`` ``[B, T_ep]`` in place (``advantage``, ``value_target``): V(s_t) and
+        V(s_{t+1}) from one critic call over the T + 1 states (the estimator reads which dimension
+        is time from the batch's names)."""
+        data.names = [None, "time"]
+        self.loss.value_estimator(data)
+        data.names = None
+
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """GAE on ``data`` ``[B, T_ep]``, then ``epochs`` passes of minibatches of chunks."""
         cfg = self.cfg
-        with torch.no_grad():
-            data.names = [None, "time"]  # the one-call GAE reads which dimension is time
-            self.loss.value_estimator(data)
-            data.names = None
+        self.advantages(data)
         b, t_ep = data.batch_size
         chunks = data.reshape(b, t_ep // cfg.chunk, cfg.chunk).reshape(-1, cfg.chunk)
         n_chunks = chunks.batch_size[0]
