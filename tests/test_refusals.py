@@ -238,3 +238,22 @@ def test_extending_a_run_without_its_replay_says_so_at_start(run, capsys):
     assert len(lines) == 1 and "refills from empty" in lines[0] and "from episode 2 on" in lines[0], out
     assert "trainer.keep_replay=true" in lines[0]
     assert warning in (run / "train.log").read_text() and "resumed" in out
+
+
+def test_console_script_exits_zero_after_a_resumed_run(tmp_path):
+    """The console script is ``sys.exit(main())``: a finished run, resumed or not, exits 0 and prints
+    no stray coverage value on stderr."""
+    script = "import sys; from uavcomm.train import main; sys.exit(main())"
+    run_dir = tmp_path / "run"
+    base = [sys.executable, "-c", script, "preset=smoke", "threads=1"]
+    first = subprocess.run(
+        [*base, "trainer.episodes=2", f"hydra.run.dir={run_dir}"], capture_output=True, text=True, timeout=300
+    )
+    assert first.returncode == 0, first.stderr
+    resumed = subprocess.run(
+        [*base, "trainer.episodes=4", f"resume={run_dir}"], capture_output=True, text=True, timeout=300
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert "finished 4 episodes" in resumed.stdout
+    lines = resumed.stderr.strip().splitlines()
+    assert not lines or not lines[-1].replace(".", "", 1).isdigit(), resumed.stderr

@@ -161,20 +161,26 @@ def _run_distributed(args: list[str], world: World) -> float:
         world.close()  # after the learner (and its DDP reducer) is freed
 
 
-def main() -> float | None:
+def main() -> None:
     """Console script ``uavcomm-train``: ``learner=<recipe>`` selects the on-policy learner
     (:func:`onpolicy_main`); otherwise the command is checked (:func:`check_command`) before Hydra
     composes anything, then a ``resume=`` runs into its directory and any other run goes to
-    :func:`hydra_main` (Algorithm 1)."""
+    :func:`hydra_main` (Algorithm 1).
+
+    Returns None, so the console script exits 0 after a run (``sys.exit`` of the coverage would
+    print it and exit 1); Hydra's sweepers read the coverage that the Hydra entry points return.
+    """
     if any(arg.startswith("learner=") for arg in sys.argv[1:]):
         try:
             world = World.from_environ()
             if world.distributed:
-                return _run_distributed(sys.argv[1:], world)
+                _run_distributed(sys.argv[1:], world)
+                return
             _check_onpolicy(sys.argv[1:])
         except (ValueError, RunDirInUseError) as e:
             refuse(PROG, e)
-        return onpolicy_main()
+        onpolicy_main()
+        return
     try:
         if World.from_environ().distributed:
             raise ValueError("data-parallel runs (torchrun) are for the on-policy learner: add learner=mappo")
@@ -182,8 +188,9 @@ def main() -> float | None:
     except REFUSALS as e:
         refuse(PROG, e)
     if tc is not None and tc.resume is not None:  # no Hydra output directory for a resume
-        return _run(tc, tc.resume)
-    return hydra_main()
+        _run(tc, tc.resume)
+        return
+    hydra_main()
 
 
 if __name__ == "__main__":
