@@ -2,7 +2,7 @@
 
     python studies/common/plot_curves.py --out docs/results/algorithm1/full_budget_curves.png \
         "ctde:docs/results/algorithm1/F_ctde_s0,docs/results/algorithm1/F_ctde_s1" \
-        "Table 2 as written:docs/results/algorithm1/T2_table2_as_written_s0"
+        "Table 2 as written:docs/results/algorithm1/T2_paper800_s0,docs/results/algorithm1/T2_paper800_s1"
 
 Each group is ``LABEL:RUN[,RUN...]``. Two panels: deterministic coverage (Eq. 30, 100 fixed
 episodes, argmax) against training episodes and against training minutes (evaluation time not
