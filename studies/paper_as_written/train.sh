@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Question: what does Algorithm 1 as the paper wrote it (Table 2: `preset=paper`, one update per env
 # step, no switch beyond the paper) reach at 800 episodes, over 3 seeds? Runs land in
-# runs/paper/T2_s<seed> (about 2.2 h per seed alone on one CPU thread), two side by side on one thread
+# runs/paper/T2_s<seed> (94-108 training minutes per seed on one CPU thread), two side by side on one thread
 # each, with a periodic evaluation every 64 episodes (100 validation episodes; it does not change
 # training). Run again after a kill: finished runs are skipped, killed ones resume from their checkpoint.
 #   studies/paper_as_written/train.sh               # seeds 0 1 2
