@@ -269,3 +269,26 @@ def test_curve_windows_script_averages_whole_windows_only(tmp_path):
     assert rows[0] == "| window | a | b |"
     assert rows[2] == "| it. 5-10 | 0.600 | 0.500 |"
     assert rows[3] == "| it. 5-15 | 0.600 | — |"  # b lacks iteration 15: no partial window
+
+
+def test_memory_probe_targets_and_probes():
+    """studies/memory_probe: the rows of a shipped recurrent policy's rollout, the targets' geometry, and
+    probes that score a target the input determines near 1 and an unrelated one near 0."""
+    import torch
+
+    probe = _load_script("studies/memory_probe/probe.py")
+    rows = probe.rollout("mappo_s0", "validation", 2)
+    steps = 200 - probe.START
+    assert rows["in/h_t"].shape == (2, steps * 10, 128)
+    assert rows["in/o+h_t"].shape[-1] == rows["in/o"].shape[-1] + 128
+    # at 20 m/s the UAV 10 steps ago was at most 200 m = d_o away: |past_10| <= 1 (in units of d_o)
+    assert rows["out/past_10"].norm(dim=-1).max() <= 1.0 + 1e-4
+    seen = rows["out/seen"]
+    assert seen.shape == (2, steps * 10, 3) and set(seen.unique().tolist()) <= {0.0, 1.0}
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(4, 500, 6, generator=g)
+    y = x[..., :2] @ torch.tensor([[1.0, -2.0], [0.5, 1.0]])
+    noise = torch.randn(4, 500, 2, generator=g)
+    assert probe.ridge_r2(x[:3], y[:3], x[3:], y[3:]) > 0.99
+    assert probe.fit_r2(x[:3], y[:3], x[3:], y[3:]) > 0.9
+    assert abs(probe.ridge_r2(x[:3], noise[:3], x[3:], noise[3:])) < 0.05
