@@ -195,6 +195,7 @@ class OnPolicyLearner:
         """One full episode of every swarm (actions sampled): ``[B, max_steps]`` steps, in this
         process or, with ``collector_workers``, from TorchRL's multi-process collector."""
         if self.collector is not None:
+            self._stop_if_a_worker_died()
             batch = next(self._batches)
             return self._keep(batch.reshape(-1, batch.shape[-1]))  # [B, T_ep]
         env = self.env
@@ -211,6 +212,25 @@ class OnPolicyLearner:
                 steps.append(self._keep(td))
                 td = step_mdp(td, keep_other=True)
         return torch.stack(steps, dim=1)  # [B, T_ep]
+
+    def _stop_if_a_worker_died(self) -> None:
+        """A collector worker that has exited ends collection: the others are terminated (joined, then
+        killed if need be) and a ``RuntimeError`` names it.  TorchRL's own check closes a terminated
+        worker 0.1 s after signalling it, which raises ``ValueError`` when it has not exited yet."""
+        procs = self.collector.procs
+        dead = [(i, p.exitcode) for i, p in enumerate(procs) if not p._closed and not p.is_alive()]
+        if not dead:
+            return
+        for p in procs:
+            if not p._closed and p.is_alive():
+                p.terminate()
+                p.join(10)
+                if p.is_alive():
+                    p.kill()
+                    p.join(10)
+                p.close()
+        i, code = dead[0]
+        raise RuntimeError(f"At least one process failed: worker {i} (exit code {code}); collection stopped")
 
     def close(self) -> None:
         """Stop the collector's worker processes (none in-process)."""
