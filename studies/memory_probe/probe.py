@@ -12,7 +12,7 @@ GRU state holds the information such a map is made of. For recurrent policies it
   right of it, whether it was within d_o of the point in the last 100 steps (1 or 0 each: what a
   map of its own sweeps says about where to turn);
 
-fits the same small MLP probe (2 layers of 64, Adam, full batch, early stop on a held-out tenth)
+fits the same probes (a ridge regression, and a 2-layer MLP of 64 early-stopped on held-out episodes)
 from each input to each target on the ``validation`` stream and reports the R² on episodes of the
 ``test`` stream. What ``h_t`` adds beyond ``o`` is what the memory remembers; a feed-forward core
 (``learner.gru=false``) is the memoryless control.
