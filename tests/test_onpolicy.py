@@ -54,6 +54,18 @@ def test_messages_train_pi_c_through_the_receivers_only_when_differentiable(diff
         assert g is None or g.abs().sum() == 0
 
 
+def test_boundary_message_is_the_senders_o_b():
+    """``message=boundary``: what a UAV hears at t + 1 is each sender's o_B at t (a hand-designed
+    message), and π_c has nothing to learn."""
+    cfg = PPOConfig(**{**SMALL, "msg_dim": 6}, message="boundary")
+    learner = OnPolicyLearner(cfg, _env(msg_dim=6), seed=0)
+    data = learner.collect()
+    torch.testing.assert_close(data.get(K.MESSAGES)[:, 1:], data.get(K.OBS_BOUNDARY)[:, :-1])
+    assert not hasattr(learner.net, "comm_head")
+    with pytest.raises(ValueError, match=r"learner\.msg_dim"):
+        OnPolicyTrainConfig.from_dict({"learner": {"message": "boundary", "msg_dim": 16}}).validate()
+
+
 def test_advantages_of_the_one_call_critic_equal_the_two_call_form():
     """GAE reads V(s_t) and V(s_{t+1}) from one critic call (``shifted``): the same advantages and
     value targets as one call on the steps and one on their next states."""

@@ -40,6 +40,7 @@ from uavcomm.modules.encoders import SetEncoder
 
 __all__ = [
     "COMM_KINDS",
+    "MESSAGE_KINDS",
     "RNN_STATE",
     "RNN_STATE_PREV",
     "RecurrentCommNet",
@@ -52,6 +53,9 @@ RNN_STATE = (K.AGENTS, "rnn_state")
 #: h_{t-1} as the policy read it at collection (the unroll's initial state at a chunk's start).
 RNN_STATE_PREV = (K.AGENTS, "rnn_state_prev")
 COMM_KINDS = ("gat", "none")
+#: ``learned``: m_t = tanh(W_c h_t) (Eq. 15); ``boundary``: m_t = the sender's o_B (its position and
+#: heading), a hand-designed message to measure what knowing the neighbours' positions is worth.
+MESSAGE_KINDS = ("learned", "boundary")
 
 
 class RecurrentCommNet(nn.Module):
@@ -65,6 +69,7 @@ class RecurrentCommNet(nn.Module):
         target_hidden: width of the per-target MLP of the set encoder.
         gru: a GRU core (True) or a feed-forward one.
         comm: ``"gat"`` (learned messages, attention over the received set) or ``"none"``.
+        message: ``learned`` (π_c) or ``boundary`` (the first ``msg_dim`` entries of o_B).
     """
 
     def __init__(
@@ -76,10 +81,16 @@ class RecurrentCommNet(nn.Module):
         target_hidden: int = 64,
         gru: bool = True,
         comm: str = "gat",
+        message: str = "learned",
     ) -> None:
         super().__init__()
         if comm not in COMM_KINDS:
             raise ValueError(f"comm must be one of {COMM_KINDS}, got {comm!r}")
+        if message not in MESSAGE_KINDS:
+            raise ValueError(f"message must be one of {MESSAGE_KINDS}, got {message!r}")
+        if message == "boundary" and not 0 < msg_dim <= boundary_dim:
+            raise ValueError(f"message='boundary' needs 1 <= msg_dim <= {boundary_dim}, got {msg_dim}")
+        self.message = message
         self.comm, self.gru, self.hidden = comm, bool(gru), int(hidden)
         self.msg_dim = int(msg_dim) if comm != "none" else 0
         self.encoder = SetEncoder(
@@ -90,7 +101,8 @@ class RecurrentCommNet(nn.Module):
             self.query = nn.Linear(2 * hidden, hidden)
             self.key = nn.Linear(self.msg_dim, hidden)
             self.value = nn.Linear(self.msg_dim, hidden)
-            self.comm_head = nn.Linear(hidden, self.msg_dim)
+            if message == "learned":  # π_c (Eq. 15); a hand-designed message has nothing to learn
+                self.comm_head = nn.Linear(hidden, self.msg_dim)
             core_in = 2 * hidden
         self.core = nn.GRUCell(core_in, hidden) if self.gru else nn.Linear(core_in, hidden)
         self.action_head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, n_actions))
@@ -128,7 +140,12 @@ class RecurrentCommNet(nn.Module):
         else:
             h = torch.relu(self.core(z))
         logits = self.action_head(h)
-        message = torch.tanh(self.comm_head(h)) if self.msg_dim else None
+        if not self.msg_dim:
+            message = None
+        elif self.message == "boundary":
+            message = boundary[..., : self.msg_dim]
+        else:
+            message = torch.tanh(self.comm_head(h))
         return logits, message, h
 
     def unroll(

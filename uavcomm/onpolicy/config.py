@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from uavcomm.envs import TrackingConfig
-from uavcomm.modules.recurrent import COMM_KINDS
+from uavcomm.modules.recurrent import COMM_KINDS, MESSAGE_KINDS
 from uavcomm.utils.checks import boolean, choice, integer, number
 
 __all__ = ["BACKENDS", "CRITICS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
@@ -36,6 +36,8 @@ class PPOConfig:
     comm: str = "gat"
     #: a GRU memory (True) or a feed-forward core.
     gru: bool = True
+    #: ``learned`` (π_c's messages) or ``boundary`` (the sender's o_B, a hand-designed message).
+    message: str = "learned"
     #: the receivers' loss trains π_c through the channel (False: messages detached in the update).
     differentiable: bool = True
     #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
@@ -87,6 +89,7 @@ class PPOConfig:
                 f"{prefix}.ray_address must be a Ray address string or null, got {self.ray_address!r}"
             )
         choice(f"{prefix}.comm", self.comm, COMM_KINDS)
+        choice(f"{prefix}.message", self.message, MESSAGE_KINDS)
         choice(f"{prefix}.critic", self.critic, CRITICS)
         for name in ("gru", "differentiable", "value_norm"):
             boolean(f"{prefix}.{name}", getattr(self, name))
@@ -182,6 +185,11 @@ class OnPolicyTrainConfig:
                     f"env.{name} must be {bad} for the on-policy learner's training, got {env[name]!r}"
                 )
         cfg = TrackingConfig.from_kwargs(**env)
+        if self.learner.message == "boundary" and not 1 <= want <= cfg.boundary_dim:
+            raise ValueError(
+                f"learner.msg_dim must be in [1, {cfg.boundary_dim}] (the width of o_B) with "
+                f"learner.message=boundary, got {want}"
+            )
         if self.learner.chunk > cfg.max_steps or cfg.max_steps % self.learner.chunk:
             raise ValueError(
                 f"learner.chunk must divide env.max_steps={cfg.max_steps}, got {self.learner.chunk}"

@@ -82,6 +82,7 @@ def build_policy_net(cfg: PPOConfig, env: TrackingConfig) -> RecurrentCommNet:
         target_hidden=cfg.target_hidden,
         gru=cfg.gru,
         comm=cfg.comm,
+        message=cfg.message,
     )
 
 
