@@ -139,27 +139,31 @@ def reference(tmp_path_factory) -> Path:
     return run
 
 
-@pytest.mark.parametrize(
-    "kill_at",
-    [
-        "checkpoint_start@2",  # rows of episodes 3-4 and their evaluation logged, checkpoint not begun
-        "replay_segment_tmp_written@2",  # a complete segment under its temporary name
-        "replay_segment_renamed@2",  # the replay snapshot ahead of checkpoint.pt (the issue's case)
-        "checkpoint_tmp_written@2",  # checkpoint.pt.tmp complete, not renamed
-        "checkpoint_renamed@2",  # committed; the segments it no longer needs not yet deleted
-    ],
+#: every step of a checkpoint write, killed in turn (the first in a fresh run, each next one in the
+#: resume of the last), with what each leaves on disk
+CHECKPOINT_KILLS = (
+    "checkpoint_start@2",  # rows of episodes 3-4 and their evaluation logged, checkpoint not begun
+    "replay_segment_tmp_written@1",  # a complete segment under its temporary name
+    "replay_segment_renamed@1",  # the replay snapshot ahead of checkpoint.pt
+    "checkpoint_tmp_written@1",  # checkpoint.pt.tmp complete, not renamed
+    "checkpoint_renamed@1",  # committed; the segments it no longer needs not yet deleted
 )
-def test_kill_during_checkpoint_then_resume_is_bit_identical(tmp_path, reference, kill_at):
+
+
+def test_kill_at_each_checkpoint_step_then_resume_is_bit_identical(tmp_path, reference):
+    """Killed at each step of a checkpoint write in turn, resumed after each: every kill leaves the
+    last committed checkpoint loadable, and the run ends exactly as the uninterrupted one."""
     run = tmp_path / "run"
-    out = run_cli(run, kill_at=kill_at)
-    assert killed(out), (out.returncode, out.stderr[-3000:])
-    ckpt = load_checkpoint(run / CHECKPOINT_FILE)
-    assert ckpt["episode"] == (4 if kill_at == "checkpoint_renamed@2" else 2)
-    if kill_at == "checkpoint_tmp_written@2":
-        assert (run / (CHECKPOINT_FILE + ".tmp")).is_file()
-    if kill_at == "replay_segment_renamed@2":  # a segment no checkpoint names yet
-        named = {seg["name"] for seg in ckpt["replay"]["segments"]}
-        assert set(os.listdir(run / REPLAY_DIR)) - named
+    for i, kill_at in enumerate(CHECKPOINT_KILLS):
+        out = run_cli(run, kill_at=kill_at, resume=i > 0)
+        assert killed(out), (kill_at, out.returncode, out.stderr[-3000:])
+        ckpt = load_checkpoint(run / CHECKPOINT_FILE)
+        assert ckpt["episode"] == (4 if kill_at.startswith("checkpoint_renamed") else 2), kill_at
+        if kill_at.startswith("checkpoint_tmp_written"):
+            assert (run / (CHECKPOINT_FILE + ".tmp")).is_file()
+        if kill_at.startswith("replay_segment_renamed"):  # a segment no checkpoint names yet
+            named = {seg["name"] for seg in ckpt["replay"]["segments"]}
+            assert set(os.listdir(run / REPLAY_DIR)) - named
     out = run_cli(run, resume=True)
     assert out.returncode == 0, out.stderr[-3000:]
     assert_identical(run, reference)

@@ -57,12 +57,11 @@ def test_worker_seeds_avoid_the_evaluation_streams():
 
 
 def test_two_workers_train_seeded_and_resume_exactly(tmp_path):
-    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    for run in (a, b):
-        out = _torchrun([*SMOKE, "budget.iterations=3", f"hydra.run.dir={run}"])
-        assert out.returncode == 0, out.stderr[-2000:]
+    a, c = tmp_path / "a", tmp_path / "c"
+    out = _torchrun([*SMOKE, "budget.iterations=3", f"hydra.run.dir={a}"])
+    assert out.returncode == 0, out.stderr[-2000:]
     rows = _rows(a)
-    assert len(rows) == 3 and rows == _rows(b)  # same seed, same numbers
+    assert len(rows) == 3
     assert all(
         float(r["train_coverage"]) >= 0 and float(r["loss_critic"]) == float(r["loss_critic"]) for r in rows
     )
@@ -77,7 +76,8 @@ def test_two_workers_train_seeded_and_resume_exactly(tmp_path):
     ]
     ck = torch.load(a / "checkpoint.pt", weights_only=False)
     assert ck["world_size"] == 2 and len(ck["workers"]) == 2
-    # a run cut after 2 iterations and resumed for a third equals the uninterrupted run
+    # a second launch with the same seed, cut after 2 iterations and resumed for a third, equals the
+    # uninterrupted run row for row (same seed, same numbers, across launches and a resume)
     out = _torchrun([*SMOKE, "budget.iterations=2", f"hydra.run.dir={c}"])
     assert out.returncode == 0, out.stderr[-2000:]
     out = _torchrun([*SMOKE, "budget.iterations=3", f"resume={c}"])

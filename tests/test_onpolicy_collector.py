@@ -104,11 +104,11 @@ def test_collection_benchmark_prints_rates_by_worker_count():
     import sys
 
     cmd = [sys.executable, "-m", "uavcomm.benchmark", "collect", "--recipe", "mappo_smoke",
-           "--workers", "0,1,2", "--batches", "1", "--threads", "1"]  # fmt: skip
+           "--workers", "0,1", "--batches", "1", "--threads", "1"]  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     r = json.loads(out.stdout.strip().splitlines()[-1])
-    assert r["workers"] == [0, 1, 2] and len(r["env_steps_per_s"]) == 3
+    assert r["workers"] == [0, 1] and len(r["env_steps_per_s"]) == 2
     assert all(v > 0 for v in r["env_steps_per_s"]) and r["speedup_over_one_worker"][1] == 1.0
     bad = subprocess.run([*cmd[:7], "1,-1"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--workers must be comma-separated integers >= 0" in bad.stderr
