@@ -4,11 +4,9 @@ evaluations (fake run directories holding only a train.log summary line; seconds
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from study_script import run_script
 
 
 def _run(root: Path, name: str, coverage: float, gap: float | None) -> Path:
@@ -31,9 +29,8 @@ def test_bandwidth_table_groups_seeds_and_draws_the_plot(tmp_path):
     ref = [_run(tmp_path / "ref", f"PP20_s{s}", 0.63 + 0.01 * s, 0.07) for s in (0, 1)]
     nc = [_run(tmp_path / "nc", f"NC_s{s}", 0.51, None) for s in (0, 1)]
     png = tmp_path / "bw.png"
-    cmd = [sys.executable, str(ROOT / "studies" / "bandwidth" / "table.py"), str(sweep)]
-    cmd += ["--reference", *map(str, ref), "--no-comm", *map(str, nc), "--plot", str(png)]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    args = [sweep, "--reference", *ref, "--no-comm", *nc, "--plot", png]
+    res = run_script("studies/bandwidth/table.py", *args)
     assert res.returncode == 0, res.stderr[-2000:]
     rows = [ln for ln in res.stdout.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
     names = [r.split(" | ")[0][2:] for r in rows]

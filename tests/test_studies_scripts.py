@@ -5,30 +5,23 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 from override_sets import override_set
+from study_script import run_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_eval_script_reports_both_modes_and_reward_terms(tmp_path):
     out = tmp_path / "eval.jsonl"
-    cmd = [sys.executable, str(ROOT / "studies" / "common" / "evaluate.py"), "reference", "--episodes", "4"]
-    res = subprocess.run([*cmd, "--out", str(out)], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    res = run_script("studies/common/evaluate.py", "reference", "--episodes", "4", "--out", out)
     assert res.returncode == 0, res.stderr[-2000:]
     row = json.loads(out.read_text().splitlines()[-1])
     keys = ("coverage_argmax", "coverage_sample", "reward_trk", "reward_rep", "reward_bnd", "idle_fraction")
     assert all(k in row for k in keys)
     assert 0.0 <= row["coverage_argmax"] <= 1.0 and row["reward_rep"] <= 0.0
-    table = subprocess.run(
-        [sys.executable, str(ROOT / "studies" / "common" / "table.py"), str(out)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=ROOT,
-    )
+    table = run_script("studies/common/table.py", out)
     assert table.returncode == 0 and "`reference`" in table.stdout
 
 
@@ -64,9 +57,9 @@ def test_idle_script_splits_idle_steps_by_the_uavs_history():
 
 def test_temperature_script_pairs_argmax_and_tempered_sampling():
     """A shipped network policy on 2 tiny episode sets: one line per (policy, seed), then the summary."""
-    cmd = [sys.executable, str(ROOT / "studies/common/temperature.py"), "ctde_demo_pair_att_message_s0"]
-    cmd += ["--seeds", "1", "2", "--temperatures", "0.25", "1", "--episodes", "2"]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    args = ["ctde_demo_pair_att_message_s0", "--seeds", "1", "2", "--temperatures", "0.25", "1"]
+    args += ["--episodes", "2"]
+    res = run_script("studies/common/temperature.py", *args)
     assert res.returncode == 0, res.stderr[-2000:]
     lines = [json.loads(x) for x in res.stdout.splitlines() if x.startswith("{")]
     assert [r["seed"] for r in lines[:2]] == [1, 2]
@@ -90,15 +83,14 @@ def test_table3_four_script_averages_each_label_over_its_policies(tmp_path):
     )
     b = tmp_path / "b.csv"
     b.write_text(head + "q0,t3_2km_10,2000,10,10,coverage,0.50,0.01,0.1,100\n")
-    cmd = [sys.executable, "studies/common/table3.py", f"A={a}", f"B={b}"]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    res = run_script("studies/common/table3.py", f"A={a}", f"B={b}")
     assert res.returncode == 0, res.stderr
     rows = {line.split(" | ")[0].strip("| "): line for line in res.stdout.splitlines()[2:]}
     assert list(rows) == ["1km_5", "2km_10"]  # Table 3 order; scenarios no label has are left out
     # two policies: mean 0.71, half-width t(1) * std / sqrt(2) = 12.706 * 0.01414 / 1.414 = 0.127
     assert "0.710 ± 0.127" in rows["2km_10"] and "0.500 (1 seed)" in rows["2km_10"]
     assert rows["1km_5"].rstrip().endswith("|  |")  # B has no 1km_5 policy: a blank cell
-    bad = subprocess.run([*cmd[:2], "no-label"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    bad = run_script("studies/common/table3.py", "no-label")
     assert bad.returncode != 0 and "LABEL=CSV" in bad.stderr
 
 
@@ -127,17 +119,7 @@ def test_seed_table_script_pools_seeds_and_reads_the_channel_split(tmp_path):
         )
         + "\n"
     )
-    cmd = [
-        sys.executable,
-        "studies/common/seed_table.py",
-        str(ev),
-        "--channel",
-        str(ch),
-        "--prefix",
-        "X",
-        "N",
-    ]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    res = run_script("studies/common/seed_table.py", ev, "--channel", ch, "--prefix", "X", "N")
     assert res.returncode == 0, res.stderr
     x, n = res.stdout.splitlines()[2:]
     # seeds 0 (its last line, 0.70) and 1: mean 0.71, t(1) * 0.01414 / 1.414 = 0.127; X_long is not X
@@ -145,46 +127,30 @@ def test_seed_table_script_pools_seeds_and_reads_the_channel_split(tmp_path):
     assert "+0.060 ± 0.127" in x  # the channel gap over the seeds
     assert "−0.060 (−0.060)" in x and "−0.010 (−0.010)" in x  # only seed 0 has the split
     assert n.startswith("| N | 0.600 (0.600) [1 seed] |") and "| — | — | — |" in n
-    bad = subprocess.run([*cmd[:5], "--prefix", "Y"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    bad = run_script("studies/common/seed_table.py", ev, "--channel", ch, "--prefix", "Y")
     assert bad.returncode != 0 and "no policy named Y_s<seed>" in bad.stderr
 
 
 def test_neighbour_cap_script_changes_only_what_a_listening_policy_hears():
     """One line per cap; the cap changes a message-reading policy's episodes, not a random policy's."""
-    script = [sys.executable, "studies/search_memory/neighbour_cap.py"]
+    script = "studies/search_memory/neighbour_cap.py"
     args = ["t3_1km_10", "--episodes", "2", "--caps", "9", "1"]
-    res = subprocess.run(
-        [*script, "ctde_demo_search_att_message_s0", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        cwd=ROOT,
-    )
+    res = run_script(script, "ctde_demo_search_att_message_s0", *args)
     assert res.returncode == 0, res.stderr
     rows = [json.loads(line) for line in res.stdout.splitlines()]
     assert [r["max_neighbours"] for r in rows] == [9, 1] and all(r["scenario"] == "t3_1km_10" for r in rows)
     assert rows[0]["coverage"] != rows[1]["coverage"]  # hearing 1 neighbour instead of all 9
-    ref = subprocess.run([*script, "random", *args], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    ref = run_script(script, "random", *args)
     assert ref.returncode == 0, ref.stderr
     a, b = (json.loads(line)["coverage"] for line in ref.stdout.splitlines())
     assert a == b  # random actions read nothing: the same seeded episodes, whatever the cap
-    bad = subprocess.run(
-        [*script, "reference", "t3_1km_10", "--caps", "0"], capture_output=True, text=True, cwd=ROOT
-    )
+    bad = run_script(script, "reference", "t3_1km_10", "--caps", "0")
     assert bad.returncode != 0 and "--caps: max_neighbours must be >= 1" in bad.stderr
 
 
 def test_search_bound_script_rows_and_best_line():
-    cmd = [
-        sys.executable,
-        str(ROOT / "studies" / "search_memory" / "bound.py"),
-        "--episodes",
-        "2",
-        "--swarms",
-        "2",
-    ]
     grid = '{"shared": ["neighbours"], "tau": [40], "distance_cost": [0.5], "voronoi": [false]}'
-    res = subprocess.run([*cmd, "--grid", grid], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    res = run_script("studies/search_memory/bound.py", "--episodes", "2", "--swarms", "2", "--grid", grid)
     assert res.returncode == 0, res.stderr[-2000:]
     rows = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
     names = [r["controller"] for r in rows[:-1]]
@@ -208,13 +174,13 @@ def test_search_channel_script_cuts_beacons_and_messages_one_at_a_time(tmp_path)
         env.__class__(**{**load_scenario("tiny"), "msg_dim": 8}),
         tmp_path / "q.pt",
     )
-    cmd = [sys.executable, str(ROOT / "studies" / "search_memory" / "channel_cuts.py"), "--episodes", "2"]
-    res = subprocess.run([*cmd, str(path)], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    cmd = ["studies/search_memory/channel_cuts.py", "--episodes", "2"]
+    res = run_script(*cmd, path)
     assert res.returncode == 0, res.stderr[-2000:]
     row = json.loads(res.stdout.splitlines()[-1])
     for key in ("coverage", "coverage_no_beacons", "coverage_zero_messages", "coverage_p1"):
         assert 0.0 <= row[key] <= 1.0
-    res = subprocess.run([*cmd, str(plain)], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    res = run_script(*cmd, plain)
     assert res.returncode != 0 and "search_share=neighbours" in res.stderr
 
 
@@ -261,9 +227,8 @@ def test_curve_windows_script_averages_whole_windows_only(tmp_path):
         run.mkdir()
         lines = ["iteration,val_coverage"] + [f"{i},{vals.get(i, '')}" for i in range(1, 16)]
         (run / "metrics.csv").write_text("\n".join(lines) + "\n")
-    script = ROOT / "studies" / "onpolicy_learning" / "curve_windows.py"
-    cmd = [sys.executable, str(script), str(tmp_path / "a"), str(tmp_path / "b"), "--windows", "5-10", "5-15"]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    script = "studies/onpolicy_learning/curve_windows.py"
+    res = run_script(script, tmp_path / "a", tmp_path / "b", "--windows", "5-10", "5-15")
     assert res.returncode == 0, res.stderr[-2000:]
     rows = res.stdout.splitlines()
     assert rows[0] == "| window | a | b |"
