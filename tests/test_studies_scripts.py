@@ -257,3 +257,25 @@ def test_memory_probe_targets_and_probes():
     assert probe.ridge_r2(x[:3], y[:3], x[3:], y[3:]) > 0.99
     assert probe.fit_r2(x[:3], y[:3], x[3:], y[3:]) > 0.9
     assert abs(probe.ridge_r2(x[:3], noise[:3], x[3:], noise[3:])) < 0.05
+
+
+def test_views_per_target_script_counts_each_watcher(tmp_path):
+    """Views per seen target >= 1 (one when nobody shares a target); the coverage is evaluate.py's."""
+    from uavcomm.envs import MultiTargetTrackingEnv
+    from uavcomm.envs.streams import stream_seed
+    from uavcomm.evaluation.episodes import evaluate_policy
+    from uavcomm.evaluation.policy_loading import load_policy
+
+    out = tmp_path / "views.jsonl"
+    res = run_script(
+        "studies/onpolicy_learning/views_per_target.py", "reference", "--episodes", "2", "--out", out
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    row = json.loads(out.read_text().splitlines()[-1])
+    assert row["spec"] == "reference" and row["views_per_seen_target"] >= 1.0
+    pol = load_policy("reference")
+    env = MultiTargetTrackingEnv(batch_size=(2,), **pol.env_overrides())
+    want = evaluate_policy(pol.make_policy(env), env, 2, seed=stream_seed("validation"))["coverage"]
+    assert abs(row["coverage"] - want) < 1e-4
+    bad = run_script("studies/onpolicy_learning/views_per_target.py", "reference", "--episodes", "0")
+    assert bad.returncode == 2 and "--episodes must be >= 1" in bad.stderr

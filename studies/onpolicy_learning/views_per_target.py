@@ -1,0 +1,72 @@
+"""Question: do the UAVs crowd, i.e. how many of them watch each target that someone sees?
+
+For each policy spec, on ``--episodes`` episodes of ``--stream`` (argmax): the coverage (Eq. 30) and
+``views_per_seen_target`` = Σ_t Σ_i (targets UAV i sees at t) / Σ_t (targets anyone sees at t):
+1 when no two UAVs watch the same target. Eq. 6 pays each watcher in full, so a swarm trained on it
+is paid for crowding. One JSON line per policy, on stdout and appended to ``--out``.
+
+    python studies/onpolicy_learning/views_per_target.py mappo_s0 reference_local reference
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+from tensordict.nn import InteractionType
+
+from uavcomm import keys as K
+from uavcomm.envs import MultiTargetTrackingEnv
+from uavcomm.envs.streams import stream_seed
+from uavcomm.evaluation.episodes import run_steps
+from uavcomm.evaluation.policy_loading import load_policy
+
+
+def views_per_target(spec: str, episodes: int, stream: str) -> dict:
+    """Coverage and views per seen target of ``spec`` on ``episodes`` episodes of ``stream``."""
+    pol = load_policy(spec)
+    env = MultiTargetTrackingEnv(batch_size=(episodes,), seed=stream_seed(stream), **pol.env_overrides())
+    act = pol.make_policy(env)
+    views, seen = torch.zeros((), dtype=torch.float64), torch.zeros((), dtype=torch.float64)
+
+    def on_step(step) -> None:
+        nonlocal views, seen
+        views += step.get(("next", *K.N_TRACKED)).double().sum()
+        seen += step.get(("next", *K.COVERAGE)).double().sum() * env.m
+
+    with torch.no_grad():
+        run_steps(env, act, env.cfg.max_steps, on_step=on_step, interaction=InteractionType.DETERMINISTIC)
+    steps = episodes * env.cfg.max_steps
+    return {
+        "spec": spec,
+        "stream": stream,
+        "episodes": episodes,
+        "coverage": round(float(seen) / (steps * env.m), 4),
+        "views_per_seen_target": round(float(views / seen.clamp_min(1.0)), 4),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("specs", nargs="+")
+    p.add_argument("--stream", default="validation", choices=("validation", "test"))
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--out", default=None)
+    p.add_argument("--threads", type=int, default=1)
+    a = p.parse_args()
+    if a.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {a.episodes}")
+    torch.set_num_threads(a.threads)
+    for spec in a.specs:
+        line = json.dumps(views_per_target(spec, a.episodes, a.stream))
+        print(line, flush=True)
+        if a.out:
+            Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+            with open(a.out, "a") as f:
+                f.write(line + "\n")
+
+
+if __name__ == "__main__":
+    main()
