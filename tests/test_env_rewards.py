@@ -36,27 +36,6 @@ def _one_uav_targets(ref, target_xy, uav_xy=(1000.0, 1000.0), heading=0.0, **kw)
     return _terms(ref.observe(env))
 
 
-# ------------------------------------------------------------------ Eq. 6, shared credit
-@pytest.mark.parametrize("batch", [(), (3,)])
-def test_shared_tracking_credit_splits_each_target_among_the_uavs_that_see_it(ref, batch):
-    """``tracking_credit=shared``: target 0 seen by UAVs 0 and 1 (d = 0 and 100 m) pays each half
-    of its Eq. 6 term, target 1 seen by UAV 1 alone (d = 150 m) pays in full."""
-    uav_xy = [[500.0, 500.0], [600.0, 500.0], [1500.0, 1500.0]]
-    target_xy = [[500.0, 500.0], [750.0, 500.0]]
-    terms = {}
-    for credit in ("own", "shared"):
-        env = ref.make_env(n_uavs=3, n_targets=2, tracking_credit=credit, batch_size=batch)
-        ref.set_state(
-            env, uav_xy=uav_xy, uav_heading=np.zeros(3), target_xy=target_xy, target_heading=[0.0, 0.0]
-        )
-        terms[credit] = _terms(ref.observe(env))["tar"].reshape(-1, 3)
-    own, shared = terms["own"][0].tolist(), terms["shared"][0].tolist()
-    assert own == pytest.approx([2.0, 1.5 + 1.25, 0.0], abs=2e-5)
-    assert shared == pytest.approx([1.0, 0.75 + 1.25, 0.0], abs=2e-5)
-    with pytest.raises(ValueError, match=r"env\.tracking_credit must be one of"):
-        ref.make_env(tracking_credit="team")
-
-
 # ------------------------------------------------------------------ Eq. 6
 @pytest.mark.parametrize(
     "offset,reward,count",

@@ -25,7 +25,6 @@ if [ "${1:-}" = one ]; then
     handmem_own) ovr="env.search_memory=true env.search_share=own" ;;  # the map of its own sweeps only
     posmsg) ovr="learner.message=boundary learner.msg_dim=6" ;;  # a hand-designed message: the sender's o_B
     posmsg_local) ovr="learner.message=boundary learner.msg_dim=6 learner.critic=local" ;;  # o_B message, IPPO critic
-    credit) ovr="env.tracking_credit=shared" ;;  # Eq. 6 split among the UAVs that see a target
     fresh) ovr="learner.num_envs=128 learner.epochs=1" ;;  # 4x the swarms, one pass: same gradient steps
     chunk200) ovr="learner.chunk=200" ;;  # backpropagation through the whole episode (memory, channel)
     lr3) ovr="learner.lr=0.003" ;;  # three times the step

@@ -23,8 +23,6 @@ BOUNDARY_FEATURES = 6
 SEARCH_FEATURES = 4
 #: what a UAV's search map holds (``search_share``).
 SEARCH_SHARES = ("own", "neighbours")
-#: who earns Eq. 6 for a target that several UAVs see (``tracking_credit``).
-TRACKING_CREDITS = ("own", "shared")
 #: the search memory's parameters: a policy trained with ``search_memory`` needs the same ones.
 SEARCH_FIELDS = ("search_share", "search_cell", "search_tau", "search_radius", "search_distance_cost")
 
@@ -61,10 +59,6 @@ class TrackingConfig:
     dt: float = 1.0
     #: episode length; episodes truncate after this many steps (Table 2: 200).
     max_steps: int = 200
-    #: who earns Eq. 6 for a target that k UAVs see *(beyond the paper)*: "own" (the paper: each
-    #: of them in full) or "shared" (each 1/k of it: the swarm's Eq. 6 sum counts every seen target
-    #: once, so a UAV earns nothing for watching what a neighbour already watches).
-    tracking_credit: str = "own"
     #: message dimension d (Table 2: 100); 0 means no message (No-Comm).
     msg_dim: int = 100
     #: K-1, cap on neighbours per UAV in the padded graph, nearest first *(choice)*.
@@ -157,10 +151,6 @@ class TrackingConfig:
         v = self.search_distance_cost
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             raise ValueError(f"env.search_distance_cost must be a finite number >= 0, got {v!r}")
-        if self.tracking_credit not in TRACKING_CREDITS:
-            raise ValueError(
-                f"env.tracking_credit must be one of {TRACKING_CREDITS}, got {self.tracking_credit!r}"
-            )
         if self.search_share not in SEARCH_SHARES:
             raise ValueError(f"env.search_share must be one of {SEARCH_SHARES}, got {self.search_share!r}")
         if self.search_memory and self.search_share == "neighbours" and (self.msg_dim == 0 or self.msg_delay):

@@ -294,21 +294,13 @@ class MultiTargetTrackingEnv(EnvBase):
     def reward_terms(self, tc: Candidates, in_view: torch.Tensor, uc: Candidates) -> dict[str, torch.Tensor]:
         """The reward of every UAV, ``[Bf, n]`` each (VMAS style: the env's own method).
 
-        ``tracking``: Eq. 6 summed over the targets in view, sum_k 1 + (r_o - d_k) / r_o (with
-        ``tracking_credit="shared"`` each term divided by the number of UAVs that see target k);
+        ``tracking``: Eq. 6 summed over the targets in view, sum_k 1 + (r_o - d_k) / r_o;
         ``repeated``: Eq. 7 over every other UAV; ``boundary``: Eq. 8; ``reward``: their sum,
         Eq. 9.  ``tc`` / ``in_view``: the target candidates ``[Bf, n, C_T]`` and which are in
         view; ``uc``: the other UAVs.
         """
         c, r_o = self.cfg, self.cfg.obs_range
-        r_k = in_view * (2.0 - tc.dist / r_o)  # Eq. 6, [Bf, n, C_T]
-        if c.tracking_credit == "shared":  # 1/k of it to each of the k UAVs that see the target
-            idx = tc.index.flatten(1)
-            seen_by = torch.zeros(self._bf, self.m, device=r_k.device).scatter_add_(
-                1, idx, in_view.flatten(1)
-            )
-            r_k = r_k / seen_by.gather(1, idx).view_as(r_k).clamp_min(1.0)
-        r_tar = r_k.sum(-1)
+        r_tar = (in_view * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6
         r_rt = repeated_penalty(uc.dist, r_o)  # Eq. 7
         pos = self._state["uav_pos"]
         r_bound = boundary_penalty(pos[:, 0], pos[:, 1], c.map_size, r_o)  # Eq. 8
