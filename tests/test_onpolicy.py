@@ -30,9 +30,9 @@ def _env(**kw) -> MultiTargetTrackingEnv:
     return MultiTargetTrackingEnv(batch_size=(3,), seed=0, **{**base, **kw})
 
 
-@pytest.mark.parametrize("gru", [True, False])
-def test_unroll_reproduces_the_collected_log_probs(gru):
-    learner = OnPolicyLearner(PPOConfig(**SMALL, gru=gru), _env(), seed=0)
+@pytest.mark.parametrize("core", [{"gru": True}, {"gru": False}, {"link_values": True}])
+def test_unroll_reproduces_the_collected_log_probs(core):
+    learner = OnPolicyLearner(PPOConfig(**SMALL, **core), _env(), seed=0)
     data = learner.collect()
     chunks = data.reshape(3, 4, 5).reshape(-1, 5)
     dist = learner.unroll_actor.get_dist(chunks.clone())

@@ -70,6 +70,9 @@ class RecurrentCommNet(nn.Module):
         gru: a GRU core (True) or a feed-forward one.
         comm: ``"gat"`` (learned messages, attention over the received set) or ``"none"``.
         message: ``learned`` (π_c) or ``boundary`` (the first ``msg_dim`` entries of o_B).
+        link_values: what slot j contributes to g_t^i: ``W_v m^j`` (False, Eq. 14) or a function of
+            the link, ``W_2 ReLU(W_x x^i + W_m m^j)`` (True), which can read where a sender is
+            *relative to* the receiver (a boundary message is absolute).
     """
 
     def __init__(
@@ -82,6 +85,7 @@ class RecurrentCommNet(nn.Module):
         gru: bool = True,
         comm: str = "gat",
         message: str = "learned",
+        link_values: bool = False,
     ) -> None:
         super().__init__()
         if comm not in COMM_KINDS:
@@ -101,6 +105,10 @@ class RecurrentCommNet(nn.Module):
             self.query = nn.Linear(2 * hidden, hidden)
             self.key = nn.Linear(self.msg_dim, hidden)
             self.value = nn.Linear(self.msg_dim, hidden)
+            self.link_values = bool(link_values)
+            if self.link_values:  # W_x x^i + W_m m^j (self.value), ReLU, then W_2
+                self.value_x = nn.Linear(hidden, hidden, bias=False)
+                self.value_out = nn.Linear(hidden, hidden)
             if message == "learned":  # π_c (Eq. 15); a hand-designed message has nothing to learn
                 self.comm_head = nn.Linear(hidden, self.msg_dim)
             core_in = 2 * hidden
@@ -126,9 +134,10 @@ class RecurrentCommNet(nn.Module):
         x = self.encoder(boundary, targets, targets_mask)
         if self.msg_dim:
             q = self.query(torch.cat([x, h_prev], -1))
-            g = masked_attention(
-                q, self.key(received), received_mask, self._scale, values=self.value(received)
-            )
+            v = self.value(received)  # [*B, n, K, H]
+            if self.link_values:
+                v = self.value_out(torch.relu(v + self.value_x(x).unsqueeze(-2)))
+            g = masked_attention(q, self.key(received), received_mask, self._scale, values=v)
             z = torch.cat([x, g], -1)
         else:
             z = x

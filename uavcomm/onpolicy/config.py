@@ -38,6 +38,8 @@ class PPOConfig:
     gru: bool = True
     #: ``learned`` (π_c's messages) or ``boundary`` (the sender's o_B, a hand-designed message).
     message: str = "learned"
+    #: per-link attention values W_2 ReLU(W_x x^i + W_m m^j) (True) or the paper's W_v m^j.
+    link_values: bool = False
     #: the receivers' loss trains π_c through the channel (False: messages detached in the update).
     differentiable: bool = True
     #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
@@ -91,7 +93,7 @@ class PPOConfig:
         choice(f"{prefix}.comm", self.comm, COMM_KINDS)
         choice(f"{prefix}.message", self.message, MESSAGE_KINDS)
         choice(f"{prefix}.critic", self.critic, CRITICS)
-        for name in ("gru", "differentiable", "value_norm"):
+        for name in ("gru", "differentiable", "value_norm", "link_values"):
             boolean(f"{prefix}.{name}", getattr(self, name))
         if self.comm == "gat" and self.msg_dim < 1:
             raise ValueError(f"{prefix}.msg_dim must be >= 1 with {prefix}.comm=gat, got {self.msg_dim}")

@@ -83,6 +83,7 @@ def build_policy_net(cfg: PPOConfig, env: TrackingConfig) -> RecurrentCommNet:
         gru=cfg.gru,
         comm=cfg.comm,
         message=cfg.message,
+        link_values=cfg.link_values,
     )
 
 
