@@ -24,6 +24,7 @@ if [ "${1:-}" = one ]; then
     handmem) ovr="env.search_memory=true env.search_share=neighbours" ;;  # hand-designed features
     handmem_own) ovr="env.search_memory=true env.search_share=own" ;;  # the map of its own sweeps only
     posmsg) ovr="learner.message=boundary learner.msg_dim=6" ;;  # a hand-designed message: the sender's o_B
+    linkval) ovr="learner.link_values=true" ;;  # per-link attention values, learned messages
     posmsg_linkval) ovr="learner.message=boundary learner.msg_dim=6 learner.link_values=true" ;;  # o_B, per-link values
     posmsg_local) ovr="learner.message=boundary learner.msg_dim=6 learner.critic=local" ;;  # o_B message, IPPO critic
     fresh) ovr="learner.num_envs=128 learner.epochs=1" ;;  # 4x the swarms, one pass: same gradient steps
