@@ -64,6 +64,9 @@ def test_boundary_message_is_the_senders_o_b():
     assert not hasattr(learner.net, "comm_head")
     with pytest.raises(ValueError, match=r"learner\.msg_dim"):
         OnPolicyTrainConfig.from_dict({"learner": {"message": "boundary", "msg_dim": 16}}).validate()
+    no_channel = {"comm": "none", "msg_dim": 0, "link_values": True}  # per-link values need a channel
+    with pytest.raises(ValueError, match=r"learner\.link_values=true needs learner\.comm=gat"):
+        OnPolicyTrainConfig.from_dict({"learner": no_channel}).validate()
 
 
 def test_advantages_of_the_one_call_critic_equal_the_two_call_form():

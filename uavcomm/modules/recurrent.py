@@ -72,7 +72,9 @@ class RecurrentCommNet(nn.Module):
         message: ``learned`` (π_c) or ``boundary`` (the first ``msg_dim`` entries of o_B).
         link_values: what slot j contributes to g_t^i: ``W_v m^j`` (False, Eq. 14) or a function of
             the link, ``W_2 ReLU(W_x x^i + W_m m^j)`` (True), which can read where a sender is
-            *relative to* the receiver (a boundary message is absolute).
+            *relative to* the receiver (a boundary message is absolute); the recurrent twin of
+            Algorithm 1's ``gat_values="pair"`` (:class:`uavcomm.modules.gat.GraphAttention`), read
+            from the receiver's x^i instead of its own message. Needs ``comm="gat"``.
     """
 
     def __init__(
@@ -94,7 +96,9 @@ class RecurrentCommNet(nn.Module):
             raise ValueError(f"message must be one of {MESSAGE_KINDS}, got {message!r}")
         if message == "boundary" and not 0 < msg_dim <= boundary_dim:
             raise ValueError(f"message='boundary' needs 1 <= msg_dim <= {boundary_dim}, got {msg_dim}")
-        self.message = message
+        if link_values and comm != "gat":
+            raise ValueError(f"link_values=True needs comm='gat', got comm={comm!r}")
+        self.message, self.link_values = message, bool(link_values)
         self.comm, self.gru, self.hidden = comm, bool(gru), int(hidden)
         self.msg_dim = int(msg_dim) if comm != "none" else 0
         self.encoder = SetEncoder(
@@ -105,7 +109,6 @@ class RecurrentCommNet(nn.Module):
             self.query = nn.Linear(2 * hidden, hidden)
             self.key = nn.Linear(self.msg_dim, hidden)
             self.value = nn.Linear(self.msg_dim, hidden)
-            self.link_values = bool(link_values)
             if self.link_values:  # W_x x^i + W_m m^j (self.value), ReLU, then W_2
                 self.value_x = nn.Linear(hidden, hidden, bias=False)
                 self.value_out = nn.Linear(hidden, hidden)

@@ -95,6 +95,8 @@ class PPOConfig:
         choice(f"{prefix}.critic", self.critic, CRITICS)
         for name in ("gru", "differentiable", "value_norm", "link_values"):
             boolean(f"{prefix}.{name}", getattr(self, name))
+        if self.link_values and self.comm != "gat":
+            raise ValueError(f"{prefix}.link_values=true needs {prefix}.comm=gat, got {self.comm!r}")
         if self.comm == "gat" and self.msg_dim < 1:
             raise ValueError(f"{prefix}.msg_dim must be >= 1 with {prefix}.comm=gat, got {self.msg_dim}")
         if self.comm == "none" and self.msg_dim != 0:
