@@ -255,19 +255,3 @@ def test_hand_designed_features_row_keeps_its_search_memory_on_load(tmp_path):
     w, _ = fit_summary_map(pol.make_policy(env2), env2, seed=1, steps=5)
     assert w.shape[1] == 4 and w.shape[0] > 12  # s(o) reads the wider o_B of the search memory
 
-
-def test_team_reward_pays_every_uav_the_swarm_mean():
-    """``reward=team``: GAE reads the swarm's mean of Eq. 9 (Eq. 27) for every UAV; ``individual``
-    leaves each UAV its own."""
-    key = (K.NEXT, *K.REWARD)
-    own = OnPolicyLearner(PPOConfig(**SMALL), _env(), seed=0)
-    data = own.collect()
-    r = data.get(key).clone()
-    own.advantages(data)
-    torch.testing.assert_close(data.get(key), r)
-    assert (r != r.mean(-2, keepdim=True)).any()
-    team = OnPolicyLearner(PPOConfig(**SMALL, reward="team"), _env(), seed=0)
-    team.advantages(data)
-    torch.testing.assert_close(data.get(key), r.mean(-2, keepdim=True).expand_as(r))
-    with pytest.raises(ValueError, match=r"learner\.reward"):
-        OnPolicyTrainConfig.from_dict({"learner": {"reward": "shared"}}).validate()

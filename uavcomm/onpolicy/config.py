@@ -14,14 +14,12 @@ from uavcomm.envs import TrackingConfig
 from uavcomm.modules.recurrent import COMM_KINDS, MESSAGE_KINDS
 from uavcomm.utils.checks import boolean, choice, integer, number
 
-__all__ = ["BACKENDS", "CRITICS", "REWARDS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
+__all__ = ["BACKENDS", "CRITICS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
 
 #: ``learner.collector_backend``: local processes (TorchRL's MultiSyncCollector) or Ray actors (RayCollector).
 BACKENDS = ("multiprocess", "ray")
 #: ``central``: the critic reads the whole swarm's state (MAPPO); ``local``: the UAV's o^i (IPPO).
 CRITICS = ("central", "local")
-#: ``individual``: each UAV's own Eq. 9 (the paper); ``team``: every UAV gets the swarm's mean (Eq. 27).
-REWARDS = ("individual", "team")
 
 
 @dataclass
@@ -46,8 +44,6 @@ class PPOConfig:
     differentiable: bool = True
     #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
     critic: str = "central"
-    #: ``individual`` (each UAV's own Eq. 9, the paper) or ``team`` (the swarm's mean, Eq. 27, for all).
-    reward: str = "individual"
     #: B, swarms collected side by side; each iteration is one full episode of each.
     num_envs: int = 64
     #: 0: the B swarms step in this process; W >= 1: TorchRL's ``MultiSyncCollector`` with W worker
@@ -97,7 +93,6 @@ class PPOConfig:
         choice(f"{prefix}.comm", self.comm, COMM_KINDS)
         choice(f"{prefix}.message", self.message, MESSAGE_KINDS)
         choice(f"{prefix}.critic", self.critic, CRITICS)
-        choice(f"{prefix}.reward", self.reward, REWARDS)
         for name in ("gru", "differentiable", "value_norm", "link_values"):
             boolean(f"{prefix}.{name}", getattr(self, name))
         if self.link_values and self.comm != "gat":

@@ -246,10 +246,6 @@ class OnPolicyLearner:
         """GAE on ``data`` ``[B, T_ep]`` in place (``advantage``, ``value_target``): V(s_t) and
         V(s_{t+1}) from one critic call over the T + 1 states (the estimator reads which dimension
         is time from the batch's names)."""
-        if self.cfg.reward == "team":  # every UAV is paid the swarm's mean of Eq. 9 (Eq. 27)
-            key = (K.NEXT, *K.REWARD)
-            r = data.get(key)
-            data.set(key, r.mean(-2, keepdim=True).expand_as(r).clone())
         data.names = [None, "time"]
         self.loss.value_estimator(data)
         data.names = None

@@ -12,7 +12,6 @@ learner:
   gru: true
   differentiable: true
   critic: central
-  reward: individual
   num_envs: 32
   chunk: 20
   epochs: 4
