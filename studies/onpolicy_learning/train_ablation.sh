@@ -31,6 +31,7 @@ if [ "${1:-}" = one ]; then
     chunk200) ovr="learner.chunk=200" ;;  # backpropagation through the whole episode (memory, channel)
     lr3) ovr="learner.lr=0.003" ;;  # three times the step
     ent0) ovr="learner.entropy_coeff=0" ;;  # no entropy bonus: the policy sharpens sooner
+    straight2) ovr="learner.straight_bias=2" ;;  # the first policy flies straight w.p. 0.55 (uniform: 0.14)
     gamma995) ovr="learner.gamma=0.995" ;;  # a longer horizon (200 steps): search pays late
     mb2k) ovr="learner.minibatch=2048" ;;  # 4x the gradient steps on the same samples (same FLOPs)
     *) echo "unknown row $row" >&2; exit 2 ;;
