@@ -279,3 +279,28 @@ def test_views_per_target_script_counts_each_watcher(tmp_path):
     assert abs(row["coverage"] - want) < 1e-4
     bad = run_script("studies/onpolicy_learning/views_per_target.py", "reference", "--episodes", "0")
     assert bad.returncode == 2 and "--episodes must be >= 1" in bad.stderr
+
+
+def test_search_sweep_script_reads_the_blind_steps(tmp_path):
+    """The shares lie in [0, 1]; ``reference_local`` flies straight when it sees nothing (its rule);
+    the coverage is evaluate.py's."""
+    from uavcomm.envs import MultiTargetTrackingEnv
+    from uavcomm.envs.streams import stream_seed
+    from uavcomm.evaluation.episodes import evaluate_policy
+    from uavcomm.evaluation.policy_loading import load_policy
+
+    out = tmp_path / "sweep.jsonl"
+    res = run_script(
+        "studies/onpolicy_learning/search_sweep.py", "reference_local", "--episodes", "2", "--out", out
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    row = json.loads(out.read_text().splitlines()[-1])
+    for key in ("blind", "kept", "found", "turn_blind", "straight_blind", "swept"):
+        assert 0.0 <= row[key] <= 1.0, (key, row[key])
+    assert row["straight_blind"] > 0.5 and 0.0 < row["swept"]
+    pol = load_policy("reference_local")
+    env = MultiTargetTrackingEnv(batch_size=(2,), **pol.env_overrides())
+    want = evaluate_policy(pol.make_policy(env), env, 2, seed=stream_seed("validation"))["coverage"]
+    assert abs(row["coverage"] - want) < 1e-4
+    bad = run_script("studies/onpolicy_learning/search_sweep.py", "reference", "--cell", "0")
+    assert bad.returncode == 2 and "--cell must be > 0" in bad.stderr
