@@ -259,13 +259,20 @@ def test_memory_probe_targets_and_probes():
     assert abs(probe.ridge_r2(x[:3], noise[:3], x[3:], noise[3:])) < 0.05
 
 
-def test_views_per_target_script_counts_each_watcher(tmp_path):
-    """Views per seen target >= 1 (one when nobody shares a target); the coverage is evaluate.py's."""
+def _validation_coverage(spec: str, episodes: int) -> float:
+    """``evaluate_policy``'s argmax coverage of ``spec`` on the first validation episodes."""
     from uavcomm.envs import MultiTargetTrackingEnv
     from uavcomm.envs.streams import stream_seed
     from uavcomm.evaluation.episodes import evaluate_policy
     from uavcomm.evaluation.policy_loading import load_policy
 
+    pol = load_policy(spec)
+    env = MultiTargetTrackingEnv(batch_size=(episodes,), **pol.env_overrides())
+    return evaluate_policy(pol.make_policy(env), env, episodes, seed=stream_seed("validation"))["coverage"]
+
+
+def test_views_per_target_script_counts_each_watcher(tmp_path):
+    """Views per seen target >= 1 (one when nobody shares a target); the coverage is evaluate.py's."""
     out = tmp_path / "views.jsonl"
     res = run_script(
         "studies/onpolicy_learning/views_per_target.py", "reference", "--episodes", "2", "--out", out
@@ -273,10 +280,7 @@ def test_views_per_target_script_counts_each_watcher(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     row = json.loads(out.read_text().splitlines()[-1])
     assert row["spec"] == "reference" and row["views_per_seen_target"] >= 1.0
-    pol = load_policy("reference")
-    env = MultiTargetTrackingEnv(batch_size=(2,), **pol.env_overrides())
-    want = evaluate_policy(pol.make_policy(env), env, 2, seed=stream_seed("validation"))["coverage"]
-    assert abs(row["coverage"] - want) < 1e-4
+    assert abs(row["coverage"] - _validation_coverage("reference", 2)) < 1e-4
     bad = run_script("studies/onpolicy_learning/views_per_target.py", "reference", "--episodes", "0")
     assert bad.returncode == 2 and "--episodes must be >= 1" in bad.stderr
 
@@ -284,11 +288,6 @@ def test_views_per_target_script_counts_each_watcher(tmp_path):
 def test_search_sweep_script_reads_the_blind_steps(tmp_path):
     """The shares lie in [0, 1]; ``reference_local`` flies straight when it sees nothing (its rule);
     the coverage is evaluate.py's."""
-    from uavcomm.envs import MultiTargetTrackingEnv
-    from uavcomm.envs.streams import stream_seed
-    from uavcomm.evaluation.episodes import evaluate_policy
-    from uavcomm.evaluation.policy_loading import load_policy
-
     out = tmp_path / "sweep.jsonl"
     res = run_script(
         "studies/onpolicy_learning/search_sweep.py", "reference_local", "--episodes", "2", "--out", out
@@ -298,9 +297,6 @@ def test_search_sweep_script_reads_the_blind_steps(tmp_path):
     for key in ("blind", "kept", "found", "turn_blind", "straight_blind", "swept"):
         assert 0.0 <= row[key] <= 1.0, (key, row[key])
     assert row["straight_blind"] > 0.5 and 0.0 < row["swept"]
-    pol = load_policy("reference_local")
-    env = MultiTargetTrackingEnv(batch_size=(2,), **pol.env_overrides())
-    want = evaluate_policy(pol.make_policy(env), env, 2, seed=stream_seed("validation"))["coverage"]
-    assert abs(row["coverage"] - want) < 1e-4
+    assert abs(row["coverage"] - _validation_coverage("reference_local", 2)) < 1e-4
     bad = run_script("studies/onpolicy_learning/search_sweep.py", "reference", "--cell", "0")
     assert bad.returncode == 2 and "--cell must be > 0" in bad.stderr

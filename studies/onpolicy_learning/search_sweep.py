@@ -18,12 +18,9 @@ One line per policy, on stdout and appended to ``--out``.
 
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
-
 import torch
 from tensordict.nn import InteractionType
+from views_per_target import per_policy_main  # this folder is on sys.path when this file is run
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
@@ -82,28 +79,10 @@ def search_sweep(spec: str, episodes: int, stream: str, cell: float = 50.0) -> d
     }
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("specs", nargs="+")
-    p.add_argument("--stream", default="validation", choices=("validation", "test"))
-    p.add_argument("--episodes", type=int, default=100)
-    p.add_argument("--cell", type=float, default=50.0)
-    p.add_argument("--out", default=None)
-    p.add_argument("--threads", type=int, default=1)
-    a = p.parse_args()
-    if a.episodes < 1:
-        p.error(f"--episodes must be >= 1, got {a.episodes}")
-    if a.cell <= 0:
-        p.error(f"--cell must be > 0 metres, got {a.cell}")
-    torch.set_num_threads(a.threads)
-    for spec in a.specs:
-        line = json.dumps(search_sweep(spec, a.episodes, a.stream, a.cell))
-        print(line, flush=True)
-        if a.out:
-            Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-            with open(a.out, "a") as f:
-                f.write(line + "\n")
-
-
 if __name__ == "__main__":
-    main()
+    per_policy_main(
+        __doc__,
+        lambda spec, a: search_sweep(spec, a.episodes, a.stream, a.cell),
+        extra=lambda p: p.add_argument("--cell", type=float, default=50.0),
+        check=lambda a: None if a.cell > 0 else f"--cell must be > 0 metres, got {a.cell}",
+    )

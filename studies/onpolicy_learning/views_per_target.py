@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -48,19 +49,32 @@ def views_per_target(spec: str, episodes: int, stream: str) -> dict:
     }
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def per_policy_main(
+    doc: str,
+    measure: Callable[[str, argparse.Namespace], dict],
+    extra: Callable[[argparse.ArgumentParser], None] | None = None,
+    check: Callable[[argparse.Namespace], str | None] | None = None,
+) -> None:
+    """The command line of a per-policy measurement: specs, ``--stream``, ``--episodes``, ``--out``,
+    ``--threads`` (``extra`` adds more, ``check`` returns an error line or None); one JSON line of
+    ``measure(spec, args)`` per policy, on stdout and appended to ``--out``."""
+    p = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     p.add_argument("specs", nargs="+")
     p.add_argument("--stream", default="validation", choices=("validation", "test"))
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--out", default=None)
     p.add_argument("--threads", type=int, default=1)
+    if extra is not None:
+        extra(p)
     a = p.parse_args()
     if a.episodes < 1:
         p.error(f"--episodes must be >= 1, got {a.episodes}")
+    error = check(a) if check is not None else None
+    if error:
+        p.error(error)
     torch.set_num_threads(a.threads)
     for spec in a.specs:
-        line = json.dumps(views_per_target(spec, a.episodes, a.stream))
+        line = json.dumps(measure(spec, a))
         print(line, flush=True)
         if a.out:
             Path(a.out).parent.mkdir(parents=True, exist_ok=True)
@@ -69,4 +83,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    per_policy_main(__doc__, lambda spec, a: views_per_target(spec, a.episodes, a.stream))
