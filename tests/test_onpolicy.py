@@ -255,26 +255,3 @@ def test_hand_designed_features_row_keeps_its_search_memory_on_load(tmp_path):
     w, _ = fit_summary_map(pol.make_policy(env2), env2, seed=1, steps=5)
     assert w.shape[1] == 4 and w.shape[0] > 12  # s(o) reads the wider o_B of the search memory
 
-
-def test_straight_bias_starts_by_flying_straight():
-    """``straight_bias=b``: the first policy's centre (0 deg/s) logit is the plain one's plus b, so
-    it flies straight with probability about e^b / (e^b + N_a - 1); 0 leaves the paper's start."""
-    env = _env()
-    bd, n_a = env.cfg.boundary_dim, env.cfg.n_actions
-    nets = []
-    for b in (0.0, 3.0):
-        torch.manual_seed(0)
-        nets.append(
-            RecurrentCommNet(bd, n_a, msg_dim=0, comm="none", hidden=16, target_hidden=16, straight_bias=b)
-        )
-    delta = nets[1].action_head[-1].bias - nets[0].action_head[-1].bias
-    torch.testing.assert_close(delta, 3.0 * torch.nn.functional.one_hot(torch.tensor(n_a // 2), n_a).float())
-    td = env.reset()
-    obs = (td.get(K.OBS_BOUNDARY), td.get(K.OBS_TARGETS), td.get(K.OBS_TARGETS_MASK))
-    logits, _, _ = nets[1].step(*obs, None, None, nets[1].initial_state((3, env.n), "cpu"))
-    e3 = float(torch.tensor(3.0).exp())
-    assert abs(float(logits.softmax(-1)[..., n_a // 2].mean()) - e3 / (e3 + n_a - 1)) < 0.1
-    with pytest.raises(ValueError, match="odd number"):
-        RecurrentCommNet(bd, 6, msg_dim=4, hidden=16, straight_bias=1.0)
-    with pytest.raises(ValueError, match=r"learner\.straight_bias"):
-        OnPolicyTrainConfig.from_dict({"learner": {"straight_bias": -1.0}}).validate()

@@ -25,13 +25,13 @@ if [ "${1:-}" = one ]; then
     handmem_own) ovr="env.search_memory=true env.search_share=own" ;;  # the map of its own sweeps only
     posmsg) ovr="learner.message=boundary learner.msg_dim=6" ;;  # a hand-designed message: the sender's o_B
     linkval) ovr="learner.link_values=true" ;;  # per-link attention values, learned messages
+    linkval110) ovr="learner.link_values=true budget.iterations=110" ;;  # per-link values, learned messages, 110 it.
     posmsg_linkval) ovr="learner.message=boundary learner.msg_dim=6 learner.link_values=true" ;;  # o_B, per-link values
     posmsg_local) ovr="learner.message=boundary learner.msg_dim=6 learner.critic=local" ;;  # o_B message, IPPO critic
     fresh) ovr="learner.num_envs=128 learner.epochs=1" ;;  # 4x the swarms, one pass: same gradient steps
     chunk200) ovr="learner.chunk=200" ;;  # backpropagation through the whole episode (memory, channel)
     lr3) ovr="learner.lr=0.003" ;;  # three times the step
     ent0) ovr="learner.entropy_coeff=0" ;;  # no entropy bonus: the policy sharpens sooner
-    straight2) ovr="learner.straight_bias=2" ;;  # the first policy flies straight w.p. 0.55 (uniform: 0.14)
     gamma995) ovr="learner.gamma=0.995" ;;  # a longer horizon (200 steps): search pays late
     mb2k) ovr="learner.minibatch=2048" ;;  # 4x the gradient steps on the same samples (same FLOPs)
     *) echo "unknown row $row" >&2; exit 2 ;;

@@ -75,10 +75,6 @@ class RecurrentCommNet(nn.Module):
             *relative to* the receiver (a boundary message is absolute); the recurrent twin of
             Algorithm 1's ``gat_values="pair"`` (:class:`uavcomm.modules.gat.GraphAttention`), read
             from the receiver's x^i instead of its own message. Needs ``comm="gat"``.
-        straight_bias: added at initialisation to the bias of π_a's centre logit (the 0 deg/s heading
-            rate; needs an odd N_a): 0 starts uniform over the rates, b > 0 starts by flying straight
-            with probability e^b / (e^b + N_a - 1), so a long straight leg is not a rare event of
-            the first policy.  Only the starting point: the bias is trained like every weight.
     """
 
     def __init__(
@@ -92,7 +88,6 @@ class RecurrentCommNet(nn.Module):
         comm: str = "gat",
         message: str = "learned",
         link_values: bool = False,
-        straight_bias: float = 0.0,
     ) -> None:
         super().__init__()
         if comm not in COMM_KINDS:
@@ -122,13 +117,6 @@ class RecurrentCommNet(nn.Module):
             core_in = 2 * hidden
         self.core = nn.GRUCell(core_in, hidden) if self.gru else nn.Linear(core_in, hidden)
         self.action_head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, n_actions))
-        if straight_bias:
-            if n_actions % 2 == 0:
-                raise ValueError(
-                    f"straight_bias needs an odd number of heading rates, got n_actions={n_actions}"
-                )
-            with torch.no_grad():
-                self.action_head[-1].bias[n_actions // 2] += float(straight_bias)
         self._scale = 1.0 / math.sqrt(hidden)
 
     def initial_state(self, shape: tuple[int, ...], device: torch.device | str) -> Tensor:

@@ -40,8 +40,6 @@ class PPOConfig:
     message: str = "learned"
     #: per-link attention values W_2 ReLU(W_x x^i + W_m m^j) (True) or the paper's W_v m^j.
     link_values: bool = False
-    #: added at initialisation to π_a's centre (0 deg/s) logit: 0 starts uniform, b > 0 flying straight.
-    straight_bias: float = 0.0
     #: the receivers' loss trains π_c through the channel (False: messages detached in the update).
     differentiable: bool = True
     #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
@@ -103,7 +101,6 @@ class PPOConfig:
             raise ValueError(f"{prefix}.msg_dim must be >= 1 with {prefix}.comm=gat, got {self.msg_dim}")
         if self.comm == "none" and self.msg_dim != 0:
             raise ValueError(f"{prefix}.msg_dim must be 0 with {prefix}.comm=none, got {self.msg_dim}")
-        number(f"{prefix}.straight_bias", self.straight_bias, 0.0, 10.0)
         number(f"{prefix}.lr", self.lr, 0.0, low_open=True)
         number(f"{prefix}.clip_epsilon", self.clip_epsilon, 0.0, 1.0, low_open=True)
         for name in ("entropy_coeff", "critic_coeff"):
