@@ -254,4 +254,3 @@ def test_hand_designed_features_row_keeps_its_search_memory_on_load(tmp_path):
                                   max_steps=20, **over)  # fmt: skip
     w, _ = fit_summary_map(pol.make_policy(env2), env2, seed=1, steps=5)
     assert w.shape[1] == 4 and w.shape[0] > 12  # s(o) reads the wider o_B of the search memory
-
