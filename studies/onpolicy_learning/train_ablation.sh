@@ -34,6 +34,8 @@ if [ "${1:-}" = one ]; then
     ent0) ovr="learner.entropy_coeff=0" ;;  # no entropy bonus: the policy sharpens sooner
     gamma995) ovr="learner.gamma=0.995" ;;  # a longer horizon (200 steps): search pays late
     mb2k) ovr="learner.minibatch=2048" ;;  # 4x the gradient steps on the same samples (same FLOPs)
+    sole) ovr="env.tracking_credit=sole" ;;  # Eq. 6 paid to a target's sole watcher only (a difference reward)
+    sole_posmsg_linkval) ovr="env.tracking_credit=sole learner.message=boundary learner.msg_dim=6 learner.link_values=true" ;;
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
   [ -f "$dir/policy.pt" ] && exit 0

@@ -294,13 +294,21 @@ class MultiTargetTrackingEnv(EnvBase):
     def reward_terms(self, tc: Candidates, in_view: torch.Tensor, uc: Candidates) -> dict[str, torch.Tensor]:
         """The reward of every UAV, ``[Bf, n]`` each (VMAS style: the env's own method).
 
-        ``tracking``: Eq. 6 summed over the targets in view, sum_k 1 + (r_o - d_k) / r_o;
+        ``tracking``: Eq. 6 summed over the targets in view, sum_k 1 + (r_o - d_k) / r_o (with
+        ``tracking_credit="sole"`` only over the targets no other UAV sees);
         ``repeated``: Eq. 7 over every other UAV; ``boundary``: Eq. 8; ``reward``: their sum,
         Eq. 9.  ``tc`` / ``in_view``: the target candidates ``[Bf, n, C_T]`` and which are in
         view; ``uc``: the other UAVs.
         """
         c, r_o = self.cfg, self.cfg.obs_range
-        r_tar = (in_view * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6
+        paid = in_view
+        if c.tracking_credit == "sole":  # only a target's sole watcher earns it
+            idx = tc.index.flatten(1)  # [Bf, n * C_T] target ids
+            watchers = torch.zeros(self._bf, self.m, device=in_view.device).scatter_add_(
+                1, idx, in_view.flatten(1)
+            )
+            paid = in_view * (watchers.gather(1, idx).view_as(in_view) == 1)
+        r_tar = (paid * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6
         r_rt = repeated_penalty(uc.dist, r_o)  # Eq. 7
         pos = self._state["uav_pos"]
         r_bound = boundary_penalty(pos[:, 0], pos[:, 1], c.map_size, r_o)  # Eq. 8
