@@ -259,8 +259,8 @@ def test_memory_probe_targets_and_probes():
     assert abs(probe.ridge_r2(x[:3], noise[:3], x[3:], noise[3:])) < 0.05
 
 
-def _validation_coverage(spec: str, episodes: int) -> float:
-    """``evaluate_policy``'s argmax coverage of ``spec`` on the first validation episodes."""
+def _validation_metrics(spec: str, episodes: int) -> dict[str, float]:
+    """``evaluate_policy``'s argmax metrics of ``spec`` on the first validation episodes."""
     from uavcomm.envs import MultiTargetTrackingEnv
     from uavcomm.envs.streams import stream_seed
     from uavcomm.evaluation.episodes import evaluate_policy
@@ -268,7 +268,7 @@ def _validation_coverage(spec: str, episodes: int) -> float:
 
     pol = load_policy(spec)
     env = MultiTargetTrackingEnv(batch_size=(episodes,), **pol.env_overrides())
-    return evaluate_policy(pol.make_policy(env), env, episodes, seed=stream_seed("validation"))["coverage"]
+    return evaluate_policy(pol.make_policy(env), env, episodes, seed=stream_seed("validation"))
 
 
 def test_views_per_target_script_counts_each_watcher(tmp_path):
@@ -280,7 +280,11 @@ def test_views_per_target_script_counts_each_watcher(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     row = json.loads(out.read_text().splitlines()[-1])
     assert row["spec"] == "reference" and row["views_per_seen_target"] >= 1.0
-    assert abs(row["coverage"] - _validation_coverage("reference", 2)) < 1e-4
+    metrics = _validation_metrics("reference", 2)
+    assert abs(row["coverage"] - metrics["coverage"]) < 1e-4
+    assert row["tracking"] > 0 and row["repeated"] <= 0 and row["boundary"] <= 0
+    assert abs(row["reward"] - metrics["avg_reward"]) < 1e-3  # Eq. 9's terms add up to Eq. 27
+    assert row["repeated_tracking"] <= 0 and row["repeated_blind"] <= 0
     bad = run_script("studies/onpolicy_learning/views_per_target.py", "reference", "--episodes", "0")
     assert bad.returncode == 2 and "--episodes must be >= 1" in bad.stderr
 
@@ -297,6 +301,6 @@ def test_search_sweep_script_reads_the_blind_steps(tmp_path):
     for key in ("blind", "kept", "found", "turn_blind", "straight_blind", "swept"):
         assert 0.0 <= row[key] <= 1.0, (key, row[key])
     assert row["straight_blind"] > 0.5 and 0.0 < row["swept"]
-    assert abs(row["coverage"] - _validation_coverage("reference_local", 2)) < 1e-4
+    assert abs(row["coverage"] - _validation_metrics("reference_local", 2)["coverage"]) < 1e-4
     bad = run_script("studies/onpolicy_learning/search_sweep.py", "reference", "--cell", "0")
     assert bad.returncode == 2 and "--cell must be > 0" in bad.stderr

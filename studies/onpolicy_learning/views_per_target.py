@@ -3,7 +3,10 @@
 For each policy spec, on ``--episodes`` episodes of ``--stream`` (argmax): the coverage (Eq. 30) and
 ``views_per_seen_target`` = Σ_t Σ_i (targets UAV i sees at t) / Σ_t (targets anyone sees at t):
 1 when no two UAVs watch the same target. Eq. 6 pays each watcher in full, so a swarm trained on it
-is paid for crowding. One JSON line per policy, on stdout and appended to ``--out``.
+is paid for crowding. Also the reward it earns per UAV-step: Eq. 6 (``tracking``), Eq. 7
+(``repeated``, and apart for the UAV-steps that see a target, ``repeated_tracking``, and those that see
+none, ``repeated_blind``), Eq. 8 (``boundary``) and Eq. 9 (``reward``). One JSON line per policy, on
+stdout and appended to ``--out``.
 
     python studies/onpolicy_learning/views_per_target.py mappo_s0 reference_local reference
 """
@@ -31,21 +34,38 @@ def views_per_target(spec: str, episodes: int, stream: str) -> dict:
     env = MultiTargetTrackingEnv(batch_size=(episodes,), seed=stream_seed(stream), **pol.env_overrides())
     act = pol.make_policy(env)
     views, seen = torch.zeros((), dtype=torch.float64), torch.zeros((), dtype=torch.float64)
+    terms = {k: torch.zeros((), dtype=torch.float64) for k in ("tracking", "repeated", "boundary")}
+    rep_tracking, n_tracking = torch.zeros((), dtype=torch.float64), torch.zeros((), dtype=torch.float64)
 
     def on_step(step) -> None:
-        nonlocal views, seen
-        views += step.get(("next", *K.N_TRACKED)).double().sum()
+        nonlocal views, seen, rep_tracking, n_tracking
+        n_tracked = step.get(("next", *K.N_TRACKED)).double()
+        views += n_tracked.sum()
         seen += step.get(("next", *K.COVERAGE)).double().sum() * env.m
+        for name, key in (("tracking", K.TRACKING_REWARD), ("repeated", K.REPEATED_PENALTY)):
+            terms[name] += step.get(("next", *key)).double().sum()
+        terms["boundary"] += step.get(("next", *K.BOUNDARY_PENALTY)).double().sum()
+        tracking = (n_tracked > 0).double()
+        rep_tracking += (step.get(("next", *K.REPEATED_PENALTY)).double() * tracking).sum()
+        n_tracking += tracking.sum()
 
     with torch.no_grad():
         run_steps(env, act, env.cfg.max_steps, on_step=on_step, interaction=InteractionType.DETERMINISTIC)
     steps = episodes * env.cfg.max_steps
+    uav_steps = steps * env.n
+    per_uav = {k: round(float(v) / uav_steps, 4) for k, v in terms.items()}
     return {
         "spec": spec,
         "stream": stream,
         "episodes": episodes,
         "coverage": round(float(seen) / (steps * env.m), 4),
         "views_per_seen_target": round(float(views / seen.clamp_min(1.0)), 4),
+        **per_uav,
+        "reward": round(sum(per_uav.values()), 4),
+        "repeated_tracking": round(float(rep_tracking / n_tracking.clamp_min(1.0)), 4),
+        "repeated_blind": round(
+            float((terms["repeated"] - rep_tracking) / (uav_steps - n_tracking).clamp_min(1.0)), 4
+        ),
     }
 
 

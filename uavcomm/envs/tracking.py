@@ -44,7 +44,7 @@ from uavcomm.envs.geometry import (
     pad_candidates,
     select_within,
 )
-from uavcomm.envs.metrics import swarm_metrics
+from uavcomm.envs.metrics import swarm_metrics, target_watchers
 from uavcomm.envs.search import SearchGrid, observe_search
 from uavcomm.envs.specs import check_action, make_specs, nested_dict
 from uavcomm.envs.views import peer_view, target_view
@@ -264,7 +264,8 @@ class MultiTargetTrackingEnv(EnvBase):
         tc = self._candidates(uav_pos, s["target_pos"], False, self.n_obs, self._target_grid)
         in_view = indicator(c.obs_range - tc.dist)  # [Bf, n, C_T] float 0/1
         uc = self._candidates(uav_pos, uav_pos, True, self.n_slots - 1, self._grid)
-        terms = self.reward_terms(tc, in_view, uc)
+        watchers = target_watchers(tc, in_view, self.m, self._grid is None)  # [Bf, m]
+        terms = self.reward_terms(tc, in_view, uc, watchers)
         shape = self.batch_size
         out = self._observation(tc, in_view, uc)
         out[K.TRACKING_REWARD] = terms["tracking"].view(*shape, n, 1)
@@ -280,7 +281,7 @@ class MultiTargetTrackingEnv(EnvBase):
                 K.TARGET_POS: s["target_pos"].transpose(1, 2).reshape(*shape, self.m, 2),
                 K.TARGET_HEADING: s["target_heading"].view(*shape, self.m),
                 K.STEP_COUNT: s["step_count"].view(*shape, 1),
-                **swarm_metrics(terms["reward"], tc, in_view, self.m, self._grid is None, shape),
+                **swarm_metrics(terms["reward"], watchers, in_view, self.m, shape),
                 K.DONE: truncated,
                 K.TERMINATED: torch.zeros_like(truncated),
                 K.TRUNCATED: truncated,
@@ -291,23 +292,21 @@ class MultiTargetTrackingEnv(EnvBase):
         return TensorDict(tree, batch_size=shape, device=dev)
 
     # ------------------------------------------------------------------ reward and metrics
-    def reward_terms(self, tc: Candidates, in_view: torch.Tensor, uc: Candidates) -> dict[str, torch.Tensor]:
+    def reward_terms(
+        self, tc: Candidates, in_view: torch.Tensor, uc: Candidates, watchers: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
         """The reward of every UAV, ``[Bf, n]`` each (VMAS style: the env's own method).
 
         ``tracking``: Eq. 6 summed over the targets in view, sum_k 1 + (r_o - d_k) / r_o (with
         ``tracking_credit="sole"`` only over the targets no other UAV sees);
         ``repeated``: Eq. 7 over every other UAV; ``boundary``: Eq. 8; ``reward``: their sum,
         Eq. 9.  ``tc`` / ``in_view``: the target candidates ``[Bf, n, C_T]`` and which are in
-        view; ``uc``: the other UAVs.
+        view; ``uc``: the other UAVs; ``watchers [Bf, m]``: how many UAVs see each target.
         """
         c, r_o = self.cfg, self.cfg.obs_range
         paid = in_view
         if c.tracking_credit == "sole":  # only a target's sole watcher earns it
-            idx = tc.index.flatten(1)  # [Bf, n * C_T] target ids
-            watchers = torch.zeros(self._bf, self.m, device=in_view.device).scatter_add_(
-                1, idx, in_view.flatten(1)
-            )
-            paid = in_view * (watchers.gather(1, idx).view_as(in_view) == 1)
+            paid = in_view * (watchers.gather(1, tc.index.flatten(1)).view_as(in_view) == 1)
         r_tar = (paid * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6
         r_rt = repeated_penalty(uc.dist, r_o)  # Eq. 7
         pos = self._state["uav_pos"]
