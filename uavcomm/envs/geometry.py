@@ -215,3 +215,13 @@ def pad_candidates(cand: Candidates, k: int) -> Candidates:
         dx=cat(cand.dx, 0.0),
         dy=cat(cand.dy, 0.0),
     )
+
+
+def near_candidates(
+    query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int, grid: CellGrid | None = None
+) -> Candidates:
+    """``points`` near each of ``query`` (every one with the dense search, else ``grid``'s 3x3
+    cells), padded to at least ``k`` (:func:`pad_candidates`)."""
+    if grid is None:
+        return pad_candidates(dense_candidates(query, points, exclude_self), k)
+    return pad_candidates(grid.candidates(query, points, exclude_self), k)

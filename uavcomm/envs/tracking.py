@@ -36,14 +36,7 @@ from uavcomm import keys as K
 from uavcomm.envs.channel import DelayLine, MessageChannel
 from uavcomm.envs.config import TrackingConfig
 from uavcomm.envs.dynamics import boundary_penalty, heading_rates, keep_in_area, repeated_penalty, wrap_angle
-from uavcomm.envs.geometry import (
-    Candidates,
-    CellGrid,
-    dense_candidates,
-    indicator,
-    pad_candidates,
-    select_within,
-)
+from uavcomm.envs.geometry import Candidates, CellGrid, indicator, near_candidates, select_within
 from uavcomm.envs.metrics import swarm_metrics, target_watchers
 from uavcomm.envs.search import SearchGrid, observe_search
 from uavcomm.envs.specs import check_action, make_specs, nested_dict
@@ -242,17 +235,6 @@ class MultiTargetTrackingEnv(EnvBase):
         return self._observe(reward=True)
 
     # ------------------------------------------------------------------ observation
-    def _candidates(
-        self, query: torch.Tensor, points: torch.Tensor, exclude_self: bool, k: int, grid: CellGrid | None
-    ) -> Candidates:
-        """``points`` near each of ``query`` (every one with the dense search, else ``grid``'s 3x3
-        cells), padded to at least ``k``."""
-        if grid is None:
-            cand = dense_candidates(query, points, exclude_self)
-        else:
-            cand = grid.candidates(query, points, exclude_self)
-        return pad_candidates(cand, k)
-
     def _observe(self, reward: bool) -> TensorDictBase:
         """The step's TensorDict on the current state: the observation (:meth:`_observation`), the
         reward terms (:meth:`reward_terms`, Eq. 6-9), the metrics (Eq. 27-30,
@@ -261,9 +243,9 @@ class MultiTargetTrackingEnv(EnvBase):
         c, s, n, dev = self.cfg, self._state, self.n, self.device
         uav_pos, heading = s["uav_pos"], s["uav_heading"]  # [Bf, 2, n], [Bf, n]
         # every target and every other UAV count (Eq. 6-7, 28-30), not only the K_T / K - 1 shown
-        tc = self._candidates(uav_pos, s["target_pos"], False, self.n_obs, self._target_grid)
+        tc = near_candidates(uav_pos, s["target_pos"], False, self.n_obs, self._target_grid)
         in_view = indicator(c.obs_range - tc.dist)  # [Bf, n, C_T] float 0/1
-        uc = self._candidates(uav_pos, uav_pos, True, self.n_slots - 1, self._grid)
+        uc = near_candidates(uav_pos, uav_pos, True, self.n_slots - 1, self._grid)
         watchers = target_watchers(tc, in_view, self.m, self._grid is None)  # [Bf, m]
         terms = self.reward_terms(tc, in_view, uc, watchers)
         shape = self.batch_size

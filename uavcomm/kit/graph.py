@@ -34,7 +34,7 @@ from torchrl.data import Bounded, Categorical, Composite
 
 from uavcomm import keys as K
 from uavcomm.envs.channel import MessageChannel
-from uavcomm.envs.geometry import CellGrid, dense_candidates, indicator, pad_candidates, select_within
+from uavcomm.envs.geometry import CellGrid, indicator, near_candidates, select_within
 from uavcomm.envs.tracking import DENSE_PAIR_LIMIT
 from uavcomm.kit.transforms import StepView
 
@@ -137,12 +137,8 @@ def neighbour_graph(
     soa = positions.reshape(bf, n, 2).transpose(1, 2).contiguous()  # [Bf, 2, n], the env's layout
     k = min(max_neighbours, n - 1)
     chosen = _choose_grid(soa, radius, n, search, _check_extent(extent), min_cell or radius)
-    if chosen is None:
-        cand = dense_candidates(soa, soa, exclude_self=True)
-    else:
-        grid, shifted = chosen
-        cand = grid.candidates(shifted, shifted, exclude_self=True)
-    cand = pad_candidates(cand, k)
+    grid, points = chosen if chosen is not None else (None, soa)
+    cand = near_candidates(points, points, True, k, grid)
     sel = select_within(cand, indicator(radius - cand.dist), k)
     own = torch.arange(n, device=dev).view(1, n, 1).expand(bf, n, 1)
     neighbours = torch.cat([own, torch.where(sel.mask, sel.take(cand.index), own)], -1)
