@@ -18,6 +18,7 @@ if [ "${1:-}" = one ]; then
     nogru) ovr="learner.gru=false" ;;
     local) ovr="learner.critic=local" ;;
     long110) ovr="budget.iterations=110" ;;  # the headline at 110 iterations
+    nocomm110) ovr="budget.iterations=110 learner.comm=none learner.msg_dim=0" ;;  # No-Comm, 110 iterations
     long250) ovr="budget.iterations=250" ;;  # the headline at 250 iterations (5.5x its budget)
     long250_nodiff) ovr="budget.iterations=250 learner.differentiable=false" ;;  # detached, 250
     long250_nocomm) ovr="budget.iterations=250 learner.comm=none learner.msg_dim=0" ;;  # No-Comm, 250
@@ -34,8 +35,6 @@ if [ "${1:-}" = one ]; then
     ent0) ovr="learner.entropy_coeff=0" ;;  # no entropy bonus: the policy sharpens sooner
     gamma995) ovr="learner.gamma=0.995" ;;  # a longer horizon (200 steps): search pays late
     mb2k) ovr="learner.minibatch=2048" ;;  # 4x the gradient steps on the same samples (same FLOPs)
-    sole) ovr="env.tracking_credit=sole" ;;  # Eq. 6 paid to a target's sole watcher only (a difference reward)
-    sole_posmsg_linkval) ovr="env.tracking_credit=sole learner.message=boundary learner.msg_dim=6 learner.link_values=true" ;;
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
   [ -f "$dir/policy.pt" ] && exit 0

@@ -15,8 +15,6 @@ from dataclasses import dataclass, fields
 BOUNDARY_MODES = ("clamp", "reflect")
 #: neighbour / target search (``neighbour_search``).
 NEIGHBOUR_SEARCHES = ("auto", "dense", "grid")
-#: who earns Eq. 6 for a target that several UAVs see (``tracking_credit``).
-TRACKING_CREDITS = ("every", "sole")
 #: initial UAV positions (``uav_start``).
 UAV_STARTS = ("uniform", "center")
 #: entries of the paper's o_B: the W, E, S, N edge distances, cos and sin of the heading.
@@ -61,10 +59,6 @@ class TrackingConfig:
     dt: float = 1.0
     #: episode length; episodes truncate after this many steps (Table 2: 200).
     max_steps: int = 200
-    #: who earns Eq. 6 for a target *(beyond the paper)*: "every" UAV that sees it (the paper) or
-    #: only its "sole" watcher: a UAV earns a target no other UAV sees, its marginal part of Eq. 29's
-    #: count (a difference reward), so watching what a neighbour already watches earns nothing.
-    tracking_credit: str = "every"
     #: message dimension d (Table 2: 100); 0 means no message (No-Comm).
     msg_dim: int = 100
     #: K-1, cap on neighbours per UAV in the padded graph, nearest first *(choice)*.
@@ -188,7 +182,6 @@ class TrackingConfig:
             ("target_boundary", BOUNDARY_MODES),
             ("neighbour_search", NEIGHBOUR_SEARCHES),
             ("uav_start", UAV_STARTS),
-            ("tracking_credit", TRACKING_CREDITS),
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"env.{name} must be one of {allowed}, got {getattr(self, name)!r}")
