@@ -154,6 +154,13 @@ def test_cli_trains_resumes_identically_and_loads(tmp_path):
     assert w.shape == (12, pol.recurrent_net.msg_dim) and r2_fit <= 1.0
     swapped = evaluate_policy(SummaryMessage(act, w), env, 4, seed=stream_seed("validation"))
     assert 0.0 <= swapped["coverage"] <= 1.0
+    # the run's checkpoint reads as the same policy (a killed run can be evaluated)
+    ckpt = load_policy(tmp_path / "full" / "checkpoint.pt")
+    assert ckpt.kind == "recurrent" and ckpt.meta["iterations"] == 3 and ckpt.meta["from_checkpoint"]
+    assert ckpt.env == pol.env
+    for k, v in pol.recurrent_net.state_dict().items():
+        assert torch.equal(ckpt.recurrent_net.state_dict()[k], v), k
+    assert evaluate_policy(ckpt.make_policy(env), env, 4, seed=stream_seed("validation")) == r1
 
 
 def test_second_writer_on_an_onpolicy_run_directory_is_refused(tmp_path):
@@ -242,7 +249,7 @@ def test_benchmark_times_the_onpolicy_update_against_its_bounds():
 
 
 def test_hand_designed_features_row_keeps_its_search_memory_on_load(tmp_path):
-    from uavcomm.onpolicy.policy_file import save_onpolicy_policy
+    from uavcomm.formats.onpolicy import save_onpolicy_policy
 
     env = _env(search_memory=True)
     learner = OnPolicyLearner(PPOConfig(**SMALL), env, seed=0)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import torch
 
-from uavcomm.onpolicy.policy_file import read_onpolicy_file, save_onpolicy_policy
+from uavcomm.formats.onpolicy import read_onpolicy_file, save_onpolicy_policy
 
 SHIPPED = Path(__file__).resolve().parents[2] / "uavcomm" / "shipped_policies"
 

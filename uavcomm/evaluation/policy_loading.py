@@ -17,8 +17,8 @@ command line (``python -m uavcomm.policies list`` / ``export``) is :mod:`uavcomm
   the tuned repulsion (weight 2, no relief while tracking) steering a UAV with nothing in view for
   its search cell, from the env's search memory fed by its own track and the neighbours' position
   beacons (``env.search_memory``, ``search_share=neighbours``: the env it drives must have them);
-* a policy file (``*.pt``, ``uavcomm-policy-v2``), or an on-policy file
-  (``uavcomm-onpolicy-v1``, :mod:`uavcomm.onpolicy.policy_file`: kind ``"recurrent"``);
+* a policy file (``*.pt``, ``uavcomm-policy-v2``), or an on-policy file (``uavcomm-onpolicy-v1``, or
+  an on-policy run's checkpoint, :mod:`uavcomm.formats.onpolicy`: kind ``"recurrent"``);
 * a training checkpoint ``<run>/checkpoint.pt`` (``uavcomm-checkpoint-v2``,
   written by ``uavcomm-train``; format in :mod:`uavcomm.formats.checkpoint`):
   its ``config`` gives the env and algorithm, its ``learner`` the ``action_net`` /
@@ -80,10 +80,10 @@ def _builtin(name: str) -> LoadedPolicy:
 
 
 def _from_file(path: Path, name: str | None, device: torch.device) -> LoadedPolicy:
-    from uavcomm.onpolicy.policy_file import ONPOLICY_FORMAT, read_onpolicy_file
+    from uavcomm.formats.onpolicy import ONPOLICY_CHECKPOINT_FORMAT, ONPOLICY_FORMAT, read_onpolicy_file
 
     raw = _torch_load(path, "uavcomm policy file")
-    if isinstance(raw, dict) and raw.get("format") == ONPOLICY_FORMAT:
+    if isinstance(raw, dict) and raw.get("format") in (ONPOLICY_FORMAT, ONPOLICY_CHECKPOINT_FORMAT):
         try:
             rec = read_onpolicy_file(path, raw)
         except ValueError as e:

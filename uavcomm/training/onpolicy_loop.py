@@ -31,17 +31,20 @@ import torch
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.envs.streams import stream_seed
 from uavcomm.evaluation.episodes import evaluate_policy
+from uavcomm.formats.onpolicy import (
+    ONPOLICY_CHECKPOINT_FORMAT,
+    read_onpolicy_checkpoint,
+    save_onpolicy_policy,
+)
 from uavcomm.onpolicy.config import OnPolicyTrainConfig
 from uavcomm.onpolicy.learner import OnPolicyLearner
-from uavcomm.onpolicy.policy_file import save_onpolicy_policy
 from uavcomm.utils.distributed import World, worker_seed
 from uavcomm.utils.files import atomic_save, atomic_write_text
 from uavcomm.utils.logging import RunLog
 from uavcomm.utils.runlock import RunDirLock
 
-__all__ = ["CHECKPOINT_FORMAT", "check_resume", "compose_onpolicy", "evaluate_learner", "train_onpolicy"]
+__all__ = ["check_resume", "compose_onpolicy", "evaluate_learner", "train_onpolicy"]
 
-CHECKPOINT_FORMAT = "uavcomm-onpolicy-checkpoint-v1"
 COLUMNS = (
     "iteration", "minutes", "env_steps", "train_coverage", "train_reward", "loss_objective",
     "loss_critic", "entropy", "kl_approx", "clip_fraction", "collect_s", "update_s", "val_coverage",
@@ -86,31 +89,17 @@ def evaluate_learner(
 
 
 def check_resume(run_dir: str | os.PathLike) -> None:
-    """Refuse a ``resume=`` directory whose checkpoint is missing or not an on-policy checkpoint
-    (one line naming it), touching nothing.  A truncated file or one holding pickled objects gets
-    the refusal a resume of Algorithm 1 and ``uavcomm-eval`` give (``read_torch_file``)."""
-    from uavcomm.formats.checkpoint import read_torch_file
-
-    path = Path(run_dir) / "checkpoint.pt"
-    if path.is_file():
-        try:
-            read_torch_file(path, "uavcomm on-policy checkpoint")
-        except ValueError as e:
-            raise ValueError(f"resume={run_dir}: {e}") from e
+    """Refuse a ``resume=`` directory whose checkpoint is missing, unreadable (truncated, pickled:
+    the refusal a resume of Algorithm 1 and ``uavcomm-eval`` give) or not an on-policy checkpoint,
+    in one line naming it, touching nothing."""
     _load_checkpoint(Path(run_dir))
 
 
 def _load_checkpoint(run_dir: Path) -> dict:
-    path = run_dir / "checkpoint.pt"
-    if not path.is_file():
-        raise ValueError(f"resume={run_dir}: no checkpoint.pt there")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:
-        raise ValueError(f"resume={run_dir}: checkpoint.pt is not readable ({type(e).__name__})") from e
-    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"resume={run_dir}: checkpoint.pt is not a {CHECKPOINT_FORMAT!r} file")
-    return ckpt
+        return read_onpolicy_checkpoint(run_dir / "checkpoint.pt")
+    except ValueError as e:
+        raise ValueError(f"resume={run_dir}: {e}") from e
 
 
 def train_onpolicy(cfg: OnPolicyTrainConfig, run_dir: str | os.PathLike, world: World | None = None) -> dict:
@@ -219,8 +208,9 @@ def _iterate(cfg, env_cfg, run_dir, world, env, learner, log, elapsed: float) ->
                    "update_s": round(stats.update_s, 3),
                    "val_coverage": "" if math.isnan(val) else val}  # fmt: skip
             _log_iteration(run_dir / "metrics.csv", log, row, cfg.progress)
-            state = {"format": CHECKPOINT_FORMAT, "config": asdict(cfg), "learner": learner.state_dict(),
-                     "env_rng": env.rng_state_dict(), "torch_rng": torch.get_rng_state(), "minutes": minutes,
+            state = {"format": ONPOLICY_CHECKPOINT_FORMAT, "config": asdict(cfg),
+                     "learner": learner.state_dict(), "env_rng": env.rng_state_dict(),
+                     "torch_rng": torch.get_rng_state(), "minutes": minutes,
                      "world_size": world.size}  # fmt: skip
             if world.distributed:
                 state["workers"] = workers
