@@ -34,7 +34,8 @@ def views_per_target(spec: str, episodes: int, stream: str) -> dict:
     env = MultiTargetTrackingEnv(batch_size=(episodes,), seed=stream_seed(stream), **pol.env_overrides())
     act = pol.make_policy(env)
     views, seen = torch.zeros((), dtype=torch.float64), torch.zeros((), dtype=torch.float64)
-    terms = {k: torch.zeros((), dtype=torch.float64) for k in ("tracking", "repeated", "boundary")}
+    keys = {"tracking": K.TRACKING_REWARD, "repeated": K.REPEATED_PENALTY, "boundary": K.BOUNDARY_PENALTY}
+    terms = {k: torch.zeros((), dtype=torch.float64) for k in keys}
     rep_tracking, n_tracking = torch.zeros((), dtype=torch.float64), torch.zeros((), dtype=torch.float64)
 
     def on_step(step) -> None:
@@ -42,11 +43,11 @@ def views_per_target(spec: str, episodes: int, stream: str) -> dict:
         n_tracked = step.get(("next", *K.N_TRACKED)).double()
         views += n_tracked.sum()
         seen += step.get(("next", *K.COVERAGE)).double().sum() * env.m
-        for name, key in (("tracking", K.TRACKING_REWARD), ("repeated", K.REPEATED_PENALTY)):
-            terms[name] += step.get(("next", *key)).double().sum()
-        terms["boundary"] += step.get(("next", *K.BOUNDARY_PENALTY)).double().sum()
-        tracking = (n_tracked > 0).double()
-        rep_tracking += (step.get(("next", *K.REPEATED_PENALTY)).double() * tracking).sum()
+        values = {name: step.get(("next", *key)).double() for name, key in keys.items()}
+        for name, v in values.items():
+            terms[name] += v.sum()
+        tracking = (n_tracked > 0).double()  # UAV-steps that see a target
+        rep_tracking += (values["repeated"] * tracking).sum()
         n_tracking += tracking.sum()
 
     with torch.no_grad():

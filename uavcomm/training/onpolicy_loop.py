@@ -88,16 +88,12 @@ def evaluate_learner(
     return out["coverage"]
 
 
-def check_resume(run_dir: str | os.PathLike) -> None:
-    """Refuse a ``resume=`` directory whose checkpoint is missing, unreadable (truncated, pickled:
-    the refusal a resume of Algorithm 1 and ``uavcomm-eval`` give) or not an on-policy checkpoint,
-    in one line naming it, touching nothing."""
-    _load_checkpoint(Path(run_dir))
-
-
-def _load_checkpoint(run_dir: Path) -> dict:
+def check_resume(run_dir: str | os.PathLike) -> dict:
+    """The checkpoint of a ``resume=`` directory, or a one-line refusal naming it when it is missing,
+    unreadable (truncated, pickled: the refusal a resume of Algorithm 1 and ``uavcomm-eval`` give)
+    or not an on-policy checkpoint; touches nothing."""
     try:
-        return read_onpolicy_checkpoint(run_dir / "checkpoint.pt")
+        return read_onpolicy_checkpoint(Path(run_dir) / "checkpoint.pt")
     except ValueError as e:
         raise ValueError(f"resume={run_dir}: {e}") from e
 
@@ -153,7 +149,7 @@ def _resumed_config(
     finished run can be extended); refused (touching nothing) for another number of workers."""
     if cfg.resume is None:
         return cfg, None
-    ckpt = _load_checkpoint(run_dir)
+    ckpt = check_resume(run_dir)
     saved_world = int(ckpt.get("world_size", 1))
     if saved_world != world.size:
         raise ValueError(
