@@ -34,6 +34,8 @@ if [ "${1:-}" = one ]; then
     lr3) ovr="learner.lr=0.003" ;;  # three times the step
     ent0) ovr="learner.entropy_coeff=0" ;;  # no entropy bonus: the policy sharpens sooner
     gamma995) ovr="learner.gamma=0.995" ;;  # a longer horizon (200 steps): search pays late
+    sweep05) ovr="env.sweep_bonus=0.5" ;;  # hand-designed reward: + 0.5 x the fresh ground looked at
+    sweep1) ovr="env.sweep_bonus=1.0" ;;  # the same, 1 x
     mb2k) ovr="learner.minibatch=2048" ;;  # 4x the gradient steps on the same samples (same FLOPs)
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
