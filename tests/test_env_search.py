@@ -258,7 +258,8 @@ def test_the_sweep_bonus_pays_fresh_ground_shared_among_its_watchers_on_top_of_e
         eq9 = td.get(K.TRACKING_REWARD) + td.get(K.REPEATED_PENALTY) + td.get(K.BOUNDARY_PENALTY)
         assert torch.allclose(td.get(K.REWARD), eq9 + beta * td.get(K.SWEEP), atol=1e-5)
         assert torch.allclose(td.get(K.AVG_REWARD), eq9.squeeze(-1).mean(-1), atol=1e-5)
-        assert torch.equal(torch.isfinite(env._state["sweep_memory"]), torch.isfinite(seen_before) | sees.any(1))
+        marked = torch.isfinite(env._state["sweep_memory"])
+        assert torch.equal(marked, torch.isfinite(seen_before) | sees.any(1))
         td = td.clone()
     # two UAVs on the same spot share it: together they earn what one alone would
     env2 = MultiTargetTrackingEnv(batch_size=(1,), seed=0, sweep_bonus=1.0, n_uavs=2, msg_dim=0)
