@@ -296,15 +296,13 @@ class MultiTargetTrackingEnv(EnvBase):
         r_rt = repeated_penalty(uc.dist, r_o)  # Eq. 7
         pos = self._state["uav_pos"]
         r_bound = boundary_penalty(pos[:, 0], pos[:, 1], c.map_size, r_o)  # Eq. 8
-        terms = {"tracking": r_tar, "repeated": r_rt, "boundary": r_bound, "reward": r_tar + r_rt + r_bound}
-        terms["training"] = terms["reward"]
+        eq9 = r_tar + r_rt + r_bound
+        terms = {"tracking": r_tar, "repeated": r_rt, "boundary": r_bound, "reward": eq9, "training": eq9}
         if self._sweep is not None:
-            s = self._state
-            terms["sweep"] = sweep(
-                s["sweep_memory"], self._sweep, pos[:, 0], pos[:, 1], s["step_count"].view(-1),
-                obs_range=r_o, dt=c.dt, tau=c.search_tau,
-            )  # fmt: skip
-            terms["training"] = terms["reward"] + c.sweep_bonus * terms["sweep"]
+            step = self._state["step_count"].view(-1)
+            terms["sweep"] = sweep(self._state["sweep_memory"], self._sweep, pos[:, 0], pos[:, 1], step,
+                                   obs_range=r_o, dt=c.dt, tau=c.search_tau)  # fmt: skip
+            terms["training"] = eq9 + c.sweep_bonus * terms["sweep"]
         return terms
 
     # ------------------------------------------------------------------ observation
