@@ -36,14 +36,7 @@ from uavcomm.modules.layers import ConcatLinear, make_activation, mlp
 from uavcomm.modules.quantize import check_bits, quantize_message
 from uavcomm.modules.summary import observation_message
 
-__all__ = [
-    "ActionNet",
-    "AgentNet",
-    "CommNet",
-    "QNet",
-    "MESSAGE_BOUNDS",
-    "MESSAGE_NORMS",
-]
+__all__ = ["ActionNet", "AgentNet", "CommNet", "QNet", "MESSAGE_BOUNDS", "MESSAGE_NORMS"]
 
 #: output squashing of pi_c; "tanh" bounds every component to (-1, 1).
 MESSAGE_BOUNDS = ("tanh", "none")
