@@ -37,6 +37,7 @@ if [ "${1:-}" = one ]; then
     sweep05) ovr="env.sweep_bonus=0.5" ;;  # hand-designed reward: + 0.5 x the fresh ground looked at
     sweep1) ovr="env.sweep_bonus=1.0" ;;  # the same, 1 x
     sweep025) ovr="env.sweep_bonus=0.25" ;;  # the same, 0.25 x
+    posmsg_linkval_sweep05) ovr="learner.message=boundary learner.msg_dim=6 learner.link_values=true env.sweep_bonus=0.5" ;;  # o_B, per-link values, sweep bonus
     mb2k) ovr="learner.minibatch=2048" ;;  # 4x the gradient steps on the same samples (same FLOPs)
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
