@@ -198,8 +198,6 @@ def test_same_seed_same_features():
         ({"search_memory": "yes"}, "env.search_memory"),
         ({"search_memory": True, "msg_dim": 0}, "env.search_share='neighbours'"),
         ({"search_memory": True, "msg_delay": 1}, "env.search_share='neighbours'"),
-        ({"sweep_bonus": -0.5}, "env.sweep_bonus"),
-        ({"sweep_bonus": math.inf}, "env.sweep_bonus"),
     ],
 )
 def test_bad_values_are_refused_naming_the_field(bad, field):
@@ -231,43 +229,3 @@ def test_a_policy_file_carries_the_switch_and_drives_only_a_matching_env(tmp_pat
     assert evaluate_policy(loaded.make_policy(env), env, 2, seed=0)["coverage"] >= 0.0
     with pytest.raises(ValueError, match="search_memory"):
         loaded.make_policy(MultiTargetTrackingEnv(batch_size=(2,), seed=0, boundary_obs_range=2000.0))
-
-
-def test_the_sweep_bonus_pays_fresh_ground_shared_among_its_watchers_on_top_of_eq9():
-    """``env.sweep_bonus``: each UAV's sweep against a cell-by-cell reading of the swarm's map (a
-    cell's value 1 - exp(-age Δt / τ), split among the UAVs that see it), the reward Eq. 9 + β sweep,
-    Eq. 27 still Eq. 9; off, no map and no key."""
-    assert "sweep_memory" not in make_env(search_memory=False)._initial_state()
-    beta = 0.5
-    env = MultiTargetTrackingEnv(batch_size=(2,), seed=4, sweep_bonus=beta)
-    check_env_specs(env)
-    cfg, cells = env.cfg, centres(env.cfg)
-    g = torch.Generator().manual_seed(3)
-    td = env.reset()
-    for t in range(1, 9):
-        seen_before = env._state["sweep_memory"].clone()  # [B, G²]
-        td.set(K.ACTION, torch.randint(0, cfg.n_actions, (2, env.n), generator=g))
-        td.set(K.MESSAGE, torch.zeros(2, env.n, cfg.msg_dim))
-        td = env.step(td)["next"]
-        pos = td.get(K.UAV_POS)
-        sees = torch.cdist(pos, cells) <= cfg.obs_range  # [B, n, G²]
-        age = t - seen_before
-        value = torch.where(torch.isinf(age), 1.0, 1.0 - torch.exp(-age * cfg.dt / cfg.search_tau))
-        want = (sees * value.unsqueeze(1) / sees.sum(1, keepdim=True).clamp(min=1)).sum(-1)
-        assert torch.allclose(td.get(K.SWEEP).squeeze(-1), want, atol=1e-5)
-        eq9 = td.get(K.TRACKING_REWARD) + td.get(K.REPEATED_PENALTY) + td.get(K.BOUNDARY_PENALTY)
-        assert torch.allclose(td.get(K.REWARD), eq9 + beta * td.get(K.SWEEP), atol=1e-5)
-        assert torch.allclose(td.get(K.AVG_REWARD), eq9.squeeze(-1).mean(-1), atol=1e-5)
-        marked = torch.isfinite(env._state["sweep_memory"])
-        assert torch.equal(marked, torch.isfinite(seen_before) | sees.any(1))
-        td = td.clone()
-    # two UAVs on the same spot share it: together they earn what one alone would
-    env2 = MultiTargetTrackingEnv(batch_size=(1,), seed=0, sweep_bonus=1.0, n_uavs=2, msg_dim=0)
-    td = env2.reset()
-    env2._state["uav_pos"][:] = 700.0
-    env2._state["uav_heading"][:] = 0.0
-    env2._state["sweep_memory"].fill_(-math.inf)
-    out = env2.step(td.set(K.ACTION, torch.full((1, 2), 3)))["next"].get(K.SWEEP).squeeze(-1)
-    assert torch.allclose(out[0, 0], out[0, 1]) and float(out.sum()) == pytest.approx(
-        float((torch.cdist(torch.tensor([[720.0, 700.0]]), cells) <= cfg.obs_range).sum())
-    )

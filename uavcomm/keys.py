@@ -42,7 +42,7 @@ Privileged, for a centralised critic only (``TrackingConfig.peers=True``; never 
 * ``PEERS_MASK``        ``[*B, n, K-1]`` bool, ``NEIGHBOURS_MASK[..., 1:]``.
 
 Action: ``ACTION`` ``[*B, n]`` int64 in ``[0, N_a)``; ``MESSAGE`` ``[*B, n, d]``.
-Reward: ``REWARD`` ``[*B, n, 1]`` (Eq. 9; plus ``env.sweep_bonus`` × ``SWEEP``).  Per-term diagnostics under
+Reward: ``REWARD`` ``[*B, n, 1]`` (Eq. 9).  Per-term diagnostics under
 ``INFO``.  Global state under ``STATE`` and metrics (Eq. 27-30, per step)
 under ``METRICS``; ``DONE`` / ``TERMINATED`` / ``TRUNCATED`` ``[*B, 1]`` at the root.
 
@@ -108,8 +108,6 @@ TRACKING_REWARD = (AGENTS, "info", "tracking_reward")
 REPEATED_PENALTY = (AGENTS, "info", "repeated_penalty")
 BOUNDARY_PENALTY = (AGENTS, "info", "boundary_penalty")
 N_TRACKED = (AGENTS, "info", "n_tracked")
-#: with ``env.sweep_bonus``: the fresh ground each UAV looked at this step (``uavcomm.envs.search.sweep``).
-SWEEP = (AGENTS, "info", "sweep")
 
 STATE = "state"
 UAV_POS = (STATE, "uav_pos")

@@ -34,10 +34,6 @@ if [ "${1:-}" = one ]; then
     lr3) ovr="learner.lr=0.003" ;;  # three times the step
     ent0) ovr="learner.entropy_coeff=0" ;;  # no entropy bonus: the policy sharpens sooner
     gamma995) ovr="learner.gamma=0.995" ;;  # a longer horizon (200 steps): search pays late
-    sweep05) ovr="env.sweep_bonus=0.5" ;;  # hand-designed reward: + 0.5 x the fresh ground looked at
-    sweep1) ovr="env.sweep_bonus=1.0" ;;  # the same, 1 x
-    sweep025) ovr="env.sweep_bonus=0.25" ;;  # the same, 0.25 x
-    posmsg_linkval_sweep05) ovr="learner.message=boundary learner.msg_dim=6 learner.link_values=true env.sweep_bonus=0.5" ;;  # o_B, per-link values, sweep bonus
     mb2k) ovr="learner.minibatch=2048" ;;  # 4x the gradient steps on the same samples (same FLOPs)
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac

@@ -117,12 +117,6 @@ class TrackingConfig:
     search_radius: float = 600.0
     #: value a cell loses per search_radius of distance (>= 0): nearer cells first.
     search_distance_cost: float = 0.15
-    #: beyond the paper, training only (>= 0; 0 = Eq. 9 exactly): the reward gains this many times
-    #: the UAV's *sweep*, the fresh ground it looks at this step (:func:`uavcomm.envs.search.sweep`:
-    #: the value ``1 - exp(-age · Δt / search_tau)`` of every ``search_cell`` cell within d_o, shared
-    #: among the UAVs that see it).  The swarm-wide map behind it is the world's, never a UAV input;
-    #: Eq. 27's average reward stays Eq. 9.
-    sweep_bonus: float = 0.0
 
     @property
     def boundary_dim(self) -> int:
@@ -154,10 +148,9 @@ class TrackingConfig:
                 f"env.search_radius must be > env.obs_range = {self.obs_range} (the search cell lies "
                 f"beyond what the UAV sees), got {self.search_radius!r}"
             )
-        for name in ("search_distance_cost", "sweep_bonus"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"env.{name} must be a finite number >= 0, got {v!r}")
+        v = self.search_distance_cost
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"env.search_distance_cost must be a finite number >= 0, got {v!r}")
         if self.search_share not in SEARCH_SHARES:
             raise ValueError(f"env.search_share must be one of {SEARCH_SHARES}, got {self.search_share!r}")
         if self.search_memory and self.search_share == "neighbours" and (self.msg_dim == 0 or self.msg_delay):

@@ -33,7 +33,7 @@ from typing import NamedTuple
 
 import torch
 
-__all__ = ["WORTH", "Near", "SearchGrid", "mark", "mark_links", "observe_search", "search_features", "sweep"]
+__all__ = ["WORTH", "Near", "SearchGrid", "mark", "mark_links", "observe_search", "search_features"]
 
 #: a search cell worth at most this is no reason to turn: the features' direction is zero.
 WORTH = 0.05
@@ -224,27 +224,3 @@ def observe_search(
         memory, grid, x, y, torch.cos(heading), torch.sin(heading), step, radius=cfg.search_radius, dt=cfg.dt,
         tau=cfg.search_tau, distance_cost=cfg.search_distance_cost,
     )  # fmt: skip
-
-
-def sweep(
-    memory: torch.Tensor, grid: SearchGrid, x: torch.Tensor, y: torch.Tensor, step: torch.Tensor, *,
-    obs_range: float, dt: float, tau: float,
-) -> torch.Tensor:  # fmt: skip
-    """Each UAV's *sweep* ``[Bf, n]``, the fresh ground it looks at this step (``env.sweep_bonus``).
-
-    ``memory [Bf, G²]`` is the swarm's map of the step each cell was last within d_o of any UAV
-    (the world's, no UAV reads it), updated in place.  A cell within d_o of the UAV at ``(x, y)
-    [Bf, n]`` is worth ``v = 1 - exp(-age · Δt / τ)`` (1 if never seen), shared equally among the
-    k UAVs that see it this step, so the swarm's sweeps add up to the value of the distinct cells
-    it looks at: crowding earns no more than one UAV alone.  Flying straight into unseen ground
-    sweeps about 2 d_o v_U Δt / cell² cells per step (0.8 with Table 1 and 100 m cells).
-    """
-    near = grid.near(x, y, obs_range)  # [Bf, n, W]
-    bf = memory.shape[0]
-    index, valid = near.index.reshape(bf, -1), near.valid.reshape(bf, -1).to(memory.dtype)
-    count = torch.zeros_like(memory).scatter_add_(-1, index, valid)  # [Bf, G²] UAVs seeing each cell
-    t = step.to(memory.dtype).view(-1, 1)
-    value = 1.0 - torch.exp((memory.gather(-1, index) - t) * (dt / tau))  # -inf (never): 1
-    share = valid * value / count.gather(-1, index).clamp(min=1.0)
-    mark(memory.unsqueeze(1), index.unsqueeze(1), near.valid.reshape(bf, 1, -1), step)
-    return share.view(near.index.shape).sum(-1)

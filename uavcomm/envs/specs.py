@@ -69,7 +69,6 @@ def make_specs(c: TrackingConfig, n: int, m: int, k: int, kt: int, dev: torch.de
             K.REPEATED_PENALTY: Unbounded((n, 1), device=dev),
             K.BOUNDARY_PENALTY: Unbounded((n, 1), device=dev),
             K.N_TRACKED: Unbounded((n, 1), device=dev),
-            **({K.SWEEP: Unbounded((n, 1), device=dev)} if c.sweep_bonus else {}),
             **(
                 {
                     K.RECEIVED_MESSAGES: Unbounded((n, k, d), device=dev),

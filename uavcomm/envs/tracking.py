@@ -38,7 +38,7 @@ from uavcomm.envs.config import TrackingConfig
 from uavcomm.envs.dynamics import boundary_penalty, heading_rates, keep_in_area, repeated_penalty, wrap_angle
 from uavcomm.envs.geometry import Candidates, CellGrid, indicator, near_candidates, select_within
 from uavcomm.envs.metrics import swarm_metrics, target_watchers
-from uavcomm.envs.search import SearchGrid, observe_search, sweep
+from uavcomm.envs.search import SearchGrid, observe_search
 from uavcomm.envs.specs import check_action, make_specs, nested_dict
 from uavcomm.envs.views import peer_view, target_view
 
@@ -113,8 +113,6 @@ class MultiTargetTrackingEnv(EnvBase):
         self._true = torch.ones(1, 1, 1, dtype=torch.bool, device=self.device)
         #: the search memory's grid (``search_memory``; None without it).
         self._search = SearchGrid(c.map_size, c.search_cell, self.device) if c.search_memory else None
-        #: the swarm's map behind the sweep bonus (``sweep_bonus``; None without it).
-        self._sweep = SearchGrid(c.map_size, c.search_cell, self.device) if c.sweep_bonus else None
         self._make_specs()
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
@@ -175,8 +173,6 @@ class MultiTargetTrackingEnv(EnvBase):
         if self._search is not None:  # search_memory: [Bf, n, G²] the step each cell was last seen
             state["search_memory"] = self._search.initial(bf, self.n)
             state["search_beacon"] = uav_pos  # [Bf, 2, n] where each UAV was when it sent its message
-        if self._sweep is not None:  # sweep_bonus: [Bf, G²] the step each cell was last seen by the swarm
-            state["sweep_memory"] = self._sweep.initial(bf, 1).squeeze(1)
         return state
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -235,7 +231,6 @@ class MultiTargetTrackingEnv(EnvBase):
                 if self._search is None
                 else {"search_memory": s["search_memory"], "search_beacon": s["uav_pos"]}
             ),
-            **({} if self._sweep is None else {"sweep_memory": s["sweep_memory"]}),
         }
         return self._observe(reward=True)
 
@@ -258,10 +253,8 @@ class MultiTargetTrackingEnv(EnvBase):
         out[K.TRACKING_REWARD] = terms["tracking"].view(*shape, n, 1)
         out[K.REPEATED_PENALTY] = terms["repeated"].view(*shape, n, 1)
         out[K.BOUNDARY_PENALTY] = terms["boundary"].view(*shape, n, 1)
-        if self._sweep is not None:
-            out[K.SWEEP] = terms["sweep"].view(*shape, n, 1)
         if reward:
-            out[K.REWARD] = terms["training"].view(*shape, n, 1)
+            out[K.REWARD] = terms["reward"].view(*shape, n, 1)
         truncated = (s["step_count"] >= c.max_steps).view(*shape, 1)
         out.update(
             {
@@ -286,9 +279,7 @@ class MultiTargetTrackingEnv(EnvBase):
 
         ``tracking``: Eq. 6 summed over the targets in view, sum_k 1 + (r_o - d_k) / r_o;
         ``repeated``: Eq. 7 over every other UAV; ``boundary``: Eq. 8; ``reward``: their sum,
-        Eq. 9; ``training``: what the UAVs are paid, Eq. 9 plus, with ``sweep_bonus`` β, β times
-        ``sweep`` (:func:`~uavcomm.envs.search.sweep`, which marks the swarm's map: one call per
-        step).  ``tc`` / ``in_view``: the target candidates ``[Bf, n, C_T]`` and which are in
+        Eq. 9.  ``tc`` / ``in_view``: the target candidates ``[Bf, n, C_T]`` and which are in
         view; ``uc``: the other UAVs.
         """
         c, r_o = self.cfg, self.cfg.obs_range
@@ -296,14 +287,7 @@ class MultiTargetTrackingEnv(EnvBase):
         r_rt = repeated_penalty(uc.dist, r_o)  # Eq. 7
         pos = self._state["uav_pos"]
         r_bound = boundary_penalty(pos[:, 0], pos[:, 1], c.map_size, r_o)  # Eq. 8
-        eq9 = r_tar + r_rt + r_bound
-        terms = {"tracking": r_tar, "repeated": r_rt, "boundary": r_bound, "reward": eq9, "training": eq9}
-        if self._sweep is not None:
-            step = self._state["step_count"].view(-1)
-            terms["sweep"] = sweep(self._state["sweep_memory"], self._sweep, pos[:, 0], pos[:, 1], step,
-                                   obs_range=r_o, dt=c.dt, tau=c.search_tau)  # fmt: skip
-            terms["training"] = eq9 + c.sweep_bonus * terms["sweep"]
-        return terms
+        return {"tracking": r_tar, "repeated": r_rt, "boundary": r_bound, "reward": r_tar + r_rt + r_bound}
 
     # ------------------------------------------------------------------ observation
     def _observation(self, tc: Candidates, in_view: torch.Tensor, uc: Candidates) -> dict:
