@@ -5,6 +5,7 @@ bad values, the reference controller's search term and a policy file that carrie
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict
 
 import pytest
@@ -194,6 +195,8 @@ def test_same_seed_same_features():
         ({"search_tau": -1.0}, "env.search_tau"),
         ({"search_radius": 200.0}, "env.search_radius"),
         ({"search_distance_cost": -0.1}, "env.search_distance_cost"),
+        ({"search_memory": True, "compile_search": 1}, "env.compile_search"),
+        ({"compile_search": True}, "env.compile_search=true needs env.search_memory=true"),
         ({"search_share": "swarm"}, "env.search_share"),
         ({"search_memory": "yes"}, "env.search_memory"),
         ({"search_memory": True, "msg_dim": 0}, "env.search_share='neighbours'"),
@@ -229,3 +232,41 @@ def test_a_policy_file_carries_the_switch_and_drives_only_a_matching_env(tmp_pat
     assert evaluate_policy(loaded.make_policy(env), env, 2, seed=0)["coverage"] >= 0.0
     with pytest.raises(ValueError, match="search_memory"):
         loaded.make_policy(MultiTargetTrackingEnv(batch_size=(2,), seed=0, boundary_obs_range=2000.0))
+
+
+def test_compiled_search_features_match_eager_and_report_their_compile_time():
+    """``env.compile_search``: torch.compile'd features equal the eager ones within float rounding,
+    step after step and across a reset, and the compile time is reported."""
+    envs = [make_env(batch=(3,), seed=2, max_steps=4, compile_search=on) for on in (False, True)]
+    assert envs[1].search_features.compile_s is None
+    g = torch.Generator().manual_seed(0)
+    tds = [env.reset() for env in envs]
+    for _ in range(6):  # the 4th step truncates: new episodes, a cleared map
+        action = torch.randint(0, envs[0].cfg.n_actions, (3, envs[0].n), generator=g)
+        for i, env in enumerate(envs):
+            tds[i].set(K.ACTION, action)
+            tds[i].set(K.MESSAGE, torch.zeros(3, env.n, env.cfg.msg_dim))
+            tds[i] = env.step_and_maybe_reset(tds[i])[1]
+        eager, compiled = (td.get(K.OBS_BOUNDARY) for td in tds)
+        assert torch.allclose(eager, compiled, atol=1e-5)
+        assert torch.equal(eager[..., :6], compiled[..., :6])
+    assert envs[1].search_features.compile_s > 0
+
+
+def test_compile_search_falls_back_to_eager_with_one_warning(monkeypatch):
+    def broken(fn):
+        def run(*args, **kwargs):
+            raise RuntimeError("no C++ compiler")
+
+        return run
+
+    monkeypatch.setattr(torch, "compile", broken)
+    env, eager = make_env(seed=1, compile_search=True), make_env(seed=1)
+    with pytest.warns(
+        UserWarning, match=r"env\.compile_search: torch\.compile failed \(RuntimeError: no C\+\+"
+    ):
+        td = env.reset()
+    assert torch.equal(td.get(K.OBS_BOUNDARY), eager.reset().get(K.OBS_BOUNDARY))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # eager from then on, no second warning
+        env.rand_step(td)

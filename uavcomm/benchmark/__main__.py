@@ -27,6 +27,11 @@ def _env(sub: argparse._SubParsersAction) -> None:
         choices=list(SEARCH_MODES),
         help="env.search_memory's share",
     )
+    p.add_argument(
+        "--compile-search",
+        action="store_true",
+        help="env.compile_search: the search features through torch.compile",
+    )
 
 
 def _policy(sub: argparse._SubParsersAction) -> None:
@@ -113,6 +118,7 @@ def _run_env(args: argparse.Namespace, device: str, threads: int, parser: argpar
         num_envs=args.num_envs, n_uavs=args.n_uavs, n_targets=args.n_targets, map_size=args.map_size,
         msg_dim=args.msg_dim, steps=args.steps, device=device, warmup=args.warmup, seed=args.seed,
         neighbour_search=args.neighbour_search, search_memory=args.search_memory,
+        compile_search=args.compile_search,
     )  # fmt: skip
 
 

@@ -44,14 +44,20 @@ def run_env_benchmark(
     seed: int = 0,
     neighbour_search: str = "auto",
     search_memory: str = "off",
+    compile_search: bool = False,
 ) -> dict:
     """Time ``steps`` calls of ``env.step_and_maybe_reset`` and return the figures.
 
     ``search_memory``: ``"off"`` (the paper's o_B), or the ``env.search_share`` of a search memory
-    (``"own"``, ``"neighbours"``; uavcomm/envs/search.py)."""
+    (``"own"``, ``"neighbours"``; uavcomm/envs/search.py); ``compile_search``: its features through
+    ``torch.compile`` (``env.compile_search``), compiled in the warm-up (``compile_s``), not timed."""
     if search_memory not in SEARCH_MODES:
         raise ValueError(f"search_memory must be one of {SEARCH_MODES}, got {search_memory!r}")
+    if compile_search and search_memory == "off":
+        raise ValueError("--compile-search needs --search-memory own or neighbours")
     search = {} if search_memory == "off" else {"search_memory": True, "search_share": search_memory}
+    if compile_search:
+        search["compile_search"] = True
     batch = () if num_envs == 1 else (num_envs,)
     env = MultiTargetTrackingEnv(
         batch_size=batch,
@@ -88,6 +94,8 @@ def run_env_benchmark(
         "torch_threads": torch.get_num_threads(),
         "neighbour_search": "grid" if env._grid is not None else "dense",
         "search_memory": search_memory,
+        "compile_search": compile_search,
+        "compile_s": getattr(env.search_features, "compile_s", None),
         "seconds": round(seconds, 4),
         "env_steps_per_s": round(env_steps / seconds, 1),
         "agent_steps_per_s": round(env_steps * n_uavs / seconds, 1),

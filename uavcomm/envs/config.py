@@ -117,6 +117,10 @@ class TrackingConfig:
     search_radius: float = 600.0
     #: value a cell loses per search_radius of distance (>= 0): nearer cells first.
     search_distance_cost: float = 0.15
+    #: run the search features through ``torch.compile`` (needs ``search_memory``; eager if compiling
+    #: fails, with one warning): the same features within float rounding, the search-memory step
+    #: about 2x faster at B = 1024 on CPU, after a first compilation of ~25 s per batch shape.
+    compile_search: bool = False
 
     @property
     def boundary_dim(self) -> int:
@@ -139,8 +143,13 @@ class TrackingConfig:
             positive(name, integer=True)
         for name in ("map_size", "comm_range", "obs_range", "uav_speed", "dt", "msg_noise_std"):
             positive(name)
-        if not isinstance(self.search_memory, bool):
-            raise ValueError(f"env.search_memory must be true or false, got {self.search_memory!r}")
+        for name in ("search_memory", "compile_search"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"env.{name} must be true or false, got {getattr(self, name)!r}")
+        if self.compile_search and not self.search_memory:
+            raise ValueError(
+                "env.compile_search=true needs env.search_memory=true (it compiles the search features)"
+            )
         for name in ("search_cell", "search_tau", "search_radius"):
             positive(name)
         if self.search_radius <= self.obs_range:

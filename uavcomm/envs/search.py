@@ -29,11 +29,17 @@ No loop over UAVs or cells.
 from __future__ import annotations
 
 import math
+import time
+import warnings
+from collections.abc import Callable
 from typing import NamedTuple
 
 import torch
 
-__all__ = ["WORTH", "Near", "SearchGrid", "mark", "mark_links", "observe_search", "search_features"]
+__all__ = [
+    "WORTH", "CompiledSearchFeatures", "Near", "SearchGrid",
+    "mark", "mark_links", "observe_search", "search_features",
+]  # fmt: skip
 
 #: a search cell worth at most this is no reason to turn: the features' direction is zero.
 WORTH = 0.05
@@ -194,15 +200,50 @@ def search_features(
     return torch.stack([cos_h * ux + sin_h * uy, cos_h * uy - sin_h * ux, bv, bd / radius], -1)
 
 
+class CompiledSearchFeatures:
+    """:func:`search_features` through ``torch.compile`` (``env.compile_search``).
+
+    The window of a search radius (about 140 cells per UAV with the defaults) is a chain of
+    elementwise operations that inductor fuses into one loop: 4.4x faster features at B = 1024 on
+    one CPU thread (studies/speed/README.md).  If compiling fails (no C++ compiler, no Triton), one
+    warning names the error and the features run eager from then on.  ``compile_s``: the seconds
+    of the first call (the compilation), None before it.
+    """
+
+    def __init__(self) -> None:
+        self._fn: Callable[..., torch.Tensor] = torch.compile(search_features)
+        self.compile_s: float | None = None
+
+    def __call__(self, *args, **kwargs) -> torch.Tensor:
+        if self._fn is search_features:
+            return search_features(*args, **kwargs)
+        args[1].offsets(kwargs["radius"])  # the grid's window, built eager: the compiled code only reads it
+        t0 = time.perf_counter()
+        try:
+            out = self._fn(*args, **kwargs)
+        except Exception as e:  # any backend failure: the eager path gives the same features
+            warnings.warn(
+                f"env.compile_search: torch.compile failed ({type(e).__name__}: {str(e)[:200]}); "
+                "the search features run eager",
+                stacklevel=2,
+            )
+            self._fn = search_features
+            return search_features(*args, **kwargs)
+        if self.compile_s is None:
+            self.compile_s = time.perf_counter() - t0
+        return out
+
+
 def observe_search(
     cfg, state: dict[str, torch.Tensor], grid: SearchGrid, neighbours: torch.Tensor, received: torch.Tensor,
-    error: torch.Tensor | None,
+    error: torch.Tensor | None, features: Callable[..., torch.Tensor] = search_features,
 ) -> torch.Tensor:  # fmt: skip
     """One step of the env's search memory: mark what each UAV (and, with ``search_share=
     "neighbours"``, each neighbour it heard) has seen in ``state["search_memory"]``, then return the
-    four search features ``[Bf, n, 4]`` (:func:`search_features`).  ``cfg``: the env's
-    :class:`~uavcomm.envs.config.TrackingConfig`; ``neighbours`` / ``received`` / ``error``: the step's
-    graph ``[Bf, n, K]`` and delivery (slot 0 is the UAV itself)."""
+    four search features ``[Bf, n, 4]`` (``features``: :func:`search_features` or its
+    :class:`CompiledSearchFeatures`).  ``cfg``: the env's :class:`~uavcomm.envs.config.TrackingConfig`;
+    ``neighbours`` / ``received`` / ``error``: the step's graph ``[Bf, n, K]`` and delivery (slot 0 is
+    the UAV itself)."""
     pos, heading = state["uav_pos"], state["uav_heading"]
     bf, n = heading.shape
     step = state["step_count"].view(bf)
@@ -220,7 +261,7 @@ def observe_search(
         sent = grid.near(beacon[:, 0], beacon[:, 1], cfg.obs_range)
         memory = mark_links(memory, sent, b * n + i, sender, step[b])
     state["search_memory"] = memory
-    return search_features(
+    return features(
         memory, grid, x, y, torch.cos(heading), torch.sin(heading), step, radius=cfg.search_radius, dt=cfg.dt,
         tau=cfg.search_tau, distance_cost=cfg.search_distance_cost,
     )  # fmt: skip

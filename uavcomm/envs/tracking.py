@@ -38,7 +38,7 @@ from uavcomm.envs.config import TrackingConfig
 from uavcomm.envs.dynamics import boundary_penalty, heading_rates, keep_in_area, repeated_penalty, wrap_angle
 from uavcomm.envs.geometry import Candidates, CellGrid, indicator, near_candidates, select_within
 from uavcomm.envs.metrics import swarm_metrics, target_watchers
-from uavcomm.envs.search import SearchGrid, observe_search
+from uavcomm.envs.search import CompiledSearchFeatures, SearchGrid, observe_search, search_features
 from uavcomm.envs.specs import check_action, make_specs, nested_dict
 from uavcomm.envs.views import peer_view, target_view
 
@@ -113,6 +113,8 @@ class MultiTargetTrackingEnv(EnvBase):
         self._true = torch.ones(1, 1, 1, dtype=torch.bool, device=self.device)
         #: the search memory's grid (``search_memory``; None without it).
         self._search = SearchGrid(c.map_size, c.search_cell, self.device) if c.search_memory else None
+        #: the search features, compiled with ``compile_search`` (its ``compile_s``: the compile time).
+        self.search_features = CompiledSearchFeatures() if c.compile_search else search_features
         self._make_specs()
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
@@ -312,9 +314,10 @@ class MultiTargetTrackingEnv(EnvBase):
             s["messages"], neighbours, neighbours_mask
         )
         if self._search is not None:  # search_memory: mark what was seen, 4 more o_B entries
-            boundary = torch.cat(
-                [boundary, observe_search(c, s, self._search, neighbours, received_mask, received_error)], -1
+            found = observe_search(
+                c, s, self._search, neighbours, received_mask, received_error, self.search_features
             )
+            boundary = torch.cat([boundary, found], -1)
         shape, kk, kt = self.batch_size, self.n_slots, self.n_obs
         out = {
             K.OBS_BOUNDARY: boundary.view(*shape, n, c.boundary_dim),
