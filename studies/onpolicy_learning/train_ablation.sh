@@ -28,6 +28,7 @@ if [ "${1:-}" = one ]; then
     linkval) ovr="learner.link_values=true" ;;  # per-link attention values, learned messages
     linkval110) ovr="learner.link_values=true budget.iterations=110" ;;  # per-link values, learned messages, 110 it.
     posmsg_linkval) ovr="learner.message=boundary learner.msg_dim=6 learner.link_values=true" ;;  # o_B, per-link values
+    handmem_posmsg_linkval) ovr="env.search_memory=true env.search_share=neighbours learner.message=boundary learner.msg_dim=6 learner.link_values=true" ;;  # reference_search's information: the map with beacons, the neighbours' o_B per link
     posmsg_local) ovr="learner.message=boundary learner.msg_dim=6 learner.critic=local" ;;  # o_B message, IPPO critic
     fresh) ovr="learner.num_envs=128 learner.epochs=1" ;;  # 4x the swarms, one pass: same gradient steps
     chunk200) ovr="learner.chunk=200" ;;  # backpropagation through the whole episode (memory, channel)
