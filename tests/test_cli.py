@@ -83,6 +83,14 @@ def test_benchmark_rejects_bad_arguments():
         timeout=120,
     )
     assert out.returncode != 0 and "--num-envs" in out.stderr
+    out = subprocess.run(
+        [sys.executable, "-m", "uavcomm.benchmark", "env", "--compile-search"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+    assert out.returncode == 2 and "--compile-search needs --search-memory" in out.stderr.splitlines()[-1]
 
 
 def test_random_rollout_main_prints_the_four_metrics():

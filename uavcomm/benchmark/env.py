@@ -53,8 +53,6 @@ def run_env_benchmark(
     ``torch.compile`` (``env.compile_search``), compiled in the warm-up (``compile_s``), not timed."""
     if search_memory not in SEARCH_MODES:
         raise ValueError(f"search_memory must be one of {SEARCH_MODES}, got {search_memory!r}")
-    if compile_search and search_memory == "off":
-        raise ValueError("--compile-search needs --search-memory own or neighbours")
     search = {} if search_memory == "off" else {"search_memory": True, "search_share": search_memory}
     if compile_search:
         search["compile_search"] = True
