@@ -115,7 +115,9 @@ def _run_env(args: argparse.Namespace, device: str, threads: int, parser: argpar
     from uavcomm.benchmark.env import run_env_benchmark
 
     if args.compile_search and args.search_memory == "off":
-        parser.error("--compile-search needs --search-memory own or neighbours (it compiles the search features)")
+        parser.error(
+            "--compile-search needs --search-memory own or neighbours (it compiles the search features)"
+        )
     return run_env_benchmark(
         num_envs=args.num_envs, n_uavs=args.n_uavs, n_targets=args.n_targets, map_size=args.map_size,
         msg_dim=args.msg_dim, steps=args.steps, device=device, warmup=args.warmup, seed=args.seed,
