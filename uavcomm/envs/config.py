@@ -119,7 +119,8 @@ class TrackingConfig:
     search_distance_cost: float = 0.15
     #: run the search features through ``torch.compile`` (needs ``search_memory``; eager if compiling
     #: fails, with one warning): the same features within float rounding, the search-memory step
-    #: about 2x faster at B = 1024 on CPU, after a first compilation of ~25 s per batch shape.
+    #: about 2x faster at B = 1024 on CPU, after a first compilation per batch shape (2-8 s with
+    #: a warm inductor cache, ~20 s cold).
     compile_search: bool = False
 
     @property

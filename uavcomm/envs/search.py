@@ -204,8 +204,8 @@ class CompiledSearchFeatures:
     """:func:`search_features` through ``torch.compile`` (``env.compile_search``).
 
     The window of a search radius (about 140 cells per UAV with the defaults) is a chain of
-    elementwise operations that inductor fuses into one loop: 4.4x faster features at B = 1024 on
-    one CPU thread (studies/speed/README.md).  If compiling fails (no C++ compiler, no Triton), one
+    elementwise operations that inductor fuses: the search-memory env step is 1.9-2.1x faster at
+    B = 1024 on CPU (docs/benchmarks.md).  If compiling fails (no C++ compiler, no Triton), one
     warning names the error and the features run eager from then on.  ``compile_s``: the seconds
     of the first call (the compilation), None before it.
     """
