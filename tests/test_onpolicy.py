@@ -261,3 +261,17 @@ def test_hand_designed_features_row_keeps_its_search_memory_on_load(tmp_path):
                                   max_steps=20, **over)  # fmt: skip
     w, _ = fit_summary_map(pol.make_policy(env2), env2, seed=1, steps=5)
     assert w.shape[1] == 4 and w.shape[0] > 12  # s(o) reads the wider o_B of the search memory
+
+
+def test_a_policy_file_with_an_unknown_learner_key_is_refused_naming_it(tmp_path):
+    """A field the learner does not have (a switch removed since the file was written) is refused, not
+    dropped: the file may describe another policy."""
+    shipped = Path(__file__).resolve().parents[1] / "uavcomm" / "shipped_policies" / "mappo_s0.pt"
+    data = torch.load(shipped, weights_only=True)
+    assert load_policy(str(shipped)).kind == "recurrent"
+    data["learner"]["straight_bias"] = 2.0
+    torch.save(data, tmp_path / "old.pt")
+    with pytest.raises(
+        ValueError, match=r"unknown learner key\(s\) \['straight_bias'\] in 'learner'; valid: \["
+    ):
+        load_policy(str(tmp_path / "old.pt"))

@@ -214,10 +214,13 @@ class CompiledSearchFeatures:
         self._fn: Callable[..., torch.Tensor] = torch.compile(search_features)
         self.compile_s: float | None = None
 
-    def __call__(self, *args, **kwargs) -> torch.Tensor:
+    def __call__(
+        self, memory: torch.Tensor, grid: SearchGrid, *args, radius: float, **kwargs
+    ) -> torch.Tensor:
+        args, kwargs = (memory, grid, *args), {"radius": radius, **kwargs}
         if self._fn is search_features:
             return search_features(*args, **kwargs)
-        args[1].offsets(kwargs["radius"])  # the grid's window, built eager: the compiled code only reads it
+        grid.offsets(radius)  # the window, built eager: the compiled code only reads it (no recompiles)
         t0 = time.perf_counter()
         try:
             out = self._fn(*args, **kwargs)

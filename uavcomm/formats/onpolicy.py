@@ -96,7 +96,10 @@ def read_onpolicy_file(path: str | os.PathLike, data: dict[str, Any] | None = No
     if missing:
         raise ValueError(f"{path}: missing entries {missing}")
     names = {f.name for f in fields(PPOConfig)}
-    learner = PPOConfig(**{k: v for k, v in data["learner"].items() if k in names}).validate()
+    unknown = sorted(set(data["learner"]) - names)
+    if unknown:
+        raise ValueError(f"{path}: unknown learner key(s) {unknown} in 'learner'; valid: {sorted(names)}")
+    learner = PPOConfig(**data["learner"]).validate()
     env = TrackingConfig.from_kwargs(**data["env"])
     net = build_policy_net(learner, env)
     try:
