@@ -7,12 +7,14 @@ same code as a subprocess without a fresh interpreter's torch import (seconds ea
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import io
 import runpy
 import sys
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -51,3 +53,21 @@ def run_script(path: str | Path, *args: str) -> ScriptResult:
     finally:
         sys.argv, sys.path[:] = argv, path0
     return ScriptResult(code, out.getvalue(), err.getvalue())
+
+
+def import_study(path: str | Path) -> ModuleType:
+    """Import the study module ``path`` (relative to the repository root) for its functions, its folder
+    first on ``sys.path`` while it loads, as when run as a script (so its imports of the files beside
+    it resolve)."""
+    file = ROOT / path
+    name = f"study_{file.parent.name}_{file.stem}"
+    spec = importlib.util.spec_from_file_location(name, file)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up there
+    path0 = list(sys.path)
+    sys.path.insert(0, str(file.parent))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path[:] = path0
+    return module

@@ -1,4 +1,4 @@
-"""Message length and bandwidth: the training sweep config and the evaluation.
+"""Message length and bandwidth: the training sweep config and the evaluation (studies/bandwidth).
 
 The evaluation runs on tiny untrained policies exported as run directories (seconds): groups by
 (algorithm, d, b) over seeds, Student-t intervals, the same fixed episodes for every policy,
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 from override_sets import override_set
+from study_script import import_study, run_script
 
-from uavcomm.evaluation.experiments import EvalSettings, run_bandwidth
-from uavcomm.evaluation.experiments.bandwidth import expand_runs
+from uavcomm.evaluation.experiments import EvalSettings
 from uavcomm.evaluation.experiments.stats import t95
 from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm
@@ -25,6 +25,9 @@ from uavcomm.modules import AlgorithmConfig, build_algorithm
 SMALL = dict(hidden_sizes=[16], encoder_hidden_sizes=[8], code_dim=8, gat_dim=8, critic_hidden_sizes=[16])
 TINY_ENV = dict(n_uavs=4, n_targets=4, map_size=1000.0)
 QUICK = EvalSettings(episodes=2, max_steps=6, progress=False)
+COVERAGE = "studies/bandwidth/coverage.py"
+coverage = import_study(COVERAGE)
+run_bandwidth, expand_runs = coverage.run_bandwidth, coverage.expand_runs
 
 
 def _run_dir(root: Path, name: str, seed: int, **alg) -> Path:
@@ -120,11 +123,24 @@ def test_expand_runs_and_bad_inputs(runs, tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="holds no run directory"):
         expand_runs([tmp_path / "empty"])
-    with pytest.raises(ValueError, match="keep_fraction"):
+    with pytest.raises(ValueError, match="--keep-fraction"):
         run_bandwidth([runs["nc0"]], tmp_path, scenario="tiny", settings=QUICK, keep_fraction=1.5)
 
 
-def test_eval_config_composes_and_needs_runs():
+def test_the_script_runs_from_its_command_line_and_refuses_bad_options(runs, tmp_path):
+    args = [runs["nc0"], runs["ref0"], "--scenario", "tiny", "--episodes", "2", "--max-steps", "6"]
+    res = run_script(COVERAGE, *args, "--no-channel-gap", "--out", tmp_path / "ok")
+    assert res.returncode == 0, res.stderr
+    metrics = {r["metric"] for r in _read(tmp_path / "ok" / "bandwidth.csv")}
+    assert "coverage" in metrics and "channel_gap" not in metrics
+    res = run_script(COVERAGE, *args, "--keep-fraction", "0", "--out", tmp_path / "bad")
+    assert res.returncode == 1 and "--keep-fraction must be in (0, 1], got 0.0" in res.stderr
+    res = run_script(COVERAGE, *args, "--reference-msg-dim", "0", "--out", tmp_path / "bad")
+    assert res.returncode == 1 and "--reference-msg-dim must be an integer >= 1" in res.stderr
+    assert not (tmp_path / "bad").exists()
+
+
+def test_comm_failure_msg_delay_composes():
     from hydra import compose, initialize_config_dir
 
     from uavcomm.conf import CONF_DIR
@@ -132,11 +148,6 @@ def test_eval_config_composes_and_needs_runs():
 
     register_configs()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        ec = to_eval_config(compose("eval", overrides=["experiment=bandwidth", "bandwidth.runs=[a,b]"]))
-        assert ec.experiment_name == "bandwidth" and ec.bandwidth.runs == ["a", "b"]
-        assert ec.bandwidth.reference_msg_dim == 100 and ec.bandwidth.keep_fraction == 0.95
-        with pytest.raises(ValueError, match="bandwidth.runs"):
-            to_eval_config(compose("eval", overrides=["experiment=bandwidth"]))
         ec = to_eval_config(
             compose("eval", overrides=["experiment=comm_failure", "comm_failure.msg_delay=2"])
         )

@@ -1,4 +1,4 @@
-"""Message probes: the ridge / MLP probes, the sender state and the experiment."""
+"""Message probes (``studies/message_probe/``): the ridge / MLP probes, the sender state and the study."""
 
 from __future__ import annotations
 
@@ -7,17 +7,22 @@ import math
 
 import pytest
 import torch
+from study_script import import_study, run_script
 
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv, TrackingConfig
 from uavcomm.envs.scenarios import load_scenario
-from uavcomm.eval_cli import run_experiment
-from uavcomm.evaluation.config import EvalConfig
-from uavcomm.evaluation.experiments import EvalSettings, ProbeSettings, run_message_probe
-from uavcomm.evaluation.experiments.message_probe import QUANTITIES, record_messages, sender_state
-from uavcomm.evaluation.probes import ProbeTargets, fit_mlp, fit_ridge, r2_score, standardize
+from uavcomm.evaluation.experiments import EvalSettings
 from uavcomm.formats.policy_file import export_policy
 from uavcomm.modules import AlgorithmConfig, build_algorithm
+
+PROBE = "studies/message_probe/probe.py"
+probe = import_study(PROBE)
+fits = import_study("studies/message_probe/probe_fits.py")
+QUANTITIES, ProbeSettings, record_messages = probe.QUANTITIES, probe.ProbeSettings, probe.record_messages
+run_message_probe, sender_state = probe.run_message_probe, probe.sender_state
+ProbeTargets, fit_mlp, fit_ridge, r2_score = fits.ProbeTargets, fits.fit_mlp, fits.fit_ridge, fits.r2_score
+standardize = fits.standardize
 
 
 def synthetic(n: int = 6000, d: int = 16, seed: int = 0):
@@ -133,18 +138,11 @@ def test_record_messages_rows_and_training_env(policy_file):
         record_messages(load_policy("random"), s)
 
 
-def test_experiment_end_to_end(policy_file, tmp_path):
-    cfg = EvalConfig(
-        experiment_name="message_probe",
-        policies=[str(policy_file)],
-        episodes=4,
-        max_steps=8,
-        threads=1,
-        progress=False,
-        message_probe=ProbeSettings(steps=20, hidden=8, batch=64),
-    )
-    res = run_experiment(cfg, tmp_path)
-    assert {"message_probe.csv", "message_probe.md"} <= set(res["files"])
+def test_the_study_end_to_end(policy_file, tmp_path):
+    args = ["--episodes", "4", "--max-steps", "8", "--steps", "20", "--hidden", "8", "--batch", "64"]
+    res = run_script(PROBE, policy_file, *args, "--out", tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert {"message_probe.csv", "message_probe.md"} <= {p.name for p in tmp_path.iterdir()}
     rows = list(csv.DictReader(open(tmp_path / "message_probe.csv")))
     assert len(rows) == 3 * len(QUANTITIES) * 2  # sources x quantities x probes
     assert {r["source"] for r in rows} == {"messages", "random", "shuffled"}
@@ -154,27 +152,16 @@ def test_experiment_end_to_end(policy_file, tmp_path):
 
 
 def test_bad_settings_fail_before_work(policy_file, tmp_path):
-    with pytest.raises(ValueError, match="message_probe.test_fraction"):
+    with pytest.raises(ValueError, match="--test-fraction"):
         ProbeSettings(test_fraction=1.0).validate()
     with pytest.raises(ValueError, match="too few"):
         run_message_probe([str(policy_file)], tmp_path, settings=EvalSettings(episodes=2, progress=False))
     assert not list(tmp_path.iterdir())
 
 
-def test_preset_composes_and_rejects_typos():
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import ConfigCompositionException
-
-    from uavcomm.conf import CONF_DIR
-    from uavcomm.evaluation.config import register_configs, to_eval_config
-
-    register_configs()
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        ec = to_eval_config(compose("eval", overrides=["experiment=message_probe", "message_probe.steps=7"]))
-        assert ec.experiment_name == "message_probe" and ec.episodes == 32 and ec.message_probe.steps == 7
-        with pytest.raises(ConfigCompositionException):
-            compose("eval", overrides=["experiment=message_probe", "message_probe.step=7"])
-        with pytest.raises(ValueError, match="message_probe.val_fraction"):
-            to_eval_config(
-                compose("eval", overrides=["experiment=message_probe", "message_probe.val_fraction=0"])
-            )
+def test_the_command_line_refuses_bad_options_before_work(policy_file, tmp_path):
+    res = run_script(PROBE, policy_file, "--val-fraction", "0", "--out", tmp_path / "bad")
+    assert res.returncode == 1 and "--val-fraction must be in (0, 1), got 0.0" in res.stderr
+    res = run_script(PROBE, policy_file, "--step", "7", "--out", tmp_path / "bad")  # a misspelt option
+    assert res.returncode == 2 and "unrecognized arguments: --step" in res.stderr
+    assert not (tmp_path / "bad").exists()

@@ -8,7 +8,7 @@ import subprocess
 from pathlib import Path
 
 from override_sets import override_set
-from study_script import run_script
+from study_script import import_study, run_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,22 +25,13 @@ def test_eval_script_reports_both_modes_and_reward_terms(tmp_path):
     assert table.returncode == 0 and "`reference`" in table.stdout
 
 
-def _load_script(path: str):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(Path(path).stem, ROOT / path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_idle_script_splits_idle_steps_by_the_uavs_history():
     import pytest
 
     from uavcomm.envs import TrackingConfig
     from uavcomm.evaluation.reference import ReferenceController
 
-    idle = _load_script("studies/search_memory/idle_profile.py")
+    idle = import_study("studies/search_memory/idle_profile.py")
     cfg = TrackingConfig(n_uavs=4, n_targets=4, map_size=800.0, max_steps=40, msg_dim=0)
     policy = ReferenceController(cfg)
     row = idle.idle_profile(policy, cfg, swarms=6, seed=3, recent=5)
@@ -241,7 +232,7 @@ def test_memory_probe_targets_and_probes():
     probes that score a target the input determines near 1 and an unrelated one near 0."""
     import torch
 
-    probe = _load_script("studies/memory_probe/probe.py")
+    probe = import_study("studies/memory_probe/probe.py")
     rows = probe.rollout("mappo_s0", "validation", 2)
     steps = 200 - probe.START
     assert rows["in/h_t"].shape == (2, steps * 10, 128)

@@ -28,10 +28,7 @@ Examples::
     uavcomm-eval experiment=comm_failure policies=[att_message_s0,reference] comm_failure.kinds=[loss]
     uavcomm-eval experiment=curves curves.runs=[multirun/2026-12-13/20-00-00] curves.band=std
     uavcomm-eval experiment=trajectories policies=[reference,random] trajectories.scenario=t3_2km_20
-    uavcomm-eval experiment=message_probe policies=[att_message_s0,att_hidden_s2] episodes=32
-    uavcomm-eval experiment=bandwidth bandwidth.runs=[multirun/2026-12-20/10-00-00,no_comm_s1]
     uavcomm-eval experiment=comm_failure policies=[att_message_s0] comm_failure.msg_delay=2
-    uavcomm-eval experiment=comm_delay policies=[att_message_s0,no_comm_s1] comm_delay.delays=[0,1,2,4]
 """
 
 from __future__ import annotations
@@ -51,11 +48,8 @@ from uavcomm.envs.scenarios import load_scenario
 from uavcomm.evaluation.config import EvalConfig, register_configs, to_eval_config
 from uavcomm.evaluation.experiments import (
     load_policies,
-    run_bandwidth,
-    run_comm_delay,
     run_comm_failure,
     run_curves,
-    run_message_probe,
     run_scalability,
     run_trajectories,
 )
@@ -96,23 +90,6 @@ def _dispatch(cfg: EvalConfig, out: Path, base_dir: str | os.PathLike | None) ->
         run_scalability(cfg.policies, out, scenarios=scenarios, settings=cfg.settings(), base_dir=base_dir)
     elif name == "comm_failure":
         _comm_failure(cfg, out, base_dir)
-    elif name == "message_probe":
-        run_message_probe(
-            cfg.policies, out, settings=cfg.settings(), probe=cfg.message_probe, base_dir=base_dir
-        )
-    elif name == "comm_delay":
-        d = cfg.comm_delay
-        run_comm_delay(
-            cfg.policies,
-            out,
-            scenario=d.scenario,
-            delays=d.delays,
-            settings=cfg.settings(),
-            base_dir=base_dir,
-        )
-    elif name == "bandwidth":
-        b = cfg.bandwidth
-        run_bandwidth(b.runs, out, settings=cfg.settings(), base_dir=base_dir, **b.options())
     elif name == "curves":
         run_curves(cfg.curves.runs, out, smooth=cfg.curves.smooth, band=cfg.curves.band, base_dir=base_dir)
     else:
@@ -175,7 +152,7 @@ def check_command(args: list[str], base_dir: str | os.PathLike | None = None) ->
     variants = sweep_variants(overrides) if any(a in ("-m", "--multirun") for a in args) else [overrides]
     for variant in variants:
         ec = to_eval_config(compose_checked("eval", variant))
-        if ec.experiment_name not in ("curves", "bandwidth"):
+        if ec.experiment_name != "curves":
             load_policies(ec.policies, "cpu", base_dir)
 
 

@@ -11,8 +11,8 @@ episodes from seed ``seed + 10000``, so runs of one seed see the same episodes w
 and the channel gap at message loss p = 1 on those episodes).  Sweep runs are grouped by (d, b)
 from their names ``att_message_d<D>_b<B|f>_s<S>``; ``--reference`` runs are the float d = 100
 Att-Message line, ``--no-comm`` runs the No-Comm line.  Mean ± the 95 % Student-t interval over
-seeds (:func:`uavcomm.evaluation.experiments.bandwidth.t95`); ``--plot`` draws the rows with
-``uavcomm-eval experiment=bandwidth``'s own plot (:func:`plot_bandwidth`, both panels).
+seeds (:func:`uavcomm.evaluation.experiments.stats.t95`); ``--plot`` draws the rows with
+``coverage.py``'s own plot (:func:`plot_bandwidth`, both panels).
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ import json
 import re
 from pathlib import Path
 
-from uavcomm.evaluation.experiments.bandwidth_plot import plot_bandwidth
+from bandwidth_plot import plot_bandwidth
+
 from uavcomm.evaluation.experiments.stats import t95
 
 

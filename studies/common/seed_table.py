@@ -11,7 +11,7 @@ over the seeds with the seeds listed, sampled coverage, late evaluations, channe
 argmax; "—" for No-Comm), then with ``--channel`` the change when the beacons are cut and when the
 learned messages are zeroed (mean, then the seeds), and the range over seeds of Eq. 7 per UAV-step
 and of the idle fraction. The interval is Student's t at 97.5 %
-(:func:`uavcomm.evaluation.experiments.bandwidth.t95`).
+(:func:`uavcomm.evaluation.experiments.stats.t95`).
 """
 
 from __future__ import annotations

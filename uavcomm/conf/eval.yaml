@@ -2,7 +2,7 @@
 # uavcomm.evaluation.config.EvalConfig, registered in Hydra's ConfigStore as `eval_schema`: a
 # misspelt key or a wrongly typed value fails at start. Pick the experiment with `experiment=<name>`
 # (uavcomm/conf/experiment/<name>.yaml: evaluate (one scenario), scalability, comm_failure, curves,
-# trajectories, message_probe, bandwidth, comm_delay). What uavcomm-eval prints (the table
+# trajectories). What uavcomm-eval prints (the table
 # included) also goes to evaluate.log in the output directory.
 defaults:
   - eval_schema

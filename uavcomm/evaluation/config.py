@@ -17,10 +17,7 @@ from uavcomm.evaluation.experiments import (
     P_GRID,
     TABLE3_SCENARIOS,
     EvalSettings,
-    ProbeSettings,
 )
-from uavcomm.evaluation.experiments.bandwidth import BandwidthConfig
-from uavcomm.evaluation.experiments.comm_delay import CommDelayConfig
 
 __all__ = [
     "CommFailureConfig",
@@ -105,8 +102,8 @@ class TrajectoriesConfig:
 class EvalConfig:
     """One ``uavcomm-eval`` invocation."""
 
-    #: which experiment (``experiment=``): evaluate (one scenario), scalability, comm_failure, curves,
-    #: trajectories, message_probe, bandwidth or comm_delay.
+    #: which experiment (``experiment=``): evaluate (one scenario), scalability, comm_failure, curves
+    #: or trajectories.
     experiment_name: str = "scalability"
     #: policy specs: random, reference, a policy file, a checkpoint, a run directory, a shipped name.
     policies: list[str] = field(default_factory=lambda: ["reference", "random"])
@@ -119,7 +116,7 @@ class EvalConfig:
     #: argmax actions (the paper's tests) instead of sampling π_a.
     deterministic: bool = True
     #: with deterministic=false: sample π_a at logits / temperature (> 0; 1 = π_a itself).  The
-    #: episode experiments (scalability, comm_failure, comm_delay, bandwidth) only.
+    #: episode experiments (evaluate, scalability, comm_failure) only.
     temperature: float = 1.0
     #: torch device ("cpu", "cuda", "cuda:1").
     device: str = "cpu"
@@ -144,9 +141,6 @@ class EvalConfig:
     comm_failure: CommFailureConfig = field(default_factory=CommFailureConfig)
     curves: CurvesConfig = field(default_factory=CurvesConfig)
     trajectories: TrajectoriesConfig = field(default_factory=TrajectoriesConfig)
-    message_probe: ProbeSettings = field(default_factory=ProbeSettings)
-    bandwidth: BandwidthConfig = field(default_factory=BandwidthConfig)
-    comm_delay: CommDelayConfig = field(default_factory=CommDelayConfig)
 
     def validate(self) -> EvalConfig:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -154,7 +148,7 @@ class EvalConfig:
             raise ValueError(
                 f"experiment_name must be one of {EVAL_EXPERIMENTS}, got {self.experiment_name!r}"
             )
-        if self.experiment_name not in ("curves", "bandwidth") and not self.policies:
+        if self.experiment_name != "curves" and not self.policies:
             raise ValueError(f"{self.experiment_name} needs at least one entry in policies")
         for name in ("episodes", "max_steps", "threads", "max_agents_per_batch", "workers", "worker_threads"):
             v = getattr(self, name)
@@ -186,9 +180,6 @@ class EvalConfig:
             raise ValueError(f"curves.smooth must be >= 1, got {self.curves.smooth}")
         if self.experiment_name == "curves" and not self.curves.runs:
             raise ValueError("experiment=curves needs curves.runs=[<run or multirun directory>, ...]")
-        self.bandwidth.validate(needs_runs=self.experiment_name == "bandwidth")
-        if self.experiment_name == "comm_delay":  # the default delays need max_steps > 8
-            self.comm_delay.validate(self.max_steps)
         if self.comm_failure.msg_delay < 0:
             raise ValueError(
                 f"comm_failure.msg_delay must be an integer >= 0, got {self.comm_failure.msg_delay}"
@@ -196,11 +187,10 @@ class EvalConfig:
         t = self.trajectories
         if t.fps < 1 or t.max_frames < 1 or (t.tail is not None and t.tail < 1):
             raise ValueError("trajectories.fps, max_frames and tail must be >= 1")
-        self.message_probe.validate()
-        if self.temperature != 1.0 and self.experiment_name in ("trajectories", "message_probe", "curves"):
+        if self.temperature != 1.0 and self.experiment_name in ("trajectories", "curves"):
             raise ValueError(
-                f"temperature={self.temperature!r} applies to the episode experiments (scalability, "
-                f"comm_failure, comm_delay, bandwidth), not to {self.experiment_name}"
+                f"temperature={self.temperature!r} applies to the episode experiments (evaluate, "
+                f"scalability, comm_failure), not to {self.experiment_name}"
             )
         self.settings()  # the action-mode fields (deterministic, temperature) together
         return self

@@ -18,10 +18,7 @@ EVAL_LOG = "evaluate.log"
 _TABLE_FILES = {
     "evaluate": "scalability.md",
     "scalability": "scalability.md",
-    "message_probe": "message_probe.md",
     "comm_failure": "comm_failure.csv",
-    "comm_delay": "comm_delay.csv",
-    "bandwidth": "bandwidth.csv",
     "curves": "curves.csv",
     "trajectories": "trajectories.csv",
 }
@@ -62,7 +59,7 @@ def _csv_table(path: Path, max_rows: int) -> str:
 
 def result_table(experiment: str, out_dir: str | os.PathLike, max_rows: int = 40) -> str:
     """The table ``uavcomm-eval`` prints for ``experiment`` from its files in ``out_dir``: the
-    markdown table (evaluate, scalability, message_probe), else the main CSV as markdown (its
+    markdown table (evaluate, scalability), else the main CSV as markdown (its
     coverage rows; the last point of a curve).  Empty when the file is missing."""
     path = Path(out_dir) / _TABLE_FILES[experiment]
     if not path.is_file():

@@ -1,4 +1,6 @@
-"""What the messages say: probes from a policy's broadcast messages to the sender's state.
+"""Question: what do the messages say?  Probes from a policy's broadcast messages to the sender's state.
+
+    python studies/message_probe/probe.py att_message_s0 att_hidden_s2 --episodes 32 --out DIR
 
 The paper leaves "the interpretability of the message" open.  For each policy, on the scenario
 it was trained on (its policy file's env config, :meth:`LoadedPolicy.env_overrides` included, e.g.
@@ -9,8 +11,8 @@ the sender's state at the same step (:func:`sender_state`, the quantities of :da
 
 The episodes are split **by episode**: the last ``test_fraction`` are held out; of the rest, the
 last ``val_fraction`` choose the ridge penalty.  A linear probe (closed-form ridge,
-:func:`uavcomm.evaluation.probes.fit_ridge`) and a one-hidden-layer MLP probe (Adam, fixed seed,
-:func:`~uavcomm.evaluation.probes.fit_mlp`) per quantity are fitted on the training episodes and
+:func:`probe_fits.fit_ridge`) and a one-hidden-layer MLP probe (Adam, fixed seed,
+:func:`~probe_fits.fit_mlp`) per quantity are fitted on the training episodes and
 scored by R² on the held-out ones.  Two controls give the floor: **random** messages (standard
 normal, the same shape) and **shuffled** messages (the policy's own messages, permuted over rows:
 the same distribution, the pairing with the state broken).  The count of targets in view is scored
@@ -23,6 +25,7 @@ Outputs: ``message_probe.csv`` (one row per policy × source × quantity × prob
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 from collections.abc import Sequence
@@ -31,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from probe_fits import ProbeTargets, fit_mlp, fit_ridge, r2_score, standardize
 from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, set_interaction_type
 from torch import Tensor
@@ -43,7 +47,6 @@ from uavcomm.evaluation.experiments.runner import chunk_seed, plan_chunks
 from uavcomm.evaluation.experiments.settings import EvalSettings, load_policies
 from uavcomm.evaluation.experiments.stats import write_csv
 from uavcomm.evaluation.loaded_policy import LoadedPolicy
-from uavcomm.evaluation.probes import ProbeTargets, fit_mlp, fit_ridge, r2_score, standardize
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = ["QUANTITIES", "ProbeSettings", "format_probe_tables", "record_messages", "run_message_probe"]
@@ -62,7 +65,7 @@ FIELDS = ("policy", "algorithm", "source", "quantity", "probe", "r2", "lam", "n_
 
 @dataclass
 class ProbeSettings:
-    """How the probes are fitted (``uavcomm-eval experiment=message_probe``, ``message_probe.*``)."""
+    """How the probes are fitted (the ``--test-fraction``, ... options)."""
 
     #: fraction of the episodes held out for the R² (the last ones).
     test_fraction: float = 0.25
@@ -81,13 +84,13 @@ class ProbeSettings:
         for name in ("test_fraction", "val_fraction"):
             v = getattr(self, name)
             if not 0.0 < v < 1.0:
-                raise ValueError(f"message_probe.{name} must be in (0, 1), got {v!r}")
+                raise ValueError(f"--{name.replace('_', '-')} must be in (0, 1), got {v!r}")
         for name in ("hidden", "steps", "batch"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"message_probe.{name} must be an integer >= 1, got {v!r}")
+                raise ValueError(f"--{name} must be an integer >= 1, got {v!r}")
         if not self.lr > 0:
-            raise ValueError(f"message_probe.lr must be > 0, got {self.lr!r}")
+            raise ValueError(f"--lr must be > 0, got {self.lr!r}")
         return self
 
     def split(self, episodes: int) -> tuple[int, int]:
@@ -283,3 +286,28 @@ def format_probe_tables(rows: Sequence[dict[str, Any]], notes: dict[str, str] | 
         lines.append("")
     lines.append("\\* only the UAV-steps with at least one target in view.")
     return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(
+        description="Linear and MLP probes from the messages to the sender's state.", allow_abbrev=False
+    )
+    ap.add_argument("policies", nargs="+", help="policy names, files or run directories that send messages")
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--episodes", type=int, default=32)
+    ap.add_argument("--max-steps", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--device", default="cpu")
+    defaults = ProbeSettings()
+    for name, value in asdict(defaults).items():
+        ap.add_argument(f"--{name.replace('_', '-')}", type=type(value), default=value)
+    args = ap.parse_args(argv)
+    probe = ProbeSettings(**{k: getattr(args, k) for k in asdict(defaults)})
+    settings = EvalSettings(
+        episodes=args.episodes, max_steps=args.max_steps, seed=args.seed, device=args.device
+    )
+    run_message_probe(args.policies, args.out, settings=settings, probe=probe)
+
+
+if __name__ == "__main__":
+    main()

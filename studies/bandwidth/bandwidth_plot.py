@@ -1,4 +1,4 @@
-"""The figure of the message-length experiment (:mod:`uavcomm.evaluation.experiments.bandwidth`):
+"""The figure of the message-length experiment (``coverage.py`` beside this file):
 one panel per metric (coverage, Eq. 30, and ``channel_gap``) against bits per UAV per step on a
 log2 axis, the quantised groups as lines over d, the other float groups as points, No-Comm and the
 float reference as horizontal lines (the reference's ``keep_fraction`` goal dotted).

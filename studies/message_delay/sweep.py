@@ -1,4 +1,6 @@
-"""Message delay sweep (beyond the paper's section 6.5): the metrics against k.
+"""Question: how fast do the metrics fall as the messages arrive later?  (Beyond the paper's 6.5.)
+
+    python studies/message_delay/sweep.py att_message_s0 no_comm_s1 --delays 0 1 2 4 8 --out DIR
 
 The companion of :mod:`uavcomm.evaluation.experiments.comm_failure` for the third channel failure,
 ``env.msg_delay`` k (:class:`~uavcomm.envs.channel.DelayLine`: c_t^i holds the neighbours'
@@ -16,11 +18,12 @@ over episodes, std), ``comm_delay.png`` (four panels, Eq. 27–30 against k) and
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -36,33 +39,22 @@ from uavcomm.evaluation.experiments.stats import METRIC_NAMES, ci95, write_csv
 from uavcomm.evaluation.loaded_policy import LoadedPolicy
 from uavcomm.utils.files import atomic_write_text
 
-__all__ = ["CommDelayConfig", "DELAY_GRID", "FIELDS", "plot_comm_delay", "run_comm_delay"]
+__all__ = ["DELAY_GRID", "FIELDS", "check_delays", "plot_comm_delay", "run_comm_delay"]
 
 #: the default delays, in steps.
 DELAY_GRID = (0, 1, 2, 4, 8)
 FIELDS = ("policy", "scenario", "delay", "metric", "mean", "ci95", "std", "episodes")
 
 
-@dataclass
-class CommDelayConfig:
-    """``uavcomm-eval experiment=comm_delay`` (the ``comm_delay`` node of ``EvalConfig``)."""
-
-    #: the scenario the policies are executed on.
-    scenario: str = "paper"
-    #: the delays k in steps (env.msg_delay), each in [0, max_steps - 1].
-    delays: list[int] = field(default_factory=lambda: list(DELAY_GRID))
-
-    def validate(self, max_steps: int) -> CommDelayConfig:
-        """Raise ``ValueError`` unless ``delays`` is a non-empty list of integers in [0, max_steps - 1]."""
-        bad = [
-            k for k in self.delays if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < max_steps
-        ]
-        if bad or not self.delays:
-            raise ValueError(
-                "comm_delay.delays must be a non-empty list of integers in "
-                f"[0, max_steps - 1 = {max_steps - 1}], got {list(self.delays)}"
-            )
-        return self
+def check_delays(delays: Sequence[int], max_steps: int) -> list[int]:
+    """The delays as a list; ``ValueError`` unless a non-empty list of integers in [0, max_steps - 1]."""
+    bad = [k for k in delays if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < max_steps]
+    if bad or not delays:
+        raise ValueError(
+            f"--delays must be a non-empty list of integers in [0, max_steps - 1 = {max_steps - 1}], "
+            f"got {list(delays)}"
+        )
+    return list(delays)
 
 
 def run_comm_delay(
@@ -88,7 +80,7 @@ def run_comm_delay(
         the rows of ``comm_delay.csv``.
     """
     settings = (settings or EvalSettings()).validate()
-    ks = list(CommDelayConfig(delays=list(delays)).validate(settings.max_steps).delays)  # before any episode
+    ks = check_delays(delays, settings.max_steps)  # before any episode
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     loaded = load_policies(policies, settings.device, base_dir)
@@ -141,3 +133,26 @@ def run_comm_delay(
 def plot_comm_delay(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike) -> Path:
     """Four panels (Eq. 27–30 against the delay k), one line per policy with its 95 % CI band."""
     return plot_sweep(rows, "delay", "message delay k (steps)", "Message delay", path)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(
+        description="The metrics against the message delay k (env.msg_delay).", allow_abbrev=False
+    )
+    ap.add_argument("policies", nargs="+", help="policy names, files or run directories")
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--scenario", default="paper")
+    ap.add_argument("--delays", type=int, nargs="+", default=list(DELAY_GRID))
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--max-steps", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--device", default="cpu")
+    args = ap.parse_args(argv)
+    settings = EvalSettings(
+        episodes=args.episodes, max_steps=args.max_steps, seed=args.seed, device=args.device
+    )
+    run_comm_delay(args.policies, args.out, scenario=args.scenario, delays=args.delays, settings=settings)
+
+
+if __name__ == "__main__":
+    main()

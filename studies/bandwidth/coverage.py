@@ -1,4 +1,7 @@
-"""Message length and bandwidth (the paper's "Future Works": how to set d).
+"""Question: how many bits per UAV per step does the channel need?  (The paper's "Future Works": d.)
+
+    python studies/bandwidth/coverage.py runs/channel/bandwidth runs/PP20_s0 runs/PP20_s1 --out DIR
+
 
 Every trained policy (run directories, multirun directories, policy files, shipped names) is
 evaluated on the **same** fixed episodes (one seed, so every policy sees the same initial states
@@ -19,23 +22,24 @@ Roles in the plot (coverage, Eq. 30, against bits per UAV per step, log2 axis):
 
 Outputs, in ``out_dir``: ``bandwidth.csv`` (one row per group × metric: mean, ci95 and std over
 seeds), ``bandwidth_runs.csv`` (one row per policy × metric: mean and ci95 over episodes),
-``bandwidth.png`` (:mod:`uavcomm.evaluation.experiments.bandwidth_plot`) and ``bandwidth.json``
+``bandwidth.png`` (:mod:`bandwidth_plot`, beside this file) and ``bandwidth.json``
 (settings, groups, the smallest message at the goal).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import torch
+from bandwidth_plot import plot_bandwidth
 
-from uavcomm.evaluation.experiments.bandwidth_plot import plot_bandwidth
 from uavcomm.evaluation.experiments.runner import ScenarioRunner, worker_pool
 from uavcomm.evaluation.experiments.settings import (
     EvalSettings,
@@ -50,8 +54,8 @@ from uavcomm.modules.quantize import FLOAT_BITS
 from uavcomm.utils.files import atomic_write_text
 
 __all__ = [
-    "BandwidthConfig",
     "FIELDS",
+    "check_options",
     "RUN_FIELDS",
     "expand_runs",
     "group_key",
@@ -66,43 +70,12 @@ RUN_FIELDS += ("ci95", "episodes")
 _POLICY_FILES = ("policy.pt", CHECKPOINT_FILE)
 
 
-@dataclass
-class BandwidthConfig:
-    """``uavcomm-eval experiment=bandwidth`` (the ``bandwidth`` node of ``EvalConfig``)."""
-
-    #: run directories, multirun directories (their run subdirectories), policy files or names.
-    runs: list[str] = field(default_factory=list)
-    #: the scenario every policy is evaluated on (the same episodes for all).
-    scenario: str = "paper"
-    #: d of the 32-bit-float Att-Message reference line (Table 2: 100).
-    reference_msg_dim: int = 100
-    #: the goal line: this fraction of the reference's coverage.
-    keep_fraction: float = 0.95
-    #: also run every policy with every neighbour message lost (p = 1) on the same episodes and
-    #: report ``channel_gap`` (coverage at p = 0 minus p = 1, paired per episode): whether the
-    #: receivers use the messages at all, with far less seed noise than coverage itself.
-    channel_gap: bool = True
-
-    def validate(self, needs_runs: bool = True) -> BandwidthConfig:
-        """Raise ``ValueError`` naming the first invalid field."""
-        if needs_runs and not self.runs:
-            raise ValueError("experiment=bandwidth needs bandwidth.runs=[<run or multirun directory>, ...]")
-        if not 0.0 < self.keep_fraction <= 1.0:
-            raise ValueError(f"bandwidth.keep_fraction must be in (0, 1], got {self.keep_fraction!r}")
-        if isinstance(self.reference_msg_dim, bool) or self.reference_msg_dim < 1:
-            raise ValueError(
-                f"bandwidth.reference_msg_dim must be an integer >= 1, got {self.reference_msg_dim!r}"
-            )
-        return self
-
-    def options(self) -> dict[str, Any]:
-        """The keyword arguments of :func:`run_bandwidth` besides runs and settings."""
-        return {
-            "scenario": self.scenario,
-            "reference_msg_dim": self.reference_msg_dim,
-            "keep_fraction": self.keep_fraction,
-            "channel_gap": self.channel_gap,
-        }
+def check_options(reference_msg_dim: int, keep_fraction: float) -> None:
+    """``ValueError`` naming the first invalid option (before any episode)."""
+    if not 0.0 < keep_fraction <= 1.0:
+        raise ValueError(f"--keep-fraction must be in (0, 1], got {keep_fraction!r}")
+    if isinstance(reference_msg_dim, bool) or not isinstance(reference_msg_dim, int) or reference_msg_dim < 1:
+        raise ValueError(f"--reference-msg-dim must be an integer >= 1, got {reference_msg_dim!r}")
 
 
 def expand_runs(specs: Sequence[str | os.PathLike], base_dir: str | os.PathLike | None = None) -> list[str]:
@@ -174,9 +147,7 @@ def run_bandwidth(
         the rows of ``bandwidth.csv``.
     """
     settings = (settings or EvalSettings()).validate()
-    BandwidthConfig(reference_msg_dim=reference_msg_dim, keep_fraction=keep_fraction).validate(
-        needs_runs=False
-    )
+    check_options(reference_msg_dim, keep_fraction)
     specs = [r for r in runs if isinstance(r, LoadedPolicy)]
     paths = [r for r in runs if not isinstance(r, LoadedPolicy)]
     loaded = specs + load_policies(expand_runs(paths, base_dir) if paths else [], settings.device, base_dir)
@@ -331,3 +302,41 @@ def comm_gain_kept(rows: Sequence[Mapping[str, Any]]) -> dict[str, float] | None
         for r in cov
         if r["role"] in ("quantised", "float", "reference")
     }
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(
+        description="Coverage against bits per UAV per step, on the same episodes.", allow_abbrev=False
+    )
+    ap.add_argument("runs", nargs="+", help="run or multirun directories, policy files or names")
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--scenario", default="paper")
+    ap.add_argument("--reference-msg-dim", type=int, default=100, help="d of the float reference (Table 2)")
+    ap.add_argument("--keep-fraction", type=float, default=0.95, help="the goal: this share of its coverage")
+    ap.add_argument("--no-channel-gap", action="store_true", help="skip the p = 1 episodes")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--max-steps", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--workers", type=int, default=1)
+    args = ap.parse_args(argv)
+    settings = EvalSettings(
+        episodes=args.episodes,
+        max_steps=args.max_steps,
+        seed=args.seed,
+        device=args.device,
+        workers=args.workers,
+    )
+    run_bandwidth(
+        args.runs,
+        args.out,
+        scenario=args.scenario,
+        settings=settings,
+        reference_msg_dim=args.reference_msg_dim,
+        keep_fraction=args.keep_fraction,
+        channel_gap=not args.no_channel_gap,
+    )
+
+
+if __name__ == "__main__":
+    main()
