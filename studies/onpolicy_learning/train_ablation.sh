@@ -36,6 +36,8 @@ if [ "${1:-}" = one ]; then
     ent0) ovr="learner.entropy_coeff=0" ;;  # no entropy bonus: the policy sharpens sooner
     gamma995) ovr="learner.gamma=0.995" ;;  # a longer horizon (200 steps): search pays late
     mb2k) ovr="learner.minibatch=2048" ;;  # 4x the gradient steps on the same samples (same FLOPs)
+    wide) ovr="learner.hidden=256" ;;  # twice the width of every hidden layer and the GRU: is capacity the limit?
+    handmem_posmsg_linkval_wide) ovr="env.search_memory=true env.search_share=neighbours learner.message=boundary learner.msg_dim=6 learner.link_values=true learner.hidden=256" ;;  # reference_search's information, twice the width
     handmem_posmsg_linkval_mb2k) ovr="env.search_memory=true env.search_share=neighbours learner.message=boundary learner.msg_dim=6 learner.link_values=true learner.minibatch=2048" ;;  # reference_search's information, 4x the gradient steps: is the control gap the optimiser?
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
