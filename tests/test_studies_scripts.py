@@ -295,3 +295,29 @@ def test_search_sweep_script_reads_the_blind_steps(tmp_path):
     assert abs(row["coverage"] - _validation_metrics("reference_local", 2)["coverage"]) < 1e-4
     bad = run_script("studies/onpolicy_learning/search_sweep.py", "reference", "--cell", "0")
     assert bad.returncode == 2 and "--cell must be > 0" in bad.stderr
+
+
+def test_bc_probe_script_clones_a_controller_into_the_recurrent_policy(tmp_path):
+    """studies/onpolicy_learning/bc_probe.py on the smoke learner: one line per DAgger round, the
+    clone written as an on-policy policy file that evaluates to the round's validation coverage."""
+    from uavcomm.envs import MultiTargetTrackingEnv
+    from uavcomm.envs.streams import stream_seed
+    from uavcomm.evaluation.episodes import evaluate_policy
+    from uavcomm.evaluation.policy_loading import load_policy
+
+    out = tmp_path / "bc"
+    args = ["learner=mappo_smoke", "threads=1", "--expert", "reference", "--rounds", "2", "--epochs", "1"]
+    res = run_script("studies/onpolicy_learning/bc_probe.py", *args, "--eval-episodes", "2", "--out", out)
+    assert res.returncode == 0, res.stderr[-2000:]
+    rows = [json.loads(line) for line in (out / "bc.jsonl").read_text().splitlines()]
+    assert [r["round"] for r in rows] == [0, 1] and [r["swarms"] for r in rows] == [2, 4]
+    assert all(0.0 <= r["agreement"] <= 1.0 and r["loss"] > 0 for r in rows)
+    pol = load_policy(out / "policy.pt")
+    assert pol.kind == "recurrent"
+    env = MultiTargetTrackingEnv(pol.env, batch_size=(2,))
+    cov = evaluate_policy(pol.make_policy(env), env, 2, seed=stream_seed("validation"), deterministic=True)
+    assert abs(cov["coverage"] - rows[-1]["val_coverage"]) < 1e-5
+    bad = run_script(
+        "studies/onpolicy_learning/bc_probe.py", "learner=mappo_smoke", "--rounds", "0", "--out", out
+    )
+    assert bad.returncode == 1 and "--rounds" in bad.stderr
