@@ -298,26 +298,48 @@ def test_search_sweep_script_reads_the_blind_steps(tmp_path):
 
 
 def test_bc_probe_script_clones_a_controller_into_the_recurrent_policy(tmp_path):
-    """studies/onpolicy_learning/bc_probe.py on the smoke learner: one line per DAgger round, the
-    clone written as an on-policy policy file that evaluates to the round's validation coverage."""
+    """studies/onpolicy_learning/bc_probe.py on the smoke learner: one line per DAgger round and PPO
+    iteration, the clone and the fine-tuned policy written as on-policy policy files; the critic's
+    warm-up leaves π as cloned, PPO then changes it."""
+    import torch
+
     from uavcomm.envs import MultiTargetTrackingEnv
     from uavcomm.envs.streams import stream_seed
     from uavcomm.evaluation.episodes import evaluate_policy
     from uavcomm.evaluation.policy_loading import load_policy
 
-    out = tmp_path / "bc"
-    args = ["learner=mappo_smoke", "threads=1", "--expert", "reference", "--rounds", "2", "--epochs", "1"]
-    res = run_script("studies/onpolicy_learning/bc_probe.py", *args, "--eval-episodes", "2", "--out", out)
-    assert res.returncode == 0, res.stderr[-2000:]
-    rows = [json.loads(line) for line in (out / "bc.jsonl").read_text().splitlines()]
-    assert [r["round"] for r in rows] == [0, 1] and [r["swarms"] for r in rows] == [2, 4]
-    assert all(0.0 <= r["agreement"] <= 1.0 and r["loss"] > 0 for r in rows)
-    pol = load_policy(out / "policy.pt")
+    def run(out, warmup):
+        args = ["learner=mappo_smoke", "threads=1", "--expert", "reference", "--rounds", "2", "--epochs", "1"]
+        args += [
+            "--ppo-iterations",
+            "1",
+            "--critic-warmup",
+            warmup,
+            "--eval-every",
+            "1",
+            "--eval-episodes",
+            "2",
+        ]
+        res = run_script("studies/onpolicy_learning/bc_probe.py", *args, "--out", out)
+        assert res.returncode == 0, res.stderr[-2000:]
+        rows = [json.loads(line) for line in (out / "bc.jsonl").read_text().splitlines()]
+        nets = [torch.load(out / f, weights_only=False)["net"] for f in ("clone.pt", "policy.pt")]
+        same = all(torch.equal(nets[0][k], nets[1][k]) for k in nets[0])
+        return rows, same
+
+    rows, same = run(tmp_path / "warm", "1")
+    bc, ppo = rows[:2], rows[2:]
+    assert [r["round"] for r in bc] == [0, 1] and [r["swarms"] for r in bc] == [2, 4]
+    assert all(0.0 <= r["agreement"] <= 1.0 and r["loss"] > 0 for r in bc)
+    assert [(r["ppo_iteration"], r["critic_only"]) for r in ppo] == [(1, True)] and same
+    rows, same = run(tmp_path / "ppo", "0")
+    assert rows[2]["critic_only"] is False and not same
+    pol = load_policy(tmp_path / "ppo" / "policy.pt")
     assert pol.kind == "recurrent"
     env = MultiTargetTrackingEnv(pol.env, batch_size=(2,))
     cov = evaluate_policy(pol.make_policy(env), env, 2, seed=stream_seed("validation"), deterministic=True)
     assert abs(cov["coverage"] - rows[-1]["val_coverage"]) < 1e-5
     bad = run_script(
-        "studies/onpolicy_learning/bc_probe.py", "learner=mappo_smoke", "--rounds", "0", "--out", out
+        "studies/onpolicy_learning/bc_probe.py", "learner=mappo_smoke", "--rounds", "0", "--out", tmp_path
     )
     assert bad.returncode == 1 and "--rounds" in bad.stderr

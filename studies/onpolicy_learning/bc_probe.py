@@ -12,8 +12,11 @@ trained by cross-entropy on everything collected so far, over the learner's BPTT
 unroll as PPO's: the GRU and, with learned messages, the channel with gradient), then evaluated
 (argmax coverage on the validation stream).  If the clone reaches the controller, the network and
 its inputs can hold that policy, and what PPO misses is found by RL, not held by the network.
-Writes ``bc.jsonl`` (one line per round) and the clone as ``policy.pt`` (an on-policy policy file:
-``evaluate.py`` reads it).  The last printed line is one JSON object.
+With ``--ppo-iterations N`` the clone is then trained by the learner's own PPO iterations (the
+reward, the critic; the first ``--critic-warmup`` iterations train the critic alone, π frozen, at
+``--ppo-lr``): does RL improve on a policy as good as the controller?  Writes ``bc.jsonl`` (one line
+per round or PPO iteration), the clone as ``clone.pt`` and the final policy as ``policy.pt``
+(on-policy policy files: ``evaluate.py`` reads them).  The last printed line is one JSON object.
 """
 
 from __future__ import annotations
@@ -98,11 +101,20 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=8, help="DAgger rounds (round 0: the expert flies)")
     p.add_argument("--epochs", type=int, default=4, help="passes over all data after each round")
     p.add_argument("--eval-episodes", type=int, default=100)
-    p.add_argument("--out", required=True, help="output directory (bc.jsonl, policy.pt)")
+    p.add_argument("--ppo-iterations", type=int, default=0, help="PPO iterations from the clone")
+    p.add_argument("--critic-warmup", type=int, default=3, help="of those, the first with π frozen")
+    p.add_argument("--ppo-lr", type=float, default=3e-4, help="the PPO phase's learning rate")
+    p.add_argument("--eval-every", type=int, default=5, help="PPO iterations between evaluations")
+    p.add_argument("--out", required=True, help="output directory (bc.jsonl, clone.pt, policy.pt)")
     a = p.parse_args()
     cfg = compose_onpolicy(list(a.overrides))
-    if a.rounds < 1 or a.epochs < 1 or a.eval_episodes < 1:
-        raise SystemExit("--rounds, --epochs and --eval-episodes must be >= 1")
+    if (
+        min(a.rounds, a.epochs, a.eval_episodes, a.eval_every) < 1
+        or min(a.ppo_iterations, a.critic_warmup) < 0
+    ):
+        raise SystemExit(
+            "--rounds, --epochs, --eval-episodes, --eval-every must be >= 1 (the PPO counts >= 0)"
+        )
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     env_cfg = cfg.tracking_config()
@@ -114,29 +126,73 @@ def main() -> None:
         expert = ReferenceController(env_cfg, SEARCH_REFERENCE)
     else:
         expert = ReferenceController.named(a.expert, env_cfg)
-    optim = torch.optim.Adam(learner.net.parameters(), lr=cfg.learner.lr)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    data, t0, row = None, time.perf_counter(), {}
-    for r in range(a.rounds):
+    log = Log(out / "bc.jsonl")
+    clone(learner, expert, env_cfg, a.rounds, a.epochs, a.eval_episodes, log)
+    meta = {"name": out.name, "bc": a.expert}
+    save_onpolicy_policy(learner.net, cfg.learner, env_cfg, out / "clone.pt", meta)
+    if a.ppo_iterations:
+        fine_tune(learner, env_cfg, a, log)
+    save_onpolicy_policy(
+        learner.net, cfg.learner, env_cfg, out / "policy.pt", {**meta, "ppo": a.ppo_iterations}
+    )
+    print(json.dumps({"expert": a.expert, "overrides": a.overrides, **log.last}))
+
+
+class Log:
+    """Prints each row and appends it to the JSONL file; ``last`` the last row."""
+
+    def __init__(self, path: Path) -> None:
+        self.path, self.last, self.t0 = path, {}, time.perf_counter()
+
+    def __call__(self, row: dict) -> None:
+        row["minutes"] = (time.perf_counter() - self.t0) / 60
+        print(json.dumps(row), flush=True)
+        with self.path.open("a") as f:
+            f.write(json.dumps(row) + "\n")
+        self.last = row
+
+
+def clone(
+    learner: OnPolicyLearner, expert, env_cfg, rounds: int, epochs: int, episodes: int, log: Log
+) -> None:
+    """The DAgger rounds: collect (the expert flies in round 0), label, clone on all data, evaluate."""
+    optim = torch.optim.Adam(learner.net.parameters(), lr=learner.cfg.lr)
+    data = None
+    for r in range(rounds):
         new = collect(learner, expert, expert_acts=r == 0)
         data = new if data is None else torch.cat([data, new], 0)
-        loss = clone_epochs(learner, data, a.epochs, optim)
+        loss = clone_epochs(learner, data, epochs, optim)
         with torch.no_grad():  # the clone's argmax against the label on the round's first swarms
             guess = learner.unroll(new[:4].clone(False)).get(K.LOGITS).argmax(-1)
-        agree = float((guess == new[:4].get(EXPERT)).float().mean())
-        cov = evaluate_learner(learner, env_cfg, a.eval_episodes)
-        flown = float(new.get((K.NEXT, *K.COVERAGE)).float().mean())  # by the expert in round 0
-        minutes = (time.perf_counter() - t0) / 60
-        row = {"round": r, "swarms": data.batch_size[0], "rollout_coverage": flown, "loss": loss,
-               "agreement": agree, "val_coverage": cov, "minutes": minutes}  # fmt: skip
-        print(json.dumps(row), flush=True)
-        with (out / "bc.jsonl").open("a") as f:
-            f.write(json.dumps(row) + "\n")
-    save_onpolicy_policy(
-        learner.net, cfg.learner, env_cfg, out / "policy.pt", {"name": out.name, "bc": a.expert}
-    )
-    print(json.dumps({"expert": a.expert, "overrides": a.overrides, **row}))
+        log({
+            "round": r, "swarms": data.batch_size[0], "loss": loss,
+            # who flew: the expert in round 0, the clone after
+            "rollout_coverage": float(new.get((K.NEXT, *K.COVERAGE)).float().mean()),
+            "agreement": float((guess == new[:4].get(EXPERT)).float().mean()),
+            "val_coverage": evaluate_learner(learner, env_cfg, episodes),
+        })  # fmt: skip
+
+
+def fine_tune(learner: OnPolicyLearner, env_cfg, a: argparse.Namespace, log: Log) -> None:
+    """PPO iterations from the clone: the critic alone for ``a.critic_warmup``, then both."""
+    for group in learner.optim.param_groups:
+        group["lr"] = a.ppo_lr
+    for it in range(1, a.ppo_iterations + 1):
+        warm = it <= a.critic_warmup
+        learner.net.requires_grad_(not warm)  # π frozen while the critic learns the clone's values
+        stats = learner.iteration()
+        learner.net.requires_grad_(True)
+        row = {
+            "ppo_iteration": it,
+            "critic_only": warm,
+            "train_coverage": stats.coverage,
+            "kl": stats.kl_approx,
+        }
+        if it % a.eval_every == 0 or it == a.ppo_iterations:
+            row["val_coverage"] = evaluate_learner(learner, env_cfg, a.eval_episodes)
+        log(row)
 
 
 if __name__ == "__main__":
