@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
 
 import pytest
 import torch
@@ -18,7 +19,7 @@ from uavcomm.modules import AlgorithmConfig, build_algorithm
 
 PROBE = "studies/message_probe/probe.py"
 probe = import_study(PROBE)
-fits = import_study("studies/message_probe/probe_fits.py")
+fits = sys.modules["probe_fits"]  # probe.py's own import of the file beside it: one copy of its classes
 QUANTITIES, ProbeSettings, record_messages = probe.QUANTITIES, probe.ProbeSettings, probe.record_messages
 run_message_probe, sender_state = probe.run_message_probe, probe.sender_state
 ProbeTargets, fit_mlp, fit_ridge, r2_score = fits.ProbeTargets, fits.fit_mlp, fits.fit_ridge, fits.r2_score
