@@ -4,6 +4,7 @@ channel (and not when detached), config refusals, the CLI run, resume, loading a
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +19,7 @@ from uavcomm.envs.streams import STREAMS, stream_seed
 from uavcomm.evaluation.episodes import evaluate_policy
 from uavcomm.evaluation.message_swap import SummaryMessage, fit_summary_map
 from uavcomm.evaluation.policy_loading import load_policy
-from uavcomm.modules.recurrent import RecurrentCommNet
+from uavcomm.modules.recurrent import RecurrentCommNet, link_frame
 from uavcomm.onpolicy.config import OnPolicyTrainConfig, PPOConfig
 from uavcomm.onpolicy.learner import OnPolicyLearner
 
@@ -32,10 +33,17 @@ def _env(**kw) -> MultiTargetTrackingEnv:
 
 @pytest.mark.parametrize(
     "core",
-    [{"gru": True}, {"gru": False}, {"link_values": True}, {"message": "boundary", "link_values": True}],
+    [
+        {"gru": True},
+        {"gru": False},
+        {"link_values": True},
+        {"message": "boundary", "link_values": True},
+        {"message": "boundary", "msg_dim": 6, "link_frame": True},
+        {"link_values": True, "link_bilinear": True},
+    ],
 )
 def test_unroll_reproduces_the_collected_log_probs(core):
-    learner = OnPolicyLearner(PPOConfig(**SMALL, **core), _env(), seed=0)
+    learner = OnPolicyLearner(PPOConfig(**{**SMALL, **core}), _env(msg_dim=core.get("msg_dim", 4)), seed=0)
     data = learner.collect()
     chunks = data.reshape(3, 4, 5).reshape(-1, 5)
     dist = learner.unroll_actor.get_dist(chunks.clone())
@@ -70,6 +78,28 @@ def test_boundary_message_is_the_senders_o_b():
     no_channel = {"comm": "none", "msg_dim": 0, "link_values": True}  # per-link values need a channel
     with pytest.raises(ValueError, match=r"learner\.link_values=true needs learner\.comm=gat"):
         OnPolicyTrainConfig.from_dict({"learner": no_channel}).validate()
+
+
+def test_link_frame_is_the_sender_in_the_receivers_heading_frame():
+    """Receiver at the map's centre: facing east a sender 0.1 east is 0.1 ahead; facing north a
+    sender 0.1 west is 0.1 to the left, heading east it points 90° to the receiver's right; the
+    features do not change when the whole swarm moves.  Refused without o_B messages."""
+
+    def o_b(x: float, y: float, theta: float) -> list[float]:  # W, E, S, N distances (map 1), cos, sin
+        return [x, 1 - x, y, 1 - y, math.cos(theta), math.sin(theta)]
+
+    east, north = 0.0, math.pi / 2
+    boundary = torch.tensor([[o_b(0.5, 0.5, east)], [o_b(0.5, 0.5, north)]])  # [2, n=1, 6]
+    received = torch.tensor([[[o_b(0.6, 0.5, east)]], [[o_b(0.4, 0.5, east)]]])  # [2, 1, K=1, 6]
+    got = link_frame(boundary, received)
+    want = torch.tensor([[[[0.1, 0.0, 0.1, 1.0, 0.0]]], [[[0.0, 0.1, 0.1, 0.0, -1.0]]]])
+    torch.testing.assert_close(got, want, atol=1e-6, rtol=0)
+    shift = torch.tensor([0.05, -0.05, 0.1, -0.1, 0.0, 0.0])
+    torch.testing.assert_close(link_frame(boundary + shift, received + shift), got, atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match=r"learner\.link_frame=true needs learner\.message=boundary"):
+        OnPolicyTrainConfig.from_dict({"learner": {"link_frame": True}}).validate()
+    with pytest.raises(ValueError, match=r"learner\.link_bilinear=true needs learner\.link_values=true"):
+        OnPolicyTrainConfig.from_dict({"learner": {"link_bilinear": True}}).validate()
 
 
 def test_advantages_of_the_one_call_critic_equal_the_two_call_form():

@@ -46,6 +46,7 @@ __all__ = [
     "RecurrentCommNet",
     "RecurrentPolicyStep",
     "RecurrentPolicyUnroll",
+    "link_frame",
 ]
 
 #: the UAV's memory h_t ``[*B, n, H]`` (written by the step module, read at the next step).
@@ -56,6 +57,27 @@ COMM_KINDS = ("gat", "none")
 #: ``learned``: m_t = tanh(W_c h_t) (Eq. 15); ``boundary``: m_t = the sender's o_B (its position and
 #: heading), a hand-designed message to measure what knowing the neighbours' positions is worth.
 MESSAGE_KINDS = ("learned", "boundary")
+#: o_B entries a link frame reads from a boundary message: the W, E, S, N edge distances, cos θ, sin θ.
+LINK_FRAME_MESSAGE = 6
+#: what :func:`link_frame` adds to each received slot.
+LINK_FRAME_FEATURES = 5
+
+
+def link_frame(boundary: Tensor, received: Tensor) -> Tensor:
+    """The senders' place and heading in the receiver's heading frame, from o_B messages.
+
+    ``boundary [*B, n, ≥6]`` (the receiver's o_B: W, E, S, N edge distances, cos θ, sin θ) and
+    ``received [*B, n, K, ≥6]`` (the senders' o_B) -> ``[*B, n, K, 5]``: ahead, left (the
+    sender minus the receiver, ``x = d_W``, ``y = d_S``, rotated by −θ^i as o_T is, section 4.1.2;
+    in o_B's units), their norm, cos and sin of θ^j − θ^i.  Exact while o_B is unclipped
+    (``env.boundary_obs_range`` ≥ the map size, as the on-policy preset sets it)."""
+    c, s = boundary[..., 4:5], boundary[..., 5:6]  # [*B, n, 1]
+    dx = received[..., 0] - boundary[..., 0:1]
+    dy = received[..., 2] - boundary[..., 2:3]
+    cj, sj = received[..., 4], received[..., 5]
+    ahead, left = c * dx + s * dy, c * dy - s * dx
+    dist = torch.sqrt(ahead * ahead + left * left + 1e-12)
+    return torch.stack([ahead, left, dist, c * cj + s * sj, c * sj - s * cj], -1)
 
 
 class RecurrentCommNet(nn.Module):
@@ -75,6 +97,14 @@ class RecurrentCommNet(nn.Module):
             *relative to* the receiver (a boundary message is absolute); the recurrent twin of
             Algorithm 1's ``gat_values="pair"`` (:class:`uavcomm.modules.gat.GraphAttention`), read
             from the receiver's x^i instead of its own message. Needs ``comm="gat"``.
+        link_bilinear: with ``link_values``, the link also multiplies the two sides,
+            ``W_2 ReLU(W_x x^i + W_m m^j + (U x^i) ⊙ (V m^j))``: a generic product through which a
+            receiver can rotate a sender's position into its own frame (the learned-message twin of
+            ``link_frame``).
+        link_frame: with ``message="boundary"``, each received slot also carries the sender's place
+            and heading in the receiver's heading frame (:func:`link_frame`), a hand-designed
+            feature that the keys and values read: where a neighbour is, as a rotation of absolute
+            positions the network would otherwise have to compute from products of its inputs.
     """
 
     def __init__(
@@ -88,6 +118,8 @@ class RecurrentCommNet(nn.Module):
         comm: str = "gat",
         message: str = "learned",
         link_values: bool = False,
+        link_bilinear: bool = False,
+        link_frame: bool = False,
     ) -> None:
         super().__init__()
         if comm not in COMM_KINDS:
@@ -98,7 +130,15 @@ class RecurrentCommNet(nn.Module):
             raise ValueError(f"message='boundary' needs 1 <= msg_dim <= {boundary_dim}, got {msg_dim}")
         if link_values and comm != "gat":
             raise ValueError(f"link_values=True needs comm='gat', got comm={comm!r}")
-        self.message, self.link_values = message, bool(link_values)
+        if link_bilinear and not link_values:
+            raise ValueError("link_bilinear=True needs link_values=True")
+        if link_frame and (message != "boundary" or msg_dim < LINK_FRAME_MESSAGE):
+            raise ValueError(
+                f"link_frame=True needs message='boundary' and msg_dim >= {LINK_FRAME_MESSAGE} "
+                f"(the sender's edge distances and heading), got message={message!r}, msg_dim={msg_dim}"
+            )
+        self.message, self.link_values, self.link_frame = message, bool(link_values), bool(link_frame)
+        self.link_bilinear = bool(link_bilinear)
         self.comm, self.gru, self.hidden = comm, bool(gru), int(hidden)
         self.msg_dim = int(msg_dim) if comm != "none" else 0
         self.encoder = SetEncoder(
@@ -107,11 +147,15 @@ class RecurrentCommNet(nn.Module):
         core_in = hidden
         if self.msg_dim:
             self.query = nn.Linear(2 * hidden, hidden)
-            self.key = nn.Linear(self.msg_dim, hidden)
-            self.value = nn.Linear(self.msg_dim, hidden)
+            slot = self.msg_dim + (LINK_FRAME_FEATURES if self.link_frame else 0)
+            self.key = nn.Linear(slot, hidden)
+            self.value = nn.Linear(slot, hidden)
             if self.link_values:  # W_x x^i + W_m m^j (self.value), ReLU, then W_2
                 self.value_x = nn.Linear(hidden, hidden, bias=False)
                 self.value_out = nn.Linear(hidden, hidden)
+            if self.link_bilinear:  # U x^i and V m^j
+                self.gate_x = nn.Linear(hidden, hidden, bias=False)
+                self.gate_m = nn.Linear(slot, hidden, bias=False)
             if message == "learned":  # π_c (Eq. 15); a hand-designed message has nothing to learn
                 self.comm_head = nn.Linear(hidden, self.msg_dim)
             core_in = 2 * hidden
@@ -136,10 +180,15 @@ class RecurrentCommNet(nn.Module):
         ``logits [*B, n, N_a], m_t [*B, n, d] (None without a channel), h_t [*B, n, H]``."""
         x = self.encoder(boundary, targets, targets_mask)
         if self.msg_dim:
+            if self.link_frame:
+                received = torch.cat([received, link_frame(boundary, received)], -1)
             q = self.query(torch.cat([x, h_prev], -1))
             v = self.value(received)  # [*B, n, K, H]
             if self.link_values:
-                v = self.value_out(torch.relu(v + self.value_x(x).unsqueeze(-2)))
+                v = v + self.value_x(x).unsqueeze(-2)
+                if self.link_bilinear:
+                    v = v + self.gate_x(x).unsqueeze(-2) * self.gate_m(received)
+                v = self.value_out(torch.relu(v))
             g = masked_attention(q, self.key(received), received_mask, self._scale, values=v)
             z = torch.cat([x, g], -1)
         else:

@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from uavcomm.envs import TrackingConfig
-from uavcomm.modules.recurrent import COMM_KINDS, MESSAGE_KINDS
+from uavcomm.modules.recurrent import COMM_KINDS, LINK_FRAME_MESSAGE, MESSAGE_KINDS
 from uavcomm.utils.checks import boolean, choice, integer, number
 
 __all__ = ["BACKENDS", "CRITICS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
@@ -40,6 +40,11 @@ class PPOConfig:
     message: str = "learned"
     #: per-link attention values W_2 ReLU(W_x x^i + W_m m^j) (True) or the paper's W_v m^j.
     link_values: bool = False
+    #: with ``link_values``: the link also multiplies the two sides, (U x^i) ⊙ (V m^j), inside the ReLU.
+    link_bilinear: bool = False
+    #: with ``message=boundary``: each link also carries the sender's place and heading in the
+    #: receiver's heading frame (a hand-designed feature; needs ``msg_dim >= 6``).
+    link_frame: bool = False
     #: the receivers' loss trains π_c through the channel (False: messages detached in the update).
     differentiable: bool = True
     #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
@@ -93,10 +98,17 @@ class PPOConfig:
         choice(f"{prefix}.comm", self.comm, COMM_KINDS)
         choice(f"{prefix}.message", self.message, MESSAGE_KINDS)
         choice(f"{prefix}.critic", self.critic, CRITICS)
-        for name in ("gru", "differentiable", "value_norm", "link_values"):
+        for name in ("gru", "differentiable", "value_norm", "link_values", "link_bilinear", "link_frame"):
             boolean(f"{prefix}.{name}", getattr(self, name))
         if self.link_values and self.comm != "gat":
             raise ValueError(f"{prefix}.link_values=true needs {prefix}.comm=gat, got {self.comm!r}")
+        if self.link_bilinear and not self.link_values:
+            raise ValueError(f"{prefix}.link_bilinear=true needs {prefix}.link_values=true")
+        if self.link_frame and (self.message != "boundary" or self.msg_dim < LINK_FRAME_MESSAGE):
+            raise ValueError(
+                f"{prefix}.link_frame=true needs {prefix}.message=boundary and {prefix}.msg_dim >= "
+                f"{LINK_FRAME_MESSAGE}, got {self.message!r}, {self.msg_dim}"
+            )
         if self.comm == "gat" and self.msg_dim < 1:
             raise ValueError(f"{prefix}.msg_dim must be >= 1 with {prefix}.comm=gat, got {self.msg_dim}")
         if self.comm == "none" and self.msg_dim != 0:
