@@ -343,3 +343,20 @@ def test_bc_probe_script_clones_a_controller_into_the_recurrent_policy(tmp_path)
         "studies/onpolicy_learning/bc_probe.py", "learner=mappo_smoke", "--rounds", "0", "--out", tmp_path
     )
     assert bad.returncode == 1 and "--rounds" in bad.stderr
+    # --clone: PPO from a saved clone (no rounds), refused for another network
+    again = [*("--ppo-iterations", "1", "--critic-warmup", "1", "--eval-episodes", "2"), "--out"]
+    res = run_script(
+        "studies/onpolicy_learning/bc_probe.py", "learner=mappo_smoke", "threads=1",
+        "--clone", tmp_path / "warm" / "clone.pt", *again, tmp_path / "again",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    rows = [json.loads(line) for line in (tmp_path / "again" / "bc.jsonl").read_text().splitlines()]
+    assert [r["ppo_iteration"] for r in rows] == [1] and not (tmp_path / "again" / "clone.pt").exists()
+    net = torch.load(tmp_path / "again" / "policy.pt", weights_only=False)["net"]
+    cloned = torch.load(tmp_path / "warm" / "clone.pt", weights_only=False)["net"]
+    assert all(torch.equal(net[k], cloned[k]) for k in cloned)  # the warm-up leaves π as loaded
+    res = run_script(
+        "studies/onpolicy_learning/bc_probe.py", "learner=mappo_smoke", "learner.hidden=8",
+        "--clone", tmp_path / "warm" / "clone.pt", *again, tmp_path / "other",
+    )  # fmt: skip
+    assert res.returncode == 1 and "not a clone of this network" in res.stderr

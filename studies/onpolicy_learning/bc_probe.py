@@ -16,7 +16,9 @@ With ``--ppo-iterations N`` the clone is then trained by the learner's own PPO i
 reward, the critic; the first ``--critic-warmup`` iterations train the critic alone, π frozen, at
 ``--ppo-lr``): does RL improve on a policy as good as the controller?  Writes ``bc.jsonl`` (one line
 per round or PPO iteration), the clone as ``clone.pt`` and the final policy as ``policy.pt``
-(on-policy policy files: ``evaluate.py`` reads them).  The last printed line is one JSON object.
+(on-policy policy files: ``evaluate.py`` reads them).  ``--clone PATH`` skips the rounds and
+fine-tunes a saved clone (the same network overrides; the env's may differ, e.g. its reward).
+The last printed line is one JSON object.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.evaluation.loaded_policy import SEARCH_REFERENCE
 from uavcomm.evaluation.reference import REFERENCE_CONTROLLERS, ReferenceController
-from uavcomm.formats.onpolicy import save_onpolicy_policy
+from uavcomm.formats.onpolicy import read_onpolicy_file, save_onpolicy_policy
 from uavcomm.modules.recurrent import RNN_STATE, RNN_STATE_PREV
 from uavcomm.onpolicy.learner import OnPolicyLearner
 from uavcomm.training.onpolicy_loop import compose_onpolicy, evaluate_learner
@@ -106,6 +108,7 @@ def main() -> None:
     p.add_argument("--ppo-lr", type=float, default=3e-4, help="the PPO phase's learning rate")
     p.add_argument("--eval-every", type=int, default=5, help="PPO iterations between evaluations")
     p.add_argument("--out", required=True, help="output directory (bc.jsonl, clone.pt, policy.pt)")
+    p.add_argument("--clone", help="start from this clone.pt instead of cloning (the same overrides)")
     a = p.parse_args()
     cfg = compose_onpolicy(list(a.overrides))
     if (
@@ -122,16 +125,20 @@ def main() -> None:
         env_cfg, batch_size=(cfg.learner.num_envs,), device=cfg.device, seed=cfg.seed
     )
     learner = OnPolicyLearner(cfg.learner, env, seed=cfg.seed)
-    if a.expert == "reference_search":  # its tuned weights; it reads the env's search memory from o_B
-        expert = ReferenceController(env_cfg, SEARCH_REFERENCE)
-    else:
-        expert = ReferenceController.named(a.expert, env_cfg)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     log = Log(out / "bc.jsonl")
-    clone(learner, expert, env_cfg, a.rounds, a.epochs, a.eval_episodes, log)
-    meta = {"name": out.name, "bc": a.expert}
-    save_onpolicy_policy(learner.net, cfg.learner, env_cfg, out / "clone.pt", meta)
+    meta = {"name": out.name, "bc": a.expert}  # with --clone: the expert of the clone's own run
+    if a.clone:
+        start_from(learner, a.clone)
+        meta["clone"] = a.clone
+    else:
+        if a.expert == "reference_search":  # its tuned weights; it reads the env's search memory from o_B
+            expert = ReferenceController(env_cfg, SEARCH_REFERENCE)
+        else:
+            expert = ReferenceController.named(a.expert, env_cfg)
+        clone(learner, expert, env_cfg, a.rounds, a.epochs, a.eval_episodes, log)
+        save_onpolicy_policy(learner.net, cfg.learner, env_cfg, out / "clone.pt", meta)
     if a.ppo_iterations:
         fine_tune(learner, env_cfg, a, log)
     save_onpolicy_policy(
@@ -173,6 +180,15 @@ def clone(
             "agreement": float((guess == new[:4].get(EXPERT)).float().mean()),
             "val_coverage": evaluate_learner(learner, env_cfg, episodes),
         })  # fmt: skip
+
+
+def start_from(learner: OnPolicyLearner, path: str) -> None:
+    """The weights of a saved clone, refused in one line when its network is not this one."""
+    saved = read_onpolicy_file(path)["net"].state_dict()
+    try:
+        learner.net.load_state_dict(saved)
+    except RuntimeError as e:
+        raise SystemExit(f"--clone {path}: not a clone of this network ({str(e).splitlines()[0]})") from None
 
 
 def fine_tune(learner: OnPolicyLearner, env_cfg, a: argparse.Namespace, log: Log) -> None:
