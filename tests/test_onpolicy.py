@@ -39,7 +39,6 @@ def _env(**kw) -> MultiTargetTrackingEnv:
         {"link_values": True},
         {"message": "boundary", "link_values": True},
         {"message": "boundary", "msg_dim": 6, "link_frame": True},
-        {"link_values": True, "link_bilinear": True},
     ],
 )
 def test_unroll_reproduces_the_collected_log_probs(core):
@@ -98,8 +97,6 @@ def test_link_frame_is_the_sender_in_the_receivers_heading_frame():
     torch.testing.assert_close(link_frame(boundary + shift, received + shift), got, atol=1e-6, rtol=0)
     with pytest.raises(ValueError, match=r"learner\.link_frame=true needs learner\.message=boundary"):
         OnPolicyTrainConfig.from_dict({"learner": {"link_frame": True}}).validate()
-    with pytest.raises(ValueError, match=r"learner\.link_bilinear=true needs learner\.link_values=true"):
-        OnPolicyTrainConfig.from_dict({"learner": {"link_bilinear": True}}).validate()
 
 
 def test_advantages_of_the_one_call_critic_equal_the_two_call_form():

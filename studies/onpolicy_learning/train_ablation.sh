@@ -41,8 +41,6 @@ if [ "${1:-}" = one ]; then
     handmem_posmsg_linkval_mb2k) ovr="env.search_memory=true env.search_share=neighbours learner.message=boundary learner.msg_dim=6 learner.link_values=true learner.minibatch=2048" ;;  # reference_search's information, 4x the gradient steps: is the control gap the optimiser?
     posmsg_frame) ovr="learner.message=boundary learner.msg_dim=6 learner.link_values=true learner.link_frame=true" ;;  # o_B messages turned into the receiver's heading frame per link
     handmem_posmsg_frame) ovr="env.search_memory=true env.search_share=neighbours learner.message=boundary learner.msg_dim=6 learner.link_values=true learner.link_frame=true" ;;  # reference_search's information, the links in the receiver's frame: is the control gap the geometry?
-    bilinear) ovr="learner.link_values=true learner.link_bilinear=true" ;;  # learned messages, per-link values with a product of the two sides
-    posmsg_bilinear) ovr="learner.message=boundary learner.msg_dim=6 learner.link_values=true learner.link_bilinear=true" ;;  # o_B messages, the product instead of the frame
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
   [ -f "$dir/policy.pt" ] && exit 0

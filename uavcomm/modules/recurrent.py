@@ -97,10 +97,6 @@ class RecurrentCommNet(nn.Module):
             *relative to* the receiver (a boundary message is absolute); the recurrent twin of
             Algorithm 1's ``gat_values="pair"`` (:class:`uavcomm.modules.gat.GraphAttention`), read
             from the receiver's x^i instead of its own message. Needs ``comm="gat"``.
-        link_bilinear: with ``link_values``, the link also multiplies the two sides,
-            ``W_2 ReLU(W_x x^i + W_m m^j + (U x^i) ⊙ (V m^j))``: a generic product through which a
-            receiver can rotate a sender's position into its own frame (the learned-message twin of
-            ``link_frame``).
         link_frame: with ``message="boundary"``, each received slot also carries the sender's place
             and heading in the receiver's heading frame (:func:`link_frame`), a hand-designed
             feature that the keys and values read: where a neighbour is, as a rotation of absolute
@@ -118,7 +114,6 @@ class RecurrentCommNet(nn.Module):
         comm: str = "gat",
         message: str = "learned",
         link_values: bool = False,
-        link_bilinear: bool = False,
         link_frame: bool = False,
     ) -> None:
         super().__init__()
@@ -130,15 +125,12 @@ class RecurrentCommNet(nn.Module):
             raise ValueError(f"message='boundary' needs 1 <= msg_dim <= {boundary_dim}, got {msg_dim}")
         if link_values and comm != "gat":
             raise ValueError(f"link_values=True needs comm='gat', got comm={comm!r}")
-        if link_bilinear and not link_values:
-            raise ValueError("link_bilinear=True needs link_values=True")
         if link_frame and (message != "boundary" or msg_dim < LINK_FRAME_MESSAGE):
             raise ValueError(
                 f"link_frame=True needs message='boundary' and msg_dim >= {LINK_FRAME_MESSAGE} "
                 f"(the sender's edge distances and heading), got message={message!r}, msg_dim={msg_dim}"
             )
         self.message, self.link_values, self.link_frame = message, bool(link_values), bool(link_frame)
-        self.link_bilinear = bool(link_bilinear)
         self.comm, self.gru, self.hidden = comm, bool(gru), int(hidden)
         self.msg_dim = int(msg_dim) if comm != "none" else 0
         self.encoder = SetEncoder(
@@ -153,9 +145,6 @@ class RecurrentCommNet(nn.Module):
             if self.link_values:  # W_x x^i + W_m m^j (self.value), ReLU, then W_2
                 self.value_x = nn.Linear(hidden, hidden, bias=False)
                 self.value_out = nn.Linear(hidden, hidden)
-            if self.link_bilinear:  # U x^i and V m^j
-                self.gate_x = nn.Linear(hidden, hidden, bias=False)
-                self.gate_m = nn.Linear(slot, hidden, bias=False)
             if message == "learned":  # π_c (Eq. 15); a hand-designed message has nothing to learn
                 self.comm_head = nn.Linear(hidden, self.msg_dim)
             core_in = 2 * hidden
@@ -185,10 +174,7 @@ class RecurrentCommNet(nn.Module):
             q = self.query(torch.cat([x, h_prev], -1))
             v = self.value(received)  # [*B, n, K, H]
             if self.link_values:
-                v = v + self.value_x(x).unsqueeze(-2)
-                if self.link_bilinear:
-                    v = v + self.gate_x(x).unsqueeze(-2) * self.gate_m(received)
-                v = self.value_out(torch.relu(v))
+                v = self.value_out(torch.relu(v + self.value_x(x).unsqueeze(-2)))
             g = masked_attention(q, self.key(received), received_mask, self._scale, values=v)
             z = torch.cat([x, g], -1)
         else:

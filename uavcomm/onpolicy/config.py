@@ -40,8 +40,6 @@ class PPOConfig:
     message: str = "learned"
     #: per-link attention values W_2 ReLU(W_x x^i + W_m m^j) (True) or the paper's W_v m^j.
     link_values: bool = False
-    #: with ``link_values``: the link also multiplies the two sides, (U x^i) ⊙ (V m^j), inside the ReLU.
-    link_bilinear: bool = False
     #: with ``message=boundary``: each link also carries the sender's place and heading in the
     #: receiver's heading frame (a hand-designed feature; needs ``msg_dim >= 6``).
     link_frame: bool = False
@@ -98,12 +96,10 @@ class PPOConfig:
         choice(f"{prefix}.comm", self.comm, COMM_KINDS)
         choice(f"{prefix}.message", self.message, MESSAGE_KINDS)
         choice(f"{prefix}.critic", self.critic, CRITICS)
-        for name in ("gru", "differentiable", "value_norm", "link_values", "link_bilinear", "link_frame"):
+        for name in ("gru", "differentiable", "value_norm", "link_values", "link_frame"):
             boolean(f"{prefix}.{name}", getattr(self, name))
         if self.link_values and self.comm != "gat":
             raise ValueError(f"{prefix}.link_values=true needs {prefix}.comm=gat, got {self.comm!r}")
-        if self.link_bilinear and not self.link_values:
-            raise ValueError(f"{prefix}.link_bilinear=true needs {prefix}.link_values=true")
         if self.link_frame and (self.message != "boundary" or self.msg_dim < LINK_FRAME_MESSAGE):
             raise ValueError(
                 f"{prefix}.link_frame=true needs {prefix}.message=boundary and {prefix}.msg_dim >= "

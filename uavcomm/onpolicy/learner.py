@@ -84,7 +84,6 @@ def build_policy_net(cfg: PPOConfig, env: TrackingConfig) -> RecurrentCommNet:
         comm=cfg.comm,
         message=cfg.message,
         link_values=cfg.link_values,
-        link_bilinear=cfg.link_bilinear,
         link_frame=cfg.link_frame,
     )
 
