@@ -75,34 +75,6 @@ def test_eq6_bias_prefers_two_targets_over_one(ref):
     assert float(one["tar"]) < 2.0
 
 
-@pytest.mark.parametrize("search", ["dense", "grid"])
-def test_sole_credit_pays_only_a_targets_sole_watcher(ref, search):
-    """UAVs 0 and 1 both see target 0; UAV 1 alone sees target 1; UAV 2 sees nothing."""
-    uav_xy = [[500.0, 500.0], [550.0, 500.0], [1500.0, 1500.0]]
-    target_xy = [
-        [500.0, 600.0],
-        [720.0, 500.0],
-    ]  # T0: 100 m from UAV 0, 111.8 m from UAV 1; T1: 170 m from UAV 1
-    out = {}
-    for credit in ("every", "sole"):
-        env = ref.make_env(n_uavs=3, n_targets=2, tracking_credit=credit, neighbour_search=search)
-        ref.set_state(
-            env, uav_xy=uav_xy, uav_heading=np.zeros(3), target_xy=target_xy, target_heading=np.zeros(2)
-        )
-        out[credit] = _terms(ref.observe(env))
-    every, sole = out["every"], out["sole"]
-    d10 = math.hypot(50.0, 100.0)
-    assert every["tar"].tolist() == pytest.approx([1.5, (2 - d10 / R_O) + 1.15, 0.0], abs=1e-4)
-    assert sole["tar"].tolist() == pytest.approx([0.0, 1.15, 0.0], abs=1e-4)
-    assert torch.equal(sole["n_tracked"], every["n_tracked"])  # what a UAV sees is unchanged
-    assert torch.equal(sole["rt"], every["rt"]) and torch.equal(sole["bound"], every["bound"])
-
-
-def test_tracking_credit_is_checked(ref):
-    with pytest.raises(ValueError, match=r"env.tracking_credit must be one of \('every', 'sole'\)"):
-        ref.make_env(n_uavs=2, n_targets=1, tracking_credit="shared")
-
-
 # ------------------------------------------------------------------ Eq. 7
 def _pair(ref, d, angle=0.0, **kw):
     env = ref.make_env(n_uavs=2, n_targets=1, **kw)

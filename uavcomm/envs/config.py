@@ -17,8 +17,6 @@ BOUNDARY_MODES = ("clamp", "reflect")
 NEIGHBOUR_SEARCHES = ("auto", "dense", "grid")
 #: initial UAV positions (``uav_start``).
 UAV_STARTS = ("uniform", "center")
-#: who earns Eq. 6 for a target that several UAVs see (``tracking_credit``).
-TRACKING_CREDITS = ("every", "sole")
 #: entries of the paper's o_B: the W, E, S, N edge distances, cos and sin of the heading.
 BOUNDARY_FEATURES = 6
 #: entries ``search_memory`` appends to o_B after those (:mod:`uavcomm.envs.search`).
@@ -76,10 +74,6 @@ class TrackingConfig:
     #: UAV start: "uniform" over the area, or "center" (uniform in a d_c × d_c
     #: square at the centre, like a launch from a base) *(choice: uniform)*.
     uav_start: str = "uniform"
-    #: who earns Eq. 6 for a target *(beyond the paper)*: ``every`` UAV that sees it (the paper) or
-    #: only its ``sole`` watcher, the UAV's marginal part of Eq. 29's count (a difference reward):
-    #: watching what a neighbour already watches earns nothing.
-    tracking_credit: str = "every"
     #: o_B distances to the edges are divided by this range and clipped to 1;
     #: None means comm_range *(choice)*.
     boundary_obs_range: float | None = None
@@ -198,7 +192,6 @@ class TrackingConfig:
             ("target_boundary", BOUNDARY_MODES),
             ("neighbour_search", NEIGHBOUR_SEARCHES),
             ("uav_start", UAV_STARTS),
-            ("tracking_credit", TRACKING_CREDITS),
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"env.{name} must be one of {allowed}, got {getattr(self, name)!r}")

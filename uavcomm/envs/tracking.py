@@ -249,7 +249,7 @@ class MultiTargetTrackingEnv(EnvBase):
         in_view = indicator(c.obs_range - tc.dist)  # [Bf, n, C_T] float 0/1
         uc = near_candidates(uav_pos, uav_pos, True, self.n_slots - 1, self._grid)
         watchers = target_watchers(tc, in_view, self.m, self._grid is None)  # [Bf, m]
-        terms = self.reward_terms(tc, in_view, uc, watchers)
+        terms = self.reward_terms(tc, in_view, uc)
         shape = self.batch_size
         out = self._observation(tc, in_view, uc)
         out[K.TRACKING_REWARD] = terms["tracking"].view(*shape, n, 1)
@@ -276,23 +276,16 @@ class MultiTargetTrackingEnv(EnvBase):
         return TensorDict(tree, batch_size=shape, device=dev)
 
     # ------------------------------------------------------------------ reward and metrics
-    def reward_terms(
-        self, tc: Candidates, in_view: torch.Tensor, uc: Candidates, watchers: torch.Tensor
-    ) -> dict[str, torch.Tensor]:
+    def reward_terms(self, tc: Candidates, in_view: torch.Tensor, uc: Candidates) -> dict[str, torch.Tensor]:
         """The reward of every UAV, ``[Bf, n]`` each (VMAS style: the env's own method).
 
-        ``tracking``: Eq. 6 summed over the targets in view, sum_k 1 + (r_o - d_k) / r_o (with
-        ``tracking_credit="sole"`` only over those no other UAV sees); ``repeated``: Eq. 7 over
-        every other UAV; ``boundary``: Eq. 8; ``reward``: their sum, Eq. 9.  ``tc`` / ``in_view``:
-        the target candidates ``[Bf, n, C_T]`` and which are in view; ``uc``: the other UAVs;
-        ``watchers [Bf, m]``: how many UAVs see each target.
+        ``tracking``: Eq. 6 summed over the targets in view, sum_k 1 + (r_o - d_k) / r_o;
+        ``repeated``: Eq. 7 over every other UAV; ``boundary``: Eq. 8; ``reward``: their sum,
+        Eq. 9.  ``tc`` / ``in_view``: the target candidates ``[Bf, n, C_T]`` and which are in
+        view; ``uc``: the other UAVs.
         """
         c, r_o = self.cfg, self.cfg.obs_range
-        paid = in_view
-        if c.tracking_credit == "sole":  # only a target's sole watcher earns it
-            alone = watchers.gather(1, tc.index.flatten(1)).view_as(in_view) == 1
-            paid = in_view * alone
-        r_tar = (paid * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6
+        r_tar = (in_view * (2.0 - tc.dist / r_o)).sum(-1)  # Eq. 6
         r_rt = repeated_penalty(uc.dist, r_o)  # Eq. 7
         pos = self._state["uav_pos"]
         r_bound = boundary_penalty(pos[:, 0], pos[:, 1], c.map_size, r_o)  # Eq. 8
