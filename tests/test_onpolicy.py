@@ -290,6 +290,29 @@ def test_hand_designed_features_row_keeps_its_search_memory_on_load(tmp_path):
     assert w.shape[1] == 4 and w.shape[0] > 12  # s(o) reads the wider o_B of the search memory
 
 
+def test_link_frame_needs_unclipped_o_b_in_training_and_evaluation(tmp_path):
+    """The frame reads places off o_B, so a clipped o_B (a range below the map size) is refused at
+    training and when a policy trained with it meets such an env; an unclipped one is driven."""
+    from uavcomm.formats.onpolicy import save_onpolicy_policy
+
+    frame = {"message": "boundary", "msg_dim": 6, "link_values": True, "link_frame": True}
+    clipped = {"env": {"boundary_obs_range": 500.0}, "learner": frame}
+    with pytest.raises(ValueError, match=r"env\.boundary_obs_range must be >= env\.map_size=2000, got 500"):
+        OnPolicyTrainConfig.from_dict(clipped).validate()
+    env = _env(msg_dim=6, boundary_obs_range=1000.0)
+    learner = OnPolicyLearner(PPOConfig(**{**SMALL, **frame}), env, seed=0)
+    path = save_onpolicy_policy(learner.net, learner.cfg, env.cfg, tmp_path / "p.pt", {"name": "frame"})
+    pol = load_policy(path)
+    base = dict(n_uavs=4, n_targets=4, max_steps=20, **pol.env_overrides())
+    big = MultiTargetTrackingEnv(batch_size=(2,), seed=0, **{**base, "map_size": 2000.0})
+    needs = r"policy 'frame' .*env\.boundary_obs_range must be >= env\.map_size=2000"
+    with pytest.raises(ValueError, match=needs):
+        pol.make_policy(big)
+    same = MultiTargetTrackingEnv(batch_size=(2,), seed=0, **{**base, "map_size": 1000.0})
+    out = evaluate_policy(pol.make_policy(same), same, 2, seed=0, deterministic=True)
+    assert 0.0 <= out["coverage"] <= 1.0
+
+
 def test_a_policy_file_with_an_unknown_learner_key_is_refused_naming_it(tmp_path):
     """A field the learner does not have (a switch removed since the file was written) is refused, not
     dropped: the file may describe another policy."""

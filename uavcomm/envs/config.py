@@ -128,6 +128,12 @@ class TrackingConfig:
         """Width of o_B: 6 (edge distances, cos/sin heading), plus 4 with ``search_memory``."""
         return BOUNDARY_FEATURES + (SEARCH_FEATURES if self.search_memory else 0)
 
+    @property
+    def boundary_range(self) -> float:
+        """The distance o_B's edge distances are divided by and clipped at: ``boundary_obs_range``,
+        else d_c (section 4.1.2's GEO-fencing read-out)."""
+        return float(self.boundary_obs_range or self.comm_range)
+
     def validate(self) -> TrackingConfig:
         """Raise ``ValueError`` naming the first invalid field and its range."""
 

@@ -86,7 +86,7 @@ class MultiTargetTrackingEnv(EnvBase):
         self.n_slots = 1 + min(c.max_neighbours, self.n - 1)  # K
         self.n_obs = min(c.max_obs_targets, self.m)  # K_T
         self._bf = max(1, batch_size.numel())
-        self._boundary_range = c.boundary_obs_range or c.comm_range
+        self._boundary_range = c.boundary_range
         self._rates = heading_rates(c.n_actions, math.radians(c.uav_max_turn_rate)).to(self.device)
         self._target_rate = math.radians(c.target_max_turn_rate)
         grid = CellGrid(c.map_size, max(c.comm_range, 2 * c.obs_range))

@@ -219,6 +219,13 @@ class LoadedPolicy:
             from uavcomm.onpolicy.learner import make_actor as make_recurrent_actor
 
             self._check_env(env, message_layout or ("received" if env.cfg.materialize_received else "sender"))
+            if self.recurrent_net.link_frame and env.cfg.boundary_range < env.cfg.map_size:
+                raise ValueError(
+                    f"policy {self.name!r} reads its neighbours' places from unclipped o_B "
+                    f"(learner.link_frame): env.boundary_obs_range must be >= "
+                    f"env.map_size={env.cfg.map_size:g}, got {env.cfg.boundary_range:g} "
+                    "(evaluate with boundary_scale=map)"
+                )
             return make_recurrent_actor(RecurrentPolicyStep(self.recurrent_net.to(env.device)))
         layout = message_layout or ("received" if env.cfg.materialize_received else "sender")
         if layout not in ("sender", "received"):

@@ -130,7 +130,7 @@ class ReferenceController(TensorDictModuleBase):
         self.out_keys = [K.ACTION] + ([K.MESSAGE] if cfg.msg_dim > 0 else [])
         self.register_buffer("rates", heading_rates(cfg.n_actions, math.radians(cfg.uav_max_turn_rate)))
         self._max_rate = math.radians(cfg.uav_max_turn_rate)
-        self._boundary_range = cfg.boundary_obs_range or cfg.comm_range
+        self._boundary_range = cfg.boundary_range
 
     @classmethod
     def named(

@@ -202,6 +202,11 @@ class OnPolicyTrainConfig:
                 f"learner.msg_dim must be in [1, {cfg.boundary_dim}] (the width of o_B) with "
                 f"learner.message=boundary, got {want}"
             )
+        if self.learner.link_frame and cfg.boundary_range < cfg.map_size:
+            raise ValueError(
+                f"learner.link_frame=true reads places from unclipped o_B: env.boundary_obs_range must be "
+                f">= env.map_size={cfg.map_size:g}, got {cfg.boundary_range:g}"
+            )
         if self.learner.chunk > cfg.max_steps or cfg.max_steps % self.learner.chunk:
             raise ValueError(
                 f"learner.chunk must divide env.max_steps={cfg.max_steps}, got {self.learner.chunk}"
