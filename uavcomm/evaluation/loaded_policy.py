@@ -216,16 +216,12 @@ class LoadedPolicy:
             return ReferenceController(env.cfg, SEARCH_REFERENCE).to(env.device)
         if self.kind == "recurrent":
             from uavcomm.modules.recurrent import RecurrentPolicyStep
+            from uavcomm.onpolicy.config import check_link_frame_env
             from uavcomm.onpolicy.learner import make_actor as make_recurrent_actor
 
             self._check_env(env, message_layout or ("received" if env.cfg.materialize_received else "sender"))
-            if self.recurrent_net.link_frame and env.cfg.boundary_range < env.cfg.map_size:
-                raise ValueError(
-                    f"policy {self.name!r} reads its neighbours' places from unclipped o_B "
-                    f"(learner.link_frame): env.boundary_obs_range must be >= "
-                    f"env.map_size={env.cfg.map_size:g}, got {env.cfg.boundary_range:g} "
-                    "(evaluate with boundary_scale=map)"
-                )
+            if self.recurrent_net.link_frame:
+                check_link_frame_env(env.cfg, f"policy {self.name!r} (learner.link_frame)")
             return make_recurrent_actor(RecurrentPolicyStep(self.recurrent_net.to(env.device)))
         layout = message_layout or ("received" if env.cfg.materialize_received else "sender")
         if layout not in ("sender", "received"):

@@ -14,12 +14,22 @@ from uavcomm.envs import TrackingConfig
 from uavcomm.modules.recurrent import COMM_KINDS, LINK_FRAME_MESSAGE, MESSAGE_KINDS
 from uavcomm.utils.checks import boolean, choice, integer, number
 
-__all__ = ["BACKENDS", "CRITICS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig"]
+__all__ = ["BACKENDS", "CRITICS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig", "check_link_frame_env"]
 
 #: ``learner.collector_backend``: local processes (TorchRL's MultiSyncCollector) or Ray actors (RayCollector).
 BACKENDS = ("multiprocess", "ray")
 #: ``central``: the critic reads the whole swarm's state (MAPPO); ``local``: the UAV's o^i (IPPO).
 CRITICS = ("central", "local")
+
+
+def check_link_frame_env(env: TrackingConfig, who: str) -> None:
+    """The link frame reads places off o_B: refuse an env whose o_B is clipped (its range below the
+    map size), one line naming both fields; ``who`` says what needs it."""
+    if env.boundary_range < env.map_size:
+        raise ValueError(
+            f"{who} reads places from unclipped o_B: env.boundary_obs_range must be >= "
+            f"env.map_size={env.map_size:g}, got {env.boundary_range:g}"
+        )
 
 
 @dataclass
@@ -202,11 +212,8 @@ class OnPolicyTrainConfig:
                 f"learner.msg_dim must be in [1, {cfg.boundary_dim}] (the width of o_B) with "
                 f"learner.message=boundary, got {want}"
             )
-        if self.learner.link_frame and cfg.boundary_range < cfg.map_size:
-            raise ValueError(
-                f"learner.link_frame=true reads places from unclipped o_B: env.boundary_obs_range must be "
-                f">= env.map_size={cfg.map_size:g}, got {cfg.boundary_range:g}"
-            )
+        if self.learner.link_frame:
+            check_link_frame_env(cfg, "learner.link_frame=true")
         if self.learner.chunk > cfg.max_steps or cfg.max_steps % self.learner.chunk:
             raise ValueError(
                 f"learner.chunk must divide env.max_steps={cfg.max_steps}, got {self.learner.chunk}"
