@@ -216,12 +216,12 @@ class LoadedPolicy:
             return ReferenceController(env.cfg, SEARCH_REFERENCE).to(env.device)
         if self.kind == "recurrent":
             from uavcomm.modules.recurrent import RecurrentPolicyStep
-            from uavcomm.onpolicy.config import check_link_frame_env
+            from uavcomm.onpolicy.config import check_unclipped_boundary
             from uavcomm.onpolicy.learner import make_actor as make_recurrent_actor
 
             self._check_env(env, message_layout or ("received" if env.cfg.materialize_received else "sender"))
-            if self.recurrent_net.link_frame:
-                check_link_frame_env(env.cfg, f"policy {self.name!r} (learner.link_frame)")
+            if self.recurrent_net.link_frame or self.recurrent_net.points:
+                check_unclipped_boundary(env.cfg, f"policy {self.name!r} (link frame or message points)")
             return make_recurrent_actor(RecurrentPolicyStep(self.recurrent_net.to(env.device)))
         layout = message_layout or ("received" if env.cfg.materialize_received else "sender")
         if layout not in ("sender", "received"):

@@ -15,6 +15,8 @@ comes from the receiver's own observation and memory and the keys/values are sep
 of the received messages (the TarMAC form): without a learned query a receiver cannot ask for what
 it needs, and the paper is silent on F.  ``comm="none"`` drops the channel (No-Comm with the same
 learner); ``gru=False`` replaces the GRU by a feed-forward layer (``h_t = ReLU(W [x_t, g_t])``).
+``points=k`` makes the last 2k message entries learned *points*, carried from the sender's
+heading frame to the receiver's by each one's own o_B (:mod:`uavcomm.modules.frames`).
 
 :class:`RecurrentCommNet.unroll` runs the same :meth:`~RecurrentCommNet.step` over a chunk of T
 steps and feeds each step's messages to the next step's receivers **with gradient** (the
@@ -37,6 +39,14 @@ from torch import Tensor, nn
 from uavcomm import keys as K
 from uavcomm.modules.attention_ops import gather_senders, masked_attention
 from uavcomm.modules.encoders import SetEncoder
+from uavcomm.modules.frames import (
+    LINK_FRAME_FEATURES,
+    LINK_FRAME_MESSAGE,
+    POINT_REACH,
+    link_frame,
+    point_frame,
+    point_message,
+)
 
 __all__ = [
     "COMM_KINDS",
@@ -46,7 +56,6 @@ __all__ = [
     "RecurrentCommNet",
     "RecurrentPolicyStep",
     "RecurrentPolicyUnroll",
-    "link_frame",
 ]
 
 #: the UAV's memory h_t ``[*B, n, H]`` (written by the step module, read at the next step).
@@ -57,27 +66,6 @@ COMM_KINDS = ("gat", "none")
 #: ``learned``: m_t = tanh(W_c h_t) (Eq. 15); ``boundary``: m_t = the sender's o_B (its position and
 #: heading), a hand-designed message to measure what knowing the neighbours' positions is worth.
 MESSAGE_KINDS = ("learned", "boundary")
-#: o_B entries a link frame reads from a boundary message: the W, E, S, N edge distances, cos θ, sin θ.
-LINK_FRAME_MESSAGE = 6
-#: what :func:`link_frame` adds to each received slot.
-LINK_FRAME_FEATURES = 5
-
-
-def link_frame(boundary: Tensor, received: Tensor) -> Tensor:
-    """The senders' place and heading in the receiver's heading frame, from o_B messages.
-
-    ``boundary [*B, n, ≥6]`` (the receiver's o_B: W, E, S, N edge distances, cos θ, sin θ) and
-    ``received [*B, n, K, ≥6]`` (the senders' o_B) -> ``[*B, n, K, 5]``: ahead, left (the
-    sender minus the receiver, ``x = d_W``, ``y = d_S``, rotated by −θ^i as o_T is, section 4.1.2;
-    in o_B's units), their norm, cos and sin of θ^j − θ^i.  Exact while o_B is unclipped
-    (``env.boundary_obs_range`` ≥ the map size, as the on-policy preset sets it)."""
-    c, s = boundary[..., 4:5], boundary[..., 5:6]  # [*B, n, 1]
-    dx = received[..., 0] - boundary[..., 0:1]
-    dy = received[..., 2] - boundary[..., 2:3]
-    cj, sj = received[..., 4], received[..., 5]
-    ahead, left = c * dx + s * dy, c * dy - s * dx
-    dist = torch.sqrt(ahead * ahead + left * left + 1e-12)
-    return torch.stack([ahead, left, dist, c * cj + s * sj, c * sj - s * cj], -1)
 
 
 class RecurrentCommNet(nn.Module):
@@ -101,6 +89,13 @@ class RecurrentCommNet(nn.Module):
             and heading in the receiver's heading frame (:func:`link_frame`), a hand-designed
             feature that the keys and values read: where a neighbour is, as a rotation of absolute
             positions the network would otherwise have to compute from products of its inputs.
+        points: k, with ``message="learned"``: the last 2k of the ``msg_dim`` message entries are
+            k learned *points*.  π_c says each as an offset ``u = POINT_REACH · tanh(W_u h^j)`` in
+            its own heading frame; the sender's o_B carries it to map coordinates
+            (:func:`point_message`), the receiver's o_B into its own frame (:func:`point_frame`),
+            so the keys and values read each point's ahead, left and distance.  What to point at
+            is learned; the frame change is the architecture's (an equivariance prior, like a
+            convolution's).  The offsets start at zero: each point starts at its sender.
     """
 
     def __init__(
@@ -115,6 +110,7 @@ class RecurrentCommNet(nn.Module):
         message: str = "learned",
         link_values: bool = False,
         link_frame: bool = False,
+        points: int = 0,
     ) -> None:
         super().__init__()
         if comm not in COMM_KINDS:
@@ -130,7 +126,13 @@ class RecurrentCommNet(nn.Module):
                 f"link_frame=True needs message='boundary' and msg_dim >= {LINK_FRAME_MESSAGE} "
                 f"(the sender's edge distances and heading), got message={message!r}, msg_dim={msg_dim}"
             )
+        if points and (message != "learned" or comm != "gat" or not 0 < 2 * points <= msg_dim):
+            raise ValueError(
+                f"points={points} needs message='learned', comm='gat' and 1 <= 2 * points <= msg_dim, "
+                f"got message={message!r}, comm={comm!r}, msg_dim={msg_dim}"
+            )
         self.message, self.link_values, self.link_frame = message, bool(link_values), bool(link_frame)
+        self.points = int(points)
         self.comm, self.gru, self.hidden = comm, bool(gru), int(hidden)
         self.msg_dim = int(msg_dim) if comm != "none" else 0
         self.encoder = SetEncoder(
@@ -139,7 +141,7 @@ class RecurrentCommNet(nn.Module):
         core_in = hidden
         if self.msg_dim:
             self.query = nn.Linear(2 * hidden, hidden)
-            slot = self.msg_dim + (LINK_FRAME_FEATURES if self.link_frame else 0)
+            slot = self.msg_dim + (LINK_FRAME_FEATURES if self.link_frame else 0) + self.points
             self.key = nn.Linear(slot, hidden)
             self.value = nn.Linear(slot, hidden)
             if self.link_values:  # W_x x^i + W_m m^j (self.value), ReLU, then W_2
@@ -147,6 +149,9 @@ class RecurrentCommNet(nn.Module):
                 self.value_out = nn.Linear(hidden, hidden)
             if message == "learned":  # π_c (Eq. 15); a hand-designed message has nothing to learn
                 self.comm_head = nn.Linear(hidden, self.msg_dim)
+                if self.points:  # the points' offsets start at zero: each point at its sender
+                    nn.init.zeros_(self.comm_head.weight[self.msg_dim - 2 * self.points :])
+                    nn.init.zeros_(self.comm_head.bias[self.msg_dim - 2 * self.points :])
             core_in = 2 * hidden
         self.core = nn.GRUCell(core_in, hidden) if self.gru else nn.Linear(core_in, hidden)
         self.action_head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, n_actions))
@@ -171,6 +176,9 @@ class RecurrentCommNet(nn.Module):
         if self.msg_dim:
             if self.link_frame:
                 received = torch.cat([received, link_frame(boundary, received)], -1)
+            elif self.points:
+                free = self.msg_dim - 2 * self.points
+                received = torch.cat([received[..., :free], point_frame(boundary, received[..., free:])], -1)
             q = self.query(torch.cat([x, h_prev], -1))
             v = self.value(received)  # [*B, n, K, H]
             if self.link_values:
@@ -193,6 +201,10 @@ class RecurrentCommNet(nn.Module):
             message = boundary[..., : self.msg_dim]
         else:
             message = torch.tanh(self.comm_head(h))
+            if self.points:
+                free = self.msg_dim - 2 * self.points
+                offsets = POINT_REACH * message[..., free:].unflatten(-1, (self.points, 2))
+                message = torch.cat([message[..., :free], point_message(boundary, offsets)], -1)
         return logits, message, h
 
     def unroll(

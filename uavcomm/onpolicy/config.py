@@ -11,10 +11,18 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from uavcomm.envs import TrackingConfig
-from uavcomm.modules.recurrent import COMM_KINDS, LINK_FRAME_MESSAGE, MESSAGE_KINDS
+from uavcomm.modules.frames import LINK_FRAME_MESSAGE
+from uavcomm.modules.recurrent import COMM_KINDS, MESSAGE_KINDS
 from uavcomm.utils.checks import boolean, choice, integer, number
 
-__all__ = ["BACKENDS", "CRITICS", "BudgetConfig", "OnPolicyTrainConfig", "PPOConfig", "check_link_frame_env"]
+__all__ = [
+    "BACKENDS",
+    "CRITICS",
+    "BudgetConfig",
+    "OnPolicyTrainConfig",
+    "PPOConfig",
+    "check_unclipped_boundary",
+]
 
 #: ``learner.collector_backend``: local processes (TorchRL's MultiSyncCollector) or Ray actors (RayCollector).
 BACKENDS = ("multiprocess", "ray")
@@ -22,9 +30,10 @@ BACKENDS = ("multiprocess", "ray")
 CRITICS = ("central", "local")
 
 
-def check_link_frame_env(env: TrackingConfig, who: str) -> None:
-    """The link frame reads places off o_B: refuse an env whose o_B is clipped (its range below the
-    map size), one line naming both fields; ``who`` says what needs it."""
+def check_unclipped_boundary(env: TrackingConfig, who: str) -> None:
+    """The link frame and the message points read places off o_B (:mod:`uavcomm.modules.frames`):
+    refuse an env whose o_B is clipped (its range below the map size), one line naming both
+    fields; ``who`` says what needs it."""
     if env.boundary_range < env.map_size:
         raise ValueError(
             f"{who} reads places from unclipped o_B: env.boundary_obs_range must be >= "
@@ -53,6 +62,9 @@ class PPOConfig:
     #: with ``message=boundary``: each link also carries the sender's place and heading in the
     #: receiver's heading frame (a hand-designed feature; needs ``msg_dim >= 6``).
     link_frame: bool = False
+    #: k, with ``message=learned``: the last 2k message entries are k learned points, carried from
+    #: the sender's heading frame to the receiver's by each UAV's own o_B (0: none; needs 2k <= msg_dim).
+    message_points: int = 0
     #: the receivers' loss trains π_c through the channel (False: messages detached in the update).
     differentiable: bool = True
     #: ``central`` (MAPPO) or ``local`` (IPPO) critic.
@@ -92,6 +104,7 @@ class PPOConfig:
         for name in ("hidden", "target_hidden", "num_envs", "chunk", "epochs", "minibatch"):
             integer(f"{prefix}.{name}", getattr(self, name), 1)
         integer(f"{prefix}.msg_dim", self.msg_dim, 0)
+        integer(f"{prefix}.message_points", self.message_points, 0)
         integer(f"{prefix}.collector_workers", self.collector_workers, 0)
         if self.collector_workers and self.num_envs % self.collector_workers:
             raise ValueError(
@@ -114,6 +127,14 @@ class PPOConfig:
             raise ValueError(
                 f"{prefix}.link_frame=true needs {prefix}.message=boundary and {prefix}.msg_dim >= "
                 f"{LINK_FRAME_MESSAGE}, got {self.message!r}, {self.msg_dim}"
+            )
+        if self.message_points and (
+            self.message != "learned" or self.comm != "gat" or 2 * self.message_points > self.msg_dim
+        ):
+            raise ValueError(
+                f"{prefix}.message_points={self.message_points} needs {prefix}.message=learned, "
+                f"{prefix}.comm=gat and {prefix}.msg_dim >= {2 * self.message_points}, got "
+                f"{self.message!r}, {self.comm!r}, {self.msg_dim}"
             )
         if self.comm == "gat" and self.msg_dim < 1:
             raise ValueError(f"{prefix}.msg_dim must be >= 1 with {prefix}.comm=gat, got {self.msg_dim}")
@@ -213,7 +234,9 @@ class OnPolicyTrainConfig:
                 f"learner.message=boundary, got {want}"
             )
         if self.learner.link_frame:
-            check_link_frame_env(cfg, "learner.link_frame=true")
+            check_unclipped_boundary(cfg, "learner.link_frame=true")
+        if self.learner.message_points:
+            check_unclipped_boundary(cfg, f"learner.message_points={self.learner.message_points}")
         if self.learner.chunk > cfg.max_steps or cfg.max_steps % self.learner.chunk:
             raise ValueError(
                 f"learner.chunk must divide env.max_steps={cfg.max_steps}, got {self.learner.chunk}"

@@ -85,6 +85,7 @@ def build_policy_net(cfg: PPOConfig, env: TrackingConfig) -> RecurrentCommNet:
         message=cfg.message,
         link_values=cfg.link_values,
         link_frame=cfg.link_frame,
+        points=cfg.message_points,
     )
 
 
