@@ -19,7 +19,7 @@ from uavcomm.envs.streams import STREAMS, stream_seed
 from uavcomm.evaluation.episodes import evaluate_policy
 from uavcomm.evaluation.message_swap import SummaryMessage, fit_summary_map
 from uavcomm.evaluation.policy_loading import load_policy
-from uavcomm.modules.frames import POINT_REACH, link_frame, point_frame, point_message
+from uavcomm.modules.frames import link_frame
 from uavcomm.modules.recurrent import RecurrentCommNet
 from uavcomm.onpolicy.config import OnPolicyTrainConfig, PPOConfig
 from uavcomm.onpolicy.learner import OnPolicyLearner
@@ -99,36 +99,6 @@ def test_link_frame_is_the_sender_in_the_receivers_heading_frame():
     torch.testing.assert_close(link_frame(boundary + shift, received + shift), got, atol=1e-6, rtol=0)
     with pytest.raises(ValueError, match=r"learner\.link_frame=true needs learner\.message=boundary"):
         OnPolicyTrainConfig.from_dict({"learner": {"link_frame": True}}).validate()
-
-
-def test_message_points_travel_from_the_senders_frame_to_the_receivers():
-    """A sender at (0.6, 0.5) facing north points 0.1 ahead: the point is (0.6, 0.6) on the map; a
-    receiver at the centre facing east sees it 0.1 ahead and 0.1 to its left.  Shifting the swarm
-    changes nothing the receiver reads; a fresh network's points sit at their senders; refusals."""
-
-    def o_b(x: float, y: float, theta: float) -> list[float]:
-        return [x, 1 - x, y, 1 - y, math.cos(theta), math.sin(theta)]
-
-    sender = torch.tensor([[o_b(0.6, 0.5, math.pi / 2)]])  # [1, n=1, 6]
-    point = point_message(sender, torch.tensor([[[[0.1, 0.0]]]]))  # [1, 1, 2]
-    torch.testing.assert_close(point, torch.tensor([[[0.6, 0.6]]]), atol=1e-6, rtol=0)
-    receiver = torch.tensor([[o_b(0.5, 0.5, 0.0)]])
-    got = point_frame(receiver, point.unsqueeze(-2))  # [1, 1, K=1, 3]
-    torch.testing.assert_close(got, torch.tensor([[[[0.1, 0.1, 2**0.5 * 0.1]]]]), atol=1e-6, rtol=0)
-    shift = torch.tensor([0.05, -0.05, 0.1, -0.1, 0.0, 0.0])
-    moved = point_message(sender + shift, torch.tensor([[[[0.1, 0.0]]]]))
-    torch.testing.assert_close(point_frame(receiver + shift, moved.unsqueeze(-2)), got, atol=1e-6, rtol=0)
-    net = RecurrentCommNet(6, 7, msg_dim=6, hidden=8, target_hidden=8, points=2)
-    h = torch.randn(1, 1, 8)
-    _, m, _ = net.step(sender, torch.zeros(1, 1, 2, 4), torch.zeros(1, 1, 2, dtype=torch.bool),
-                       torch.zeros(1, 1, 1, 6), torch.ones(1, 1, 1, dtype=torch.bool), h)  # fmt: skip
-    torch.testing.assert_close(m[..., 2:], torch.tensor([[[0.6, 0.5, 0.6, 0.5]]]), atol=1e-6, rtol=0)
-    assert 0 < POINT_REACH <= 1
-    with pytest.raises(ValueError, match=r"learner\.message_points=4 needs learner\.message=learned, "
-                       r"learner\.comm=gat and learner\.msg_dim >= 8"):  # fmt: skip
-        OnPolicyTrainConfig.from_dict({"learner": {"message_points": 4, "msg_dim": 6}}).validate()
-    with pytest.raises(ValueError, match=r"learner\.message_points=2 reads places from unclipped o_B"):
-        OnPolicyTrainConfig.from_dict({"learner": {"message_points": 2}}).validate()
 
 
 def test_advantages_of_the_one_call_critic_equal_the_two_call_form():

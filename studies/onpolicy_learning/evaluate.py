@@ -5,6 +5,8 @@ For each policy spec: coverage (Eq. 30, argmax) on ``--episodes`` episodes of ``
 (uavcomm.envs.streams), and for message-sending recurrent policies also
   * ``summary``: π_c's messages replaced by the best affine function of s(o), fitted on one
     validation batch (uavcomm.evaluation.message_swap);
+  * ``anchored`` (policies with message points): every point put back at its sender, the learned
+    offsets zeroed (uavcomm.evaluation.message_swap.AnchoredPoints);
   * ``lost``: every neighbour's message lost (message loss p = 1; the UAV's own slot is kept).
 One JSON line per (policy, mode) appended to ``--out``.
 
@@ -22,7 +24,7 @@ import torch
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.envs.streams import stream_seed
 from uavcomm.evaluation.episodes import evaluate_policy
-from uavcomm.evaluation.message_swap import SummaryMessage, fit_summary_map
+from uavcomm.evaluation.message_swap import AnchoredPoints, SummaryMessage, fit_summary_map
 from uavcomm.evaluation.policy_loading import load_policy
 
 
@@ -49,10 +51,13 @@ def main() -> None:
         rows = {"learned": act}
         sends = pol.kind == "recurrent" and pol.uses_messages
         r2 = None
+        points = pol.recurrent_net.points if sends else 0
         if sends and "summary" in modes:
             fit_env = MultiTargetTrackingEnv(batch_size=(50,), **{**base, **over})
             w, r2 = fit_summary_map(act, fit_env, stream_seed("validation", 777))
-            rows["summary"] = SummaryMessage(act, w)
+            rows["summary"] = SummaryMessage(act, w, points)
+        if sends and points:
+            rows["anchored"] = AnchoredPoints(act, points)
         for mode in modes:
             if mode == "lost":
                 if not (pol.uses_messages or pol.kind == "reference_search"):

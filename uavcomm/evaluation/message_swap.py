@@ -19,9 +19,10 @@ from torch import Tensor
 from uavcomm import keys as K
 from uavcomm.envs import MultiTargetTrackingEnv
 from uavcomm.evaluation.episodes import run_steps
+from uavcomm.modules.frames import point_message
 from uavcomm.modules.summary import observation_summary
 
-__all__ = ["SummaryMessage", "fit_summary_map"]
+__all__ = ["AnchoredPoints", "SummaryMessage", "fit_summary_map"]
 
 
 def _summary(td: TensorDictBase) -> Tensor:
@@ -57,16 +58,39 @@ def fit_summary_map(
 class SummaryMessage(TensorDictModuleBase):
     """Runs ``policy`` (π_a and π_c as they are), then broadcasts ``A s(o) + b`` instead of π_c's
     message, kept in π_c's range [-1, 1] (its tanh bound); its own memory keeps h_t: only what goes
-    on the air changes."""
+    on the air changes.  With ``points`` (the policy's message points, last 2k entries, in map
+    coordinates) only the other entries are kept in [-1, 1]."""
 
-    def __init__(self, policy: TensorDictModuleBase, weights: Tensor) -> None:
+    def __init__(self, policy: TensorDictModuleBase, weights: Tensor, points: int = 0) -> None:
         super().__init__()
         self.policy = policy
         self.register_buffer("weights", weights)
+        self.free = weights.shape[-1] - 2 * int(points)
         self.in_keys = list(policy.in_keys)
         self.out_keys = list(policy.out_keys)
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         td = self.policy(td)
-        td.set(K.MESSAGE, (_summary(td) @ self.weights).clamp(-1.0, 1.0))
+        m = _summary(td) @ self.weights
+        td.set(K.MESSAGE, torch.cat([m[..., : self.free].clamp(-1.0, 1.0), m[..., self.free :]], -1))
+        return td
+
+
+class AnchoredPoints(TensorDictModuleBase):
+    """Runs ``policy`` (a recurrent policy with ``points`` message points), then puts every point
+    back at its sender (the learned offsets zeroed, :func:`~uavcomm.modules.frames.point_message`):
+    what pointing somewhere other than itself is worth, against a point that is only a beacon."""
+
+    def __init__(self, policy: TensorDictModuleBase, points: int) -> None:
+        super().__init__()
+        self.policy, self.points = policy, int(points)
+        self.in_keys = list(policy.in_keys)
+        self.out_keys = list(policy.out_keys)
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        td = self.policy(td)
+        m, boundary = td.get(K.MESSAGE), td.get(K.OBS_BOUNDARY)
+        zero = torch.zeros((*m.shape[:-1], self.points, 2), dtype=m.dtype, device=m.device)
+        free = m[..., : m.shape[-1] - 2 * self.points]
+        td.set(K.MESSAGE, torch.cat([free, point_message(boundary, zero)], -1))
         return td
