@@ -41,6 +41,8 @@ if [ "${1:-}" = one ]; then
     handmem_posmsg_linkval_mb2k) ovr="env.search_memory=true env.search_share=neighbours learner.message=boundary learner.msg_dim=6 learner.link_values=true learner.minibatch=2048" ;;  # reference_search's information, 4x the gradient steps: is the control gap the optimiser?
     posmsg_frame) ovr="learner.message=boundary learner.msg_dim=6 learner.link_values=true learner.link_frame=true" ;;  # o_B messages turned into the receiver's heading frame per link
     points) ovr="learner.message_points=2" ;;  # learned messages, 2 of them points carried between the UAVs' frames
+    points_nodiff) ovr="learner.message_points=2 learner.differentiable=false" ;;  # the points stay at their senders (π_c untrained): beacons
+    points110) ovr="learner.message_points=2 budget.iterations=110" ;;  # message points, 110 iterations
     points_linkval) ovr="learner.message_points=2 learner.link_values=true" ;;  # the same, per-link values
     handmem_posmsg_frame) ovr="env.search_memory=true env.search_share=neighbours learner.message=boundary learner.msg_dim=6 learner.link_values=true learner.link_frame=true" ;;  # reference_search's information, the links in the receiver's frame: is the control gap the geometry?
     *) echo "unknown row $row" >&2; exit 2 ;;
