@@ -110,8 +110,8 @@ def test_shipped_policies_load_and_give_the_recorded_actions():
     # its 3 `ctde_demo_att_message_*` (the demonstration-regularised preset) and 3
     # `ctde_demo_pair_att_message_*` (the same with per-link GAT values) and 3
     # `ctde_demo_search_att_message_*` (plus the search memory, env.search_memory), and the
-    # on-policy learner's 3 `mappo_*` (recurrent, learned messages)
-    assert len(names) == 36
+    # on-policy learner's 3 `mappo_*` (recurrent, learned messages) and 3 `mappo_points_*` (with points)
+    assert len(names) == 39
     got = {name: _episode_actions(name) for name in names}
     fixture = FIXTURES / "shipped_policy_actions.pt"
     if RECORD or NEW_SHIPPED:

@@ -67,5 +67,5 @@ def test_run_episodes_is_reproducible_with_the_shared_loop():
 def test_the_shipped_policies_load_by_name():
     from uavcomm.evaluation.policy_loading import SHIPPED_DIR, load_policy, shipped_policies
 
-    assert SHIPPED_DIR.name == "shipped_policies" and len(shipped_policies()) == 36
+    assert SHIPPED_DIR.name == "shipped_policies" and len(shipped_policies()) == 39
     assert load_policy("no_comm_s0").name == "no_comm_s0"

@@ -36,7 +36,10 @@ ROOT = Path(__file__).resolve().parent.parent
 #: evaluation logs with sealed-test lines (``"stream": "test"``, ``"mode": "learned"``), in order.
 SEALED = (ROOT / "docs/results/onpolicy/eval_test.jsonl", ROOT / "docs/results/policies_test.jsonl")
 #: ``name`` in those logs → shipped policy, where the log names the training run.
-SEALED_ALIASES = {f"full_s{s}": f"mappo_s{s}" for s in range(3)}
+SEALED_ALIASES = {
+    **{f"full_s{s}": f"mappo_s{s}" for s in range(3)},
+    **{f"points_s{s}": f"mappo_points_s{s}" for s in range(3)},
+}
 
 CTDE = (
     "env.boundary_obs_range=2000 algorithm.critic_peers=true trainer.lr_actor=3e-4 "

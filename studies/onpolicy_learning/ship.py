@@ -3,6 +3,9 @@
 run, sealed test from ``--eval``) in the metadata.
 
     python studies/onpolicy_learning/ship.py runs/onpolicy/full_s0 runs/onpolicy/full_s1 runs/onpolicy/full_s2
+    python studies/onpolicy_learning/ship.py runs/onpolicy/points_s{0,1,2} --family mappo_points \
+        --recipe "uavcomm-train learner=mappo learner.message_points=2 seed={seed} threads=1" \
+        --algorithm "att_message (on-policy, recurrent, message points)"
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ def main() -> None:
     p.add_argument("runs", nargs="+")
     p.add_argument("--family", default="mappo")
     p.add_argument("--recipe", default="uavcomm-train learner=mappo seed={seed} threads=1")
+    p.add_argument("--algorithm", default="att_message (on-policy, recurrent)")
     p.add_argument("--eval", default="docs/results/onpolicy/eval_test.jsonl")
     a = p.parse_args()
     test = {}
@@ -40,7 +44,7 @@ def main() -> None:
             "name": f"{a.family}_s{seed}",
             "family": a.family,
             "recipe": a.recipe.format(seed=seed),
-            "algorithm": "att_message (on-policy, recurrent)",
+            "algorithm": a.algorithm,
             "seed": seed,
             "test_coverage": test.get(run.name),
         }

@@ -1,0 +1,6 @@
+- experiment=comm_failure
+- policies=[mappo_points_s0,mappo_points_s1,mappo_points_s2]
+- episodes=50
+- seed=9000000
+- progress=false
+- comm_failure.probabilities=[0.0,0.2,0.4,0.6,0.8,1.0]

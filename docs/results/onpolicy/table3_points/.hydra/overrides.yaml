@@ -1,0 +1,6 @@
+- experiment=scalability
+- policies=[mappo_points_s0,mappo_points_s1,mappo_points_s2]
+- episodes=20
+- seed=9000000
+- progress=false
+- scalability.scenarios=[t3_1km_5,t3_1km_10,t3_2km_10,t3_2km_20,t3_2km_50]
