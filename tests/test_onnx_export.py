@@ -252,6 +252,9 @@ def test_cli_export_and_metadata(tmp_path, capsys):
     assert (meta["msg_dim"], meta["n_actions"], meta["env_K"], meta["env_K_T"]) == ("100", "7", "17", "10")
     with pytest.raises(SystemExit):
         main(["export", "--onnx", "reference", str(tmp_path / "r.onnx")])
+    with pytest.raises(SystemExit):
+        main(["export", "--onnx", "mappo_points_s0", str(tmp_path / "m.onnx")])
+    assert "on-policy recurrent policy, already a policy file" in capsys.readouterr().err
     with pytest.raises(ValueError, match="built-in"):
         export_onnx(load_policy("random"), tmp_path / "r.onnx")
 

@@ -167,6 +167,9 @@ def main(argv: list[str] | None = None) -> None:
         loaded = load_policy(a.spec)
     except (FileNotFoundError, ValueError) as e:  # a wrong spec or file, an earlier format: one line
         sys.exit(f"error: {e}")
+    if loaded.kind == "recurrent":
+        p.error(f"{a.spec!r} is an on-policy recurrent policy, already a policy file ({loaded.source}); "
+                "export writes Algorithm 1's networks only")  # fmt: skip
     if loaded.kind != "network":
         p.error(f"{a.spec!r} is a built-in policy; there is nothing to export")
     if a.onnx:
