@@ -133,6 +133,8 @@ class RecurrentCommNet(nn.Module):
             )
         self.message, self.link_values, self.link_frame = message, bool(link_values), bool(link_frame)
         self.points = int(points)
+        #: the message entries π_c says freely (the rest are the points' 2k map coordinates)
+        self.free = int(msg_dim) - 2 * self.points
         self.comm, self.gru, self.hidden = comm, bool(gru), int(hidden)
         self.msg_dim = int(msg_dim) if comm != "none" else 0
         self.encoder = SetEncoder(
@@ -150,8 +152,8 @@ class RecurrentCommNet(nn.Module):
             if message == "learned":  # π_c (Eq. 15); a hand-designed message has nothing to learn
                 self.comm_head = nn.Linear(hidden, self.msg_dim)
                 if self.points:  # the points' offsets start at zero: each point at its sender
-                    nn.init.zeros_(self.comm_head.weight[self.msg_dim - 2 * self.points :])
-                    nn.init.zeros_(self.comm_head.bias[self.msg_dim - 2 * self.points :])
+                    nn.init.zeros_(self.comm_head.weight[self.free :])
+                    nn.init.zeros_(self.comm_head.bias[self.free :])
             core_in = 2 * hidden
         self.core = nn.GRUCell(core_in, hidden) if self.gru else nn.Linear(core_in, hidden)
         self.action_head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, n_actions))
@@ -177,8 +179,8 @@ class RecurrentCommNet(nn.Module):
             if self.link_frame:
                 received = torch.cat([received, link_frame(boundary, received)], -1)
             elif self.points:
-                free = self.msg_dim - 2 * self.points
-                received = torch.cat([received[..., :free], point_frame(boundary, received[..., free:])], -1)
+                said, points = received[..., : self.free], received[..., self.free :]
+                received = torch.cat([said, point_frame(boundary, points)], -1)
             q = self.query(torch.cat([x, h_prev], -1))
             v = self.value(received)  # [*B, n, K, H]
             if self.link_values:
@@ -202,9 +204,8 @@ class RecurrentCommNet(nn.Module):
         else:
             message = torch.tanh(self.comm_head(h))
             if self.points:
-                free = self.msg_dim - 2 * self.points
-                offsets = POINT_REACH * message[..., free:].unflatten(-1, (self.points, 2))
-                message = torch.cat([message[..., :free], point_message(boundary, offsets)], -1)
+                offsets = POINT_REACH * message[..., self.free :].unflatten(-1, (self.points, 2))
+                message = torch.cat([message[..., : self.free], point_message(boundary, offsets)], -1)
         return logits, message, h
 
     def unroll(
